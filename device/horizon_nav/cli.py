@@ -1,0 +1,177 @@
+"""``horizon-nav``: the command line. Thin: parse, call a command module, print.
+
+Every subcommand's --help explains its inputs, outputs and an example.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from horizon_nav import __version__
+
+EPILOG = """\
+examples:
+  horizon-nav demo                                # built-in terrain, plots into ./demo_out
+  horizon-nav horizon --lat 25.5 --lon 30.5 --azimuth-deg 90 --json \\
+      --dem ../shared/data/moon/gld100_taurus_serenitatis_18N30N_24E36E.tif
+  horizon-nav horizon --azimuth-deg 0 --fov-deg 360 --points 720 --plot horizon.png
+
+Terrain: any single-band GeoTIFF in a CRS PROJ knows (lunar IAU_2015 CRSs, orthographic, UTM,
+...), PDS3 IMG+LBL, or a DEM .npz; repeat --dem to stack a fine DEM in front of a coarse one.
+Without --dem the built-in procedural lunar terrain is used (made once, cached in
+$HORIZON_NAV_CACHE or ~/.cache/horizon-nav).
+"""
+
+
+class _Formatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefaultsHelpFormatter):
+    pass
+
+
+def _add_horizon(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser(
+        "horizon",
+        help="predict the horizon seen from a site",
+        formatter_class=_Formatter,
+        description=(
+            "Predict the horizon an observer sees from a DEM. Points are evenly spaced across "
+            "the FOV centred on --azimuth-deg. Elevation is above the plane normal to the "
+            "body-centre direction at the observer; azimuth is clockwise from north; range_m is "
+            "the great-circle distance on the reference sphere."
+        ),
+        epilog=EPILOG,
+    )
+    p.add_argument("--dem", action="append", metavar="PATH",
+                   help="DEM file; repeat to stack (finest first). Default: built-in terrain")
+    p.add_argument("--lat", type=float, metavar="DEG", help="site latitude (deg, +N)")
+    p.add_argument("--lon", type=float, metavar="DEG", help="site longitude (deg, +E)")
+    p.add_argument("--height-m", type=float, default=1.7, help="observer height above the DEM")
+    p.add_argument("--azimuth-deg", type=float, required=True, metavar="A",
+                   help="centre azimuth of the FOV (deg, clockwise from north)")
+    p.add_argument("--fov-deg", type=float, default=30.0, help="horizontal FOV; 360 = all around")
+    p.add_argument("--points", type=int, default=512, help="number of horizon points")
+    p.add_argument("--method", choices=["sweep", "bisect"], default="sweep",
+                   help="sweep: max elevation per azimuth (fast); bisect: the paper's rays")
+    p.add_argument("--max-range-m", type=float, default=150_000.0, help="farthest terrain used")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.add_argument("--plot", type=Path, metavar="FILE.png", help="draw the profile")
+
+
+def _add_demo(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser(
+        "demo",
+        help="the most complete path so far, on the built-in terrain",
+        formatter_class=_Formatter,
+        description=(
+            "Generate (once) the built-in procedural lunar terrain, predict the horizon all "
+            "around its centre with both methods, check that they agree, predict what the "
+            "paper's 1024x1024 30-deg camera sees, and write plots. Needs no data files."
+        ),
+    )
+    p.add_argument("--out", type=Path, default=Path("demo_out"), help="output directory")
+    p.add_argument("--dem", action="append", metavar="PATH",
+                   help="use these DEMs instead of the built-in terrain")
+    p.add_argument("--lat", type=float, metavar="DEG", help="site latitude (with --dem)")
+    p.add_argument("--lon", type=float, metavar="DEG", help="site longitude (with --dem)")
+
+
+def _add_bench(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser(
+        "bench",
+        help="run the benchmarks and write BENCHMARKS.md",
+        formatter_class=_Formatter,
+        description="Time the hot paths against their goals; results go to BENCHMARKS.md.",
+    )
+    p.add_argument("--data", type=Path, default=None,
+                   help="real data directory (default: $HORIZON_NAV_DATA or ../shared/data)")
+    p.add_argument("--out", type=Path, default=Path("BENCHMARKS.md"), help="report file")
+    p.add_argument("--repeats", type=int, default=15, help="timed repetitions per figure")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="horizon-nav",
+        description=(
+            "Horizon Nav: locate yourself on the Moon (or rugged Earth terrain) from the stars "
+            "and the horizon. This build has the terrain core and horizon prediction."
+        ),
+        formatter_class=_Formatter,
+        epilog=EPILOG,
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    _add_horizon(sub)
+    _add_demo(sub)
+    _add_bench(sub)
+    return parser
+
+
+def _cmd_horizon(args: argparse.Namespace) -> int:
+    from horizon_nav.commands import horizon
+
+    req = horizon.HorizonRequest(
+        dem_paths=tuple(args.dem or ()),
+        lat_deg=args.lat,
+        lon_deg=args.lon,
+        height_m=args.height_m,
+        azimuth_deg=args.azimuth_deg,
+        fov_deg=args.fov_deg,
+        points=args.points,
+        method=args.method,
+        max_range_m=args.max_range_m,
+    )
+    res = horizon.run(req)
+    if args.plot:
+        horizon.write_plot(res, args.plot)
+    if args.json:
+        print(json.dumps(horizon.to_json(res)))
+    else:
+        print(horizon.summary(res))
+        if args.plot:
+            print(f"plot      {args.plot}")
+    return 0
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from horizon_nav.commands import demo
+
+    report = demo.run(out_dir=args.out, dem_paths=tuple(args.dem or ()), lat_deg=args.lat,
+                      lon_deg=args.lon)
+    print(report)
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from horizon_nav.batch import bench
+
+    text = bench.run(data_dir=args.data, out=args.out, repeats=args.repeats)
+    print(text)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    level = logging.WARNING - 10 * min(args.verbose, 2)
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+    from horizon_nav.core.camera import CameraModelError
+    from horizon_nav.core.dem.errors import DemError
+
+    handlers = {"horizon": _cmd_horizon, "demo": _cmd_demo, "bench": _cmd_bench}
+    try:
+        return handlers[args.command](args)
+    except (DemError, CameraModelError, ValueError, OSError) as exc:
+        print(f"horizon-nav {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

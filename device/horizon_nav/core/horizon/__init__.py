@@ -1,0 +1,1 @@
+"""Horizon prediction from a DEM (this package) and, later, extraction from images."""
