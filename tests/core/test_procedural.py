@@ -58,7 +58,7 @@ def small_options(**overrides: Any) -> ProceduralTerrainOptions:
 
 def flat_single_crater_options(diameter_m: float, **overrides: Any) -> ProceduralTerrainOptions:
     """One large crater at the site centre on a flat plain: no population, massifs, roughness,
-    regional relief, flooding or azimuthal rim variation."""
+    regional relief, site depression, flooding or azimuthal rim variation."""
     kw: dict[str, Any] = {
         "size_m": 4.0 * diameter_m,
         "resolution_m": diameter_m / 100.0,
@@ -72,6 +72,7 @@ def flat_single_crater_options(diameter_m: float, **overrides: Any) -> Procedura
         "highland_roughness_rms_m": 0.0,
         "regional_relief_rms_m": 0.0,
         "mare_fraction": 0.0,
+        "site_depression_m": 0.0,
         "site_clear_radius_m": 0.0,
         "crater_rim_irregularity": 0.0,
         "crater_rim_height_variation": 0.0,
@@ -170,6 +171,9 @@ def test_default_site_is_plausible_lunar_terrain(default_terrain: ProceduralTerr
     # roughness and young craters spread it a little).
     near_level = np.abs(h - t.mare_level_m) < 4.0 * o.roughness_rms_m
     assert 0.3 < near_level.mean() < 0.55
+    # The observer at the centre stands on the mare plain (site depression + clear radius).
+    c = h.shape[0] // 2
+    assert abs(h[c, c] - t.mare_level_m) < 5.0 * o.roughness_rms_m
     # Slopes: gentle on average, with steep crater walls and massif flanks present.
     slope_deg = np.degrees(np.arctan(np.abs(np.diff(h, axis=1)) / o.resolution_m))
     assert 0.5 < np.median(slope_deg) < 10.0
@@ -400,7 +404,8 @@ def check_geotiff(path: Path, t: ProceduralTerrain, crs_source: str) -> None:
     with rasterio.open(path) as src:
         assert src.count == 1
         assert src.dtypes == ("float32",)
-        assert src.nodata is not None and math.isnan(src.nodata)
+        assert src.nodata is not None
+        assert math.isnan(src.nodata)
         assert src.profile["compress"].lower() == "deflate"
         assert src.profile["tiled"]
         heights = src.read(1)
@@ -444,14 +449,9 @@ def test_geotiff_round_trip(tmp_path: Path) -> None:
 
 
 def test_geotiff_wkt_fallback(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    from rasterio.crs import CRS
-    from rasterio.errors import CRSError
-
-    def no_iau(_: str) -> CRS:
-        raise CRSError("no IAU authority in this build")
-
-    monkeypatch.setattr(CRS, "from_string", staticmethod(no_iau))
-    crs, source = moon_geographic_crs()
+    # A code no PROJ database has stands in for a build without the IAU authority.
+    monkeypatch.setattr(proc, "MOON_CRS_AUTHORITY_CODE", "IAU_2015:999999")
+    _, source = moon_geographic_crs()
     assert source == "wkt-fallback"
     t = generate_lunar_terrain(small_options(seed=5))
     path = tmp_path / "site.tif"

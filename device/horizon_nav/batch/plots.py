@@ -56,3 +56,66 @@ def plot_horizon_profile(
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def _hillshade(z: np.ndarray, *, azimuth_deg: float = 315.0, altitude_deg: float = 35.0,
+               pixel_m: float = 1.0) -> np.ndarray:
+    zz = np.where(np.isfinite(z), z, np.nanmean(z))
+    gy, gx = np.gradient(zz, pixel_m)
+    slope = np.arctan(np.hypot(gx, gy))
+    aspect = np.arctan2(-gx, gy)
+    az, alt = np.radians(azimuth_deg), np.radians(altitude_deg)
+    shade = np.sin(alt) * np.cos(slope) + np.cos(alt) * np.sin(slope) * np.cos(az - aspect)
+    out: np.ndarray = np.clip(shade, 0, 1)
+    return out
+
+
+def plot_horizon_map(*, terrain_layer, observer, profile, path: Path) -> Path:  # type: ignore[no-untyped-def]
+    """Hillshade of the DEM window with the observer and its horizon points on it."""
+    layer = terrain_layer
+    z = layer.heights_m
+    col, row = layer.mapping.to_pixel(profile.lat_rad, profile.lon_rad)
+    oc, orow = layer.mapping.to_pixel(np.array([observer.lat_rad]), np.array([observer.lon_rad]))
+    fig, ax = plt.subplots(figsize=(8, 8))
+    ax.imshow(_hillshade(z, pixel_m=layer.pixel_size_m), cmap="gray", origin="upper")
+    im = ax.imshow(z, cmap="terrain", alpha=0.35, origin="upper")
+    fig.colorbar(im, ax=ax, label="height (m)", shrink=0.8)
+    ok = profile.ok & np.isfinite(col)
+    ax.scatter(col[ok], row[ok], s=4, c="tab:red", label="horizon points")
+    ax.plot(oc, orow, marker="*", ms=14, color="yellow", mec="k", label="observer")
+    ax.set_title(f"{layer.name}: horizon points around the site", fontsize=10)
+    ax.set_xlabel("DEM column")
+    ax.set_ylabel("DEM row")
+    ax.legend(loc="lower right")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_camera_views(views, *, camera, path: Path) -> Path:  # type: ignore[no-untyped-def]
+    """The predicted horizon in the image plane for each (heading, CameraHorizon)."""
+    fig, axes = plt.subplots(1, len(views), figsize=(4 * len(views), 4.3))
+    for ax, (heading, view) in zip(np.atleast_1d(axes), views, strict=True):
+        uv = view.image_px
+        ax.add_patch(plt.Rectangle((-0.5, -0.5), camera.width_px, camera.height_px, fill=False,
+                                   ec="k", lw=1))
+        ax.plot(uv[:, 0], uv[:, 1], "-", color="tab:blue", lw=0.8, label="widened FOV (1.25)")
+        ax.plot(uv[view.in_image, 0], uv[view.in_image, 1], ".", ms=2, color="tab:red",
+                label="in image")
+        ax.set_xlim(-0.2 * camera.width_px, 1.2 * camera.width_px)
+        ax.set_ylim(1.2 * camera.height_px, -0.2 * camera.height_px)
+        ax.set_aspect("equal")
+        ax.set_title(f"heading {heading:.0f} deg", fontsize=10)
+        ax.set_xlabel("u (px)")
+    np.atleast_1d(axes)[0].set_ylabel("v (px)")
+    np.atleast_1d(axes)[0].legend(loc="lower left", fontsize=7)
+    fig.suptitle("Predicted horizon in the paper's 1024 x 1024, 30 deg camera", fontsize=11)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

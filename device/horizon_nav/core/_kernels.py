@@ -92,18 +92,17 @@ def height_at(lat, lon, T):  # type: ignore[no-untyped-def]
         if not (col >= 0.0 and col <= cols - 1 and row >= 0.0 and row <= rows - 1):
             continue
         covered = True
-        j = min(int(col), cols - 2) if cols > 1 else 0
-        i = min(int(row), rows - 2) if rows > 1 else 0
+        # Layers are at least 2 x 2 (pack_layers checks): special cases for 1-pixel-wide
+        # layers here made every lookup 5x slower in the compiled loops.
+        j = min(int(col), cols - 2)
+        i = min(int(row), rows - 2)
         b = col - j
         a = row - i
-        off = linfo[l, 0]
-        k = off + i * cols + j
-        j1 = 1 if cols > 1 else 0
-        i1 = cols if rows > 1 else 0
+        k = linfo[l, 0] + i * cols + j
         h00 = heights[k]
-        h01 = heights[k + j1]
-        h10 = heights[k + i1]
-        h11 = heights[k + i1 + j1]
+        h01 = heights[k + 1]
+        h10 = heights[k + cols]
+        h11 = heights[k + cols + 1]
         v = (1 - a) * ((1 - b) * h00 + b * h01) + a * ((1 - b) * h10 + b * h11)
         if v == v:  # not NaN: this layer answers
             return v, True
@@ -122,6 +121,32 @@ def covered_at(lat, lon, T):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, inline="always")
+def pyramid_max(l, c_lo, c_hi, r_lo, r_hi, pyr, pinfo, linfo):  # type: ignore[no-untyped-def]
+    """Max height of layer l over the pixels of the box [c_lo, c_hi] x [r_lo, r_hi].
+
+    Coordinates are pixel-centre based and may exceed the layer; -inf if the box misses it.
+    """
+    rows = linfo[l, 1]
+    cols = linfo[l, 2]
+    # int() of a clamped non-negative value is floor; +1 covers ceil.
+    i0 = int(min(max(r_lo, 0.0), rows))
+    i1 = int(min(max(r_hi + 1.0, -1.0), rows - 1))
+    j0 = int(min(max(c_lo, 0.0), cols))
+    j1 = int(min(max(c_hi + 1.0, -1.0), cols - 1))
+    if i0 > i1 or j0 > j1:
+        return -INF
+    # The level of cells larger than the box (the smallest k with 2^k > extent; frexp instead
+    # of a search loop) holds it in at most 2 x 2 cells; the top level is a single cell.
+    k = min(math.frexp(float(max(i1 - i0, j1 - j0)))[1], linfo[l, 3] - 1)
+    off, prow, pcol = pinfo[l, k, 0], pinfo[l, k, 1], pinfo[l, k, 2]
+    a0 = off + (i0 >> k) * pcol
+    a1 = off + min(i1 >> k, prow - 1) * pcol
+    b0 = j0 >> k
+    b1 = min(j1 >> k, pcol - 1)
+    return max(max(pyr[a0 + b0], pyr[a0 + b1]), max(pyr[a1 + b0], pyr[a1 + b1]))
+
+
+@njit(cache=True, inline="always")
 def bound_over(lats, lons, n, T):  # type: ignore[no-untyped-def]
     """Upper bound of terrain height over the footprint of n lat/lon points (a short track).
 
@@ -134,40 +159,23 @@ def bound_over(lats, lons, n, T):  # type: ignore[no-untyped-def]
         c_hi = -INF
         r_lo = INF
         r_hi = -INF
+        unmapped = False
         for m in range(n):
             col, row = to_pixel(l, lats[m], lons[m], params, luts, linfo)
-            if col != col:
-                # Unmappable (outside a LUT): be conservative, use the whole layer.
-                c_lo = -1e18
-                c_hi = 1e18
-                r_lo = -1e18
-                r_hi = 1e18
-                break
+            unmapped |= col != col
             c_lo = min(c_lo, col)
             c_hi = max(c_hi, col)
             r_lo = min(r_lo, row)
             r_hi = max(r_hi, row)
+        if unmapped:
+            # Outside a LUT: be conservative, use the whole layer.
+            c_lo = -1e18
+            c_hi = 1e18
+            r_lo = -1e18
+            r_hi = 1e18
         # The track bends between samples: pad by a fraction of its extent plus one pixel.
         pad = 1.0 + 0.05 * max(c_hi - c_lo, r_hi - r_lo)
-        rows = linfo[l, 1]
-        cols = linfo[l, 2]
-        # int() of a clamped non-negative value is floor; +1 covers ceil.
-        i0 = int(min(max(r_lo - pad, 0.0), rows))
-        i1 = int(min(max(r_hi + pad + 1.0, -1.0), rows - 1))
-        j0 = int(min(max(c_lo - pad, 0.0), cols))
-        j1 = int(min(max(c_hi + pad + 1.0, -1.0), cols - 1))
-        if i0 > i1 or j0 > j1:
-            continue
-        ext = max(i1 - i0, j1 - j0)
-        k = 0
-        while (1 << k) <= ext and k < linfo[l, 3] - 1:
-            k += 1
-        off, prow, pcol = pinfo[l, k, 0], pinfo[l, k, 1], pinfo[l, k, 2]
-        for ii in range(i0 >> k, min((i1 >> k) + 1, prow)):
-            for jj in range(j0 >> k, min((j1 >> k) + 1, pcol)):
-                v = pyr[off + ii * pcol + jj]
-                if v > best:
-                    best = v
+        best = max(best, pyramid_max(l, c_lo - pad, c_hi + pad, r_lo - pad, r_hi + pad, pyr, pinfo, linfo))
     return best
 
 

@@ -88,3 +88,41 @@ def bilinear(grid: F32, col: NDArray[np.float64], row: NDArray[np.float64]) -> N
     v = (1 - a) * ((1 - b) * g[i, j] + b * g[i, j1]) + a * ((1 - b) * g[i1, j] + b * g[i1, j1])
     out: NDArray[np.float64] = np.where(ok, v, np.nan)
     return out
+
+
+def layer_from_lonlat_grid(
+    heights_m: NDArray[np.floating],
+    *,
+    lat_north_deg: float,
+    lon_west_deg: float,
+    lat_step_deg: float,
+    lon_step_deg: float,
+    body: Body,
+    name: str = "grid",
+) -> DemLayer:
+    """A layer from a north-up lat/lon grid (row 0 centre at lat_north, column 0 at lon_west).
+
+    For synthetic terrain and tests; files go through :func:`horizon_nav.core.dem.open_dem`.
+    """
+    from horizon_nav.core.dem.mapping import KIND_AFFINE, N_PARAMS, P_C0, P_CLON, P_R0, P_RLAT
+
+    h = np.asarray(heights_m, dtype=np.float32)
+    if h.ndim != 2 or min(h.shape) < 2:
+        raise ValueError(f"heights must be a 2-D grid of at least 2 x 2, got {h.shape}")
+    if lat_step_deg <= 0 or lon_step_deg <= 0:
+        raise ValueError("grid steps must be positive")
+    p = np.zeros(N_PARAMS)
+    p[0] = KIND_AFFINE
+    p[P_CLON] = 1.0 / np.radians(lon_step_deg)
+    p[P_C0] = -np.radians(lon_west_deg) * p[P_CLON]
+    p[P_RLAT] = -1.0 / np.radians(lat_step_deg)
+    p[P_R0] = -np.radians(lat_north_deg) * p[P_RLAT]
+    mapping = GridMapping(params=p, lut=np.zeros((1, 1, 2)), max_error_px=0.0,
+                          wraps_longitude=False)
+    return DemLayer(
+        heights_m=h,
+        mapping=mapping,
+        body=body,
+        pixel_size_m=float(np.radians(lat_step_deg) * body.mean_radius_m),
+        name=name,
+    )

@@ -4,7 +4,8 @@ The terrain is built on a regular planetocentric lat/lon grid (north-up, heights
 the 1737.4 km IAU sphere), all randomness coming from one ``numpy.random.default_rng(seed)``.
 It follows the geological history of a mare / highland boundary:
 
-1. Pre-mare crust: long-wavelength regional relief (spectral, Hurst 1), massifs (elongated
+1. Pre-mare crust: long-wavelength regional relief (spectral, Hurst 1) with a broad depression
+   at the site centre (so that the centre ends up on the mare), massifs (elongated
    stretched-exponential hills whose height is modulated by a smooth fractal field) placed with
    the large craters on a ring around the site centre at spread-out azimuths (so that the horizon
    has structure tens of km away), and hummocky fractal roughness (Hurst ``roughness_hurst``).
@@ -12,9 +13,10 @@ It follows the geological history of a mare / highland boundary:
    N(>D) = density * (D / D_ref)^-slope, drawn as a Poisson count per logarithmic diameter bin,
    with diameters from the truncated power law within each bin and centres uniform by area over
    the grid plus a margin (so that the edges are cratered too); formation times are uniform.
-   Each crater erases most of the older topography inside its rim (keeping a fraction
-   ``crater_inheritance``) and adds its profile scaled by a relief factor that models diffusive
-   degradation (old and small craters are shallow and rounded, young large ones fresh).
+   Each crater erases most of the older topography inside its rim down to the plane fitted to it
+   (so a crater on a slope stays on the slope), keeping a fraction ``crater_inheritance``, and
+   adds its profile scaled by a relief factor that models degradation (old and small craters are
+   shallow and rounded, young large ones fresh).
 3. Mare flooding part-way through the crater record: everything below the ``mare_fraction``
    area quantile is filled flat, erasing the older craters there; the younger craters then land
    on mare and highland alike, so the mare carries fewer craters than the highlands.
@@ -89,12 +91,13 @@ _MAX_FOOTPRINT_ABS_LAT_DEG = 80.0
 _MAX_SIZE_M = 500_000.0
 _MASSIF_EXPONENT = 1.5  # height = H exp(-q^1.5): rounded crest, steep flanks, long tail
 _MASSIF_REACH = 5.0  # exp(-5^1.5) ~ 1.4e-5: stamp out to 5 half-widths
-_MASSIF_MODULATION = 0.35  # relative crest irregularity from the second fractal field
+_MASSIF_MODULATION = 0.25  # relative crest irregularity from the second fractal field
 _ERASE_INNER = 0.85  # crater erases older topography fully inside this radius fraction ...
 _ERASE_OUTER = 1.15  # ... and not at all beyond this one
 _PEAK_SIGMA = 0.1  # central peak Gaussian sigma, in crater radii (peak base ~0.25 D)
 _LARGE_MIN_RELIEF = 0.6  # large craters are the oldest, but still well preserved
 _N_HARMONICS = 4  # azimuthal rim harmonics 2..5
+_RIM_BUMP_WIDTH = 0.3  # rim-height variation: Gaussian bump of this width (radii) at the rim
 _HARMONICS_MIN_PIXELS = 6.0  # craters narrower than this many pixels stay round
 _SMOOTH_BAND = 8.0  # smooth fields keep wavelengths down to corner / 8 (amplitude < 1/65)
 
@@ -159,17 +162,20 @@ class ProceduralTerrainOptions:
     """Ejecta reach zero at this many crater radii from the centre."""
     crater_min_relief_factor: float = 0.2
     """Relief factor (profile scale) of a fully degraded crater; a fresh crater has 1."""
+    crater_degradation_rate: float = 1.5
+    """Degradation: a crater of diameter D formed at time t (0 = oldest, 1 = now) keeps the
+    relief factor f_min + (1 - f_min) exp(-(1 - t) (rate + (D_deg / D)^2)): large craters lose
+    relief at ``rate`` per record length (infill, superposed impacts), small ones faster
+    (diffusion goes as time / D^2); the rim is rounded accordingly."""
     crater_degradation_diameter_m: float = 500.0
-    """Degradation scale: a crater formed at time t (0 = oldest, 1 = now) keeps the relief factor
-    f_min + (1 - f_min) exp(-(1 - t) (0.5 + (D_deg / D)^2)), so small and old craters are
-    subdued (diffusive degradation goes as time / D^2) and its rim is rounded accordingly."""
+    """Diameter D_deg of the diffusive term of ``crater_degradation_rate``, metres."""
     crater_inheritance: float = 0.2
     """Fraction of the older topography that survives inside a new crater's rim (0..1)."""
     crater_rim_irregularity: float = 0.02
     """RMS relative variation of the rim radius with azimuth (harmonics 2..5), for craters of at
     least 6 pixels across."""
     crater_rim_height_variation: float = 0.15
-    """RMS relative variation of the rim and ejecta height with azimuth (harmonics 2..5)."""
+    """RMS relative variation of the rim height with azimuth (harmonics 2..5)."""
 
     mare_fraction: float = 0.45
     """Fraction of the site flooded by mare basalt: when the older craters have formed, the
@@ -191,6 +197,11 @@ class ProceduralTerrainOptions:
     ``mare_fraction`` it sets the shape of the mare / highland boundary."""
     regional_corner_wavelength_m: float = 60_000.0
     """Corner wavelength of the regional relief spectrum (Hurst 1), metres."""
+    site_depression_m: float = 600.0
+    """Depth of a broad Gaussian depression (a basin floor) centred on the site, metres, so that
+    with mare flooding the centre lies on the mare plain and looks out at highlands (0 = none)."""
+    site_depression_radius_m: float = 25_000.0
+    """E-folding radius of ``site_depression_m``, metres."""
 
     n_massifs: int = 3
     """Number of massifs."""
@@ -294,6 +305,7 @@ def _validate(o: ProceduralTerrainOptions) -> None:
     within("crater_ejecta_extent_radii", _ERASE_OUTER, 20.0)
     within("crater_min_relief_factor", 0.0, 1.0)
     positive("crater_degradation_diameter_m")
+    within("crater_degradation_rate", 0.0, 100.0)
     within("crater_inheritance", 0.0, 1.0)
     within("crater_rim_irregularity", 0.0, 0.3)
     within("crater_rim_height_variation", 0.0, 1.0)
@@ -304,6 +316,8 @@ def _validate(o: ProceduralTerrainOptions) -> None:
     within("highland_roughness_rms_m", 0.0, 5_000.0)
     within("regional_relief_rms_m", 0.0, 10_000.0)
     positive("regional_corner_wavelength_m")
+    within("site_depression_m", -10_000.0, 10_000.0)
+    positive("site_depression_radius_m")
     if not 0.0 < o.roughness_hurst <= 1.0:
         fail(f"roughness_hurst must be in (0, 1], got {o.roughness_hurst}")
     within("massif_height_m", 0.0, 10_000.0)
@@ -653,9 +667,12 @@ def relief_factor(
 ) -> F64:
     """Degradation state (N,) of craters of ``diameter_m`` (N,) metres formed at
     ``formation_time`` (N,) (0 = oldest, 1 = now): 1 = fresh, ``crater_min_relief_factor`` =
-    fully degraded. See ``crater_degradation_diameter_m``."""
+    fully degraded. See ``crater_degradation_rate``."""
     f_min = options.crater_min_relief_factor
-    scale = 0.5 + (options.crater_degradation_diameter_m / np.asarray(diameter_m)) ** 2
+    scale = (
+        options.crater_degradation_rate
+        + (options.crater_degradation_diameter_m / np.asarray(diameter_m)) ** 2
+    )
     out: F64 = f_min + (1.0 - f_min) * np.exp(-(1.0 - np.asarray(formation_time)) * scale)
     return out
 
@@ -796,9 +813,12 @@ def _stamp_craters(  # type: ignore[no-untyped-def]
         nc = c1 - c0
         rbuf = np.empty((nr, nc))
         abuf = np.empty((nr, nc))
+        xbuf = np.empty((nr, nc))
+        ybuf = np.empty((nr, nc))
         use_harm = diam[i] >= min_harm_d
-        total = 0.0
-        count = 0
+        # Normal equations of the plane h = p0 + p1 x + p2 y fitted inside the rim, x and y the
+        # east and north offsets in crater radii.
+        s1 = sx = sy = sxx = sxy = syy = sh_ = shx = shy = 0.0
         best = np.inf
         bi = 0
         bj = 0
@@ -810,7 +830,7 @@ def _stamp_craters(  # type: ignore[no-untyped-def]
                 east = east_scale * (lon_cols[c0 + b] - lo_c)
                 rho = math.sqrt(east * east + north * north)
                 r = rho / radius
-                amp = 1.0
+                amp = 0.0
                 if use_harm and rho > 0.0 and r < r_max * 1.5:
                     c1_ = east / rho
                     s1_ = north / rho
@@ -823,18 +843,58 @@ def _stamp_craters(  # type: ignore[no-untyped-def]
                         dlt += wh[j] * (harm[i, 1, 2 * j] * ck + harm[i, 1, 2 * j + 1] * sk)
                         ck, sk = ck * c1_ - sk * s1_, sk * c1_ + ck * s1_
                     r = r / max(1.0 + eps, 0.5)
-                    amp = max(1.0 + dlt * min(r, 1.0) ** 2, 0.0)
+                    amp = dlt  # relative rim-height change, applied as a bump at the rim
+                x = east / radius
+                y = north / radius
                 rbuf[a, b] = r
                 abuf[a, b] = amp
+                xbuf[a, b] = x
+                ybuf[a, b] = y
                 if r < 1.0:
-                    total += heights[r0 + a, c0 + b]
-                    count += 1
+                    hv = heights[r0 + a, c0 + b]
+                    s1 += 1.0
+                    sx += x
+                    sy += y
+                    sxx += x * x
+                    sxy += x * y
+                    syy += y * y
+                    sh_ += hv
+                    shx += hv * x
+                    shy += hv * y
                 if r < best:
                     best = r
                     bi = a
                     bj = b
-        # The pre-impact reference: the mean inside the rim (or the nearest pixel if none).
-        ref = total / count if count > 0 else heights[r0 + bi, c0 + bj]
+        # The pre-impact surface: the plane fitted inside the rim (so that a crater on a slope
+        # keeps the slope), its mean if too few pixels, or the nearest pixel if none.
+        p0 = heights[r0 + bi, c0 + bj]
+        p1 = 0.0
+        p2 = 0.0
+        if s1 > 0.0:
+            p0 = sh_ / s1
+        if s1 >= 8.0:
+            # Cramer's rule on [[s1, sx, sy], [sx, sxx, sxy], [sy, sxy, syy]] p = [sh, shx, shy].
+            det = (
+                s1 * (sxx * syy - sxy * sxy)
+                - sx * (sx * syy - sxy * sy)
+                + sy * (sx * sxy - sxx * sy)
+            )
+            if det > 1e-9 * s1 * s1 * s1:
+                p0 = (
+                    sh_ * (sxx * syy - sxy * sxy)
+                    - sx * (shx * syy - sxy * shy)
+                    + sy * (shx * sxy - sxx * shy)
+                ) / det
+                p1 = (
+                    s1 * (shx * syy - sxy * shy)
+                    - sh_ * (sx * syy - sxy * sy)
+                    + sy * (sx * shy - shx * sy)
+                ) / det
+                p2 = (
+                    s1 * (sxx * shy - shx * sxy)
+                    - sx * (sx * shy - shx * sy)
+                    + sh_ * (sx * sxy - sxx * sy)
+                ) / det
         sh = shapes[i]
         for a in range(nr):
             for b in range(nc):
@@ -844,8 +904,11 @@ def _stamp_craters(  # type: ignore[no-untyped-def]
                 t = min(max((er_out - r) / (er_out - er_in), 0.0), 1.0)
                 erase = (1.0 - inherit) * t * t * (3.0 - 2.0 * t)
                 old = heights[r0 + a, c0 + b]
+                ref = p0 + p1 * xbuf[a, b] + p2 * ybuf[a, b]
                 dh = _profile_at(r, sh[0], sh[1], sh[2], sh[3], e, r_max, relief[i])
-                heights[r0 + a, c0 + b] = old + erase * (ref - old) + abuf[a, b] * dh
+                q = (r - 1.0) / _RIM_BUMP_WIDTH
+                dh += abuf[a, b] * relief[i] * sh[1] * math.exp(-q * q)
+                heights[r0 + a, c0 + b] = old + erase * (ref - old) + dh
 
 
 def _harmonic_weights(rms: float) -> F64:
@@ -1060,6 +1123,11 @@ def generate_lunar_terrain(
     heights = np.full((grid.rows, grid.cols), o.base_height_m, dtype=np.float64)
     if regional is not None and o.regional_relief_rms_m > 0.0:
         heights += o.regional_relief_rms_m * regional
+    if o.site_depression_m != 0.0:
+        east, north = grid.offsets_m(grid.lat0_rad, grid.lon0_rad, (0, grid.rows, 0, grid.cols))
+        q2 = (east * east + north * north) / o.site_depression_radius_m**2
+        heights -= o.site_depression_m * np.exp(-q2)
+        del east, north, q2
     if has_massifs:
         assert modulation is not None
         relief = np.zeros_like(heights)

@@ -44,6 +44,9 @@ def pack_layers(layers: Sequence[DemLayer]) -> PackedTerrain:
     max_abs = 0.0
     for i, layer in enumerate(layers):
         rows, cols = layer.shape
+        if rows < 2 or cols < 2:
+            # The kernels interpolate between pixel pairs without special cases for this.
+            raise ValueError(f"layer {layer.name} is {rows} x {cols}: need at least 2 x 2 pixels")
         linfo[i] = (h_off, rows, cols, len(layer.pyramid), l_off)
         h_parts.append(np.ascontiguousarray(layer.heights_m, dtype=np.float32).ravel())
         h_off += rows * cols

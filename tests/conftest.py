@@ -1,0 +1,66 @@
+"""Shared fixtures: the real data directory (../shared/data or $HORIZON_NAV_DATA)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+PROJECT_ROOT = Path(__file__).resolve().parents[1]
+
+
+def data_dir() -> Path:
+    env = os.environ.get("HORIZON_NAV_DATA")
+    return Path(env) if env else PROJECT_ROOT.parent / "shared" / "data"
+
+
+def require_data(relative: str) -> Path:
+    """A real data file; in CI a missing file fails the test, elsewhere it skips."""
+    path = data_dir() / relative
+    if not path.exists():
+        msg = f"real data file {path} is missing (set HORIZON_NAV_DATA)"
+        if os.environ.get("CI"):
+            pytest.fail(msg)
+        pytest.skip(msg)
+    return path
+
+
+@pytest.fixture(scope="session")
+def gld100_path() -> Path:
+    return require_data("moon/gld100_taurus_serenitatis_18N30N_24E36E.tif")
+
+
+@pytest.fixture(scope="session")
+def kepler_path() -> Path:
+    return require_data("moon/kepler_lola_47m_ortho.tif")
+
+
+@pytest.fixture(scope="session")
+def ldem4_path() -> Path:
+    return require_data("moon/LDEM_4.IMG")
+
+
+@pytest.fixture(scope="session")
+def tujunga_path() -> Path:
+    return require_data("earth/srtm_bigtujunga30m_utm11.tif")
+
+
+@pytest.fixture(scope="session")
+def reference_horizons_path() -> Path:
+    return require_data("moon/reference_horizons.json")
+
+
+@pytest.fixture(scope="session")
+def jacksboro_path() -> Path:
+    import matplotlib.cbook
+
+    return Path(matplotlib.cbook.get_sample_data("jacksboro_fault_dem.npz", asfileobj=False))
+
+
+@pytest.fixture(scope="session")
+def builtin_cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A session-wide cache for the built-in terrain, so it is generated once."""
+    d = tmp_path_factory.mktemp("cache")
+    os.environ["HORIZON_NAV_CACHE"] = str(d)
+    return d
