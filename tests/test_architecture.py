@@ -6,8 +6,17 @@ import subprocess
 import sys
 
 # (threading is banned from core's own code by ruff; numpy and numba import it themselves.)
-FORBIDDEN_IN_CORE = ["zenoh", "rerun", "depthai", "picamera2", "smbus2", "serial", "gpiod",
-                     "matplotlib", "tqdm"]
+FORBIDDEN_IN_CORE = [
+    "zenoh",
+    "rerun",
+    "depthai",
+    "picamera2",
+    "smbus2",
+    "serial",
+    "gpiod",
+    "matplotlib",
+    "tqdm",
+]
 
 
 def test_core_imports_no_hardware_network_or_gui() -> None:
@@ -19,8 +28,7 @@ def test_core_imports_no_hardware_network_or_gui() -> None:
         f"bad = [m for m in {FORBIDDEN_IN_CORE!r} if m in sys.modules]\n"
         "print(','.join(bad))\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "", f"horizon_nav.core pulled in: {out.stdout.strip()}"
 
 
@@ -31,6 +39,5 @@ def test_cli_help_is_fast_and_does_not_import_heavy_modules() -> None:
         "build_parser().format_help()\n"
         "print(','.join(m for m in ('numba', 'rasterio', 'matplotlib') if m in sys.modules))\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == ""

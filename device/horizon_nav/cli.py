@@ -45,17 +45,30 @@ def _add_horizon(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
         ),
         epilog=EPILOG,
     )
-    p.add_argument("--dem", action="append", metavar="PATH",
-                   help="DEM file; repeat to stack (finest first). Default: built-in terrain")
+    p.add_argument(
+        "--dem",
+        action="append",
+        metavar="PATH",
+        help="DEM file; repeat to stack (finest first). Default: built-in terrain",
+    )
     p.add_argument("--lat", type=float, metavar="DEG", help="site latitude (deg, +N)")
     p.add_argument("--lon", type=float, metavar="DEG", help="site longitude (deg, +E)")
     p.add_argument("--height-m", type=float, default=1.7, help="observer height above the DEM")
-    p.add_argument("--azimuth-deg", type=float, required=True, metavar="A",
-                   help="centre azimuth of the FOV (deg, clockwise from north)")
+    p.add_argument(
+        "--azimuth-deg",
+        type=float,
+        required=True,
+        metavar="A",
+        help="centre azimuth of the FOV (deg, clockwise from north)",
+    )
     p.add_argument("--fov-deg", type=float, default=30.0, help="horizontal FOV; 360 = all around")
     p.add_argument("--points", type=int, default=512, help="number of horizon points")
-    p.add_argument("--method", choices=["sweep", "bisect"], default="sweep",
-                   help="sweep: max elevation per azimuth (fast); bisect: the paper's rays")
+    p.add_argument(
+        "--method",
+        choices=["sweep", "bisect"],
+        default="sweep",
+        help="sweep: max elevation per azimuth (fast); bisect: the paper's rays",
+    )
     p.add_argument("--max-range-m", type=float, default=150_000.0, help="farthest terrain used")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--plot", type=Path, metavar="FILE.png", help="draw the profile")
@@ -73,8 +86,12 @@ def _add_demo(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         ),
     )
     p.add_argument("--out", type=Path, default=Path("demo_out"), help="output directory")
-    p.add_argument("--dem", action="append", metavar="PATH",
-                   help="use these DEMs instead of the built-in terrain")
+    p.add_argument(
+        "--dem",
+        action="append",
+        metavar="PATH",
+        help="use these DEMs instead of the built-in terrain",
+    )
     p.add_argument("--lat", type=float, metavar="DEG", help="site latitude (with --dem)")
     p.add_argument("--lon", type=float, metavar="DEG", help="site longitude (with --dem)")
 
@@ -86,8 +103,12 @@ def _add_bench(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         formatter_class=_Formatter,
         description="Time the hot paths against their goals; results go to BENCHMARKS.md.",
     )
-    p.add_argument("--data", type=Path, default=None,
-                   help="real data directory (default: $HORIZON_NAV_DATA or ../shared/data)")
+    p.add_argument(
+        "--data",
+        type=Path,
+        default=None,
+        help="real data directory (default: $HORIZON_NAV_DATA or ../shared/data)",
+    )
     p.add_argument("--out", type=Path, default=Path("BENCHMARKS.md"), help="report file")
     p.add_argument("--repeats", type=int, default=15, help="timed repetitions per figure")
 
@@ -140,8 +161,9 @@ def _cmd_horizon(args: argparse.Namespace) -> int:
 def _cmd_demo(args: argparse.Namespace) -> int:
     from horizon_nav.commands import demo
 
-    report = demo.run(out_dir=args.out, dem_paths=tuple(args.dem or ()), lat_deg=args.lat,
-                      lon_deg=args.lon)
+    report = demo.run(
+        out_dir=args.out, dem_paths=tuple(args.dem or ()), lat_deg=args.lat, lon_deg=args.lon
+    )
     print(report)
     return 0
 

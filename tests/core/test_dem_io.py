@@ -44,8 +44,9 @@ def test_gld100_block_means_agree_with_ldem4(gld100_path: Path, ldem4_path: Path
     diffs = []
     for la in lat_c:
         for lo in lon_c:
-            g_lat, g_lon = np.meshgrid(la + np.linspace(-0.45, 0.45, 40),
-                                       lo + np.linspace(-0.45, 0.45, 40), indexing="ij")
+            g_lat, g_lon = np.meshgrid(
+                la + np.linspace(-0.45, 0.45, 40), lo + np.linspace(-0.45, 0.45, 40), indexing="ij"
+            )
             g = fine.sample(np.radians(g_lat), np.radians(g_lon))
             c_layer = coarse.read_window(la, lo, 35_000.0)
             c = c_layer.sample(np.radians(g_lat), np.radians(g_lon))
@@ -88,7 +89,7 @@ def test_mapping_round_trips_through_the_crs(
     assert np.max(np.abs(col_f[ok] - col[ok] - off_c)) < 0.01
     assert np.max(np.abs(row_f[ok] - row[ok] - off_r)) < 0.01
     # And back: pixel centres to lat/lon to pixel.
-    lat2, lon2 = src.pixel_to_geo(col_f[ok], row_f[ok])
+    lat2, _lon2 = src.pixel_to_geo(col_f[ok], row_f[ok])
     assert np.allclose(lat2, la[ok], atol=1e-10)
 
 
@@ -128,8 +129,13 @@ def test_ldem4_radii_become_heights_and_longitude_wraps(ldem4_path: Path) -> Non
     with rasterio.open(src.path) as ds:
         raw = ds.read(1, window=((320, 321), (0, 1)))  # 0..0.25 E at 9.75..10 N
     assert float(raw[0, 0]) * 0.5 + 1737400.0 - MOON.equatorial_radius_m == pytest.approx(
-        float(open_dem(ldem4_path).read_window(9.875, 0.125, 10_000).sample(
-            np.radians([9.875]), np.radians([0.125]))[0]), abs=0.1)  # label rounds the pixel size
+        float(
+            open_dem(ldem4_path)
+            .read_window(9.875, 0.125, 10_000)
+            .sample(np.radians([9.875]), np.radians([0.125]))[0]
+        ),
+        abs=0.1,
+    )  # label rounds the pixel size
 
 
 def test_polar_window_holds_every_longitude(ldem4_path: Path) -> None:
@@ -138,8 +144,9 @@ def test_polar_window_holds_every_longitude(ldem4_path: Path) -> None:
 
 
 def test_stack_falls_back_to_the_coarse_dem(gld100_path: Path, ldem4_path: Path) -> None:
-    terrain = load_site_terrain([gld100_path, ldem4_path], lat_deg=29.5, lon_deg=30.0,
-                                radius_m=150_000.0)
+    terrain = load_site_terrain(
+        [gld100_path, ldem4_path], lat_deg=29.5, lon_deg=30.0, radius_m=150_000.0
+    )
     assert len(terrain.layers) == 2
     lat = np.radians([29.5, 31.0])  # inside GLD100, then north of its 30 N edge
     h, cov = terrain_heights(terrain, lat, np.radians([30.0, 30.0]))
@@ -153,15 +160,24 @@ def test_stack_falls_back_to_the_coarse_dem(gld100_path: Path, ldem4_path: Path)
 def test_nodata_holes_are_not_heights(tmp_path: Path) -> None:
     z = np.full((50, 60), 100, dtype=np.int16)
     z[20:30, 20:30] = -32768
-    path = _write_tif(tmp_path / "holes.tif", z, crs="IAU_2015:30100", nodata=-32768,
-                      transform=from_origin(30.0, 25.0, 0.01, 0.01))
+    path = _write_tif(
+        tmp_path / "holes.tif",
+        z,
+        crs="IAU_2015:30100",
+        nodata=-32768,
+        transform=from_origin(30.0, 25.0, 0.01, 0.01),
+    )
     layer = open_dem(path).read_all()
     assert np.isnan(layer.heights_m[25, 25]) and layer.heights_m[5, 5] == 100
     h = layer.sample(np.radians([25.0 - 0.255]), np.radians([30.255]))
     assert np.isnan(h[0])  # bilinear next to a hole is no height, not a blend with -32768
     # Behind a coarse layer the hole is filled from it.
-    coarse = _write_tif(tmp_path / "coarse.tif", np.full((10, 10), 7, np.int16),
-                        crs="IAU_2015:30100", transform=from_origin(29.9, 25.1, 0.1, 0.1))
+    coarse = _write_tif(
+        tmp_path / "coarse.tif",
+        np.full((10, 10), 7, np.int16),
+        crs="IAU_2015:30100",
+        transform=from_origin(29.9, 25.1, 0.1, 0.1),
+    )
     t = Terrain.of(layer, open_dem(coarse).read_all())
     hh, _ = terrain_heights(t, np.radians([25.0 - 0.255]), np.radians([30.255]))
     assert hh[0] == pytest.approx(7.0)
@@ -170,12 +186,29 @@ def test_nodata_holes_are_not_heights(tmp_path: Path) -> None:
 # -- bad inputs ------------------------------------------------------------------------------
 
 
-def _write_tif(path: Path, z: np.ndarray, *, crs: str | None, transform: object = None,
-               nodata: float | None = None, units: str | None = None, count: int = 1) -> Path:
+def _write_tif(
+    path: Path,
+    z: np.ndarray,
+    *,
+    crs: str | None,
+    transform: object = None,
+    nodata: float | None = None,
+    units: str | None = None,
+    count: int = 1,
+) -> Path:
     transform = transform or from_origin(30.0, 25.0, 0.01, 0.01)
-    with rasterio.open(path, "w", driver="GTiff", width=z.shape[1], height=z.shape[0],
-                       count=count, dtype=z.dtype, crs=crs, transform=transform,
-                       nodata=nodata) as ds:
+    with rasterio.open(
+        path,
+        "w",
+        driver="GTiff",
+        width=z.shape[1],
+        height=z.shape[0],
+        count=count,
+        dtype=z.dtype,
+        crs=crs,
+        transform=transform,
+        nodata=nodata,
+    ) as ds:
         for b in range(1, count + 1):
             ds.write(z, b)
         if units:
@@ -192,7 +225,7 @@ def test_truncated_file(gld100_path: Path, tmp_path: Path) -> None:
     data = gld100_path.read_bytes()
     bad = tmp_path / "truncated.tif"
     bad.write_bytes(data[: len(data) // 3])
-    with pytest.raises(DemCorrupt, match="truncated or corrupt|not a readable"):
+    with pytest.raises(DemCorrupt, match=r"truncated or corrupt|not a readable"):
         open_dem(bad).read_window(25.5, 30.5, 150_000.0)
 
 
@@ -217,36 +250,43 @@ def test_unknown_body(tmp_path: Path) -> None:
 
 
 def test_feet_map_units(tmp_path: Path) -> None:
-    p = _write_tif(tmp_path / "ft.tif", np.zeros((10, 10), np.int16), crs="EPSG:2229",
-                   transform=from_origin(6.4e6, 1.9e6, 100.0, 100.0))
+    p = _write_tif(
+        tmp_path / "ft.tif",
+        np.zeros((10, 10), np.int16),
+        crs="EPSG:2229",
+        transform=from_origin(6.4e6, 1.9e6, 100.0, 100.0),
+    )
     with pytest.raises(DemUnits, match="not metres"):
         open_dem(p)
 
 
 def test_feet_heights(tmp_path: Path) -> None:
-    p = _write_tif(tmp_path / "hft.tif", np.zeros((10, 10), np.int16), crs="EPSG:4326",
-                   units="ft")
+    p = _write_tif(tmp_path / "hft.tif", np.zeros((10, 10), np.int16), crs="EPSG:4326", units="ft")
     with pytest.raises(DemUnits, match="heights are in 'ft'"):
         open_dem(p)
 
 
 def test_impossible_heights_mean_wrong_scale(tmp_path: Path) -> None:
-    p = _write_tif(tmp_path / "cm.tif", np.full((10, 10), 30000, np.int16) * 1,
-                   crs="IAU_2015:30100")
+    p = _write_tif(
+        tmp_path / "cm.tif", np.full((10, 10), 30000, np.int16) * 1, crs="IAU_2015:30100"
+    )
     with pytest.raises(DemUnits, match="beyond any real terrain"):
         open_dem(p).read_all()
 
 
 def test_multiband_is_refused(tmp_path: Path) -> None:
-    p = _write_tif(tmp_path / "rgb.tif", np.zeros((10, 10), np.uint8), crs="EPSG:4326",
-                   count=3)
+    p = _write_tif(tmp_path / "rgb.tif", np.zeros((10, 10), np.uint8), crs="EPSG:4326", count=3)
     with pytest.raises(DemCorrupt, match="exactly one"):
         open_dem(p)
 
 
 def test_all_nodata_window(tmp_path: Path) -> None:
-    p = _write_tif(tmp_path / "empty.tif", np.full((10, 10), -9999, np.int16),
-                   crs="IAU_2015:30100", nodata=-9999)
+    p = _write_tif(
+        tmp_path / "empty.tif",
+        np.full((10, 10), -9999, np.int16),
+        crs="IAU_2015:30100",
+        nodata=-9999,
+    )
     with pytest.raises(DemCorrupt, match="entirely nodata"):
         open_dem(p).read_all()
 

@@ -48,7 +48,7 @@ def test_moon_is_planetocentric_sphere() -> None:
     r = np.linalg.norm(p, axis=-1)
     assert np.allclose(r, MOON.equatorial_radius_m + h, atol=1e-6)
     assert np.allclose(np.arcsin(p[:, 2] / r), lat, atol=1e-12)
-    lat2, lon2, h2 = body_to_geodetic(p, MOON)
+    lat2, _lon2, h2 = body_to_geodetic(p, MOON)
     assert np.allclose(lat2, lat, atol=1e-13) and np.allclose(h2, h, atol=1e-6)
 
 
@@ -60,7 +60,7 @@ def test_enu_axes_are_orthonormal_and_up_is_normal() -> None:
     # Up is the geodetic normal: moving along it changes only the height.
     p0 = geodetic_to_body(lat, lon, 0.0, EARTH)
     p1 = p0 + 100.0 * R[:, 2, :]
-    lat1, lon1, h1 = body_to_geodetic(p1, EARTH)
+    lat1, _lon1, h1 = body_to_geodetic(p1, EARTH)
     assert np.allclose(h1, 100.0, atol=1e-6) and np.allclose(lat1, lat, atol=1e-12)
 
 

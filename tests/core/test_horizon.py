@@ -40,8 +40,12 @@ def _flat_moon(extent_deg: float = 3.0, *, cone: tuple[float, float, float] | No
         )
         z = np.maximum(0.0, h - d * 0.5)  # slope 1:2
     layer = layer_from_lonlat_grid(
-        z, lat_north_deg=float(lat[0]), lon_west_deg=float(lon[0]), lat_step_deg=STEP_DEG,
-        lon_step_deg=STEP_DEG, body=MOON,
+        z,
+        lat_north_deg=float(lat[0]),
+        lon_west_deg=float(lon[0]),
+        lat_step_deg=STEP_DEG,
+        lon_step_deg=STEP_DEG,
+        body=MOON,
     )
     return Terrain.of(layer)
 
@@ -50,8 +54,9 @@ def _flat_moon(extent_deg: float = 3.0, *, cone: tuple[float, float, float] | No
 @pytest.mark.parametrize("height_m", [1.7, 100.0])
 def test_bald_sphere_horizon_dip(method: str, height_m: float) -> None:
     terrain = _flat_moon()
-    obs = observer_above_ground(terrain, math.radians(LAT0), math.radians(LON0),
-                                height_above_ground_m=height_m)
+    obs = observer_above_ground(
+        terrain, math.radians(LAT0), math.radians(LON0), height_above_ground_m=height_m
+    )
     az = np.radians(np.arange(0, 360, 45.0))
     prof = horizon_profile(terrain, obs, az, HorizonOptions(method=method))  # type: ignore[arg-type]
     R = MOON.equatorial_radius_m
@@ -114,17 +119,22 @@ def _reference_cases(path: Path) -> list[dict]:
 
 
 @pytest.mark.parametrize("method", ["sweep", "bisect"])
-def test_against_independent_brute_force_oracle(
-    method: str, reference_horizons_path: Path
-) -> None:
+def test_against_independent_brute_force_oracle(method: str, reference_horizons_path: Path) -> None:
     data_root = reference_horizons_path.parents[1]
     worst = 0.0
     for case in _reference_cases(reference_horizons_path):
-        terrain = load_site_terrain([data_root / case["dem"]], lat_deg=case["lat_deg"],
-                                    lon_deg=case["lon_deg"], radius_m=155_000.0)
-        obs = observer_above_ground(terrain, math.radians(case["lat_deg"]),
-                                    math.radians(case["lon_deg"]),
-                                    height_above_ground_m=case["height_m"])
+        terrain = load_site_terrain(
+            [data_root / case["dem"]],
+            lat_deg=case["lat_deg"],
+            lon_deg=case["lon_deg"],
+            radius_m=155_000.0,
+        )
+        obs = observer_above_ground(
+            terrain,
+            math.radians(case["lat_deg"]),
+            math.radians(case["lon_deg"]),
+            height_above_ground_m=case["height_m"],
+        )
         az = np.radians([p["azimuth_deg"] for p in case["points"]])
         prof = horizon_profile(terrain, obs, az, HorizonOptions(method=method))  # type: ignore[arg-type]
         want = np.array([p["elevation_deg"] for p in case["points"]])
@@ -167,8 +177,9 @@ def test_camera_horizon_projects_into_the_image(gld100_path: Path) -> None:
     terrain, obs = _site(gld100_path, 25.5, 30.5)
     cam = paper_camera()
     R_cam_from_body = R_cam_from_enu(math.radians(45.0), math.radians(2.0)) @ obs.R_enu_from_body
-    ch = predict_camera_horizon(terrain, p_cam_body=obs.p_body, R_cam_from_body=R_cam_from_body,
-                                camera=cam, n_points=256)
+    ch = predict_camera_horizon(
+        terrain, p_cam_body=obs.p_body, R_cam_from_body=R_cam_from_body, camera=cam, n_points=256
+    )
     assert ch.image_px.shape == (256, 2) and ch.p_body.shape == (256, 3)
     # Widened by 1.25: the outer tenth on each side falls outside the image.
     assert 0.7 < ch.in_image.mean() < 0.85

@@ -171,9 +171,13 @@ def test_default_site_is_plausible_lunar_terrain(default_terrain: ProceduralTerr
     # roughness and young craters spread it a little).
     near_level = np.abs(h - t.mare_level_m) < 4.0 * o.roughness_rms_m
     assert 0.3 < near_level.mean() < 0.55
-    # The observer at the centre stands on the mare plain (site depression + clear radius).
+    # The observer at the centre stands on open, gentle ground of the mare plain or a young
+    # ejecta blanket over it (site depression + clear radius), not in a crater.
     c = h.shape[0] // 2
-    assert abs(h[c, c] - t.mare_level_m) < 5.0 * o.roughness_rms_m
+    assert abs(h[c, c] - t.mare_level_m) < 200.0
+    k = int(1_000.0 / o.resolution_m)
+    grad_y, grad_x = np.gradient(h[c - k : c + k + 1, c - k : c + k + 1], o.resolution_m)
+    assert np.median(np.degrees(np.arctan(np.hypot(grad_x, grad_y)))) < 5.0
     # Slopes: gentle on average, with steep crater walls and massif flanks present.
     slope_deg = np.degrees(np.arctan(np.abs(np.diff(h, axis=1)) / o.resolution_m))
     assert 0.5 < np.median(slope_deg) < 10.0
@@ -247,6 +251,11 @@ def test_crater_counts_follow_the_cumulative_sfd(slope: float) -> None:
     thresholds = d_min * 2.0 ** np.arange(7)
     observed = np.array([np.sum(diam >= d) for d in thresholds])
     expected = density * area * ((thresholds / 1000.0) ** -slope - (d_max / 1000.0) ** -slope)
+    np.testing.assert_allclose(
+        [proc.expected_crater_count(o, diameter_m=d, area_km2=area) for d in thresholds],
+        expected,
+        rtol=1e-12,
+    )
     # Each cumulative count is Poisson: within 4 sigma of its expectation.
     assert np.all(np.abs(observed - expected) <= 4.0 * np.sqrt(expected) + 1.0), (
         f"seed {o.seed}: observed {observed}, expected {expected.round(1)}"

@@ -7,9 +7,9 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.colors import LogNorm  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.colors import LogNorm
 
 
 def plot_horizon_profile(
@@ -37,7 +37,11 @@ def plot_horizon_profile(
     finite = np.isfinite(rng_km) & (rng_km > 0)
     if finite.any():
         sc = ax1.scatter(
-            az[finite], el[finite], c=rng_km[finite], s=6, cmap="viridis",
+            az[finite],
+            el[finite],
+            c=rng_km[finite],
+            s=6,
+            cmap="viridis",
             norm=LogNorm(vmin=max(rng_km[finite].min(), 0.05), vmax=rng_km[finite].max()),
         )
         fig.colorbar(sc, ax=ax1, label="range to horizon (km)", pad=0.01)
@@ -58,8 +62,9 @@ def plot_horizon_profile(
     return path
 
 
-def _hillshade(z: np.ndarray, *, azimuth_deg: float = 315.0, altitude_deg: float = 35.0,
-               pixel_m: float = 1.0) -> np.ndarray:
+def _hillshade(
+    z: np.ndarray, *, azimuth_deg: float = 315.0, altitude_deg: float = 35.0, pixel_m: float = 1.0
+) -> np.ndarray:
     zz = np.where(np.isfinite(z), z, np.nanmean(z))
     gy, gx = np.gradient(zz, pixel_m)
     slope = np.arctan(np.hypot(gx, gy))
@@ -100,11 +105,13 @@ def plot_camera_views(views, *, camera, path: Path) -> Path:  # type: ignore[no-
     fig, axes = plt.subplots(1, len(views), figsize=(4 * len(views), 4.3))
     for ax, (heading, view) in zip(np.atleast_1d(axes), views, strict=True):
         uv = view.image_px
-        ax.add_patch(plt.Rectangle((-0.5, -0.5), camera.width_px, camera.height_px, fill=False,
-                                   ec="k", lw=1))
+        ax.add_patch(
+            plt.Rectangle((-0.5, -0.5), camera.width_px, camera.height_px, fill=False, ec="k", lw=1)
+        )
         ax.plot(uv[:, 0], uv[:, 1], "-", color="tab:blue", lw=0.8, label="widened FOV (1.25)")
-        ax.plot(uv[view.in_image, 0], uv[view.in_image, 1], ".", ms=2, color="tab:red",
-                label="in image")
+        ax.plot(
+            uv[view.in_image, 0], uv[view.in_image, 1], ".", ms=2, color="tab:red", label="in image"
+        )
         ax.set_xlim(-0.2 * camera.width_px, 1.2 * camera.width_px)
         ax.set_ylim(1.2 * camera.height_px, -0.2 * camera.height_px)
         ax.set_aspect("equal")

@@ -28,8 +28,13 @@ from horizon_nav.core.horizon.predict import (
 )
 
 
-def run(*, out_dir: Path, dem_paths: tuple[str, ...] = (), lat_deg: float | None = None,
-        lon_deg: float | None = None) -> str:
+def run(
+    *,
+    out_dir: Path,
+    dem_paths: tuple[str, ...] = (),
+    lat_deg: float | None = None,
+    lon_deg: float | None = None,
+) -> str:
     from horizon_nav.batch import plots
 
     steps = tqdm(total=5, desc="demo", unit="step", leave=False)
@@ -61,14 +66,24 @@ def run(*, out_dir: Path, dem_paths: tuple[str, ...] = (), lat_deg: float | None
     views: list[tuple[float, CameraHorizon]] = []
     for heading in (0.0, 90.0, 180.0, 270.0):
         ok = sweep.ok
-        el_here = np.interp(heading, np.degrees(az[ok]), np.degrees(sweep.elevation_rad[ok]),
-                            period=360.0)
+        el_here = np.interp(
+            heading, np.degrees(az[ok]), np.degrees(sweep.elevation_rad[ok]), period=360.0
+        )
         R_cam_from_body = (
             R_cam_from_enu(math.radians(heading), math.radians(el_here)) @ obs.R_enu_from_body
         )
-        views.append((heading, predict_camera_horizon(
-            terrain, p_cam_body=obs.p_body, R_cam_from_body=R_cam_from_body, camera=cam,
-            n_points=512)))
+        views.append(
+            (
+                heading,
+                predict_camera_horizon(
+                    terrain,
+                    p_cam_body=obs.p_body,
+                    R_cam_from_body=R_cam_from_body,
+                    camera=cam,
+                    n_points=512,
+                ),
+            )
+        )
     steps.update()
 
     steps.set_postfix_str("plots")
@@ -77,11 +92,19 @@ def run(*, out_dir: Path, dem_paths: tuple[str, ...] = (), lat_deg: float | None
 
     rng = ground_range_m(sweep, radius)
     profile_png = plots.plot_horizon_profile(
-        azimuth_deg=np.degrees(az), elevation_deg=np.degrees(sweep.elevation_rad), range_m=rng,
-        ok=sweep.ok, title=f"{terrain.name}: horizon at {lat:.4f} N {lon:.4f} E", path=out_dir /
-        "horizon_profile.png")
-    map_png = plots.plot_horizon_map(terrain_layer=terrain.layers[0], observer=obs,
-                                     profile=sweep, path=out_dir / "horizon_map.png")
+        azimuth_deg=np.degrees(az),
+        elevation_deg=np.degrees(sweep.elevation_rad),
+        range_m=rng,
+        ok=sweep.ok,
+        title=f"{terrain.name}: horizon at {lat:.4f} N {lon:.4f} E",
+        path=out_dir / "horizon_profile.png",
+    )
+    map_png = plots.plot_horizon_map(
+        terrain_layer=terrain.layers[0],
+        observer=obs,
+        profile=sweep,
+        path=out_dir / "horizon_map.png",
+    )
     views_png = plots.plot_camera_views(views, camera=cam, path=out_dir / "camera_views.png")
     steps.update()
 
@@ -93,10 +116,13 @@ def run(*, out_dir: Path, dem_paths: tuple[str, ...] = (), lat_deg: float | None
         "sweep_s": t_sweep,
         "bisect_s": t_bisect,
         "sweep_vs_bisect_deg": {"median": float(np.median(diff)), "max": float(diff.max())},
-        "horizon_range_km": {"median": float(np.median(rng[sweep.ok]) / 1e3),
-                             "max": float(np.max(rng[sweep.ok]) / 1e3)},
-        "camera_views": [{"heading_deg": h, "points_in_image": int(v.in_image.sum())}
-                         for h, v in views],
+        "horizon_range_km": {
+            "median": float(np.median(rng[sweep.ok]) / 1e3),
+            "max": float(np.max(rng[sweep.ok]) / 1e3),
+        },
+        "camera_views": [
+            {"heading_deg": h, "points_in_image": int(v.in_image.sum())} for h, v in views
+        ],
         "plots": [str(profile_png), str(map_png), str(views_png)],
     }
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))

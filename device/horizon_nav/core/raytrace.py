@@ -76,8 +76,13 @@ def cast_ray(
         raise ValueError("cast_ray needs a finite origin and a non-zero finite direction")
     d = d / norm
     st, t = _kernels.first_hit(
-        o, d, options.step_m(terrain), options.max_range_m, options.refraction_coefficient,
-        options.substeps, terrain.packed,
+        o,
+        d,
+        options.step_m(terrain),
+        options.max_range_m,
+        options.refraction_coefficient,
+        options.substeps,
+        terrain.packed,
     )
     status = RayStatus(int(st))
     p = o + t * d if status is RayStatus.HIT else np.full(3, np.nan)

@@ -117,8 +117,9 @@ def layer_from_lonlat_grid(
     p[P_C0] = -np.radians(lon_west_deg) * p[P_CLON]
     p[P_RLAT] = -1.0 / np.radians(lat_step_deg)
     p[P_R0] = -np.radians(lat_north_deg) * p[P_RLAT]
-    mapping = GridMapping(params=p, lut=np.zeros((1, 1, 2)), max_error_px=0.0,
-                          wraps_longitude=False)
+    mapping = GridMapping(
+        params=p, lut=np.zeros((1, 1, 2)), max_error_px=0.0, wraps_longitude=False
+    )
     return DemLayer(
         heights_m=h,
         mapping=mapping,

@@ -108,11 +108,11 @@ class ProceduralTerrainOptions:
 
     The defaults make a 120 km square site at 60 m (2000 x 2000) centred on 25.5 N 30.5 E (the
     source paper's batch-test area, eastern Mare Serenitatis / Taurus-Littrow): a mare plain over
-    about 45 % of it and cratered, hummocky highlands with three massifs and one 40 km crater.
-    Crater density N(>1 km) is 0.05 per km^2 on the highlands (near the equilibrium density of
-    small lunar craters) and 0.01 per km^2 on the mare. RMS height differences over 1 km come out
-    at about 9 m on the mare and 120 m on the highlands (the GLD100 DEM of the real area: 11 m
-    and 85 m; over 3 km: 13 m and 230 m against 18 m and 200 m).
+    roughly 45 % of it, with the site centre on it, and cratered, hummocky highlands with three
+    massifs and one 40 km crater 25-50 km away. Crater density N(>1 km) is 0.05 per km^2 on the
+    highlands (near the equilibrium density of small lunar craters) and 0.01 per km^2 on the
+    mare. RMS height differences come out at about 9 m over 1 km and 13 m over 3 km on the mare,
+    110 m and 215 m on the highlands (the GLD100 DEM of the real area: 11 m, 18 m; 85 m, 200 m).
 
     Invalid values raise ``ValueError`` at construction; ints given for float fields are stored
     as floats, so equal options always serialise (and hash) the same.

@@ -186,7 +186,13 @@ def horizon_profile(
     n = az.size
     if options.method == "sweep":
         raw = _kernels.sweep_kernel(
-            O, U, dirs, step, options.march.max_range_m, k, options.sweep_refine_samples,
+            O,
+            U,
+            dirs,
+            step,
+            options.march.max_range_m,
+            k,
+            options.sweep_refine_samples,
             terrain.packed,
         )
         elevation = np.arctan(raw[:, 0])
@@ -203,8 +209,19 @@ def horizon_profile(
         )
         b = options.bisect
         raw = _kernels.bisect_kernel(
-            O, U, dirs, np.ascontiguousarray(el0), b.half_angle_rad, step,
-            options.march.max_range_m, k, options.march.substeps, b.atol_m, b.rtol, b.max_iterations, terrain.packed,
+            O,
+            U,
+            dirs,
+            np.ascontiguousarray(el0),
+            b.half_angle_rad,
+            step,
+            options.march.max_range_m,
+            k,
+            options.march.substeps,
+            b.atol_m,
+            b.rtol,
+            b.max_iterations,
+            terrain.packed,
         )
         p = raw[:, 2:5]
         rng = raw[:, 1]

@@ -1,0 +1,195 @@
+"""Benchmarks: time the hot paths against their goals and write BENCHMARKS.md.
+
+Benchmarks are not tests: they measure, on the machine they run on, and say so. Each figure is
+the median of repeated runs with its spread (min..max), one core (the kernels are serial).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import platform
+import resource
+import statistics
+import subprocess
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+GLD100 = "moon/gld100_taurus_serenitatis_18N30N_24E36E.tif"
+SITE = (25.5, 30.5)
+
+
+@dataclass(frozen=True)
+class Figure:
+    name: str
+    samples_s: list[float]
+    goal_s: float | None
+    anchor: str
+
+    @property
+    def median_s(self) -> float:
+        return statistics.median(self.samples_s)
+
+    def row(self) -> str:
+        med = self.median_s
+        lo, hi = min(self.samples_s), max(self.samples_s)
+        goal = f"<= {_fmt(self.goal_s)}" if self.goal_s is not None else "-"
+        met = "" if self.goal_s is None else ("yes" if med <= self.goal_s else "**no**")
+        return (
+            f"| {self.name} | {_fmt(med)} | {_fmt(lo)} .. {_fmt(hi)} | {goal} | {met} | "
+            f"{self.anchor} |"
+        )
+
+
+def _fmt(s: float | None) -> str:
+    if s is None:
+        return "-"
+    if s < 1e-3:
+        return f"{s * 1e6:.0f} us"
+    if s < 1.0:
+        return f"{s * 1e3:.2f} ms"
+    return f"{s:.2f} s"
+
+
+def _time(fn: Callable[[], object], repeats: int) -> list[float]:
+    fn()  # warm-up: JIT compile / cache load, page in the DEM window
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return out
+
+
+def _machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return (
+        f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}, "
+        f"Python {platform.python_version()}"
+    )
+
+
+def _data_dir(data_dir: Path | None) -> Path:
+    if data_dir is not None:
+        return data_dir
+    env = os.environ.get("HORIZON_NAV_DATA")
+    return Path(env) if env else Path(__file__).resolve().parents[3].parent / "shared" / "data"
+
+
+def run(*, data_dir: Path | None, out: Path, repeats: int = 15) -> str:
+    from horizon_nav.core.dem.procedural import ProceduralTerrainOptions, generate_lunar_terrain
+    from horizon_nav.core.dem.site import load_site_terrain
+    from horizon_nav.core.horizon.predict import (
+        HorizonOptions,
+        horizon_profile,
+        observer_above_ground,
+    )
+
+    root = _data_dir(data_dir)
+    dem = root / GLD100
+    if not dem.exists():
+        raise FileNotFoundError(f"benchmark DEM {dem} missing; pass --data or set HORIZON_NAV_DATA")
+    figures: list[Figure] = []
+    progress = tqdm(total=6, desc="bench", unit="figure")
+    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    load = _time(
+        lambda: load_site_terrain([dem], lat_deg=SITE[0], lon_deg=SITE[1], radius_m=151_000.0),
+        max(3, repeats // 5),
+    )
+    figures.append(
+        Figure(
+            "load the GLD100 window (151 km radius, 2.4k x 2.6k px) + pyramid",
+            load,
+            None,
+            "once per site",
+        )
+    )
+    progress.update()
+    terrain = load_site_terrain([dem], lat_deg=SITE[0], lon_deg=SITE[1], radius_m=151_000.0)
+    obs = observer_above_ground(terrain, math.radians(SITE[0]), math.radians(SITE[1]))
+    centres = (0.0, 90.0, 180.0, 270.0)
+    for method, goal in (("sweep", 5e-3), ("bisect", 50e-3)):
+        opts = HorizonOptions(method=method)  # type: ignore[arg-type]
+        samples: list[float] = []
+        for c in centres:
+            az = np.radians(np.mod(c + np.linspace(-15.0, 15.0, 512), 360.0))
+            samples += _time(
+                lambda az=az, opts=opts: horizon_profile(terrain, obs, az, opts), repeats
+            )
+        figures.append(
+            Figure(
+                f"{method}: 512 points across a 30 deg FOV (4 headings)",
+                samples,
+                goal,
+                "issue 2 goal",
+            )
+        )
+        progress.update()
+        az_all = np.radians(np.linspace(0.0, 360.0, 512, endpoint=False))
+        figures.append(
+            Figure(
+                f"{method}: 512 points all around (360 deg)",
+                _time(
+                    lambda opts=opts, az=az_all: horizon_profile(terrain, obs, az, opts), repeats
+                ),
+                None,
+                "harder: neighbours 0.7 deg apart",
+            )
+        )
+        progress.update()
+    rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    gen = _time(lambda: generate_lunar_terrain(ProceduralTerrainOptions()), 2)
+    figures.append(
+        Figure(
+            "built-in terrain: generate 2000 x 2000 (120 km at 60 m)",
+            gen,
+            None,
+            "once, then cached",
+        )
+    )
+    progress.update()
+    progress.close()
+    commit = (
+        subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
+        ).stdout.strip()
+        or "unknown"
+    )
+    lines = [
+        "# Benchmarks",
+        "",
+        "Written by `make bench` (`horizon-nav bench`); do not edit by hand.",
+        "",
+        f"- machine: {_machine()}",
+        f"- commit: {commit}; repeats per figure: {repeats} (plus one warm-up); one core",
+        f"- site: {SITE[0]} N {SITE[1]} E on `{GLD100}` (118 m/px), observer 1.7 m above the "
+        "DEM, rays to 150 km",
+        f"- peak memory (max RSS): {rss1 / 1024:.0f} MiB after loading the DEM window and "
+        f"predicting (process start: {rss0 / 1024:.0f} MiB)",
+        "",
+        "| figure | median | spread (min .. max) | goal | met | anchor |",
+        "|---|---|---|---|---|---|",
+        *[f.row() for f in figures],
+        "",
+        "Anchors: issue 2 sets sweep <= 5 ms and bisection <= 50 ms for 512 points. The paper's "
+        "whole PnP pipeline run (horizon prediction included, no image processing) took "
+        "0.667 s (EPnP), 8.11 s (SQPnP) and 1.04 s (TDLT) in Python on an M3 MacBook Pro.",
+        "The target device is a Cortex-A72 (Raspberry Pi CM4), several times slower per core "
+        "than the machine above.",
+        "",
+    ]
+    text = "\n".join(lines)
+    out.write_text(text)
+    return text
