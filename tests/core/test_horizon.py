@@ -63,8 +63,11 @@ def test_bald_sphere_horizon_dip(method: str, height_m: float) -> None:
     dip = math.acos(R / (R + height_m))
     assert prof.ok.all()
     assert np.allclose(prof.elevation_rad, -dip, atol=2e-6), np.degrees(prof.elevation_rad)
-    # The tangent point is sqrt(2 R h) away.
-    assert np.allclose(prof.range_m, math.sqrt((R + height_m) ** 2 - R**2), rtol=0.03)
+    # The tangent point is sqrt(2 R h) away. The bisection reports where its final lower ray
+    # enters the ground: a ray e below the tangent enters sqrt(2 R t e) before the tangent
+    # point (91 m for e = 1 urad at 2.4 km), so its range is a few per cent short.
+    tangent = math.sqrt((R + height_m) ** 2 - R**2)
+    assert np.allclose(prof.range_m, tangent, rtol=0.01 if method == "sweep" else 0.06)
 
 
 @pytest.mark.parametrize("method", ["sweep", "bisect"])

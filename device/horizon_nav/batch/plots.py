@@ -12,6 +12,15 @@ import numpy as np
 from matplotlib.colors import LogNorm
 
 
+def _save(fig: plt.Figure, path: Path, *, dpi: int = 110) -> Path:
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
+
+
 def plot_horizon_profile(
     *,
     azimuth_deg: np.ndarray,
@@ -54,12 +63,7 @@ def plot_horizon_profile(
     ax2.set_ylabel("range (km)")
     ax2.set_xlabel("azimuth (deg, clockwise from north)")
     ax2.grid(alpha=0.3, which="both")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path, dpi=120)
 
 
 def _hillshade(
@@ -92,12 +96,7 @@ def plot_horizon_map(*, terrain_layer, observer, profile, path: Path) -> Path:  
     ax.set_xlabel("DEM column")
     ax.set_ylabel("DEM row")
     ax.legend(loc="lower right")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_camera_views(views, *, camera, path: Path) -> Path:  # type: ignore[no-untyped-def]
@@ -120,9 +119,4 @@ def plot_camera_views(views, *, camera, path: Path) -> Path:  # type: ignore[no-
     np.atleast_1d(axes)[0].set_ylabel("v (px)")
     np.atleast_1d(axes)[0].legend(loc="lower left", fontsize=7)
     fig.suptitle("Predicted horizon in the paper's 1024 x 1024, 30 deg camera", fontsize=11)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)

@@ -7,6 +7,11 @@ plain floats, so numba compiles it to tight loops. The Python-facing API lives i
 Acceleration: each layer carries a max-height pyramid. A ray (or a sweep along an azimuth)
 advances in blocks of 2^k steps; a block is skipped whole when a bound on the terrain under
 its footprint proves it cannot touch the ray (or cannot beat the highest elevation so far).
+
+Speed: the marching kernels (sweep_march, sweep_refine, first_hit, ...) allocate nothing and
+are compiled with ``_nrt=False``. With reference counting on, every inlined helper that
+unpacks the terrain tuple increfs and decrefs its seven arrays (atomic operations the
+pruning pass cannot remove across the loops); that was more than half the run time.
 """
 
 from __future__ import annotations
@@ -23,11 +28,11 @@ from horizon_nav.core.dem.mapping import (
     P_CREF,
     P_DLAT,
     P_DLON,
+    P_INVPERIOD,
     P_KIND,
     P_LAT0,
     P_LON0,
     P_NLAT,
-    P_INVPERIOD,
     P_NLON,
     P_PERIOD,
     P_R0,
@@ -35,11 +40,17 @@ from horizon_nav.core.dem.mapping import (
     P_RLON,
 )
 
+# The marching kernels allocate nothing, so they run without numba's reference counting
+# (``_nrt`` is numba's private switch for it; checked against the pinned numba in the tests).
+marching_kernel = njit(cache=True, error_model="numpy", _nrt=False)  # type: ignore[call-overload]
+
 NAN = math.nan
 INF = math.inf
 MAX_LEVEL = 14
 # Normal-vs-radial deflection bound on the Earth (~0.19 deg), for conservative block bounds.
 ELLIPSOID_DEFLECTION = 3.4e-3
+# Columns of the sweep's per-step table (sweep_kernel).
+TR_PHI, TR_COS, TR_SIN, TR_TAG, TR_LAT, TR_LON, TR_RAD = range(7)
 
 
 @njit(cache=True, inline="always")
@@ -70,7 +81,9 @@ def to_pixel(l, lat, lon, params, luts, linfo):  # type: ignore[no-untyped-def]
     k01 = k00 + 2
     k10 = k00 + nlon * 2
     k11 = k10 + 2
-    col = (1 - a) * ((1 - b) * luts[k00] + b * luts[k01]) + a * ((1 - b) * luts[k10] + b * luts[k11])
+    col = (1 - a) * ((1 - b) * luts[k00] + b * luts[k01]) + a * (
+        (1 - b) * luts[k10] + b * luts[k11]
+    )
     row = (1 - a) * ((1 - b) * luts[k00 + 1] + b * luts[k01 + 1]) + a * (
         (1 - b) * luts[k10 + 1] + b * luts[k11 + 1]
     )
@@ -128,11 +141,12 @@ def pyramid_max(l, c_lo, c_hi, r_lo, r_hi, pyr, pinfo, linfo):  # type: ignore[n
     """
     rows = linfo[l, 1]
     cols = linfo[l, 2]
-    # int() of a clamped non-negative value is floor; +1 covers ceil.
-    i0 = int(min(max(r_lo, 0.0), rows))
-    i1 = int(min(max(r_hi + 1.0, -1.0), rows - 1))
-    j0 = int(min(max(c_lo, 0.0), cols))
-    j1 = int(min(max(c_hi + 1.0, -1.0), cols - 1))
+    # int() of a clamped non-negative value is floor; +1 covers ceil. min and max return
+    # their first argument when the second is NaN: a NaN box comes out empty.
+    i0 = int(min(rows, max(0.0, r_lo)))
+    i1 = int(min(rows - 1, max(-1.0, r_hi + 1.0)))
+    j0 = int(min(cols, max(0.0, c_lo)))
+    j1 = int(min(cols - 1, max(-1.0, c_hi + 1.0)))
     if i0 > i1 or j0 > j1:
         return -INF
     # The level of cells larger than the box (the smallest k with 2^k > extent; frexp instead
@@ -147,45 +161,247 @@ def pyramid_max(l, c_lo, c_hi, r_lo, r_hi, pyr, pinfo, linfo):  # type: ignore[n
 
 
 @njit(cache=True, inline="always")
-def bound_over(lats, lons, n, T):  # type: ignore[no-untyped-def]
-    """Upper bound of terrain height over the footprint of n lat/lon points (a short track).
+def bound_track(lat0, lon0, lat1, lon1, arc, T):  # type: ignore[no-untyped-def]
+    """Upper bound of terrain height over a great-circle track between two points.
 
-    Returns -inf when the footprint touches no layer.
+    arc: the track's length (central angle, radians). Returns -inf when the track's footprint
+    touches no layer.
     """
     _h, pyr, pinfo, linfo, params, luts, _body = T
     best = -INF
     for l in range(linfo.shape[0]):
-        c_lo = INF
-        c_hi = -INF
-        r_lo = INF
-        r_hi = -INF
-        unmapped = False
-        for m in range(n):
-            col, row = to_pixel(l, lats[m], lons[m], params, luts, linfo)
-            unmapped |= col != col
-            c_lo = min(c_lo, col)
-            c_hi = max(c_hi, col)
-            r_lo = min(r_lo, row)
-            r_hi = max(r_hi, row)
-        if unmapped:
-            # Outside a LUT: be conservative, use the whole layer.
-            c_lo = -1e18
-            c_hi = 1e18
-            r_lo = -1e18
-            r_hi = 1e18
-        # The track bends between samples: pad by a fraction of its extent plus one pixel.
-        pad = 1.0 + 0.05 * max(c_hi - c_lo, r_hi - r_lo)
-        best = max(best, pyramid_max(l, c_lo - pad, c_hi + pad, r_lo - pad, r_hi + pad, pyr, pinfo, linfo))
+        c0, r0 = to_pixel(l, lat0, lon0, params, luts, linfo)
+        c1, r1 = to_pixel(l, lat1, lon1, params, luts, linfo)
+        # The track bows out of the chord between its ends by up to arc / 8 of its extent
+        # (measured on lat/lon grids to 80 deg latitude); pad by twice that, plus 5% and one
+        # pixel for the projection and the sub-pixel footprint.
+        pad = 1.0 + (0.05 + 0.25 * arc) * max(abs(c1 - c0), abs(r1 - r0))
+        box = pyramid_max(
+            l,
+            min(c0, c1) - pad,
+            max(c0, c1) + pad,
+            min(r0, r1) - pad,
+            max(r0, r1) + pad,
+            pyr,
+            pinfo,
+            linfo,
+        )
+        # An end outside a LUT (NaN): be conservative, use the whole layer (its top cell).
+        unmapped = not (c0 == c0 and c1 == c1)
+        whole = pyr[pinfo[l, linfo[l, 3] - 1, 0]] if unmapped else -INF
+        best = max(best, max(box, whole))
     return best
+
+
+@njit(cache=True, inline="always")
+def bound_segment(lat0, lon0, lat1, lon1, T):  # type: ignore[no-untyped-def]
+    """Upper bound of the bilinear terrain between two close points (one ray step apart).
+
+    The maximum over the pixels of the cells the segment can cross: the bilinear surface
+    lies below its vertices. Much tighter than the pyramid (whose cells grow with the box),
+    which matters for grazing rays: they look between every pair of samples it cannot clear.
+    """
+    _h, pyr, pinfo, linfo, params, luts, _body = T
+    best = -INF
+    for l in range(linfo.shape[0]):
+        c0, r0 = to_pixel(l, lat0, lon0, params, luts, linfo)
+        c1, r1 = to_pixel(l, lat1, lon1, params, luts, linfo)
+        rows = linfo[l, 1]
+        cols = linfo[l, 2]
+        # Vertices floor(min) .. floor(max) + 1, clamped; a NaN end gives an empty range.
+        i0 = int(min(rows - 2, max(0.0, min(r0, r1))))
+        i1 = int(min(rows - 2, max(-1.0, max(r0, r1)))) + 1
+        j0 = int(min(cols - 2, max(0.0, min(c0, c1))))
+        j1 = int(min(cols - 2, max(-1.0, max(c0, c1)))) + 1
+        unmapped = not (c0 == c0 and c1 == c1)
+        if unmapped or (i1 - i0) * (j1 - j0) > 16:
+            # Outside a LUT, or a long step: the pyramid bound (whole layer when unmapped).
+            pad = 1.0 + 0.05 * max(abs(c1 - c0), abs(r1 - r0))
+            box = pyramid_max(
+                l,
+                min(c0, c1) - pad,
+                max(c0, c1) + pad,
+                min(r0, r1) - pad,
+                max(r0, r1) + pad,
+                pyr,
+                pinfo,
+                linfo,
+            )
+            whole = pyr[pinfo[l, linfo[l, 3] - 1, 0]] if unmapped else -INF
+            best = max(best, max(box, whole))
+            continue
+        # Level 0 of the pyramid: the heights with holes as -inf.
+        off = pinfo[l, 0, 0]
+        for i in range(i0, i1 + 1):
+            for j in range(j0, j1 + 1):
+                best = max(best, pyr[off + i * cols + j])
+    return best
+
+
+@njit(cache=True, inline="always")
+def _cell_height(h, off, cols, i, j, c, r):  # type: ignore[no-untyped-def]
+    """Bilinear height of cell (i, j) at pixel (c, r) (extrapolated: the caller stays in it)."""
+    x = c - j
+    y = r - i
+    k = off + i * cols + j
+    return (1 - y) * ((1 - x) * h[k] + x * h[k + 1]) + y * (
+        (1 - x) * h[k + cols] + x * h[k + cols + 1]
+    )
+
+
+@njit(cache=True, inline="always")
+def segment_max_height(lat0, lon0, lat1, lon1, T):  # type: ignore[no-untyped-def]
+    """Exact maximum of the bilinear terrain along a short step (one layer maps both ends).
+
+    Along a straight line the bilinear surface is a quadratic in each cell it crosses: the
+    step is cut where it crosses cell edges (at most three pieces for a step of up to a
+    pixel) and each piece's maximum is found in closed form. Returns (height, u) with u in
+    [0, 1] where along the step it is reached; falls back to the vertex bound and u = NaN
+    when that is not possible (a hole, a layer edge, ends in different layers, long steps).
+    """
+    h, _pyr, _pinfo, linfo, params, luts, _body = T
+    for l in range(linfo.shape[0]):
+        c0, r0 = to_pixel(l, lat0, lon0, params, luts, linfo)
+        c1, r1 = to_pixel(l, lat1, lon1, params, luts, linfo)
+        rows = linfo[l, 1]
+        cols = linfo[l, 2]
+        if not (
+            min(c0, c1) >= 0.0
+            and max(c0, c1) <= cols - 1
+            and min(r0, r1) >= 0.0
+            and max(r0, r1) <= rows - 1
+        ):
+            continue
+        dc = c1 - c0
+        dr = r1 - r0
+        if abs(dc) > 1.0 or abs(dr) > 1.0:
+            break
+        # Piece boundaries in the line parameter u in [0, 1]: the ends and edge crossings.
+        u1 = 1.0
+        u2 = 1.0
+        if int(c0) != int(c1):
+            u1 = (max(int(c0), int(c1)) - c0) / dc
+        if int(r0) != int(r1):
+            u2 = (max(int(r0), int(r1)) - r0) / dr
+        if u1 > u2:
+            u1, u2 = u2, u1
+        off = linfo[l, 0]
+        best = -INF
+        u_best = 0.0
+        ua = 0.0
+        for piece in range(3):
+            ub = u1 if piece == 0 else (u2 if piece == 1 else 1.0)
+            if ub <= ua:
+                continue
+            um = 0.5 * (ua + ub)
+            i = min(int(r0 + um * dr), rows - 2)
+            j = min(int(c0 + um * dc), cols - 2)
+            ha = _cell_height(h, off, cols, i, j, c0 + ua * dc, r0 + ua * dr)
+            hm = _cell_height(h, off, cols, i, j, c0 + um * dc, r0 + um * dr)
+            hb = _cell_height(h, off, cols, i, j, c0 + ub * dc, r0 + ub * dr)
+            if ha != ha or hm != hm or hb != hb:
+                return bound_segment(lat0, lon0, lat1, lon1, T), NAN
+            if ha > best:
+                best, u_best = ha, ua
+            if hb > best:
+                best, u_best = hb, ub
+            A = 2.0 * (ha - 2.0 * hm + hb)  # h(v) = A v^2 + B v + ha on the piece, v in [0, 1]
+            B = -3.0 * ha + 4.0 * hm - hb
+            if A < 0.0 and 0.0 < -B < -2.0 * A:
+                v = ha - B * B / (4.0 * A)
+                if v > best:
+                    best, u_best = v, ua + (ub - ua) * (-B / (2.0 * A))
+            ua = ub
+        return best, u_best
+    return bound_segment(lat0, lon0, lat1, lon1, T), NAN
+
+
+@njit(cache=True, inline="always")
+def segment_min_clearance(lat0, lon0, lat1, lon1, hr0, hr1, T):  # type: ignore[no-untyped-def]
+    """Smallest (ray height - terrain height) along a short ray step, exactly.
+
+    The ray's height is taken as linear between its ends hr0, hr1 (its curvature over a step
+    of a pixel is under a millimetre); the terrain is the bilinear surface, a quadratic per
+    cell crossed, so the clearance is a quadratic per piece. Returns (clearance, u) with u in
+    [0, 1] where it is smallest, or (NaN, NaN) when the step is not that simple (see
+    segment_max_height) and the caller must sample instead.
+    """
+    h, _pyr, _pinfo, linfo, params, luts, _body = T
+    for l in range(linfo.shape[0]):
+        c0, r0 = to_pixel(l, lat0, lon0, params, luts, linfo)
+        c1, r1 = to_pixel(l, lat1, lon1, params, luts, linfo)
+        rows = linfo[l, 1]
+        cols = linfo[l, 2]
+        if not (
+            min(c0, c1) >= 0.0
+            and max(c0, c1) <= cols - 1
+            and min(r0, r1) >= 0.0
+            and max(r0, r1) <= rows - 1
+        ):
+            continue
+        dc = c1 - c0
+        dr = r1 - r0
+        if abs(dc) > 1.0 or abs(dr) > 1.0:
+            break
+        u1 = 1.0
+        u2 = 1.0
+        if int(c0) != int(c1):
+            u1 = (max(int(c0), int(c1)) - c0) / dc
+        if int(r0) != int(r1):
+            u2 = (max(int(r0), int(r1)) - r0) / dr
+        if u1 > u2:
+            u1, u2 = u2, u1
+        off = linfo[l, 0]
+        best = INF
+        u_best = 0.0
+        ua = 0.0
+        for piece in range(3):
+            ub = u1 if piece == 0 else (u2 if piece == 1 else 1.0)
+            if ub <= ua:
+                continue
+            um = 0.5 * (ua + ub)
+            i = min(int(r0 + um * dr), rows - 2)
+            j = min(int(c0 + um * dc), cols - 2)
+            ga = (
+                hr0
+                + ua * (hr1 - hr0)
+                - _cell_height(h, off, cols, i, j, c0 + ua * dc, r0 + ua * dr)
+            )
+            gm = (
+                hr0
+                + um * (hr1 - hr0)
+                - _cell_height(h, off, cols, i, j, c0 + um * dc, r0 + um * dr)
+            )
+            gb = (
+                hr0
+                + ub * (hr1 - hr0)
+                - _cell_height(h, off, cols, i, j, c0 + ub * dc, r0 + ub * dr)
+            )
+            if ga != ga or gm != gm or gb != gb:
+                return NAN, NAN
+            if ga < best:
+                best, u_best = ga, ua
+            if gb < best:
+                best, u_best = gb, ub
+            A = 2.0 * (ga - 2.0 * gm + gb)  # g(v) = A v^2 + B v + ga on the piece
+            B = -3.0 * ga + 4.0 * gm - gb
+            if A > 0.0 and 0.0 < -B < 2.0 * A:
+                v = ga - B * B / (4.0 * A)
+                if v < best:
+                    best, u_best = v, ua + (ub - ua) * (-B / (2.0 * A))
+            ua = ub
+        return best, u_best
+    return NAN, NAN
 
 
 @njit(cache=True, inline="always")
 def geodetic(x, y, z, a, e2):  # type: ignore[no-untyped-def]
     """Body-fixed point -> (lat, lon, height). Sphere exact; ellipsoid one Bowring step."""
     lon = math.atan2(y, x)
-    rho = math.hypot(x, y)
+    rho = math.sqrt(x * x + y * y)  # not hypot: slower, and body coordinates cannot overflow
     if e2 == 0.0:
-        return math.atan2(z, rho), lon, math.sqrt(rho * rho + z * z) - a
+        # atan of the ratio is half the cost of atan2 here (rho = 0 gives +-inf: +-pi/2).
+        return math.atan(z / rho), lon, math.sqrt(rho * rho + z * z) - a
     b = a * math.sqrt(1.0 - e2)
     ep2 = e2 / (1.0 - e2)
     beta = math.atan2(a * z, b * rho)
@@ -195,10 +411,7 @@ def geodetic(x, y, z, a, e2):  # type: ignore[no-untyped-def]
     sl = math.sin(lat)
     cl = math.cos(lat)
     n = a / math.sqrt(1.0 - e2 * sl * sl)
-    if abs(cl) > 0.5:
-        h = rho / cl - n
-    else:
-        h = z / sl - n * (1.0 - e2)
+    h = rho / cl - n if abs(cl) > 0.5 else z / sl - n * (1.0 - e2)
     return lat, lon, h
 
 
@@ -224,43 +437,53 @@ def surface_along(ux, uy, uz, a, e2):  # type: ignore[no-untyped-def]
     return lat, lon, x, y, z, cl * math.cos(lon), cl * math.sin(lon), math.sin(lat)
 
 
-@njit(cache=True, inline="always")
-def sweep_point(phi, O, U, D, N, T):  # type: ignore[no-untyped-def]
-    """Terrain point at central angle phi along the vertical plane (U, D) through O.
-
-    Returns (covered, has_height, x, y, z, lat, lon). On an ellipsoid the point is pulled back
-    into the plane (heights lie along the normal, which leaves it).
-    """
+@marching_kernel
+def sweep_point_ellipsoid(ux, uy, uz, N, T):  # type: ignore[no-untyped-def]
+    """sweep_point on an ellipsoid (kept out of line: the sphere path stays small)."""
     body = T[6]
     a = body[0]
     e2 = body[1]
-    c = math.cos(phi)
-    s = math.sin(phi)
-    ux = c * U[0] + s * D[0]
-    uy = c * U[1] + s * D[1]
-    uz = c * U[2] + s * D[2]
     lat, lon, sx, sy, sz, nx, ny, nz = surface_along(ux, uy, uz, a, e2)
     h, cov = height_at(lat, lon, T)
     if not cov or h != h:
-        return cov, False, NAN, NAN, NAN, lat, lon
+        return cov, False, NAN, NAN, NAN
     px = sx + h * nx
     py = sy + h * ny
     pz = sz + h * nz
-    if e2 != 0.0:
-        r = math.sqrt(px * px + py * py + pz * pz)
-        e = (px * N[0] + py * N[1] + pz * N[2]) / r
-        ux -= e * N[0]
-        uy -= e * N[1]
-        uz -= e * N[2]
-        un = math.sqrt(ux * ux + uy * uy + uz * uz)
-        lat, lon, sx, sy, sz, nx, ny, nz = surface_along(ux / un, uy / un, uz / un, a, e2)
-        h, cov = height_at(lat, lon, T)
-        if not cov or h != h:
-            return cov, False, NAN, NAN, NAN, lat, lon
-        px = sx + h * nx
-        py = sy + h * ny
-        pz = sz + h * nz
-    return True, True, px, py, pz, lat, lon
+    # Heights lie along the normal, which leaves the plane: pull the point back into it.
+    r = math.sqrt(px * px + py * py + pz * pz)
+    e = (px * N[0] + py * N[1] + pz * N[2]) / r
+    ux -= e * N[0]
+    uy -= e * N[1]
+    uz -= e * N[2]
+    un = math.sqrt(ux * ux + uy * uy + uz * uz)
+    lat, lon, sx, sy, sz, nx, ny, nz = surface_along(ux / un, uy / un, uz / un, a, e2)
+    h, cov = height_at(lat, lon, T)
+    if not cov or h != h:
+        return cov, False, NAN, NAN, NAN
+    return True, True, sx + h * nx, sy + h * ny, sz + h * nz
+
+
+@njit(cache=True, inline="always")
+def sweep_point(c, s, lat, lon, U, D, N, T):  # type: ignore[no-untyped-def]
+    """Terrain point in the vertical plane (U, D) through O, at central angle phi.
+
+    c, s: cos and sin of phi; lat, lon: of the reference-surface point there (from
+    surface_along; the march has them already). Returns (covered, has_height, x, y, z).
+    On an ellipsoid the point is pulled back into the plane (heights lie along the normal,
+    which leaves it).
+    """
+    body = T[6]
+    a = body[0]
+    ux = c * U[0] + s * D[0]
+    uy = c * U[1] + s * D[1]
+    uz = c * U[2] + s * D[2]
+    if body[1] != 0.0:
+        return sweep_point_ellipsoid(ux, uy, uz, N, T)
+    h, cov = height_at(lat, lon, T)
+    if not cov or h != h:
+        return cov, False, NAN, NAN, NAN
+    return True, True, a * ux + h * ux, a * uy + h * uy, a * uz + h * uz
 
 
 @njit(cache=True, inline="always")
@@ -275,93 +498,276 @@ def tan_elevation(px, py, pz, O, U):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, inline="always")
-def tan_bound(r_top, r_obs, phi_a, phi_b):  # type: ignore[no-untyped-def]
-    """Max over phi in [phi_a, phi_b] of tan(elevation) of a point at radius r_top."""
-    if r_top >= r_obs:
-        phi = phi_a
-    else:
-        phi_star = math.acos(r_top / r_obs)
-        phi = min(max(phi_star, phi_a), phi_b)
-    if phi <= 0.0:
+def tan_bound(r_top, r_obs, ca, sa, cb, sb):  # type: ignore[no-untyped-def]
+    """Max over phi in [phi_a, phi_b] of tan(elevation) of a point at radius r_top.
+
+    ca, sa, cb, sb: cos and sin of phi_a and phi_b (0 <= phi_a < phi_b < pi/2). The maximum
+    is at phi* = acos(r_top / r_obs) clamped to the interval, decided on the cosines (no acos).
+    """
+    c = ca
+    s = sa
+    if r_top < r_obs:
+        q = r_top / r_obs  # cos(phi*)
+        if q <= cb:
+            c = cb
+            s = sb
+        elif q < ca:
+            c = q
+            s = math.sqrt(1.0 - q * q)
+    if s <= 0.0:
         return INF
-    return (r_top * math.cos(phi) - r_obs) / (r_top * math.sin(phi))
+    return (r_top * c - r_obs) / (r_top * s)
 
 
-@njit(cache=True)
-def sweep_march(O, U, D, N, threshold, dphi, phi_max, r_ref, r_obs, curv, margin_h, T):  # type: ignore[no-untyped-def]
+@njit(cache=True, inline="always")
+def track_point(k, U, D, track, tag, a, e2):  # type: ignore[no-untyped-def]
+    """(lat, lon, radius) of the reference surface at step k along the current azimuth.
+
+    The march asks for the same steps repeatedly (block ends, middles, fine samples, the
+    fallback re-run), so each is computed once per azimuth: track[k, TR_TAG] == tag marks
+    it valid.
+    """
+    if track[k, TR_TAG] != tag:
+        c = track[k, TR_COS]
+        s = track[k, TR_SIN]
+        lat, lon, sx, sy, sz, _nx, _ny, _nz = surface_along(
+            c * U[0] + s * D[0], c * U[1] + s * D[1], c * U[2] + s * D[2], a, e2
+        )
+        track[k, TR_LAT] = lat
+        track[k, TR_LON] = lon
+        track[k, TR_RAD] = a if e2 == 0.0 else math.sqrt(sx * sx + sy * sy + sz * sz)
+        track[k, TR_TAG] = tag
+    return track[k, TR_LAT], track[k, TR_LON], track[k, TR_RAD]
+
+
+GOLDEN = 0.3819660112501051  # 2 - golden ratio: the golden-section step
+GOLDEN_ITERATIONS = 28  # shrinks the bracket by 0.618^28 ~ 1e-6
+
+
+@marching_kernel
+def sweep_tan_at(phi, O, U, D, N, curv, T):  # type: ignore[no-untyped-def]
+    """(tan elevation or -inf, x, y, z, slant range) of the terrain at central angle phi."""
+    body = T[6]
+    c = math.cos(phi)
+    s = math.sin(phi)
+    lat, lon, _x, _y, _z, _nx, _ny, _nz = surface_along(
+        c * U[0] + s * D[0], c * U[1] + s * D[1], c * U[2] + s * D[2], body[0], body[1]
+    )
+    cov, has_h, px, py, pz = sweep_point(c, s, lat, lon, U, D, N, T)
+    if not (cov and has_h):
+        return -INF, NAN, NAN, NAN, NAN
+    t, rng = tan_elevation(px, py, pz, O, U)
+    return t + curv * rng, px, py, pz, rng
+
+
+@marching_kernel
+def sweep_golden(O, U, D, N, lo, hi, best, bx, by, bz, best_rng, curv, T):  # type: ignore[no-untyped-def]
+    """Raise (best, point, range) with a golden-section search for the maximum on [lo, hi].
+
+    Between DEM cell edges the bilinear surface is smooth, and at an edge it has a kink that
+    a crest often sits on: fixed sub-samples miss the crest by slope x spacing, which at a
+    100 m range is tenths of a degree. The search converges onto it.
+    """
+    x1 = lo + GOLDEN * (hi - lo)
+    x2 = hi - GOLDEN * (hi - lo)
+    f1, p1x, p1y, p1z, r1 = sweep_tan_at(x1, O, U, D, N, curv, T)
+    f2, p2x, p2y, p2z, r2 = sweep_tan_at(x2, O, U, D, N, curv, T)
+    for _ in range(GOLDEN_ITERATIONS):
+        if hi - lo < 3e-6 * lo:  # the bracket is 3e-6 of the range: elevation error << 1 urad
+            break
+        if f1 >= f2:
+            hi = x2
+            x2, f2, p2x, p2y, p2z, r2 = x1, f1, p1x, p1y, p1z, r1
+            x1 = lo + GOLDEN * (hi - lo)
+            f1, p1x, p1y, p1z, r1 = sweep_tan_at(x1, O, U, D, N, curv, T)
+        else:
+            lo = x1
+            x1, f1, p1x, p1y, p1z, r1 = x2, f2, p2x, p2y, p2z, r2
+            x2 = hi - GOLDEN * (hi - lo)
+            f2, p2x, p2y, p2z, r2 = sweep_tan_at(x2, O, U, D, N, curv, T)
+    if f1 > best:
+        best, bx, by, bz, best_rng = f1, p1x, p1y, p1z, r1
+    if f2 > best:
+        best, bx, by, bz, best_rng = f2, p2x, p2y, p2z, r2
+    return best, bx, by, bz, best_rng
+
+
+@marching_kernel
+def sweep_march(
+    O,
+    U,
+    D,
+    N,
+    threshold,
+    kmax,
+    track,
+    tag,
+    r_ref,
+    r_obs,
+    curv,
+    margin_h,
+    cand_k,
+    cand_tb,
+    cand_u,
+    T,
+):  # type: ignore[no-untyped-def]
     """March one azimuth; only terrain above tan(elevation) ``threshold`` is looked at.
 
-    Returns (best tan, phi of best (NaN if nothing beat the threshold), x, y, z, slant range,
-    covered angle, fine samples).
+    Steps k = 0..kmax at central angles track[k, TR_PHI] (see sweep_kernel).
+    Returns (best tan, step of best (-1 if nothing beat the threshold), x, y, z, slant range,
+    step where the first uncovered sample stopped the march (kmax if none), fine samples).
     """
     body = T[6]
     a = body[0]
     e2 = body[1]
-    lats = np.empty(3)
-    lons = np.empty(3)
     best = threshold
-    best_phi = NAN
+    best_k = -1
     bx = by = bz = NAN
     best_rng = NAN
-    phi = 0.0
+    k = 0
     level = 0
-    streak = 0  # consecutive successful skips: grow the block only after two
-    covered_to = phi_max
+    # Fine samples left before the next block test, and the length of the next run: close
+    # to the threshold 2-step blocks fail one after another, so the runs double (to 16).
+    run_left = 1
+    run = 1
+    covered_k = kmax
     fine = 0
-    while phi < phi_max - 1e-15:
-        phi1 = min(phi + dphi * (1 << level), phi_max)
+    n_cand = 0  # steps (k, k + 1) a crest between the samples could top the best in
+    while k < kmax:
+        k1 = min(k + (1 << level), kmax)
         if level > 0:
-            r_surf = 0.0
-            for m in range(3):
-                f = phi + (phi1 - phi) * 0.5 * m
-                c = math.cos(f)
-                s = math.sin(f)
-                lat_m, lon_m, sx, sy, sz, _nx, _ny, _nz = surface_along(
-                    c * U[0] + s * D[0], c * U[1] + s * D[1], c * U[2] + s * D[2], a, e2
-                )
-                lats[m] = lat_m
-                lons[m] = lon_m
-                if e2 != 0.0:
-                    r_surf = max(r_surf, math.sqrt(sx * sx + sy * sy + sz * sz))
-            if covered_at(lats[2], lons[2], T):
-                H = bound_over(lats, lons, 3, T)
+            la1, lo1, r1 = track_point(k1, U, D, track, tag, a, e2)
+            if covered_at(la1, lo1, T):
+                la0, lo0, r0 = track_point(k, U, D, track, tag, a, e2)
+                phi0 = track[k, TR_PHI]
+                phi1 = track[k1, TR_PHI]
+                H = bound_track(la0, lo0, la1, lo1, phi1 - phi0, T)
                 skip = H == -INF
                 if not skip:
                     # Surface radius over the block: exact on a sphere; on an ellipsoid the
-                    # larger sampled radius (monotone in |lat|) plus a margin.
-                    r_top = (a if e2 == 0.0 else r_surf + 1.0) + H + margin_h
-                    tb = tan_bound(r_top, r_obs, phi, phi1) + curv * phi1 * r_ref
-                    skip = tb <= best
+                    # larger end radius (|lat| has no interior minimum on a great-circle arc
+                    # unless it crosses the equator) plus a margin.
+                    r_surf = a
+                    if e2 != 0.0:
+                        r_surf = (a if la0 * la1 <= 0.0 else max(r0, r1)) + 1.0
+                    tb = tan_bound(
+                        r_surf + H + margin_h,
+                        r_obs,
+                        track[k, TR_COS],
+                        track[k, TR_SIN],
+                        track[k1, TR_COS],
+                        track[k1, TR_SIN],
+                    )
+                    skip = tb + curv * phi1 * r_ref <= best
                 if skip:
-                    phi = phi1
-                    streak += 1
-                    if streak >= 2:
-                        level = min(level + 1, MAX_LEVEL)
-                        streak = 0
+                    k = k1
+                    run = 1
+                    level = min(level + 1, MAX_LEVEL)
                     continue
             level -= 1
-            streak = 0
+            if level == 0:
+                run_left = run
+                run = min(2 * run, 16)
             continue
-        cov, has_h, px, py, pz, _la, _lo = sweep_point(phi1, O, U, D, N, T)
+        la, lo, _r = track_point(k1, U, D, track, tag, a, e2)
+        cov, has_h, px, py, pz = sweep_point(
+            track[k1, TR_COS], track[k1, TR_SIN], la, lo, U, D, N, T
+        )
         fine += 1
         if not cov:
-            covered_to = phi
+            covered_k = k
             break
+        # A sample that raised the best is likely followed by more (a slope rising into
+        # view): test no block then, just take the next sample.
+        run_left -= 1
         if has_h:
             t, rng = tan_elevation(px, py, pz, O, U)
             t += curv * rng
             if t > best:
                 best = t
-                best_phi = phi1
+                best_k = k1
                 bx, by, bz = px, py, pz
                 best_rng = rng
-        phi = phi1
-        level = 1
-        streak = 0
-    return best, best_phi, bx, by, bz, best_rng, covered_to, fine
+                run_left = max(run_left, 1)
+        if k > 0:
+            # A crest between the two samples can stand higher than both: if the step's
+            # exact highest point, seen from its near end, could beat the best, search it.
+            la0, lo0, r0 = track_point(k, U, D, track, tag, a, e2)
+            hmax, u_max = segment_max_height(la0, lo0, la, lo, T)
+            r_surf = a if e2 == 0.0 else max(r0, _r) + 1.0
+            tb = tan_bound(
+                r_surf + hmax + margin_h,
+                r_obs,
+                track[k, TR_COS],
+                track[k, TR_SIN],
+                track[k1, TR_COS],
+                track[k1, TR_SIN],
+            )
+            tb += curv * track[k1, TR_PHI] * r_ref
+            if tb > best:
+                # Searched after the march, when the best is known and most steps can be
+                # dismissed by their bound alone.
+                cand_k[n_cand] = k
+                cand_tb[n_cand] = tb
+                cand_u[n_cand] = u_max
+                n_cand += 1
+        level = 0 if run_left > 0 else 1
+        k = k1
+    for m in range(n_cand):
+        if cand_tb[m] > best:
+            kc = cand_k[m]
+            phi_a = track[kc, TR_PHI]
+            phi_b = track[kc + 1, TR_PHI]
+            if cand_u[m] == cand_u[m] and phi_b - phi_a < 0.02 * phi_a:
+                # The step's highest point (a cell-edge kink or a quadratic's top): far
+                # out the range hardly changes over a step, so the highest point is the most
+                # elevated one to second order. Near the observer a golden-section search.
+                f, px, py, pz, rng = sweep_tan_at(
+                    phi_a + cand_u[m] * (phi_b - phi_a), O, U, D, N, curv, T
+                )
+                if f > best:
+                    best, bx, by, bz, best_rng = f, px, py, pz, rng
+                    best_k = kc + 1
+            else:
+                b0 = best
+                best, bx, by, bz, best_rng = sweep_golden(
+                    O, U, D, N, phi_a, phi_b, best, bx, by, bz, best_rng, curv, T
+                )
+                if best > b0:
+                    best_k = kc + 1
+    return best, best_k, bx, by, bz, best_rng, covered_k, fine
 
 
-@njit(cache=True)
+@marching_kernel
+def sweep_refine(O, U, D, N, lo, hi, m_max, best, bx, by, bz, best_rng, curv, T):  # type: ignore[no-untyped-def]
+    """Raise (best, point, range) with the samples at phi = lo + (hi - lo) m / m_max."""
+    body = T[6]
+    a = body[0]
+    e2 = body[1]
+    # Equal steps: rotate (cos, sin) by a fixed angle instead of evaluating them each time
+    # (the rounding this accumulates over a few dozen steps is ~1e-15 rad).
+    c = math.cos(lo)
+    s = math.sin(lo)
+    cd = math.cos((hi - lo) / m_max)
+    sd = math.sin((hi - lo) / m_max)
+    for m in range(m_max + 1):
+        if m > 0:
+            c, s = c * cd - s * sd, s * cd + c * sd
+        lat, lon, _x, _y, _z, _nx, _ny, _nz = surface_along(
+            c * U[0] + s * D[0], c * U[1] + s * D[1], c * U[2] + s * D[2], a, e2
+        )
+        cov, has_h, px, py, pz = sweep_point(c, s, lat, lon, U, D, N, T)
+        if cov and has_h:
+            t, rng = tan_elevation(px, py, pz, O, U)
+            t += curv * rng
+            if t > best:
+                best = t
+                bx, by, bz = px, py, pz
+                best_rng = rng
+    return best, bx, by, bz, best_rng
+
+
+@njit(cache=True, error_model="numpy")
 def sweep_kernel(O, U, Ds, step_m, max_range_m, refraction_k, refine, T):  # type: ignore[no-untyped-def]
     """Highest terrain elevation along each azimuth.
 
@@ -384,9 +790,24 @@ def sweep_kernel(O, U, Ds, step_m, max_range_m, refraction_k, refine, T):  # typ
     phi_max = max_range_m / r_ref
     curv = refraction_k / (2.0 * a)
     margin_h = 2.0 * ELLIPSOID_DEFLECTION * hmax_abs if e2 != 0.0 else 0.0
+    # The march steps on the grid phi_k = k dphi (the last step ends at phi_max): every
+    # azimuth uses the same angles, so their cosines and sines are tabulated once.
+    kmax = max(math.ceil((phi_max - 1e-15) / dphi), 0)
+    # One row per step (one cache line): the angle, its cos and sin, and the per-azimuth
+    # memo of track_point.
+    track = np.empty((kmax + 1, 7))
+    for k in range(kmax + 1):
+        phi = min(k * dphi, phi_max)
+        track[k, TR_PHI] = phi
+        track[k, TR_COS] = math.cos(phi)
+        track[k, TR_SIN] = math.sin(phi)
+        track[k, TR_TAG] = -1.0
     n = Ds.shape[0]
     out = np.full((n, 8), NAN)
     N = np.empty(3)
+    cand_k = np.empty(kmax + 1, dtype=np.int64)
+    cand_tb = np.empty(kmax + 1)
+    cand_u = np.empty(kmax + 1)
     prev = -INF
     for i in range(n):
         D = Ds[i]
@@ -394,38 +815,65 @@ def sweep_kernel(O, U, Ds, step_m, max_range_m, refraction_k, refine, T):  # typ
         N[1] = U[2] * D[0] - U[0] * D[2]
         N[2] = U[0] * D[1] - U[1] * D[0]
         close = i > 0 and (Ds[i - 1, 0] * D[0] + Ds[i - 1, 1] * D[1] + Ds[i - 1, 2] * D[2]) > 0.9994
-        threshold = prev - 0.01 if close and prev > -INF else -INF
-        best, best_phi, bx, by, bz, best_rng, covered_to, fine = sweep_march(
-            O, U, D, N, threshold, dphi, phi_max, r_ref, r_obs, curv, margin_h, T
+        threshold = prev - 0.0005 if close and prev > -INF else -INF
+        best, best_k, bx, by, bz, best_rng, covered_k, fine = sweep_march(
+            O,
+            U,
+            D,
+            N,
+            threshold,
+            kmax,
+            track,
+            i,
+            r_ref,
+            r_obs,
+            curv,
+            margin_h,
+            cand_k,
+            cand_tb,
+            cand_u,
+            T,
         )
-        if best_phi != best_phi and threshold > -INF:
-            best, best_phi, bx, by, bz, best_rng, covered_to, fine2 = sweep_march(
-                O, U, D, N, -INF, dphi, phi_max, r_ref, r_obs, curv, margin_h, T
+        if best_k < 0 and threshold > -INF:
+            best, best_k, bx, by, bz, best_rng, covered_k, fine2 = sweep_march(
+                O,
+                U,
+                D,
+                N,
+                -INF,
+                kmax,
+                track,
+                i,
+                r_ref,
+                r_obs,
+                curv,
+                margin_h,
+                cand_k,
+                cand_tb,
+                cand_u,
+                T,
             )
             fine += fine2
-        if best_phi == best_phi and refine > 0:
+        covered_to = track[covered_k, TR_PHI]
+        if best_k >= 0 and refine > 0:
             # Local refinement: the discrete maximum sits within one step of the true one.
-            lo = max(best_phi - dphi, dphi * 1e-3)
-            hi = min(best_phi + dphi, covered_to)
-            for m in range(2 * refine + 1):
-                f = lo + (hi - lo) * m / (2 * refine)
-                cov, has_h, px, py, pz, _la, _lo = sweep_point(f, O, U, D, N, T)
-                if cov and has_h:
-                    t, rng = tan_elevation(px, py, pz, O, U)
-                    t += curv * rng
-                    if t > best:
-                        best = t
-                        bx, by, bz = px, py, pz
-                        best_rng = rng
-        prev = best if best_phi == best_phi else -INF
-        out[i, 0] = best if best_phi == best_phi else NAN
+            lo = max(track[best_k, TR_PHI] - dphi, dphi * 1e-3)
+            hi = min(track[best_k, TR_PHI] + dphi, covered_to)
+            best, bx, by, bz, best_rng = sweep_refine(
+                O, U, D, N, lo, hi, 2 * refine, best, bx, by, bz, best_rng, curv, T
+            )
+            best, bx, by, bz, best_rng = sweep_golden(
+                O, U, D, N, lo, hi, best, bx, by, bz, best_rng, curv, T
+            )
+        prev = best if best_k >= 0 else -INF
+        out[i, 0] = best if best_k >= 0 else NAN
         out[i, 1] = best_rng
         out[i, 2] = bx
         out[i, 3] = by
         out[i, 4] = bz
         out[i, 5] = covered_to * r_ref
         out[i, 6] = fine
-        out[i, 7] = 0.0 if best_phi == best_phi else 1.0
+        out[i, 7] = 0.0 if best_k >= 0 else 1.0
     return out
 
 
@@ -436,40 +884,73 @@ def ray_height(O, d, t, refraction_k, a, e2):  # type: ignore[no-untyped-def]
     return lat, lon, h - refraction_k * t * t / (2.0 * a)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
+def clearance(O, d, t, refraction_k, a, e2, T):  # type: ignore[no-untyped-def]
+    """Ray height above the terrain at distance t (+inf over a hole, NaN outside)."""
+    la, lo, hr = ray_height(O, d, t, refraction_k, a, e2)
+    ht, _cov = height_at(la, lo, T)
+    if ht != ht:
+        return INF
+    return hr - ht
+
+
+@marching_kernel
 def first_hit(O, d, step_m, max_range_m, refraction_k, substeps, T):  # type: ignore[no-untyped-def]
     """First intersection of the ray O + t d (t in (0, max_range]) with the terrain.
 
     Returns (status, t): status 1 hit, 0 miss within range, -1 left the coverage first.
+    Samples lie on the grid t_k = k step_m (the last at max_range_m); a block of 2^level
+    steps is skipped when the ray's lowest point over it clears the terrain bound.
     """
     body = T[6]
     a = body[0]
     e2 = body[1]
-    lats = np.empty(3)
-    lons = np.empty(3)
-    t = 0.0
-    level = 0
+    bend = refraction_k / (2.0 * a)  # refraction lowers the ray by bend t^2
+    kmax = max(math.ceil((max_range_m - 1e-9) / step_m), 0)
     t_perigee = -(O[0] * d[0] + O[1] * d[1] + O[2] * d[2])
+    # The block start (t, lat, lon, height without refraction): the last block's end. The
+    # last tested block end is kept too: it is sampled again when that block fails.
+    t = 0.0
+    la0, lo0, h0 = ray_height(O, d, 0.0, 0.0, a, e2)
+    k_end = -1
+    la_end = lo_end = h_end = NAN
+    k = 0
+    level = 0
     streak = 0
-    while t < max_range_m - 1e-9:
-        t1 = min(t + step_m * (1 << level), max_range_m)
+    # Fine steps left before the next block test, and the length of the next run: a ray
+    # close to the terrain fails 2-step block after block, so the runs double (to 16).
+    run_left = 1
+    run = 1
+    while k < kmax:
+        k1 = min(k + (1 << level), kmax)
+        t1 = min(k1 * step_m, max_range_m)
+        if k1 != k_end:
+            la1, lo1, h1 = ray_height(O, d, t1, 0.0, a, e2)
+            if level > 0:
+                la_end, lo_end, h_end, k_end = la1, lo1, h1, k1
+        else:
+            la1, lo1, h1 = la_end, lo_end, h_end
         if level > 0:
-            hmin = INF
-            for m in range(3):
-                tm = t + (t1 - t) * 0.5 * m
-                la, lo, hm = ray_height(O, d, tm, 0.0, a, e2)
-                lats[m] = la
-                lons[m] = lo
+            # The height above a sphere (or any convex surface) along a line is convex: its
+            # minimum over the block is at an end or at the perigee. On an ellipsoid the
+            # middle sample and a margin also cover the one-step geodetic's error.
+            hmin = min(h0, h1)
+            if e2 != 0.0:
+                _la, _lo, hm = ray_height(O, d, 0.5 * (t + t1), 0.0, a, e2)
                 hmin = min(hmin, hm)
             if t < t_perigee < t1:
                 _la, _lo, hp = ray_height(O, d, t_perigee, 0.0, a, e2)
                 hmin = min(hmin, hp)
             if e2 != 0.0:
                 hmin -= 0.5 + e2 * (t1 - t) ** 2 / (2.0 * a)
-            hmin -= refraction_k * t1 * t1 / (2.0 * a)
-            H = bound_over(lats, lons, 3, T)
-            if hmin > H and covered_at(lats[2], lons[2], T):
+            hmin -= bend * t1 * t1
+            # The footprint's arc: chord over the smallest radius it can have (< 5% below a).
+            H = bound_track(la0, lo0, la1, lo1, (t1 - t) / (0.95 * a), T)
+            if hmin > H and covered_at(la1, lo1, T):
                 t = t1
+                k = k1
+                la0, lo0, h0 = la1, lo1, h1
+                run = 1
                 streak += 1
                 if streak >= 2:
                     level = min(level + 1, MAX_LEVEL)
@@ -477,29 +958,35 @@ def first_hit(O, d, step_m, max_range_m, refraction_k, substeps, T):  # type: ig
                 continue
             level -= 1
             streak = 0
+            if level == 0:
+                run_left = run
+                run = min(2 * run, 16)
             continue
-        la, lo, hr = ray_height(O, d, t1, refraction_k, a, e2)
-        ht, cov = height_at(la, lo, T)
+        hr = h1 - bend * t1 * t1
+        ht, cov = height_at(la1, lo1, T)
         if not cov:
             return -1, t
         hit = ht == ht and hr <= ht
         if not hit and substeps > 1:
             # The bilinear surface can poke up between two samples (a grazing ray over a
             # crest): if the pixel-level bound allows it, look between them too.
-            la0, lo0, h0 = ray_height(O, d, t, refraction_k, a, e2)
-            lats[0] = la0
-            lons[0] = lo0
-            lats[1] = la
-            lons[1] = lo
-            if min(h0, hr) <= bound_over(lats, lons, 2, T):
-                for m in range(1, substeps):
-                    tm = t + (t1 - t) * m / substeps
-                    la, lo, hm = ray_height(O, d, tm, refraction_k, a, e2)
-                    ht, cov = height_at(la, lo, T)
-                    if ht == ht and hm <= ht:
-                        t1 = tm
+            hr0 = h0 - bend * t * t
+            if min(hr0, hr) <= bound_segment(la0, lo0, la1, lo1, T):
+                # The ray's height over the step sags below the chord by under a millimetre
+                # (its curvature): that slack makes a touch count.
+                slack = (t1 - t) ** 2 * (1.0 / (8.0 * a) + bend) + 1e-4
+                g, u = segment_min_clearance(la0, lo0, la1, lo1, hr0, hr, T)
+                if g == g:
+                    if g <= slack:
+                        t1 = t + u * (t1 - t)
                         hit = True
-                        break
+                else:
+                    for m in range(1, substeps):
+                        tm = t + (t1 - t) * m / substeps
+                        if clearance(O, d, tm, refraction_k, a, e2, T) <= 0.0:
+                            t1 = tm
+                            hit = True
+                            break
         if hit:
             # Bracketed between t (above) and t1 (below): refine the crossing.
             ta = t
@@ -516,25 +1003,40 @@ def first_hit(O, d, step_m, max_range_m, refraction_k, substeps, T):  # type: ig
                     break
             return 1, tb
         t = t1
-        level = 1
+        k = k1
+        la0, lo0, h0 = la1, lo1, h1
+        run_left -= 1
+        level = 0 if run_left > 0 else 1
         streak = 0
     return 0, max_range_m
 
 
 @njit(cache=True, inline="always")
-def direction_at(el, Hd, U):  # type: ignore[no-untyped-def]
+def set_direction(d, el, Hd, U):  # type: ignore[no-untyped-def]
+    """d <- the unit direction at elevation el in the vertical plane of Hd."""
     c = math.cos(el)
     s = math.sin(el)
-    d = np.empty(3)
     d[0] = c * Hd[0] + s * U[0]
     d[1] = c * Hd[1] + s * U[1]
     d[2] = c * Hd[2] + s * U[2]
-    return d
 
 
-@njit(cache=True)
-def bisect_kernel(O, U, Hs, el0, half_angle, step_m, max_range_m, refraction_k, substeps,
-                  atol_m, rtol, max_iter, T):  # type: ignore[no-untyped-def]
+@njit(cache=True, error_model="numpy")
+def bisect_kernel(
+    O,
+    U,
+    Hs,
+    el0,
+    half_angle,
+    step_m,
+    max_range_m,
+    refraction_k,
+    substeps,
+    atol_m,
+    rtol,
+    max_iter,
+    T,
+):  # type: ignore[no-untyped-def]
     """The paper's bisection between a missing "upper" and a hitting "lower" ray.
 
     Hs: (N, 3) unit horizontal directions; el0: (N,) starting elevations (the observed rays).
@@ -543,36 +1045,75 @@ def bisect_kernel(O, U, Hs, el0, half_angle, step_m, max_range_m, refraction_k, 
     Returns (N, 7): elevation of the final lower ray, hit distance, hit point x, y, z,
     iterations, status (0 ok, 1 no bracket: nothing hit down to -89 deg, 2 upper never misses,
     3 not converged).
+
+    Warm start: when the previous direction is close, the bracket is centred on the horizon
+    extrapolated from the last two points, half as wide as the last change or the last
+    tolerance (neighbouring horizons are alike). Every bracket is verified by tracing both
+    rays, so the result does not depend on the start; a ray that lands on the wrong side
+    replaces the bracket end on that side, and the bracket widens by doubling from there.
     """
     n = Hs.shape[0]
     out = np.full((n, 7), NAN)
     lim = math.radians(89.0)
+    d = np.empty(3)
+    # The last two points' horizon elevations (NaN: none) and the last hit distance.
+    prev = prev2 = t_prev = NAN
     for i in range(n):
         Hd = Hs[i]
+        dot = Hs[i - 1, 0] * Hd[0] + Hs[i - 1, 1] * Hd[1] + Hs[i - 1, 2] * Hd[2] if i > 0 else 0.0
+        close = dot > 0.9994
+        warm = close and prev == prev
+        if warm:
+            slope = prev - prev2 if prev2 == prev2 else 0.0
+            centre = prev + slope
+            tol = (atol_m + rtol * t_prev) / t_prev
+            h = min(max(0.5 * abs(slope), 0.5 * tol, 1e-7), half_angle)
+        else:
+            centre = el0[i]
+            h = half_angle
         status = 0
-        du = half_angle
-        up = min(el0[i] + du, lim)
+        # Upper ray: widen upwards until it misses. When warm, each hitting one is kept as the
+        # lower ray and each missing lower ray below as the upper one. (Not when cold: the
+        # stopping rule is in metres at the lower ray's hit, so a different bracket can stop
+        # elsewhere within tolerance, and cold starts reproduce the plain method exactly.)
+        have_lo = False
+        lo = t_lo = NAN
+        du = h
+        up = min(centre + du, lim)
         while True:
-            st, _t = first_hit(O, direction_at(up, Hd, U), step_m, max_range_m, refraction_k, substeps, T)
-            if st != 1 or up >= lim:
+            set_direction(d, up, Hd, U)
+            st, t = first_hit(O, d, step_m, max_range_m, refraction_k, substeps, T)
+            if st != 1:
+                break
+            if warm:
+                have_lo = True
+                lo = up
+                t_lo = t
+            if up >= lim:
                 break
             du *= 2.0
-            up = min(el0[i] + du, lim)
-        if up >= lim:
-            st, _t = first_hit(O, direction_at(up, Hd, U), step_m, max_range_m, refraction_k, substeps, T)
+            up = min(centre + du, lim)
+        if st == 1:
+            out[i, 6] = 2.0
+            prev = prev2 = NAN
+            continue
+        # Lower ray: widen downwards until it hits.
+        dl = h
+        while not have_lo:
+            lo = max(centre - dl, -lim)
+            set_direction(d, lo, Hd, U)
+            st, t_lo = first_hit(O, d, step_m, max_range_m, refraction_k, substeps, T)
             if st == 1:
-                out[i, 6] = 2.0
-                continue
-        dl = half_angle
-        lo = max(el0[i] - dl, -lim)
-        while True:
-            st, t_lo = first_hit(O, direction_at(lo, Hd, U), step_m, max_range_m, refraction_k, substeps, T)
-            if st == 1 or lo <= -lim:
+                have_lo = True
                 break
+            if lo <= -lim:
+                break
+            if warm:
+                up = lo
             dl *= 2.0
-            lo = max(el0[i] - dl, -lim)
-        if st != 1:
+        if not have_lo:
             out[i, 6] = 1.0
+            prev = prev2 = NAN
             continue
         it = 0
         while (up - lo) * t_lo > atol_m + rtol * t_lo:
@@ -580,14 +1121,18 @@ def bisect_kernel(O, U, Hs, el0, half_angle, step_m, max_range_m, refraction_k, 
                 status = 3
                 break
             mid = 0.5 * (up + lo)
-            st, tm = first_hit(O, direction_at(mid, Hd, U), step_m, max_range_m, refraction_k, substeps, T)
+            set_direction(d, mid, Hd, U)
+            st, tm = first_hit(O, d, step_m, max_range_m, refraction_k, substeps, T)
             if st == 1:
                 lo = mid
                 t_lo = tm
             else:
                 up = mid
             it += 1
-        d = direction_at(lo, Hd, U)
+        prev2 = prev
+        prev = lo
+        t_prev = t_lo
+        set_direction(d, lo, Hd, U)
         out[i, 0] = lo
         out[i, 1] = t_lo
         out[i, 2] = O[0] + t_lo * d[0]

@@ -27,7 +27,7 @@ PackedTerrain = tuple[
     NDArray[np.int64],  # linfo (L, 5): height offset, rows, cols, levels, LUT offset
     NDArray[np.float64],  # params (L, N_PARAMS): mapping parameters
     NDArray[np.float64],  # luts, flattened (nlat, nlon, 2) per LUT layer
-    NDArray[np.float64],  # body: (equatorial radius m, e^2, max |height| m)
+    NDArray[np.float64],  # body: (equatorial radius m, e^2, max |height| m, finest pixel m)
 ]
 
 
@@ -71,7 +71,14 @@ def pack_layers(layers: Sequence[DemLayer]) -> PackedTerrain:
         linfo,
         params,
         np.concatenate(l_parts) if l_parts else np.zeros(1),
-        np.array([body.equatorial_radius_m, body.eccentricity_squared, max_abs]),
+        np.array(
+            [
+                body.equatorial_radius_m,
+                body.eccentricity_squared,
+                max_abs,
+                min(layer.pixel_size_m for layer in layers),
+            ]
+        ),
     )
 
 

@@ -53,8 +53,8 @@ class BisectOptions:
     """
 
     half_angle_rad: float = math.radians(2.0)
-    atol_m: float = 0.05
-    rtol: float = 1e-6
+    atol_m: float = 0.002
+    rtol: float = 2e-6
     max_iterations: int = 60
 
     def __post_init__(self) -> None:
@@ -289,6 +289,6 @@ def predict_camera_horizon(
     start = np.full(n_points, el_c)
     prof = horizon_profile(terrain, obs, np.mod(az, 2 * np.pi), options, start_elevation_rad=start)
     p_cam = (prof.p_body - obs.p_body) @ R.T
-    uv = camera.project(p_cam)
-    inside = camera.in_image(uv) & prof.ok
+    uv, seen = camera.project_with_mask(p_cam)  # also rejects points past a distortion fold
+    inside = seen & prof.ok
     return CameraHorizon(image_px=uv, p_body=prof.p_body, in_image=inside, profile=prof)
