@@ -199,3 +199,16 @@ def test_options_are_validated() -> None:
         RayMarchOptions(step_fraction=0.0)
     with pytest.raises(ValueError, match="refraction"):
         RayMarchOptions(refraction_coefficient=-0.1)
+
+
+def test_crest_search_finds_crests_between_samples(tujunga_path: Path) -> None:
+    """Near the observer a crest between two half-pixel samples can stand tenths of a degree
+    higher than both; the search finds it (and the bisection, an independent method, agrees)."""
+    terrain, obs = _site(tujunga_path, 34.3, -118.1)
+    az = np.radians(np.linspace(0.0, 360.0, 180, endpoint=False))
+    exact = horizon_profile(terrain, obs, az, HorizonOptions(method="sweep"))
+    sampled = horizon_profile(terrain, obs, az, HorizonOptions(sweep_crest_search=False))
+    bisect = horizon_profile(terrain, obs, az, HorizonOptions(method="bisect"))
+    gain = np.degrees(exact.elevation_rad - sampled.elevation_rad)
+    assert gain.min() > -0.005 and gain.max() > 0.1
+    assert np.degrees(np.max(np.abs(exact.elevation_rad - bisect.elevation_rad))) < 0.01

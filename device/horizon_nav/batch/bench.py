@@ -102,7 +102,7 @@ def run(*, data_dir: Path | None, out: Path, repeats: int = 15) -> str:
     if not dem.exists():
         raise FileNotFoundError(f"benchmark DEM {dem} missing; pass --data or set HORIZON_NAV_DATA")
     figures: list[Figure] = []
-    progress = tqdm(total=6, desc="bench", unit="figure")
+    progress = tqdm(total=8, desc="bench", unit="figure")
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     load = _time(
         lambda: load_site_terrain([dem], lat_deg=SITE[0], lon_deg=SITE[1], radius_m=151_000.0),
@@ -120,8 +120,16 @@ def run(*, data_dir: Path | None, out: Path, repeats: int = 15) -> str:
     terrain = load_site_terrain([dem], lat_deg=SITE[0], lon_deg=SITE[1], radius_m=151_000.0)
     obs = observer_above_ground(terrain, math.radians(SITE[0]), math.radians(SITE[1]))
     centres = (0.0, 90.0, 180.0, 270.0)
-    for method, goal in (("sweep", 5e-3), ("bisect", 50e-3)):
-        opts = HorizonOptions(method=method)  # type: ignore[arg-type]
+    variants = (
+        ("sweep", 5e-3, HorizonOptions(method="sweep")),
+        (
+            "sweep without crest search",
+            None,
+            HorizonOptions(method="sweep", sweep_crest_search=False),
+        ),
+        ("bisect", 50e-3, HorizonOptions(method="bisect")),
+    )
+    for method, goal, opts in variants:
         samples: list[float] = []
         for c in centres:
             az = np.radians(np.mod(c + np.linspace(-15.0, 15.0, 512), 360.0))

@@ -609,6 +609,7 @@ def sweep_march(
     cand_k,
     cand_tb,
     cand_u,
+    crest_search,
     T,
 ):  # type: ignore[no-untyped-def]
     """March one azimuth; only terrain above tan(elevation) ``threshold`` is looked at.
@@ -689,7 +690,7 @@ def sweep_march(
                 bx, by, bz = px, py, pz
                 best_rng = rng
                 run_left = max(run_left, 1)
-        if k > 0:
+        if crest_search and k > 0:
             # A crest between the two samples can stand higher than both: if the step's
             # exact highest point, seen from its near end, could beat the best, search it.
             la0, lo0, r0 = track_point(k, U, D, track, tag, a, e2)
@@ -768,7 +769,7 @@ def sweep_refine(O, U, D, N, lo, hi, m_max, best, bx, by, bz, best_rng, curv, T)
 
 
 @njit(cache=True, error_model="numpy")
-def sweep_kernel(O, U, Ds, step_m, max_range_m, refraction_k, refine, T):  # type: ignore[no-untyped-def]
+def sweep_kernel(O, U, Ds, step_m, max_range_m, refraction_k, refine, crest_search, T):  # type: ignore[no-untyped-def]
     """Highest terrain elevation along each azimuth.
 
     O: (3,) observer; U: (3,) radial up at O; Ds: (N, 3) unit horizontal directions.
@@ -832,6 +833,7 @@ def sweep_kernel(O, U, Ds, step_m, max_range_m, refraction_k, refine, T):  # typ
             cand_k,
             cand_tb,
             cand_u,
+            crest_search,
             T,
         )
         if best_k < 0 and threshold > -INF:
@@ -851,6 +853,7 @@ def sweep_kernel(O, U, Ds, step_m, max_range_m, refraction_k, refine, T):  # typ
                 cand_k,
                 cand_tb,
                 cand_u,
+                crest_search,
                 T,
             )
             fine += fine2
