@@ -212,3 +212,32 @@ def test_crest_search_finds_crests_between_samples(tujunga_path: Path) -> None:
     gain = np.degrees(exact.elevation_rad - sampled.elevation_rad)
     assert gain.min() > -0.005 and gain.max() > 0.1
     assert np.degrees(np.max(np.abs(exact.elevation_rad - bisect.elevation_rad))) < 0.01
+
+
+def test_surface_normal_and_height_below_a_body_point() -> None:
+    from horizon_nav.core.raytrace import surface_normal_enu, terrain_heights_below
+
+    n = 801
+    lat = LAT0 + 0.8 - np.arange(n) * STEP_DEG
+    lon = LON0 - 0.8 + np.arange(n) * STEP_DEG
+    R = MOON.equatorial_radius_m
+    east_m = (np.radians(lon - LON0) * R * math.cos(math.radians(LAT0)))[None, :]
+    north_m = (np.radians(lat - LAT0) * R)[:, None]
+    z = 0.1 * east_m - 0.05 * north_m + 0 * north_m  # a tilted plane, 10% up to the east
+    layer = layer_from_lonlat_grid(
+        z,
+        lat_north_deg=float(lat[0]),
+        lon_west_deg=float(lon[0]),
+        lat_step_deg=STEP_DEG,
+        lon_step_deg=STEP_DEG,
+        body=MOON,
+    )
+    terrain = Terrain.of(layer)
+    normal = surface_normal_enu(terrain, math.radians(LAT0), math.radians(LON0))
+    want = np.array([-0.1, 0.05, 1.0]) / np.linalg.norm([-0.1, 0.05, 1.0])
+    assert np.allclose(normal, want, atol=1e-3)
+    p = geodetic_to_body(math.radians(LAT0), math.radians(LON0 + 0.01), 5000.0, MOON)
+    h, covered = terrain_heights_below(terrain, p)
+    assert bool(covered) and float(np.asarray(h).reshape(-1)[0]) == pytest.approx(
+        0.1 * math.radians(0.01) * R * math.cos(math.radians(LAT0)), rel=1e-3
+    )

@@ -106,6 +106,14 @@ def terrain_heights(
     return np.asarray(h).reshape(shape), np.asarray(cov).reshape(shape)
 
 
+def terrain_heights_below(terrain: Terrain, p_body: ArrayLike) -> tuple[F64, NDArray[np.bool_]]:
+    """Terrain heights below body-fixed points (..., 3) metres (along the surface normal)."""
+    from horizon_nav.core.frames import body_to_geodetic
+
+    lat, lon, _h = body_to_geodetic(p_body, terrain.body)
+    return terrain_heights(terrain, lat, lon)
+
+
 def surface_normal_enu(
     terrain: Terrain, lat_rad: float, lon_rad: float, *, baseline_m: float | None = None
 ) -> F64:
