@@ -250,19 +250,18 @@ def _cell_height(h, off, cols, i, j, c, r):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, inline="always")
-def segment_max_height(lat0, lon0, lat1, lon1, T):  # type: ignore[no-untyped-def]
-    """Exact maximum of the bilinear terrain along a short step (one layer maps both ends).
+def step_pieces(lat0, lon0, lat1, lon1, T):  # type: ignore[no-untyped-def]
+    """Where a short step lies in the DEM, cut at the cell edges it crosses.
 
-    Along a straight line the bilinear surface is a quadratic in each cell it crosses: the
-    step is cut where it crosses cell edges (at most three pieces for a step of up to a
-    pixel) and each piece's maximum is found in closed form. Returns (height, u) with u in
-    [0, 1] where along the step it is reached; falls back to the vertex bound and u = NaN
-    when that is not possible (a hole, a layer edge, ends in different layers, long steps).
+    Returns (layer, c0, r0, dc, dr, u1, u2): the first layer holding both ends, the start
+    pixel and the step in pixels, and the two cut points in the line parameter u in [0, 1]
+    (1 when there is no cut): at most three pieces, each inside one cell. layer is -1 when
+    no single layer holds the step or it is longer than a pixel.
     """
-    h, _pyr, _pinfo, linfo, params, luts, _body = T
+    linfo = T[3]
     for l in range(linfo.shape[0]):
-        c0, r0 = to_pixel(l, lat0, lon0, params, luts, linfo)
-        c1, r1 = to_pixel(l, lat1, lon1, params, luts, linfo)
+        c0, r0 = to_pixel(l, lat0, lon0, T[4], T[5], linfo)
+        c1, r1 = to_pixel(l, lat1, lon1, T[4], T[5], linfo)
         rows = linfo[l, 1]
         cols = linfo[l, 2]
         if not (
@@ -276,7 +275,6 @@ def segment_max_height(lat0, lon0, lat1, lon1, T):  # type: ignore[no-untyped-de
         dr = r1 - r0
         if abs(dc) > 1.0 or abs(dr) > 1.0:
             break
-        # Piece boundaries in the line parameter u in [0, 1]: the ends and edge crossings.
         u1 = 1.0
         u2 = 1.0
         if int(c0) != int(c1):
@@ -285,35 +283,75 @@ def segment_max_height(lat0, lon0, lat1, lon1, T):  # type: ignore[no-untyped-de
             u2 = (max(int(r0), int(r1)) - r0) / dr
         if u1 > u2:
             u1, u2 = u2, u1
-        off = linfo[l, 0]
-        best = -INF
-        u_best = 0.0
-        ua = 0.0
-        for piece in range(3):
-            ub = u1 if piece == 0 else (u2 if piece == 1 else 1.0)
-            if ub <= ua:
-                continue
-            um = 0.5 * (ua + ub)
-            i = min(int(r0 + um * dr), rows - 2)
-            j = min(int(c0 + um * dc), cols - 2)
-            ha = _cell_height(h, off, cols, i, j, c0 + ua * dc, r0 + ua * dr)
-            hm = _cell_height(h, off, cols, i, j, c0 + um * dc, r0 + um * dr)
-            hb = _cell_height(h, off, cols, i, j, c0 + ub * dc, r0 + ub * dr)
-            if ha != ha or hm != hm or hb != hb:
-                return bound_segment(lat0, lon0, lat1, lon1, T), NAN
-            if ha > best:
-                best, u_best = ha, ua
-            if hb > best:
-                best, u_best = hb, ub
-            A = 2.0 * (ha - 2.0 * hm + hb)  # h(v) = A v^2 + B v + ha on the piece, v in [0, 1]
-            B = -3.0 * ha + 4.0 * hm - hb
-            if A < 0.0 and 0.0 < -B < -2.0 * A:
-                v = ha - B * B / (4.0 * A)
-                if v > best:
-                    best, u_best = v, ua + (ub - ua) * (-B / (2.0 * A))
-            ua = ub
-        return best, u_best
-    return bound_segment(lat0, lon0, lat1, lon1, T), NAN
+        return l, c0, r0, dc, dr, u1, u2
+    return -1, NAN, NAN, NAN, NAN, NAN, NAN
+
+
+@njit(cache=True, inline="always")
+def piece_heights(l, c0, r0, dc, dr, ua, ub, T):  # type: ignore[no-untyped-def]
+    """Bilinear heights at the start, middle and end of the piece [ua, ub] (one cell)."""
+    linfo = T[3]
+    rows = linfo[l, 1]
+    cols = linfo[l, 2]
+    off = linfo[l, 0]
+    um = 0.5 * (ua + ub)
+    i = min(int(r0 + um * dr), rows - 2)
+    j = min(int(c0 + um * dc), cols - 2)
+    h = T[0]
+    return (
+        _cell_height(h, off, cols, i, j, c0 + ua * dc, r0 + ua * dr),
+        _cell_height(h, off, cols, i, j, c0 + um * dc, r0 + um * dr),
+        _cell_height(h, off, cols, i, j, c0 + ub * dc, r0 + ub * dr),
+    )
+
+
+@njit(cache=True, inline="always")
+def quadratic_extremum(ga, gm, gb, ua, ub, sign):  # type: ignore[no-untyped-def]
+    """Interior extremum of the quadratic through (0, ga), (1/2, gm), (1, gb) on [ua, ub].
+
+    sign = 1 for a maximum, -1 for a minimum. Returns (value, u) or (NaN, NaN) when the
+    extremum is not inside the piece.
+    """
+    A = 2.0 * (ga - 2.0 * gm + gb)  # g(v) = A v^2 + B v + ga, v in [0, 1]
+    B = -3.0 * ga + 4.0 * gm - gb
+    if sign * A < 0.0:  # opens downwards for a maximum, upwards for a minimum
+        v = -B / (2.0 * A)
+        if 0.0 < v < 1.0:
+            return ga - B * B / (4.0 * A), ua + (ub - ua) * v
+    return NAN, NAN
+
+
+@njit(cache=True, inline="always")
+def segment_max_height(lat0, lon0, lat1, lon1, T):  # type: ignore[no-untyped-def]
+    """Exact maximum of the bilinear terrain along a short step (one layer maps both ends).
+
+    Along a straight line the bilinear surface is a quadratic in each cell it crosses
+    (step_pieces), so each piece's maximum is closed-form. Returns (height, u) with u in
+    [0, 1] where along the step it is reached; falls back to the vertex bound and u = NaN
+    when that is not possible (a hole, a layer edge, ends in different layers, long steps).
+    """
+    l, c0, r0, dc, dr, u1, u2 = step_pieces(lat0, lon0, lat1, lon1, T)
+    if l < 0:
+        return bound_segment(lat0, lon0, lat1, lon1, T), NAN
+    best = -INF
+    u_best = 0.0
+    ua = 0.0
+    for piece in range(3):
+        ub = u1 if piece == 0 else (u2 if piece == 1 else 1.0)
+        if ub <= ua:
+            continue
+        ha, hm, hb = piece_heights(l, c0, r0, dc, dr, ua, ub, T)
+        if ha != ha or hm != hm or hb != hb:
+            return bound_segment(lat0, lon0, lat1, lon1, T), NAN
+        if ha > best:
+            best, u_best = ha, ua
+        if hb > best:
+            best, u_best = hb, ub
+        v, u = quadratic_extremum(ha, hm, hb, ua, ub, 1.0)
+        if v > best:
+            best, u_best = v, u
+        ua = ub
+    return best, u_best
 
 
 @njit(cache=True, inline="always")
@@ -321,77 +359,36 @@ def segment_min_clearance(lat0, lon0, lat1, lon1, hr0, hr1, T):  # type: ignore[
     """Smallest (ray height - terrain height) along a short ray step, exactly.
 
     The ray's height is taken as linear between its ends hr0, hr1 (its curvature over a step
-    of a pixel is under a millimetre); the terrain is the bilinear surface, a quadratic per
-    cell crossed, so the clearance is a quadratic per piece. Returns (clearance, u) with u in
-    [0, 1] where it is smallest, or (NaN, NaN) when the step is not that simple (see
-    segment_max_height) and the caller must sample instead.
+    of a pixel is under a millimetre); the terrain is a quadratic per cell crossed, so the
+    clearance is a quadratic per piece. Returns (clearance, u) with u in [0, 1] where it is
+    smallest, or (NaN, NaN) when the step is not that simple (see segment_max_height) and the
+    caller must sample instead.
     """
-    h, _pyr, _pinfo, linfo, params, luts, _body = T
-    for l in range(linfo.shape[0]):
-        c0, r0 = to_pixel(l, lat0, lon0, params, luts, linfo)
-        c1, r1 = to_pixel(l, lat1, lon1, params, luts, linfo)
-        rows = linfo[l, 1]
-        cols = linfo[l, 2]
-        if not (
-            min(c0, c1) >= 0.0
-            and max(c0, c1) <= cols - 1
-            and min(r0, r1) >= 0.0
-            and max(r0, r1) <= rows - 1
-        ):
+    l, c0, r0, dc, dr, u1, u2 = step_pieces(lat0, lon0, lat1, lon1, T)
+    if l < 0:
+        return NAN, NAN
+    best = INF
+    u_best = 0.0
+    ua = 0.0
+    for piece in range(3):
+        ub = u1 if piece == 0 else (u2 if piece == 1 else 1.0)
+        if ub <= ua:
             continue
-        dc = c1 - c0
-        dr = r1 - r0
-        if abs(dc) > 1.0 or abs(dr) > 1.0:
-            break
-        u1 = 1.0
-        u2 = 1.0
-        if int(c0) != int(c1):
-            u1 = (max(int(c0), int(c1)) - c0) / dc
-        if int(r0) != int(r1):
-            u2 = (max(int(r0), int(r1)) - r0) / dr
-        if u1 > u2:
-            u1, u2 = u2, u1
-        off = linfo[l, 0]
-        best = INF
-        u_best = 0.0
-        ua = 0.0
-        for piece in range(3):
-            ub = u1 if piece == 0 else (u2 if piece == 1 else 1.0)
-            if ub <= ua:
-                continue
-            um = 0.5 * (ua + ub)
-            i = min(int(r0 + um * dr), rows - 2)
-            j = min(int(c0 + um * dc), cols - 2)
-            ga = (
-                hr0
-                + ua * (hr1 - hr0)
-                - _cell_height(h, off, cols, i, j, c0 + ua * dc, r0 + ua * dr)
-            )
-            gm = (
-                hr0
-                + um * (hr1 - hr0)
-                - _cell_height(h, off, cols, i, j, c0 + um * dc, r0 + um * dr)
-            )
-            gb = (
-                hr0
-                + ub * (hr1 - hr0)
-                - _cell_height(h, off, cols, i, j, c0 + ub * dc, r0 + ub * dr)
-            )
-            if ga != ga or gm != gm or gb != gb:
-                return NAN, NAN
-            if ga < best:
-                best, u_best = ga, ua
-            if gb < best:
-                best, u_best = gb, ub
-            A = 2.0 * (ga - 2.0 * gm + gb)  # g(v) = A v^2 + B v + ga on the piece
-            B = -3.0 * ga + 4.0 * gm - gb
-            if A > 0.0 and 0.0 < -B < 2.0 * A:
-                v = ga - B * B / (4.0 * A)
-                if v < best:
-                    best, u_best = v, ua + (ub - ua) * (-B / (2.0 * A))
-            ua = ub
-        return best, u_best
-    return NAN, NAN
+        ha, hm, hb = piece_heights(l, c0, r0, dc, dr, ua, ub, T)
+        ga = hr0 + ua * (hr1 - hr0) - ha
+        gm = hr0 + 0.5 * (ua + ub) * (hr1 - hr0) - hm
+        gb = hr0 + ub * (hr1 - hr0) - hb
+        if ga != ga or gm != gm or gb != gb:
+            return NAN, NAN
+        if ga < best:
+            best, u_best = ga, ua
+        if gb < best:
+            best, u_best = gb, ub
+        v, u = quadratic_extremum(ga, gm, gb, ua, ub, -1.0)
+        if v < best:
+            best, u_best = v, u
+        ua = ub
+    return best, u_best
 
 
 @njit(cache=True, inline="always")
