@@ -590,6 +590,92 @@ def sweep_golden(O, U, D, N, lo, hi, best, bx, by, bz, best_rng, curv, T):  # ty
 
 
 @marching_kernel
+def sweep_golden_cells(O, U, D, N, lo, hi, best, bx, by, bz, best_rng, curv, T):  # type: ignore[no-untyped-def]
+    """sweep_golden on a sphere without trigonometry per evaluation.
+
+    Over one step the ground track is a straight line in DEM pixels and the direction from
+    the centre is the normalised chord between the step's ends (errors of micro-pixels), so
+    each evaluation is a bilinear lookup and a square root. Falls back to sweep_golden on an
+    ellipsoid or when the step is not inside one layer.
+    """
+    body = T[6]
+    a = body[0]
+    if body[1] != 0.0:
+        return sweep_golden(O, U, D, N, lo, hi, best, bx, by, bz, best_rng, curv, T)
+    ca = math.cos(lo)
+    sa = math.sin(lo)
+    cb = math.cos(hi)
+    sb = math.sin(hi)
+    u0x = ca * U[0] + sa * D[0]
+    u0y = ca * U[1] + sa * D[1]
+    u0z = ca * U[2] + sa * D[2]
+    u1x = cb * U[0] + sb * D[0]
+    u1y = cb * U[1] + sb * D[1]
+    u1z = cb * U[2] + sb * D[2]
+    la0 = math.asin(max(-1.0, min(1.0, u0z)))
+    lo0 = math.atan2(u0y, u0x)
+    la1 = math.asin(max(-1.0, min(1.0, u1z)))
+    lo1 = math.atan2(u1y, u1x)
+    l, c0, r0, dc, dr, _u1, _u2 = step_pieces(la0, lo0, la1, lo1, T)
+    if l < 0:
+        return sweep_golden(O, U, D, N, lo, hi, best, bx, by, bz, best_rng, curv, T)
+    linfo = T[3]
+    rows = linfo[l, 1]
+    cols = linfo[l, 2]
+    off = linfo[l, 0]
+    h = T[0]
+    va = 0.0
+    vb = 1.0
+    fbest = -INF
+    pbx = pby = pbz = prng = NAN
+    x1 = GOLDEN
+    x2 = 1.0 - GOLDEN
+    f1 = f2 = -INF
+    pending = 0
+    for it in range(GOLDEN_ITERATIONS + 2):
+        # Evaluate the pending point(s): at the start both, then the one that moved.
+        for which in range(2):
+            if it > 0 and which != pending:
+                continue
+            v = x1 if which == 0 else x2
+            c = c0 + v * dc
+            r = r0 + v * dr
+            i = min(int(r), rows - 2)
+            j = min(int(c), cols - 2)
+            ht = _cell_height(h, off, cols, i, j, c, r)
+            dx = u0x + v * (u1x - u0x)
+            dy = u0y + v * (u1y - u0y)
+            dz = u0z + v * (u1z - u0z)
+            k = (a + ht) / math.sqrt(dx * dx + dy * dy + dz * dz)
+            px = k * dx
+            py = k * dy
+            pz = k * dz
+            t, rng = tan_elevation(px, py, pz, O, U)
+            f = t + curv * rng if ht == ht else -INF
+            if f > fbest:
+                fbest, pbx, pby, pbz, prng = f, px, py, pz, rng
+            if which == 0:
+                f1 = f
+            else:
+                f2 = f
+        if (vb - va) * (hi - lo) < 3e-6 * lo:
+            break
+        if f1 >= f2:
+            vb = x2
+            x2, f2 = x1, f1
+            x1 = va + GOLDEN * (vb - va)
+            pending = 0
+        else:
+            va = x1
+            x1, f1 = x2, f2
+            x2 = vb - GOLDEN * (vb - va)
+            pending = 1
+    if fbest > best:
+        return fbest, pbx, pby, pbz, prng
+    return best, bx, by, bz, best_rng
+
+
+@marching_kernel
 def sweep_march(
     O,
     U,
@@ -631,6 +717,8 @@ def sweep_march(
     covered_k = kmax
     fine = 0
     n_cand = 0  # steps (k, k + 1) a crest between the samples could top the best in
+    grade = body[4]  # steepest |dh/ds| of the DEM
+    t_prev = NAN  # tan elevation of the sample at step k, if step k was sampled
     while k < kmax:
         k1 = min(k + (1 << level), kmax)
         if level > 0:
@@ -659,6 +747,7 @@ def sweep_march(
                     skip = tb + curv * phi1 * r_ref <= best
                 if skip:
                     k = k1
+                    t_prev = NAN
                     run = 1
                     level = min(level + 1, MAX_LEVEL)
                     continue
@@ -687,7 +776,19 @@ def sweep_march(
                 bx, by, bz = px, py, pz
                 best_rng = rng
                 run_left = max(run_left, 1)
-        if crest_search and k > 0:
+        t_here = t if has_h else NAN
+        # Cheap first test: from the two samples, the terrain between them can rise at most
+        # at the steepest grade of the DEM (half a step up from the nearer one).
+        maybe = crest_search and k > 0
+        if maybe and t_prev == t_prev and t_here == t_here:
+            half = 0.5 * (track[k1, TR_PHI] - track[k, TR_PHI]) * r_ref
+            s_near = max(track[k, TR_PHI] * r_ref, 1e-3)
+            t_hi = max(t_prev, t_here)
+            # (+ half / a: the body's curvature drops a nearer point less; refraction alike)
+            slack = half / a + 2.0 * curv * half + margin_h / s_near
+            maybe = t_hi + (grade + abs(t_hi)) * half / s_near + slack > best
+        t_prev = t_here
+        if maybe:
             # A crest between the two samples can stand higher than both: if the step's
             # exact highest point, seen from its near end, could beat the best, search it.
             la0, lo0, r0 = track_point(k, U, D, track, tag, a, e2)
@@ -711,28 +812,35 @@ def sweep_march(
                 n_cand += 1
         level = 0 if run_left > 0 else 1
         k = k1
-    for m in range(n_cand):
-        if cand_tb[m] > best:
-            kc = cand_k[m]
-            phi_a = track[kc, TR_PHI]
-            phi_b = track[kc + 1, TR_PHI]
-            if cand_u[m] == cand_u[m] and phi_b - phi_a < 0.02 * phi_a:
-                # The step's highest point (a cell-edge kink or a quadratic's top): far
-                # out the range hardly changes over a step, so the highest point is the most
-                # elevated one to second order. Near the observer a golden-section search.
-                f, px, py, pz, rng = sweep_tan_at(
-                    phi_a + cand_u[m] * (phi_b - phi_a), O, U, D, N, curv, T
-                )
-                if f > best:
-                    best, bx, by, bz, best_rng = f, px, py, pz, rng
-                    best_k = kc + 1
-            else:
-                b0 = best
-                best, bx, by, bz, best_rng = sweep_golden(
-                    O, U, D, N, phi_a, phi_b, best, bx, by, bz, best_rng, curv, T
-                )
-                if best > b0:
-                    best_k = kc + 1
+    # Highest bound first: the first search usually sets a best that dismisses the rest.
+    for _ in range(n_cand):
+        m = 0
+        for q in range(1, n_cand):
+            if cand_tb[q] > cand_tb[m]:
+                m = q
+        if cand_tb[m] <= best:
+            break
+        cand_tb[m] = -INF  # taken
+        kc = cand_k[m]
+        phi_a = track[kc, TR_PHI]
+        phi_b = track[kc + 1, TR_PHI]
+        if cand_u[m] == cand_u[m] and phi_b - phi_a < 0.02 * phi_a:
+            # The step's highest point (a cell-edge kink or a quadratic's top): far
+            # out the range hardly changes over a step, so the highest point is the most
+            # elevated one to second order. Near the observer a golden-section search.
+            f, px, py, pz, rng = sweep_tan_at(
+                phi_a + cand_u[m] * (phi_b - phi_a), O, U, D, N, curv, T
+            )
+            if f > best:
+                best, bx, by, bz, best_rng = f, px, py, pz, rng
+                best_k = kc + 1
+        else:
+            b0 = best
+            best, bx, by, bz, best_rng = sweep_golden_cells(
+                O, U, D, N, phi_a, phi_b, best, bx, by, bz, best_rng, curv, T
+            )
+            if best > b0:
+                best_k = kc + 1
     return best, best_k, bx, by, bz, best_rng, covered_k, fine
 
 

@@ -27,8 +27,22 @@ PackedTerrain = tuple[
     NDArray[np.int64],  # linfo (L, 5): height offset, rows, cols, levels, LUT offset
     NDArray[np.float64],  # params (L, N_PARAMS): mapping parameters
     NDArray[np.float64],  # luts, flattened (nlat, nlon, 2) per LUT layer
-    NDArray[np.float64],  # body: (equatorial radius m, e^2, max |height| m, finest pixel m)
+    NDArray[np.float64],  # body: (radius m, e^2, max |height| m, finest pixel m, max grade)
 ]
+
+
+def _max_grade(layer: DemLayer) -> float:
+    """Steepest |dh/ds| (m/m) the bilinear surface of a layer can have, in any direction.
+
+    Within a cell the gradient is bounded by its edge differences; sqrt(2) covers the
+    diagonal. Holes are skipped.
+    """
+    h = layer.heights_m.astype(np.float64)
+    with np.errstate(invalid="ignore"):
+        dx = np.nanmax(np.abs(np.diff(h, axis=1))) if h.shape[1] > 1 else 0.0
+        dy = np.nanmax(np.abs(np.diff(h, axis=0))) if h.shape[0] > 1 else 0.0
+    g = max(float(np.nan_to_num(dx)), float(np.nan_to_num(dy)))
+    return float(np.sqrt(2.0) * g / layer.pixel_size_m)
 
 
 def pack_layers(layers: Sequence[DemLayer]) -> PackedTerrain:
@@ -42,6 +56,7 @@ def pack_layers(layers: Sequence[DemLayer]) -> PackedTerrain:
     l_parts: list[NDArray[np.float64]] = []
     h_off = p_off = l_off = 0
     max_abs = 0.0
+    max_grade = 0.0
     for i, layer in enumerate(layers):
         rows, cols = layer.shape
         if rows < 2 or cols < 2:
@@ -63,6 +78,7 @@ def pack_layers(layers: Sequence[DemLayer]) -> PackedTerrain:
         finite = layer.heights_m[np.isfinite(layer.heights_m)]
         if finite.size:
             max_abs = max(max_abs, float(np.max(np.abs(finite))))
+        max_grade = max(max_grade, _max_grade(layer))
     body = layers[0].body
     return (
         np.concatenate(h_parts),
