@@ -192,9 +192,10 @@ def run(*, data_dir: Path | None, out: Path, repeats: int = 15) -> str:
         *[f.row() for f in figures],
         "",
         "Anchors: issue 2 sets sweep <= 5 ms and bisection <= 50 ms for 512 points. The sweep "
-        "with its crest search (the default) misses 5 ms: the search is what makes it exact "
-        "between samples (0.35 deg better than plain sampling on SRTM at 90 m range, 0.009 deg "
-        "on GLD100); without it the sweep is within reach of the goal. The paper's "
+        "misses 5 ms. Its crest search (the default; exact between samples: 0.35 deg better "
+        "than plain sampling on SRTM at 90 m range, 0.009 deg on GLD100) costs about a quarter "
+        "over plain half-pixel sampling, which alone also misses it at the far-horizon "
+        "headings (about 115 samples per azimuth there). The paper's "
         "whole PnP pipeline run (horizon prediction included, no image processing) took "
         "0.667 s (EPnP), 8.11 s (SQPnP) and 1.04 s (TDLT) in Python on an M3 MacBook Pro.",
         "The target device is a Cortex-A72 (Raspberry Pi CM4), several times slower per core "
