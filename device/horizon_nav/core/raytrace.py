@@ -13,7 +13,7 @@ from enum import Enum
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from horizon_nav.core import _kernels
+from horizon_nav.core import kernels as _kernels
 from horizon_nav.core.dem.terrain import Terrain
 
 F64 = NDArray[np.float64]

@@ -1,0 +1,578 @@
+"""The sweep: the highest terrain elevation along each azimuth (with the crest search)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from horizon_nav.core.kernels.common import (
+    ELLIPSOID_DEFLECTION,
+    INF,
+    MAX_LEVEL,
+    NAN,
+    marching_kernel,
+    surface_along,
+)
+from horizon_nav.core.kernels.terrain import (
+    cell_height,
+    bound_track,
+    covered_at,
+    height_at,
+    segment_max_height,
+    step_pieces,
+)
+
+TR_PHI, TR_COS, TR_SIN, TR_TAG, TR_LAT, TR_LON, TR_RAD = range(7)
+
+
+@marching_kernel
+def sweep_point_ellipsoid(ux, uy, uz, N, T):  # type: ignore[no-untyped-def]
+    """sweep_point on an ellipsoid (kept out of line: the sphere path stays small)."""
+    body = T[6]
+    a = body[0]
+    e2 = body[1]
+    lat, lon, sx, sy, sz, nx, ny, nz = surface_along(ux, uy, uz, a, e2)
+    h, cov = height_at(lat, lon, T)
+    if not cov or h != h:
+        return cov, False, NAN, NAN, NAN
+    px = sx + h * nx
+    py = sy + h * ny
+    pz = sz + h * nz
+    # Heights lie along the normal, which leaves the plane: pull the point back into it.
+    r = math.sqrt(px * px + py * py + pz * pz)
+    e = (px * N[0] + py * N[1] + pz * N[2]) / r
+    ux -= e * N[0]
+    uy -= e * N[1]
+    uz -= e * N[2]
+    un = math.sqrt(ux * ux + uy * uy + uz * uz)
+    lat, lon, sx, sy, sz, nx, ny, nz = surface_along(ux / un, uy / un, uz / un, a, e2)
+    h, cov = height_at(lat, lon, T)
+    if not cov or h != h:
+        return cov, False, NAN, NAN, NAN
+    return True, True, sx + h * nx, sy + h * ny, sz + h * nz
+
+
+@njit(cache=True, inline="always")
+def sweep_point(c, s, lat, lon, U, D, N, T):  # type: ignore[no-untyped-def]
+    """Terrain point in the vertical plane (U, D) through O, at central angle phi.
+
+    c, s: cos and sin of phi; lat, lon: of the reference-surface point there (from
+    surface_along; the march has them already). Returns (covered, has_height, x, y, z).
+    On an ellipsoid the point is pulled back into the plane (heights lie along the normal,
+    which leaves it).
+    """
+    body = T[6]
+    a = body[0]
+    ux = c * U[0] + s * D[0]
+    uy = c * U[1] + s * D[1]
+    uz = c * U[2] + s * D[2]
+    if body[1] != 0.0:
+        return sweep_point_ellipsoid(ux, uy, uz, N, T)
+    h, cov = height_at(lat, lon, T)
+    if not cov or h != h:
+        return cov, False, NAN, NAN, NAN
+    return True, True, a * ux + h * ux, a * uy + h * uy, a * uz + h * uz
+
+
+@njit(cache=True, inline="always")
+def tan_elevation(px, py, pz, O, U):  # type: ignore[no-untyped-def]
+    vx = px - O[0]
+    vy = py - O[1]
+    vz = pz - O[2]
+    up = vx * U[0] + vy * U[1] + vz * U[2]
+    hz2 = vx * vx + vy * vy + vz * vz - up * up
+    hz = math.sqrt(max(hz2, 1e-30))
+    return up / hz, math.sqrt(vx * vx + vy * vy + vz * vz)
+
+
+@njit(cache=True, inline="always")
+def tan_bound(r_top, r_obs, ca, sa, cb, sb):  # type: ignore[no-untyped-def]
+    """Max over phi in [phi_a, phi_b] of tan(elevation) of a point at radius r_top.
+
+    ca, sa, cb, sb: cos and sin of phi_a and phi_b (0 <= phi_a < phi_b < pi/2). The maximum
+    is at phi* = acos(r_top / r_obs) clamped to the interval, decided on the cosines (no acos).
+    """
+    c = ca
+    s = sa
+    if r_top < r_obs:
+        q = r_top / r_obs  # cos(phi*)
+        if q <= cb:
+            c = cb
+            s = sb
+        elif q < ca:
+            c = q
+            s = math.sqrt(1.0 - q * q)
+    if s <= 0.0:
+        return INF
+    return (r_top * c - r_obs) / (r_top * s)
+
+
+@njit(cache=True, inline="always")
+def track_point(k, U, D, track, tag, a, e2):  # type: ignore[no-untyped-def]
+    """(lat, lon, radius) of the reference surface at step k along the current azimuth.
+
+    The march asks for the same steps repeatedly (block ends, middles, fine samples, the
+    fallback re-run), so each is computed once per azimuth: track[k, TR_TAG] == tag marks
+    it valid.
+    """
+    if track[k, TR_TAG] != tag:
+        c = track[k, TR_COS]
+        s = track[k, TR_SIN]
+        lat, lon, sx, sy, sz, _nx, _ny, _nz = surface_along(
+            c * U[0] + s * D[0], c * U[1] + s * D[1], c * U[2] + s * D[2], a, e2
+        )
+        track[k, TR_LAT] = lat
+        track[k, TR_LON] = lon
+        track[k, TR_RAD] = a if e2 == 0.0 else math.sqrt(sx * sx + sy * sy + sz * sz)
+        track[k, TR_TAG] = tag
+    return track[k, TR_LAT], track[k, TR_LON], track[k, TR_RAD]
+
+
+GOLDEN = 0.3819660112501051  # 2 - golden ratio: the golden-section step
+GOLDEN_ITERATIONS = 28  # shrinks the bracket by 0.618^28 ~ 1e-6
+
+
+@marching_kernel
+def sweep_tan_at(phi, O, U, D, N, curv, T):  # type: ignore[no-untyped-def]
+    """(tan elevation or -inf, x, y, z, slant range) of the terrain at central angle phi."""
+    body = T[6]
+    c = math.cos(phi)
+    s = math.sin(phi)
+    lat, lon, _x, _y, _z, _nx, _ny, _nz = surface_along(
+        c * U[0] + s * D[0], c * U[1] + s * D[1], c * U[2] + s * D[2], body[0], body[1]
+    )
+    cov, has_h, px, py, pz = sweep_point(c, s, lat, lon, U, D, N, T)
+    if not (cov and has_h):
+        return -INF, NAN, NAN, NAN, NAN
+    t, rng = tan_elevation(px, py, pz, O, U)
+    return t + curv * rng, px, py, pz, rng
+
+
+@marching_kernel
+def sweep_golden(O, U, D, N, lo, hi, best, bx, by, bz, best_rng, curv, T):  # type: ignore[no-untyped-def]
+    """Raise (best, point, range) with a golden-section search for the maximum on [lo, hi].
+
+    Between DEM cell edges the bilinear surface is smooth, and at an edge it has a kink that
+    a crest often sits on: fixed sub-samples miss the crest by slope x spacing, which at a
+    100 m range is tenths of a degree. The search converges onto it.
+    """
+    x1 = lo + GOLDEN * (hi - lo)
+    x2 = hi - GOLDEN * (hi - lo)
+    f1, p1x, p1y, p1z, r1 = sweep_tan_at(x1, O, U, D, N, curv, T)
+    f2, p2x, p2y, p2z, r2 = sweep_tan_at(x2, O, U, D, N, curv, T)
+    for _ in range(GOLDEN_ITERATIONS):
+        if hi - lo < 3e-6 * lo:  # the bracket is 3e-6 of the range: elevation error << 1 urad
+            break
+        if f1 >= f2:
+            hi = x2
+            x2, f2, p2x, p2y, p2z, r2 = x1, f1, p1x, p1y, p1z, r1
+            x1 = lo + GOLDEN * (hi - lo)
+            f1, p1x, p1y, p1z, r1 = sweep_tan_at(x1, O, U, D, N, curv, T)
+        else:
+            lo = x1
+            x1, f1, p1x, p1y, p1z, r1 = x2, f2, p2x, p2y, p2z, r2
+            x2 = hi - GOLDEN * (hi - lo)
+            f2, p2x, p2y, p2z, r2 = sweep_tan_at(x2, O, U, D, N, curv, T)
+    if f1 > best:
+        best, bx, by, bz, best_rng = f1, p1x, p1y, p1z, r1
+    if f2 > best:
+        best, bx, by, bz, best_rng = f2, p2x, p2y, p2z, r2
+    return best, bx, by, bz, best_rng
+
+
+@marching_kernel
+def sweep_golden_cells(O, U, D, N, lo, hi, best, bx, by, bz, best_rng, curv, T):  # type: ignore[no-untyped-def]
+    """sweep_golden on a sphere without trigonometry per evaluation.
+
+    Over one step the ground track is a straight line in DEM pixels and the direction from
+    the centre is the normalised chord between the step's ends (errors of micro-pixels), so
+    each evaluation is a bilinear lookup and a square root. Falls back to sweep_golden on an
+    ellipsoid or when the step is not inside one layer.
+    """
+    body = T[6]
+    a = body[0]
+    if body[1] != 0.0:
+        return sweep_golden(O, U, D, N, lo, hi, best, bx, by, bz, best_rng, curv, T)
+    ca = math.cos(lo)
+    sa = math.sin(lo)
+    cb = math.cos(hi)
+    sb = math.sin(hi)
+    u0x = ca * U[0] + sa * D[0]
+    u0y = ca * U[1] + sa * D[1]
+    u0z = ca * U[2] + sa * D[2]
+    u1x = cb * U[0] + sb * D[0]
+    u1y = cb * U[1] + sb * D[1]
+    u1z = cb * U[2] + sb * D[2]
+    la0 = math.asin(max(-1.0, min(1.0, u0z)))
+    lo0 = math.atan2(u0y, u0x)
+    la1 = math.asin(max(-1.0, min(1.0, u1z)))
+    lo1 = math.atan2(u1y, u1x)
+    l, c0, r0, dc, dr, _u1, _u2 = step_pieces(la0, lo0, la1, lo1, T)
+    if l < 0:
+        return sweep_golden(O, U, D, N, lo, hi, best, bx, by, bz, best_rng, curv, T)
+    linfo = T[3]
+    rows = linfo[l, 1]
+    cols = linfo[l, 2]
+    off = linfo[l, 0]
+    h = T[0]
+    va = 0.0
+    vb = 1.0
+    fbest = -INF
+    pbx = pby = pbz = prng = NAN
+    x1 = GOLDEN
+    x2 = 1.0 - GOLDEN
+    f1 = f2 = -INF
+    pending = 0
+    for it in range(GOLDEN_ITERATIONS + 2):
+        # Evaluate the pending point(s): at the start both, then the one that moved.
+        for which in range(2):
+            if it > 0 and which != pending:
+                continue
+            v = x1 if which == 0 else x2
+            c = c0 + v * dc
+            r = r0 + v * dr
+            i = min(int(r), rows - 2)
+            j = min(int(c), cols - 2)
+            ht = cell_height(h, off, cols, i, j, c, r)
+            dx = u0x + v * (u1x - u0x)
+            dy = u0y + v * (u1y - u0y)
+            dz = u0z + v * (u1z - u0z)
+            k = (a + ht) / math.sqrt(dx * dx + dy * dy + dz * dz)
+            px = k * dx
+            py = k * dy
+            pz = k * dz
+            t, rng = tan_elevation(px, py, pz, O, U)
+            f = t + curv * rng if ht == ht else -INF
+            if f > fbest:
+                fbest, pbx, pby, pbz, prng = f, px, py, pz, rng
+            if which == 0:
+                f1 = f
+            else:
+                f2 = f
+        if (vb - va) * (hi - lo) < 3e-6 * lo:
+            break
+        if f1 >= f2:
+            vb = x2
+            x2, f2 = x1, f1
+            x1 = va + GOLDEN * (vb - va)
+            pending = 0
+        else:
+            va = x1
+            x1, f1 = x2, f2
+            x2 = vb - GOLDEN * (vb - va)
+            pending = 1
+    if fbest > best:
+        return fbest, pbx, pby, pbz, prng
+    return best, bx, by, bz, best_rng
+
+
+@marching_kernel
+def sweep_march(
+    O,
+    U,
+    D,
+    N,
+    threshold,
+    kmax,
+    track,
+    tag,
+    r_ref,
+    r_obs,
+    curv,
+    margin_h,
+    cand_k,
+    cand_tb,
+    cand_u,
+    crest_search,
+    T,
+):  # type: ignore[no-untyped-def]
+    """March one azimuth; only terrain above tan(elevation) ``threshold`` is looked at.
+
+    Steps k = 0..kmax at central angles track[k, TR_PHI] (see sweep_kernel).
+    Returns (best tan, step of best (-1 if nothing beat the threshold), x, y, z, slant range,
+    step where the first uncovered sample stopped the march (kmax if none), fine samples).
+    """
+    body = T[6]
+    a = body[0]
+    e2 = body[1]
+    best = threshold
+    best_k = -1
+    bx = by = bz = NAN
+    best_rng = NAN
+    k = 0
+    level = 0
+    # Fine samples left before the next block test, and the length of the next run: close
+    # to the threshold 2-step blocks fail one after another, so the runs double (to 16).
+    run_left = 1
+    run = 1
+    covered_k = kmax
+    fine = 0
+    n_cand = 0  # steps (k, k + 1) a crest between the samples could top the best in
+    grade = body[4]  # steepest |dh/ds| of the DEM
+    t_prev = NAN  # tan elevation of the sample at step k, if step k was sampled
+    while k < kmax:
+        k1 = min(k + (1 << level), kmax)
+        if level > 0:
+            la1, lo1, r1 = track_point(k1, U, D, track, tag, a, e2)
+            if covered_at(la1, lo1, T):
+                la0, lo0, r0 = track_point(k, U, D, track, tag, a, e2)
+                phi0 = track[k, TR_PHI]
+                phi1 = track[k1, TR_PHI]
+                H = bound_track(la0, lo0, la1, lo1, phi1 - phi0, T)
+                skip = H == -INF
+                if not skip:
+                    # Surface radius over the block: exact on a sphere; on an ellipsoid the
+                    # larger end radius (|lat| has no interior minimum on a great-circle arc
+                    # unless it crosses the equator) plus a margin.
+                    r_surf = a
+                    if e2 != 0.0:
+                        r_surf = (a if la0 * la1 <= 0.0 else max(r0, r1)) + 1.0
+                    tb = tan_bound(
+                        r_surf + H + margin_h,
+                        r_obs,
+                        track[k, TR_COS],
+                        track[k, TR_SIN],
+                        track[k1, TR_COS],
+                        track[k1, TR_SIN],
+                    )
+                    skip = tb + curv * phi1 * r_ref <= best
+                if skip:
+                    k = k1
+                    t_prev = NAN
+                    run = 1
+                    level = min(level + 1, MAX_LEVEL)
+                    continue
+            level -= 1
+            if level == 0:
+                run_left = run
+                run = min(2 * run, 16)
+            continue
+        la, lo, _r = track_point(k1, U, D, track, tag, a, e2)
+        cov, has_h, px, py, pz = sweep_point(
+            track[k1, TR_COS], track[k1, TR_SIN], la, lo, U, D, N, T
+        )
+        fine += 1
+        if not cov:
+            covered_k = k
+            break
+        # A sample that raised the best is likely followed by more (a slope rising into
+        # view): test no block then, just take the next sample.
+        run_left -= 1
+        if has_h:
+            t, rng = tan_elevation(px, py, pz, O, U)
+            t += curv * rng
+            if t > best:
+                best = t
+                best_k = k1
+                bx, by, bz = px, py, pz
+                best_rng = rng
+                run_left = max(run_left, 1)
+        t_here = t if has_h else NAN
+        # Cheap first test: from the two samples, the terrain between them can rise at most
+        # at the steepest grade of the DEM (half a step up from the nearer one).
+        maybe = crest_search and k > 0
+        if maybe and t_prev == t_prev and t_here == t_here:
+            half = 0.5 * (track[k1, TR_PHI] - track[k, TR_PHI]) * r_ref
+            s_near = max(track[k, TR_PHI] * r_ref, 1e-3)
+            t_hi = max(t_prev, t_here)
+            # (+ half / a: the body's curvature drops a nearer point less; refraction alike)
+            slack = half / a + 2.0 * curv * half + margin_h / s_near
+            maybe = t_hi + (grade + abs(t_hi)) * half / s_near + slack > best
+        t_prev = t_here
+        if maybe:
+            # A crest between the two samples can stand higher than both: if the step's
+            # exact highest point, seen from its near end, could beat the best, search it.
+            la0, lo0, r0 = track_point(k, U, D, track, tag, a, e2)
+            hmax, u_max = segment_max_height(la0, lo0, la, lo, T)
+            r_surf = a if e2 == 0.0 else max(r0, _r) + 1.0
+            tb = tan_bound(
+                r_surf + hmax + margin_h,
+                r_obs,
+                track[k, TR_COS],
+                track[k, TR_SIN],
+                track[k1, TR_COS],
+                track[k1, TR_SIN],
+            )
+            tb += curv * track[k1, TR_PHI] * r_ref
+            if tb > best:
+                # Searched after the march, when the best is known and most steps can be
+                # dismissed by their bound alone.
+                cand_k[n_cand] = k
+                cand_tb[n_cand] = tb
+                cand_u[n_cand] = u_max
+                n_cand += 1
+        level = 0 if run_left > 0 else 1
+        k = k1
+    # Highest bound first: the first search usually sets a best that dismisses the rest.
+    for _ in range(n_cand):
+        m = 0
+        for q in range(1, n_cand):
+            if cand_tb[q] > cand_tb[m]:
+                m = q
+        if cand_tb[m] <= best:
+            break
+        cand_tb[m] = -INF  # taken
+        kc = cand_k[m]
+        phi_a = track[kc, TR_PHI]
+        phi_b = track[kc + 1, TR_PHI]
+        if cand_u[m] == cand_u[m] and phi_b - phi_a < 0.02 * phi_a:
+            # The step's highest point (a cell-edge kink or a quadratic's top): far
+            # out the range hardly changes over a step, so the highest point is the most
+            # elevated one to second order. Near the observer a golden-section search.
+            f, px, py, pz, rng = sweep_tan_at(
+                phi_a + cand_u[m] * (phi_b - phi_a), O, U, D, N, curv, T
+            )
+            if f > best:
+                best, bx, by, bz, best_rng = f, px, py, pz, rng
+                best_k = kc + 1
+        else:
+            b0 = best
+            best, bx, by, bz, best_rng = sweep_golden_cells(
+                O, U, D, N, phi_a, phi_b, best, bx, by, bz, best_rng, curv, T
+            )
+            if best > b0:
+                best_k = kc + 1
+    return best, best_k, bx, by, bz, best_rng, covered_k, fine
+
+
+@marching_kernel
+def sweep_refine(O, U, D, N, lo, hi, m_max, best, bx, by, bz, best_rng, curv, T):  # type: ignore[no-untyped-def]
+    """Raise (best, point, range) with the samples at phi = lo + (hi - lo) m / m_max."""
+    body = T[6]
+    a = body[0]
+    e2 = body[1]
+    # Equal steps: rotate (cos, sin) by a fixed angle instead of evaluating them each time
+    # (the rounding this accumulates over a few dozen steps is ~1e-15 rad).
+    c = math.cos(lo)
+    s = math.sin(lo)
+    cd = math.cos((hi - lo) / m_max)
+    sd = math.sin((hi - lo) / m_max)
+    for m in range(m_max + 1):
+        if m > 0:
+            c, s = c * cd - s * sd, s * cd + c * sd
+        lat, lon, _x, _y, _z, _nx, _ny, _nz = surface_along(
+            c * U[0] + s * D[0], c * U[1] + s * D[1], c * U[2] + s * D[2], a, e2
+        )
+        cov, has_h, px, py, pz = sweep_point(c, s, lat, lon, U, D, N, T)
+        if cov and has_h:
+            t, rng = tan_elevation(px, py, pz, O, U)
+            t += curv * rng
+            if t > best:
+                best = t
+                bx, by, bz = px, py, pz
+                best_rng = rng
+    return best, bx, by, bz, best_rng
+
+
+@njit(cache=True, error_model="numpy")
+def sweep_kernel(O, U, Ds, step_m, max_range_m, refraction_k, refine, crest_search, T):  # type: ignore[no-untyped-def]
+    """Highest terrain elevation along each azimuth.
+
+    O: (3,) observer; U: (3,) radial up at O; Ds: (N, 3) unit horizontal directions.
+    Returns (N, 8): tan(el) (apparent, with refraction), slant range, x, y, z, covered range
+    (arc length at which the first uncovered sample stopped the march, or max range),
+    fine samples taken, and a status (0 ok, 1 no terrain seen).
+
+    Neighbouring azimuths see similar horizons, so each march first looks only above the
+    previous azimuth's elevation less a margin (everything lower is skipped by the pyramid);
+    if nothing there beats it, the march is redone without the threshold. Exact either way.
+    """
+    body = T[6]
+    a = body[0]
+    e2 = body[1]
+    hmax_abs = body[2]
+    r_obs = math.sqrt(O[0] * O[0] + O[1] * O[1] + O[2] * O[2])
+    r_ref = a if e2 == 0.0 else r_obs  # arc length <-> central angle; exact on the sphere
+    dphi = step_m / r_ref
+    phi_max = max_range_m / r_ref
+    curv = refraction_k / (2.0 * a)
+    margin_h = 2.0 * ELLIPSOID_DEFLECTION * hmax_abs if e2 != 0.0 else 0.0
+    # The march steps on the grid phi_k = k dphi (the last step ends at phi_max): every
+    # azimuth uses the same angles, so their cosines and sines are tabulated once.
+    kmax = max(math.ceil((phi_max - 1e-15) / dphi), 0)
+    # One row per step (one cache line): the angle, its cos and sin, and the per-azimuth
+    # memo of track_point.
+    track = np.empty((kmax + 1, 7))
+    for k in range(kmax + 1):
+        phi = min(k * dphi, phi_max)
+        track[k, TR_PHI] = phi
+        track[k, TR_COS] = math.cos(phi)
+        track[k, TR_SIN] = math.sin(phi)
+        track[k, TR_TAG] = -1.0
+    n = Ds.shape[0]
+    out = np.full((n, 8), NAN)
+    N = np.empty(3)
+    cand_k = np.empty(kmax + 1, dtype=np.int64)
+    cand_tb = np.empty(kmax + 1)
+    cand_u = np.empty(kmax + 1)
+    prev = -INF
+    for i in range(n):
+        D = Ds[i]
+        N[0] = U[1] * D[2] - U[2] * D[1]
+        N[1] = U[2] * D[0] - U[0] * D[2]
+        N[2] = U[0] * D[1] - U[1] * D[0]
+        close = i > 0 and (Ds[i - 1, 0] * D[0] + Ds[i - 1, 1] * D[1] + Ds[i - 1, 2] * D[2]) > 0.9994
+        threshold = prev - 0.0005 if close and prev > -INF else -INF
+        best, best_k, bx, by, bz, best_rng, covered_k, fine = sweep_march(
+            O,
+            U,
+            D,
+            N,
+            threshold,
+            kmax,
+            track,
+            i,
+            r_ref,
+            r_obs,
+            curv,
+            margin_h,
+            cand_k,
+            cand_tb,
+            cand_u,
+            crest_search,
+            T,
+        )
+        if best_k < 0 and threshold > -INF:
+            best, best_k, bx, by, bz, best_rng, covered_k, fine2 = sweep_march(
+                O,
+                U,
+                D,
+                N,
+                -INF,
+                kmax,
+                track,
+                i,
+                r_ref,
+                r_obs,
+                curv,
+                margin_h,
+                cand_k,
+                cand_tb,
+                cand_u,
+                crest_search,
+                T,
+            )
+            fine += fine2
+        covered_to = track[covered_k, TR_PHI]
+        if best_k >= 0 and refine > 0:
+            # Local refinement: the discrete maximum sits within one step of the true one.
+            lo = max(track[best_k, TR_PHI] - dphi, dphi * 1e-3)
+            hi = min(track[best_k, TR_PHI] + dphi, covered_to)
+            best, bx, by, bz, best_rng = sweep_refine(
+                O, U, D, N, lo, hi, 2 * refine, best, bx, by, bz, best_rng, curv, T
+            )
+            best, bx, by, bz, best_rng = sweep_golden(
+                O, U, D, N, lo, hi, best, bx, by, bz, best_rng, curv, T
+            )
+        prev = best if best_k >= 0 else -INF
+        out[i, 0] = best if best_k >= 0 else NAN
+        out[i, 1] = best_rng
+        out[i, 2] = bx
+        out[i, 3] = by
+        out[i, 4] = bz
+        out[i, 5] = covered_to * r_ref
+        out[i, 6] = fine
+        out[i, 7] = 0.0 if best_k >= 0 else 1.0
+    return out
