@@ -16,8 +16,8 @@ from horizon_nav.core.kernels.common import (
     surface_along,
 )
 from horizon_nav.core.kernels.terrain import (
-    cell_height,
     bound_track,
+    cell_height,
     covered_at,
     height_at,
     segment_max_height,
