@@ -102,7 +102,7 @@ def run(*, data_dir: Path | None, out: Path, repeats: int = 15) -> str:
     if not dem.exists():
         raise FileNotFoundError(f"benchmark DEM {dem} missing; pass --data or set HORIZON_NAV_DATA")
     figures: list[Figure] = []
-    progress = tqdm(total=8, desc="bench", unit="figure")
+    progress = tqdm(total=9, desc="bench", unit="figure")
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     load = _time(
         lambda: load_site_terrain([dem], lat_deg=SITE[0], lon_deg=SITE[1], radius_m=151_000.0),
@@ -157,6 +157,33 @@ def run(*, data_dir: Path | None, out: Path, repeats: int = 15) -> str:
             )
         )
         progress.update()
+    # Compiled vs vectorised numpy on the same job: bilinear heights at 1M points.
+    from horizon_nav.core.raytrace import terrain_heights
+
+    rng = np.random.default_rng(0)
+    lat_s = np.radians(SITE[0] + rng.uniform(-0.5, 0.5, 1_000_000))
+    lon_s = np.radians(SITE[1] + rng.uniform(-0.5, 0.5, 1_000_000))
+    layer = terrain.layers[0]
+    t_numpy = _time(lambda: layer.sample(lat_s, lon_s), max(3, repeats // 5))
+    t_numba = _time(lambda: terrain_heights(terrain, lat_s, lon_s), max(3, repeats // 5))
+    figures.append(
+        Figure(
+            "bilinear heights at 1M points, numpy (vectorised)",
+            t_numpy,
+            None,
+            "reference for the ratio",
+        )
+    )
+    figures.append(
+        Figure(
+            f"bilinear heights at 1M points, numba kernel "
+            f"({statistics.median(t_numpy) / statistics.median(t_numba):.1f}x numpy)",
+            t_numba,
+            None,
+            "the kernels' sampling",
+        )
+    )
+    progress.update()
     rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     gen = _time(lambda: generate_lunar_terrain(ProceduralTerrainOptions()), 2)
     figures.append(
