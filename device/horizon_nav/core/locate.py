@@ -68,6 +68,9 @@ class LocateOptions:
     predicted_points: int = 512
     fov_widening: float = 1.25
     horizon: HorizonOptions = HorizonOptions(method="sweep")
+    # A pose below the ground sees no horizon: lift it to this height above the DEM first
+    # (the user stands on the surface). None leaves the pose alone.
+    lift_to_height_above_ground_m: float | None = 1.7
 
     def __post_init__(self) -> None:
         if self.bootstrap_iterations < 1:
@@ -152,6 +155,7 @@ def locate(
     last: PnPResult | None = None
     for _ in range(options.bootstrap_iterations):
         t0 = timer() if timer else None
+        pose = _lift_above_ground(terrain, pose, options.lift_to_height_above_ground_m)
         predicted = predict_camera_horizon(
             terrain,
             p_cam_body=pose.p_cam_body,
@@ -221,6 +225,22 @@ def locate(
         steps=tuple(steps),
         elapsed_s=elapsed,
     )
+
+
+def _lift_above_ground(terrain: Terrain, pose: Pose, height_m: float | None) -> Pose:
+    """The pose moved straight up to ``height_m`` above the DEM if it is below that."""
+    if height_m is None:
+        return pose
+    from horizon_nav.core.frames import geodetic_to_body
+    from horizon_nav.core.raytrace import terrain_heights
+
+    lat, lon, h = body_to_geodetic(pose.p_cam_body, terrain.body)
+    ground, _covered = terrain_heights(terrain, np.atleast_1d(lat), np.atleast_1d(lon))
+    g = float(ground[0])
+    if not math.isfinite(g) or float(h) >= g + height_m:
+        return pose
+    p = geodetic_to_body(float(lat), float(lon), g + height_m, terrain.body)
+    return Pose.from_camera_position(p, pose.R_cam_from_body)
 
 
 def _in_widened_view(

@@ -75,8 +75,9 @@ class IcpOptions:
         if self.max_iterations < 1:
             raise ValueError(f"max_iterations must be >= 1, got {self.max_iterations}")
         if not self.max_distance_px > 0.0:
-            raise ValueError(f"max_distance_px must be > 0 (inf disables), got "
-                             f"{self.max_distance_px}")  # fmt: skip
+            raise ValueError(
+                f"max_distance_px must be > 0 (inf disables), got {self.max_distance_px}"
+            )
         for name in ("pixel_sigma_px", "step_tol_m", "step_tol_rad"):
             _positive(name, getattr(self, name))
 
@@ -185,8 +186,9 @@ class GncOptions:
         if not 0.0 <= self.min_pair_weight < 1.0:
             raise ValueError(f"min_pair_weight must be in [0, 1), got {self.min_pair_weight}")
         if not (self.projection_rtol >= 0.0 and math.isfinite(self.projection_rtol)):
-            raise ValueError(f"projection_rtol must be finite and >= 0, got "
-                             f"{self.projection_rtol}")  # fmt: skip
+            raise ValueError(
+                f"projection_rtol must be finite and >= 0, got {self.projection_rtol}"
+            )
 
     def mu_schedule(self) -> tuple[float, ...]:
         """The control values (px^-2) the iterations run at, in order."""
