@@ -159,7 +159,7 @@ class GncOptions:
     """
 
     mu_initial: float = 1e-3
-    mu_factor: float = 1.5
+    mu_factor: float = 1.05
     mu_increment: float = 0.0
     mu_final: float = 0.5
     kernel: Literal["truncated", "dense"] = "truncated"
@@ -186,9 +186,7 @@ class GncOptions:
         if not 0.0 <= self.min_pair_weight < 1.0:
             raise ValueError(f"min_pair_weight must be in [0, 1), got {self.min_pair_weight}")
         if not (self.projection_rtol >= 0.0 and math.isfinite(self.projection_rtol)):
-            raise ValueError(
-                f"projection_rtol must be finite and >= 0, got {self.projection_rtol}"
-            )
+            raise ValueError(f"projection_rtol must be finite and >= 0, got {self.projection_rtol}")
 
     def mu_schedule(self) -> tuple[float, ...]:
         """The control values (px^-2) the iterations run at, in order."""

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -152,6 +151,3 @@ class AssociationResult:
     def n_accepted(self) -> int:
         """Number of accepted steps."""
         return sum(1 for it in self.iterations if it.accepted)
-
-
-NAN = math.nan
