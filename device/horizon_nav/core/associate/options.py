@@ -139,8 +139,9 @@ class GncOptions:
     would pull every model point to the image centre), then ``mu <- mu * mu_factor +
     mu_increment`` while ``mu < mu_final`` (paper's Algorithm 1). The paper writes
     ``mu <- mu + delta_mu`` without a value; its SoftPOSIT source grows its control parameter
-    geometrically. Defaults ``mu_factor`` 1.5 and ``mu_increment`` 0: 16 iterations from 1e-3
-    up to 0.44 (the next value, 0.66, has passed ``mu_final`` 0.5, where the paper stops).
+    geometrically. Defaults ``mu_factor`` 1.05 (SoftPOSIT's) and ``mu_increment`` 0: 128
+    iterations from 1e-3 until ``mu`` passes ``mu_final`` 0.5, where the paper stops (1.5, 16
+    iterations, failed most synthetic seeds by hundreds of metres).
     ``mu_factor=1`` with ``mu_increment > 0`` is the additive schedule.
 
     Kernel: ``kernel`` (default ``"truncated"``): pairs whose weight
