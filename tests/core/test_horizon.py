@@ -241,3 +241,32 @@ def test_surface_normal_and_height_below_a_body_point() -> None:
     assert bool(covered) and float(np.asarray(h).reshape(-1)[0]) == pytest.approx(
         0.1 * math.radians(0.01) * R * math.cos(math.radians(LAT0)), rel=1e-3
     )
+
+
+def test_prediction_along_observed_pixels(gld100_path: Path) -> None:
+    """At the true pose each observed pixel's own prediction lands back on it."""
+    from horizon_nav.core.horizon.predict import predict_along_pixels
+
+    terrain, obs = _site(gld100_path, 25.5, 30.5)
+    cam = paper_camera()
+    R = R_cam_from_enu(math.radians(135.0), math.radians(10.0)) @ obs.R_enu_from_body
+    truth = predict_camera_horizon(
+        terrain,
+        p_cam_body=obs.p_body,
+        R_cam_from_body=R,
+        camera=cam,
+        n_points=128,
+        fov_widening=1.0,
+    )
+    uv = truth.image_px[truth.in_image]
+    pred = predict_along_pixels(
+        terrain,
+        p_cam_body=obs.p_body,
+        R_cam_from_body=R,
+        camera=cam,
+        uv_px=uv,
+        options=HorizonOptions(method="bisect"),
+    )
+    n = uv.shape[0]
+    assert pred.image_px.shape[0] > n  # the widened margins add points
+    assert np.max(np.abs(pred.image_px[:n] - uv)) < 0.05  # px: same azimuth, same horizon

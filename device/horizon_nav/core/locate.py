@@ -21,7 +21,11 @@ from numpy.typing import ArrayLike, NDArray
 from horizon_nav.core.camera import CameraModel
 from horizon_nav.core.dem.terrain import Terrain
 from horizon_nav.core.frames import body_to_geodetic
-from horizon_nav.core.horizon.predict import HorizonOptions, predict_camera_horizon
+from horizon_nav.core.horizon.predict import (
+    HorizonOptions,
+    predict_along_pixels,
+    predict_camera_horizon,
+)
 from horizon_nav.core.pnp import PnPResult, Pose
 
 F64 = NDArray[np.float64]
@@ -60,7 +64,8 @@ class LocateOptions:
     """bootstrap_iterations: predict-associate-solve rounds (the paper's 20).
 
     convergence_m: stop early when an iteration moves the position less than this.
-    predicted_points: horizon points predicted per iteration across the widened FOV.
+    predicted_points: horizon points predicted per iteration across the widened FOV (when
+    predict_along_observed is off).
     """
 
     bootstrap_iterations: int = 20
@@ -71,6 +76,11 @@ class LocateOptions:
     # A pose below the ground sees no horizon: lift it to this height above the DEM first
     # (the user stands on the surface). None leaves the pose alone.
     lift_to_height_above_ground_m: float | None = 1.7
+    # True: the paper's prediction, one model point in the vertical plane of each observed
+    # pixel (plus the widened margins). Off by default: with it, same-azimuth pairs hold the
+    # pose near the prior (measured on GLD100, see the issue 3 notes). False samples
+    # predicted_points evenly across the widened FOV.
+    predict_along_observed: bool = False
 
     def __post_init__(self) -> None:
         if self.bootstrap_iterations < 1:
@@ -156,15 +166,26 @@ def locate(
     for _ in range(options.bootstrap_iterations):
         t0 = timer() if timer else None
         pose = _lift_above_ground(terrain, pose, options.lift_to_height_above_ground_m)
-        predicted = predict_camera_horizon(
-            terrain,
-            p_cam_body=pose.p_cam_body,
-            R_cam_from_body=pose.R_cam_from_body,
-            camera=camera,
-            n_points=options.predicted_points,
-            fov_widening=options.fov_widening,
-            options=options.horizon,
-        )
+        if options.predict_along_observed:
+            predicted = predict_along_pixels(
+                terrain,
+                p_cam_body=pose.p_cam_body,
+                R_cam_from_body=pose.R_cam_from_body,
+                camera=camera,
+                uv_px=uv,
+                fov_widening=options.fov_widening,
+                options=options.horizon,
+            )
+        else:
+            predicted = predict_camera_horizon(
+                terrain,
+                p_cam_body=pose.p_cam_body,
+                R_cam_from_body=pose.R_cam_from_body,
+                camera=camera,
+                n_points=options.predicted_points,
+                fov_widening=options.fov_widening,
+                options=options.horizon,
+            )
         model = predicted.p_body[
             _in_widened_view(predicted.image_px, predicted.profile.ok, camera, options.fov_widening)
         ]

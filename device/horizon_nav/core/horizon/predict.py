@@ -298,3 +298,49 @@ def predict_camera_horizon(
     uv, seen = camera.project_with_mask(p_cam)  # also rejects points past a distortion fold
     inside = seen & prof.ok
     return CameraHorizon(image_px=uv, p_body=prof.p_body, in_image=inside, profile=prof)
+
+
+def predict_along_pixels(
+    terrain: Terrain,
+    *,
+    p_cam_body: ArrayLike,
+    R_cam_from_body: ArrayLike,
+    camera: CameraModel,
+    uv_px: ArrayLike,
+    fov_widening: float = 1.25,
+    options: HorizonOptions = HorizonOptions(),
+) -> CameraHorizon:
+    """The paper's prediction: one 3-D horizon point per observed horizon pixel.
+
+    Each observed pixel (N, 2) gives a ray; the horizon is predicted in the vertical plane of
+    that ray (the bisection starts from the ray's own elevation), so predicted and observed
+    points share their azimuths. Points are added on both sides out to the horizontal FOV
+    widened by ``fov_widening`` (at the observed points' mean spacing), so that a shifted
+    horizon still has partners.
+    """
+    uv = np.asarray(uv_px, dtype=np.float64)
+    if uv.ndim != 2 or uv.shape[1] != 2 or uv.shape[0] < 2:
+        raise ValueError(f"uv_px must be (N >= 2, 2), got {uv.shape}")
+    R = np.asarray(R_cam_from_body, dtype=np.float64).reshape(3, 3)
+    obs = observer_at(terrain, p_cam_body)
+    rays_enu = (camera.unproject(uv) @ R) @ obs.R_enu_from_body.T
+    az = np.arctan2(rays_enu[:, 0], rays_enu[:, 1])
+    el = np.arctan2(rays_enu[:, 2], np.hypot(rays_enu[:, 0], rays_enu[:, 1]))
+    boresight = obs.R_enu_from_body @ R[2]
+    az_c = math.atan2(boresight[0], boresight[1])
+    rel = np.angle(np.exp(1j * (az - az_c)))
+    half = 0.5 * camera.hfov_rad * fov_widening
+    spacing = max(float(np.ptp(rel)) / max(uv.shape[0] - 1, 1), 1e-6)
+    left = np.arange(rel.min() - spacing, -half, -spacing)
+    right = np.arange(rel.max() + spacing, half, spacing)
+    extra = np.concatenate([left, right])
+    az_all = np.concatenate([az, az_c + extra])
+    el_all = np.concatenate([el, np.full(extra.size, float(np.median(el)))])
+    prof = horizon_profile(
+        terrain, obs, np.mod(az_all, 2 * np.pi), options, start_elevation_rad=el_all
+    )
+    p_cam = (prof.p_body - obs.p_body) @ R.T
+    uv_pred, seen = camera.project_with_mask(p_cam)
+    return CameraHorizon(
+        image_px=uv_pred, p_body=prof.p_body, in_image=seen & prof.ok, profile=prof
+    )
