@@ -11,9 +11,13 @@ help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
 
 setup: ## install uv (if missing) and the locked Python environment
-	@command -v uv >/dev/null 2>&1 || [ -x "$(HOME)/.local/bin/uv" ] || \
-	  (python3 -m pip install --user --quiet uv 2>/dev/null || \
-	   python3 -m pip install --user --quiet --break-system-packages uv)
+	@command -v uv >/dev/null 2>&1 || [ -x "$(HOME)/.local/bin/uv" ] || { \
+	  python3 -m pip --version >/dev/null 2>&1 || { \
+	    echo "installing pip (Debian: python3-pip) to get uv"; \
+	    if [ "$$(id -u)" = 0 ]; then apt-get update -qq && apt-get install -y -qq python3-pip; \
+	    else sudo apt-get install -y -qq python3-pip; fi; }; \
+	  python3 -m pip install --user --quiet uv 2>/dev/null || \
+	  python3 -m pip install --user --quiet --break-system-packages uv; }
 	$(UV) sync --frozen
 
 demo: setup ## the main job: built-in terrain -> horizon prediction -> plots in demo_out/
