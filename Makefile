@@ -33,6 +33,7 @@ typecheck: setup ## mypy --strict on horizon_nav.core
 	$(RUN) mypy
 
 pytest: setup ## the test suite (real data from $$HORIZON_NAV_DATA)
+	$(RUN) python -m horizon_nav.core.kernels.warmup  # compile once, before parallel workers
 	$(RUN) pytest -n 2 --durations=10
 
 bench: setup ## benchmarks -> BENCHMARKS.md
