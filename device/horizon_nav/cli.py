@@ -118,7 +118,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog="horizon-nav",
         description=(
             "Horizon Nav: locate yourself on the Moon (or rugged Earth terrain) from the stars "
-            "and the horizon. This build has the terrain core and horizon prediction."
+            "and the horizon. The command line offers horizon prediction; the solvers and the fix "
+            "pipeline are library code so far (horizon_nav.core.pnp, .associate, .locate)."
         ),
         formatter_class=_Formatter,
         epilog=EPILOG,

@@ -140,6 +140,25 @@ def pyramid_max(l, c_lo, c_hi, r_lo, r_hi, pyr, pinfo, linfo):  # type: ignore[n
 
 
 @njit(cache=True, inline="always")
+def padded_box_bound(l, c0, r0, c1, r1, pad, pyr, pinfo, linfo):  # type: ignore[no-untyped-def]
+    """Pyramid bound over the box of two pixel points grown by ``pad``; an end outside a LUT
+    (NaN) makes it conservative: the whole layer (its top cell)."""
+    box = pyramid_max(
+        l,
+        min(c0, c1) - pad,
+        max(c0, c1) + pad,
+        min(r0, r1) - pad,
+        max(r0, r1) + pad,
+        pyr,
+        pinfo,
+        linfo,
+    )
+    unmapped = not (c0 == c0 and c1 == c1)
+    whole = pyr[pinfo[l, linfo[l, 3] - 1, 0]] if unmapped else -INF
+    return max(box, whole)
+
+
+@njit(cache=True, inline="always")
 def bound_track(lat0, lon0, lat1, lon1, arc, T):  # type: ignore[no-untyped-def]
     """Upper bound of terrain height over a great-circle track between two points.
 
@@ -155,20 +174,7 @@ def bound_track(lat0, lon0, lat1, lon1, arc, T):  # type: ignore[no-untyped-def]
         # (measured on lat/lon grids to 80 deg latitude); pad by twice that, plus 5% and one
         # pixel for the projection and the sub-pixel footprint.
         pad = 1.0 + (0.05 + 0.25 * arc) * max(abs(c1 - c0), abs(r1 - r0))
-        box = pyramid_max(
-            l,
-            min(c0, c1) - pad,
-            max(c0, c1) + pad,
-            min(r0, r1) - pad,
-            max(r0, r1) + pad,
-            pyr,
-            pinfo,
-            linfo,
-        )
-        # An end outside a LUT (NaN): be conservative, use the whole layer (its top cell).
-        unmapped = not (c0 == c0 and c1 == c1)
-        whole = pyr[pinfo[l, linfo[l, 3] - 1, 0]] if unmapped else -INF
-        best = max(best, max(box, whole))
+        best = max(best, padded_box_bound(l, c0, r0, c1, r1, pad, pyr, pinfo, linfo))
     return best
 
 
@@ -196,18 +202,7 @@ def bound_segment(lat0, lon0, lat1, lon1, T):  # type: ignore[no-untyped-def]
         if unmapped or (i1 - i0) * (j1 - j0) > 16:
             # Outside a LUT, or a long step: the pyramid bound (whole layer when unmapped).
             pad = 1.0 + 0.05 * max(abs(c1 - c0), abs(r1 - r0))
-            box = pyramid_max(
-                l,
-                min(c0, c1) - pad,
-                max(c0, c1) + pad,
-                min(r0, r1) - pad,
-                max(r0, r1) + pad,
-                pyr,
-                pinfo,
-                linfo,
-            )
-            whole = pyr[pinfo[l, linfo[l, 3] - 1, 0]] if unmapped else -INF
-            best = max(best, max(box, whole))
+            best = max(best, padded_box_bound(l, c0, r0, c1, r1, pad, pyr, pinfo, linfo))
             continue
         # Level 0 of the pyramid: the heights with holes as -inf.
         off = pinfo[l, 0, 0]
