@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -113,13 +114,99 @@ def _add_bench(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     p.add_argument("--repeats", type=int, default=15, help="timed repetitions per figure")
 
 
+BATCH_EPILOG = """\
+example (the paper's set-up, GLD100 118 m, 2,500 runs):
+  horizon-nav batch --dem ../shared/data/moon/gld100_taurus_serenitatis_18N30N_24E36E.tif \\
+      --region 25 26 30 31 --runs 2500 --solver tdlt --workers 2 \\
+      --json tdlt.json --report report/
+
+Each run: a random site in the region, the observer 1.7 m above the DEM, the paper's camera
+(1024 x 1024 px, 30 deg) level at a random azimuth; the horizon ray-traced at the true pose
+plus pixel noise is the observation; the prior is offset in the true camera frame's x and z.
+The fix comes from locate_profile (surface-constrained horizon-profile fit, then the chosen
+solver). Runs draw from (seed, run index): the same seed gives the same runs for any
+--workers or --scheduler. Errors are in the true camera frame (x right, y down, z boresight)
+and the local horizontal plane. --report DIR writes the paper's figures and a summary.md.
+"""
+
+
+def _add_batch(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser(
+        "batch",
+        help="the paper's batch analysis: many simulated fixes, statistics and figures",
+        formatter_class=_Formatter,
+        description="Monte Carlo of the fix pipeline over random sites in a region.",
+        epilog=BATCH_EPILOG,
+    )
+    p.add_argument("--dem", required=True, metavar="PATH", help="truth DEM (observations)")
+    p.add_argument(
+        "--region",
+        nargs=4,
+        type=float,
+        required=True,
+        metavar=("LATMIN", "LATMAX", "LONMIN", "LONMAX"),
+        help="sites are drawn uniformly in this box (deg)",
+    )
+    p.add_argument("--runs", type=int, required=True, metavar="N", help="number of runs")
+    p.add_argument(
+        "--solver",
+        choices=["tdlt", "epnp", "sqpnp"],
+        default="tdlt",
+        help="final pose solver: tdlt holds the attitude, epnp/sqpnp solve 6 DOF",
+    )
+    p.add_argument(
+        "--perturb-m",
+        type=float,
+        default=500.0,
+        help="prior offset in camera x and z: uniform +-this (or Gaussian sigma)",
+    )
+    p.add_argument(
+        "--prior",
+        choices=["uniform", "gaussian"],
+        default="uniform",
+        help="distribution of the prior offset",
+    )
+    p.add_argument(
+        "--pixel-noise-px", type=float, default=0.1, help="observed pixel noise, 1 sigma"
+    )
+    p.add_argument(
+        "--attitude-noise-arcsec",
+        type=float,
+        default=0.0,
+        help="attitude error given to the solver, 1 sigma per axis (25 = realistic)",
+    )
+    p.add_argument(
+        "--map-dem",
+        metavar="PATH",
+        help="predict from this DEM instead of --dem (the realistic case)",
+    )
+    p.add_argument(
+        "--observed-points", type=int, default=512, help="observed horizon points across the image"
+    )
+    p.add_argument("--seed", type=int, default=0, help="random seed")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=min(2, os.cpu_count() or 1),
+        help="local worker processes (1 = in this process)",
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDR",
+        help="Dask distributed scheduler (tcp://host:port) instead of local workers",
+    )
+    p.add_argument("--json", required=True, type=Path, metavar="OUT", help="result file")
+    p.add_argument("--report", type=Path, metavar="DIR", help="write figures + summary.md here")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="horizon-nav",
         description=(
             "Horizon Nav: locate yourself on the Moon (or rugged Earth terrain) from the stars "
-            "and the horizon. The command line offers horizon prediction; the solvers and the fix "
-            "pipeline are library code so far (horizon_nav.core.pnp, .associate, .locate)."
+            "and the horizon. The command line offers horizon prediction and the batch analysis "
+            "of the fix pipeline (horizon_nav.core.profile_fit, .locate_profile, .pnp)."
         ),
         formatter_class=_Formatter,
         epilog=EPILOG,
@@ -130,6 +217,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_horizon(sub)
     _add_demo(sub)
     _add_bench(sub)
+    _add_batch(sub)
     return parser
 
 
@@ -177,6 +265,38 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_batch(args: argparse.Namespace) -> int:
+    from horizon_nav.batch.scenario import BatchConfig
+    from horizon_nav.commands import batch
+
+    config = BatchConfig(
+        dem=str(args.dem),
+        region=tuple(args.region),
+        runs=args.runs,
+        solver=args.solver,
+        perturb_m=args.perturb_m,
+        prior_distribution=args.prior,
+        pixel_noise_px=args.pixel_noise_px,
+        attitude_noise_arcsec=args.attitude_noise_arcsec,
+        map_dem=None if args.map_dem is None else str(args.map_dem),
+        seed=args.seed,
+        observed_points=args.observed_points,
+    )
+    result = batch.run(
+        config,
+        json_out=args.json,
+        report_dir=args.report,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        progress=not args.no_progress,
+    )
+    print(batch.summary_text(result))
+    print(f"json              {args.json}")
+    if args.report:
+        print(f"report            {args.report / 'summary.md'}")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -185,7 +305,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     from horizon_nav.core.camera import CameraModelError
     from horizon_nav.core.dem.errors import DemError
 
-    handlers = {"horizon": _cmd_horizon, "demo": _cmd_demo, "bench": _cmd_bench}
+    handlers = {
+        "horizon": _cmd_horizon,
+        "demo": _cmd_demo,
+        "bench": _cmd_bench,
+        "batch": _cmd_batch,
+    }
     try:
         return handlers[args.command](args)
     except (DemError, CameraModelError, ValueError, OSError) as exc:

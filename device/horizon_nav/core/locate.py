@@ -1,9 +1,16 @@
 """The fix pipeline: observed horizon pixels + attitude + prior + DEM -> a position fix.
 
-Per bootstrap iteration (the paper's: 20 by default): predict the horizon the camera would see
-at the current pose (FOV widened by 1.25), associate the observed points with the predicted ones
-and solve (an ``Associate`` callable: GNC or ICP over TDLT / EPnP / SQPnP), take the solved pose
-as the next prior. Stops early once the position moves less than ``convergence_m``.
+Two ways, the same result types:
+
+* `horizon_nav.core.locate_profile.locate_profile` (ours; the default of the product and of the
+  batch analysis): fit the position on the surface to the horizon profile
+  (`horizon_nav.core.profile_fit`), then solve the pose once with the chosen PnP solver on the
+  final pairs, weighted across the horizon curve, and fuse the surface height.
+* `locate` (the paper's bootstrap): per bootstrap iteration (20 by default) predict the horizon
+  the camera would see at the current pose (FOV widened by 1.25), associate the observed points
+  with the predicted ones and solve (an ``Associate`` callable: GNC or ICP over TDLT / EPnP /
+  SQPnP), take the solved pose as the next prior. Stops early once the position moves less
+  than ``convergence_m``.
 
 core never reads a clock: pass ``timer`` (for example ``time.perf_counter``) to get timings.
 """
@@ -115,6 +122,8 @@ class LocateFix:
     rms_px: float
     steps: tuple[BootstrapStep, ...]
     elapsed_s: float | None
+    method: str = "bootstrap"
+    grid_evaluations: int = 0  # coarse-start predictions (locate_profile), not iterations
 
     @property
     def iterations(self) -> int:

@@ -1,0 +1,154 @@
+"""One run of the batch analysis: the paper's set-up, drawn from (seed, run index).
+
+Site uniform in the region (re-drawn where the truth DEM has no height), observer
+``height_above_ground_m`` above the truth DEM, a level boresight at a uniform azimuth,
+observed horizon ray-traced at the true pose (``observed_points`` across the image) plus
+Gaussian pixel noise, the attitude given to the solver perturbed by ``attitude_noise_arcsec``
+(1 sigma per axis), and the prior offset in the true camera frame's x and z (uniform in
+``±perturb_m`` or Gaussian with sigma ``perturb_m``).
+
+Every random draw comes from ``numpy.random.default_rng([seed, index])``: a run is the same
+whichever worker runs it and in whatever order.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from horizon_nav.core.camera import CameraModel, paper_camera
+from horizon_nav.core.dem.errors import DemOutsideCoverage
+from horizon_nav.core.dem.terrain import Terrain
+from horizon_nav.core.frames import R_cam_from_enu
+from horizon_nav.core.horizon.predict import observer_above_ground, predict_camera_horizon
+from horizon_nav.core.pnp import so3_exp
+
+F64 = NDArray[np.float64]
+ARCSEC = math.pi / (180.0 * 3600.0)
+SITE_ATTEMPTS = 20
+
+
+@dataclass(frozen=True)
+class BatchConfig:
+    """The batch set-up (what ``config`` in the JSON holds)."""
+
+    dem: str
+    region: tuple[float, float, float, float]  # lat min, lat max, lon min, lon max (deg)
+    runs: int
+    solver: Literal["tdlt", "epnp", "sqpnp"] = "tdlt"
+    perturb_m: float = 500.0
+    prior_distribution: Literal["uniform", "gaussian"] = "uniform"
+    pixel_noise_px: float = 0.1
+    attitude_noise_arcsec: float = 0.0
+    map_dem: str | None = None
+    seed: int = 0
+    observed_points: int = 512
+    height_above_ground_m: float = 1.7
+    max_range_m: float = 150_000.0
+
+    def __post_init__(self) -> None:
+        la0, la1, lo0, lo1 = self.region
+        if not (-90.0 <= la0 < la1 <= 90.0) or not lo0 < lo1:
+            raise ValueError(
+                f"--region LATMIN LATMAX LONMIN LONMAX must have LATMIN < LATMAX within ±90 and "
+                f"LONMIN < LONMAX, got {self.region}"
+            )
+        if self.runs < 1:
+            raise ValueError(f"--runs must be >= 1, got {self.runs}")
+        if self.perturb_m < 0 or self.pixel_noise_px < 0 or self.attitude_noise_arcsec < 0:
+            raise ValueError("--perturb-m, --pixel-noise-px, --attitude-noise-arcsec must be >= 0")
+        if self.observed_points < 16:
+            raise ValueError(f"--observed-points must be >= 16, got {self.observed_points}")
+
+    def to_json(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["region"] = list(self.region)
+        return d
+
+    def prior_sigma_m(self) -> float:
+        """1-sigma of the prior offset per axis (uniform ±a: a / sqrt 3)."""
+        a = max(self.perturb_m, 1.0)
+        return a / math.sqrt(3.0) if self.prior_distribution == "uniform" else a
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A drawn run: truth, observations and the prior handed to the pipeline."""
+
+    index: int
+    lat_deg: float
+    lon_deg: float
+    azimuth_deg: float
+    p_true_body: F64
+    R_true: F64  # camera from body
+    R_given: F64  # the attitude the solver is told (noisy)
+    uv_observed_px: F64
+    prior_offset_cam_m: F64  # (3,) in the true camera frame
+    prior_body: F64
+    prior_covariance_body_m2: F64
+
+
+def draw_scenario(
+    terrain: Terrain, config: BatchConfig, index: int, camera: CameraModel | None = None
+) -> Scenario:
+    """Draw run ``index`` (see module docstring). ``DemOutsideCoverage`` when no site in
+    ``SITE_ATTEMPTS`` tries has a height and a horizon in view."""
+    cam = paper_camera() if camera is None else camera
+    rng = np.random.default_rng([config.seed, index])
+    la0, la1, lo0, lo1 = config.region
+    for _ in range(SITE_ATTEMPTS):
+        lat = float(rng.uniform(la0, la1))
+        lon = float(rng.uniform(lo0, lo1))
+        az = float(rng.uniform(0.0, 360.0))
+        try:
+            obs = observer_above_ground(
+                terrain,
+                math.radians(lat),
+                math.radians(lon),
+                height_above_ground_m=config.height_above_ground_m,
+            )
+        except DemOutsideCoverage:
+            continue
+        R = R_cam_from_enu(math.radians(az), 0.0) @ obs.R_enu_from_body
+        truth = predict_camera_horizon(
+            terrain,
+            p_cam_body=obs.p_body,
+            R_cam_from_body=R,
+            camera=cam,
+            n_points=config.observed_points,
+            fov_widening=1.0,
+        )
+        uv = truth.image_px[truth.in_image]
+        if uv.shape[0] < 16:
+            continue
+        uv = uv + rng.normal(0.0, config.pixel_noise_px, uv.shape)
+        omega = rng.normal(0.0, config.attitude_noise_arcsec * ARCSEC, 3)
+        R_given = so3_exp(omega) @ R
+        if config.prior_distribution == "uniform":
+            ox, oz = rng.uniform(-config.perturb_m, config.perturb_m, 2)
+        else:
+            ox, oz = rng.normal(0.0, config.perturb_m, 2)
+        offset = np.array([ox, 0.0, oz])
+        s = config.prior_sigma_m()
+        cov_cam = np.diag([s * s, 25.0, s * s])
+        return Scenario(
+            index=index,
+            lat_deg=lat,
+            lon_deg=lon,
+            azimuth_deg=az,
+            p_true_body=obs.p_body,
+            R_true=R,
+            R_given=R_given,
+            uv_observed_px=uv,
+            prior_offset_cam_m=offset,
+            prior_body=obs.p_body + R.T @ offset,
+            prior_covariance_body_m2=R_given.T @ cov_cam @ R_given,
+        )
+    raise DemOutsideCoverage(
+        f"run {index}: no site with DEM heights and a horizon in view after {SITE_ATTEMPTS} "
+        f"draws in region {config.region}; check that the region lies inside the DEM"
+    )

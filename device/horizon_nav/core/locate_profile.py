@@ -1,0 +1,230 @@
+"""`locate_profile`: a fix from the horizon-profile fit plus one weighted PnP solve.
+
+1. `fit_position` finds the camera position on the surface that best explains the observed
+   horizon (coarse grid over the prior, then Levenberg–Marquardt with re-prediction).
+2. The last prediction pairs every observed pixel with a 3-D horizon point (same vertical
+   plane). The chosen solver runs once on those pairs, weighted by
+   ``w_i / sigma^2 (n_i n_i^T + tangent_weight t_i t_i^T)`` (``n``/``t`` the observed curve's
+   normal/tangent, ``w`` the Huber weight): the along-curve error of a pair says nothing, so
+   it gets almost no weight. TDLT holds the star-tracker attitude; EPnP / SQPnP start from
+   OpenCV's pose or the fitted pose (whichever fits the weighted pairs better) and the
+   weighted LM `refine_pose` solves all six degrees of freedom.
+3. The user stands ``height_above_ground_m`` above the DEM: that is a pseudo-measurement of
+   the solved position's height with sigma ``surface_sigma_m`` (the DEM's vertical error plus
+   how well the height is known), fused by a Kalman update. None skips it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from horizon_nav.core.camera import CameraModel
+from horizon_nav.core.dem.terrain import Terrain
+from horizon_nav.core.frames import R_enu_from_body_radial, body_to_geodetic
+from horizon_nav.core.locate import BootstrapStep, LocateFailed, LocateFix
+from horizon_nav.core.pnp import (
+    GateOptions,
+    OpenCvPnPOptions,
+    PnPResult,
+    Pose,
+    RefineOptions,
+    TdltOptions,
+    refine_pose,
+    solve_pnp_opencv,
+    solve_tdlt,
+)
+from horizon_nav.core.profile_fit import ProfileFit, ProfileFitOptions, curve_normals, fit_position
+from horizon_nav.core.profile_fit.cost import irls_weights
+from horizon_nav.core.profile_fit.ground import height_gradient
+from horizon_nav.core.raytrace import terrain_heights
+
+F64 = NDArray[np.float64]
+Solver = Literal["tdlt", "epnp", "sqpnp"]
+
+
+@dataclass(frozen=True)
+class ProfileLocateOptions:
+    """``fit``: `ProfileFitOptions`. ``tangent_weight`` (1e-4): weight of the along-curve
+    error relative to the across-curve one. ``surface_sigma_m`` (1.0 m): sigma of the height
+    pseudo-measurement, None to skip it. ``gates``: acceptance of the final solve (2 px RMS)."""
+
+    fit: ProfileFitOptions = ProfileFitOptions()
+    tangent_weight: float = 1e-4
+    surface_sigma_m: float | None = 1.0
+    gates: GateOptions = field(default_factory=GateOptions)
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.tangent_weight <= 1.0:
+            raise ValueError(f"tangent_weight must be in [0, 1], got {self.tangent_weight}")
+        if self.surface_sigma_m is not None and not self.surface_sigma_m > 0.0:
+            raise ValueError(f"surface_sigma_m must be > 0 or None, got {self.surface_sigma_m}")
+
+
+def locate_profile(
+    terrain: Terrain,
+    *,
+    camera: CameraModel,
+    uv_observed_px: ArrayLike,
+    R_cam_from_body: ArrayLike,
+    prior_position_body_m: ArrayLike,
+    prior_covariance_body_m2: ArrayLike,
+    solver: Solver = "tdlt",
+    options: ProfileLocateOptions = ProfileLocateOptions(),
+    timer: Callable[[], float] | None = None,
+) -> LocateFix | LocateFailed:
+    """A position fix (see module docstring). Malformed inputs raise ``ValueError``; a fix
+    that cannot be made is a `LocateFailed` with the reason."""
+    if solver not in ("tdlt", "epnp", "sqpnp"):
+        raise ValueError(f"solver must be 'tdlt', 'epnp' or 'sqpnp', got {solver!r}")
+    t_start = timer() if timer else None
+    uv = np.asarray(uv_observed_px, dtype=np.float64)
+    R = np.asarray(R_cam_from_body, dtype=np.float64).reshape(3, 3)
+    fit = fit_position(
+        terrain,
+        camera=camera,
+        uv_observed_px=uv,
+        R_cam_from_body=R,
+        prior_position_body_m=prior_position_body_m,
+        prior_covariance_body_m2=prior_covariance_body_m2,
+        options=options.fit,
+        timer=timer,
+    )
+    steps = _steps(fit)
+
+    def elapsed() -> float | None:
+        return (timer() - t_start) if timer and t_start is not None else None
+
+    if not fit.ok or fit.residuals is None:
+        return LocateFailed(reason=fit.reason or "fit failed", steps=steps, elapsed_s=elapsed())
+    res = fit.residuals
+    ok = res.ok
+    X, uvo = res.points_body[ok], uv[ok]
+    info = _pair_information(uv, res.r_px, options)[ok]
+    start = Pose.from_camera_position(fit.p_body, R)
+    solved = _solve(camera, X, uvo, info, start, solver, options.gates)
+    if not solved.ok or solved.pose is None:
+        return LocateFailed(
+            reason=f"{solved.method} on the fitted horizon: {solved.reason}",
+            steps=steps,
+            elapsed_s=elapsed(),
+        )
+    pose = solved.pose
+    p = pose.p_cam_body
+    cov = solved.covariance_position_body
+    if options.surface_sigma_m is not None and cov is not None:
+        p, cov = _fuse_surface_height(terrain, p, cov, options)
+        pose = Pose.from_camera_position(p, pose.R_cam_from_body)
+    lat, lon, h = body_to_geodetic(p, terrain.body)
+    R_enu = R_enu_from_body_radial(p)
+    return LocateFix(
+        pose=pose,
+        position_body_m=p,
+        lat_deg=math.degrees(float(lat)),
+        lon_deg=math.degrees(float(lon)),
+        height_m=float(h),
+        covariance_body_m2=cov,
+        covariance_enu_m2=None if cov is None else R_enu @ cov @ R_enu.T,
+        rms_px=float(solved.rms_px),
+        steps=steps,
+        elapsed_s=elapsed(),
+        method=f"profile+{solved.method}",
+        grid_evaluations=fit.grid_evaluations,
+    )
+
+
+def _pair_information(uv: F64, r_px: F64, options: ProfileLocateOptions) -> F64:
+    """(N, 2, 2) pixel information of each pair (module docstring, step 2)."""
+    fo = options.fit
+    n = curve_normals(uv)
+    t = np.stack((-n[:, 1], n[:, 0]), axis=1)
+    w = irls_weights(r_px, fo.huber_k * fo.pixel_sigma_px) / fo.pixel_sigma_px**2
+    nn = np.einsum("ni,nj->nij", n, n)
+    tt = np.einsum("ni,nj->nij", t, t)
+    out: F64 = w[:, None, None] * (nn + options.tangent_weight * tt)
+    return out
+
+
+def _solve(
+    camera: CameraModel,
+    X: F64,
+    uv: F64,
+    info: F64,
+    start: Pose,
+    solver: Solver,
+    gates: GateOptions,
+) -> PnPResult:
+    try:
+        if solver == "tdlt":
+            return solve_tdlt(
+                camera, X, uv, start.R_cam_from_body, weights=info,
+                options=TdltOptions(gates=gates),
+            )  # fmt: skip
+        starts = [start]
+        init = solve_pnp_opencv(
+            camera, X, uv, algorithm=solver, weights=info,
+            options=OpenCvPnPOptions(refine=False, gates=GateOptions(max_rms_px=math.inf)),
+        )  # fmt: skip
+        cand = init.pose if init.ok else init.candidate_pose
+        if cand is not None:
+            starts.append(cand)
+        best = min(starts, key=lambda s: _weighted_cost(camera, s, X, uv, info))
+        return refine_pose(
+            camera, X, uv, best, weights=info, options=RefineOptions(gates=gates),
+            method=f"{solver}+refine",
+        )  # fmt: skip
+    except ValueError as exc:
+        return PnPResult.failure(method=solver, reason=f"solver input: {exc}", n_points=len(X))
+
+
+def _weighted_cost(camera: CameraModel, pose: Pose, X: F64, uv: F64, info: F64) -> float:
+    p = pose.to_cam(X)
+    if not np.all(p[:, 2] > 0.0):
+        return math.inf
+    d = camera.project(p) - uv
+    c = float(np.einsum("ni,nij,nj->", d, info, d))
+    return c if math.isfinite(c) else math.inf
+
+
+def _fuse_surface_height(
+    terrain: Terrain, p: F64, cov: F64, options: ProfileLocateOptions
+) -> tuple[F64, F64]:
+    """Kalman update of (p, cov) with "height above the DEM = height_above_ground_m"."""
+    assert options.surface_sigma_m is not None
+    lat, lon, h = body_to_geodetic(p, terrain.body)
+    ground, _ = terrain_heights(terrain, np.atleast_1d(lat), np.atleast_1d(lon))
+    if not math.isfinite(float(ground[0])):
+        return p, cov
+    innovation = options.fit.height_above_ground_m - (float(h) - float(ground[0]))
+    g = height_gradient(terrain, p)
+    S = float(g @ cov @ g) + options.surface_sigma_m**2
+    K = cov @ g / S
+    p_new: F64 = p + K * innovation
+    cov_new = cov - np.outer(K, g @ cov)
+    cov_new = 0.5 * (cov_new + cov_new.T)
+    return p_new, cov_new
+
+
+def _steps(fit: ProfileFit) -> tuple[BootstrapStep, ...]:
+    out = []
+    p = fit.start_p_body
+    for it in fit.iterations:
+        moved = float(np.linalg.norm(it.p_body - p)) if it.accepted else 0.0
+        if it.accepted:
+            p = it.p_body
+        out.append(
+            BootstrapStep(
+                position_body_m=p,
+                moved_m=moved,
+                predicted_points=it.n_points,
+                ok=it.accepted,
+                reason=None if it.accepted else "step rejected: the cost rose",
+                elapsed_s=it.elapsed_s,
+            )
+        )
+    return tuple(out)

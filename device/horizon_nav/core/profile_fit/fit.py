@@ -1,0 +1,314 @@
+"""Position by fitting the predicted horizon profile to the observed one, on the surface.
+
+The user stands on the ground (``height_above_ground_m`` above the DEM), so the search is over
+the two horizontal coordinates:
+
+1. **Coarse start** (`ProfileFitOptions.grid_points`): the median |normal residual| on a
+   subsample of the observed pixels at a grid of positions spanning the prior's horizontal
+   covariance (``grid_sigma`` standard deviations along its principal axes). Near horizons
+   make the cost non-convex at the scale of a prior of hundreds of metres; the grid puts the
+   descent in the right valley. The best grid point starts step 2.
+2. **Levenberg–Marquardt** on the Huber cost of the normal residuals (`cost`), with the
+   horizon predicted again at every trial position (one prediction per iteration) and the
+   Jacobian of `residuals`. A trial that raises the cost is rejected (damping x10); an
+   accepted one lowers the damping. Converged when an accepted step is below
+   ``convergence_m`` or below ``convergence_sigma`` standard deviations of the current
+   estimate.
+
+The result carries the horizontal covariance (the inverse of the Gauss–Newton information,
+IRLS weights at the solution), the residuals of the last prediction and per-iteration
+diagnostics.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from horizon_nav.core.camera import CameraModel
+from horizon_nav.core.dem.terrain import Terrain
+from horizon_nav.core.frames import R_enu_from_body_radial
+from horizon_nav.core.horizon.predict import HorizonOptions
+from horizon_nav.core.profile_fit.cost import (
+    huber_threshold_px,
+    irls_weights,
+    median_abs_residual,
+    robust_cost,
+)
+from horizon_nav.core.profile_fit.ground import ground_tangent_basis, on_ground
+from horizon_nav.core.profile_fit.normals import curve_normals
+from horizon_nav.core.profile_fit.residuals import ProfileResiduals, profile_residuals
+
+F64 = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ProfileFitOptions:
+    """Options of `fit_position`.
+
+    ``pixel_sigma_px`` (0.1): observed pixel noise (1 sigma), sets the weights and covariance.
+    ``huber_k`` (3): Huber threshold in sigma at convergence. ``huber_anneal`` (3): while the
+    residuals are large the threshold is this many times their median (`huber_threshold_px`).
+    ``missing_px`` (20): the cost of a pixel with no predicted horizon, as a residual.
+    ``height_above_ground_m`` (1.7): camera above the DEM.
+    ``grid_points`` (5 per axis; 1 starts at the prior), ``grid_sigma`` (2: half-width in prior
+    standard deviations), ``grid_sample_points`` (48 observed pixels per grid evaluation).
+    ``max_iterations`` (20: LM predictions), ``max_rejections`` (3: consecutive rejected trials
+    that end the fit at a minimum), ``max_step_m`` (200: longest step), ``convergence_m``
+    (0.05), ``convergence_sigma`` (0.1), ``initial_damping`` (1e-3), ``min_points`` (10
+    predicted points a position needs). ``horizon``: how the horizon is predicted.
+    """
+
+    pixel_sigma_px: float = 0.1
+    huber_k: float = 3.0
+    huber_anneal: float = 3.0
+    missing_px: float = 20.0
+    height_above_ground_m: float = 1.7
+    grid_points: int = 5
+    grid_sigma: float = 2.0
+    grid_sample_points: int = 48
+    max_iterations: int = 20
+    max_rejections: int = 3
+    max_step_m: float = 200.0
+    convergence_m: float = 0.05
+    convergence_sigma: float = 0.1
+    initial_damping: float = 1e-3
+    min_points: int = 10
+    horizon: HorizonOptions = HorizonOptions(method="sweep")
+
+    def __post_init__(self) -> None:
+        for name in ("pixel_sigma_px", "huber_k", "missing_px", "max_step_m", "initial_damping"):
+            v = getattr(self, name)
+            if not (v > 0.0 and math.isfinite(v)):
+                raise ValueError(f"{name} must be a positive finite number, got {v}")
+        if self.grid_points < 1:
+            raise ValueError(f"grid_points must be >= 1, got {self.grid_points}")
+        if self.max_iterations < 1 or self.max_rejections < 1:
+            raise ValueError("max_iterations and max_rejections must be >= 1")
+        if not self.huber_anneal >= 0.0:
+            raise ValueError(f"huber_anneal must be >= 0, got {self.huber_anneal}")
+        if self.min_points < 3 or self.grid_sample_points < 3:
+            raise ValueError("min_points and grid_sample_points must be >= 3")
+
+
+@dataclass(frozen=True)
+class FitIteration:
+    """One LM trial: a prediction at a candidate position and whether it was taken."""
+
+    p_body: F64  # the candidate
+    accepted: bool
+    cost: float  # robust cost at the candidate (inf when nothing was predicted)
+    step_m: float
+    damping: float
+    n_points: int  # predicted points at the candidate
+    elapsed_s: float | None
+
+
+@dataclass(frozen=True)
+class ProfileFit:
+    """Outcome of `fit_position`. ``ok`` False: ``reason`` says why, the rest is the best
+    known state (``residuals`` may be None when nothing was ever predicted)."""
+
+    ok: bool
+    reason: str | None
+    p_body: F64
+    start_p_body: F64  # the grid's best point (the prior on the ground when no grid)
+    residuals: ProfileResiduals | None
+    covariance_horizontal_enu_m2: F64 | None  # (2, 2) east, north
+    converged: bool
+    iterations: tuple[FitIteration, ...]
+    grid_evaluations: int
+    rms_px: float
+
+
+def fit_position(
+    terrain: Terrain,
+    *,
+    camera: CameraModel,
+    uv_observed_px: ArrayLike,
+    R_cam_from_body: ArrayLike,
+    prior_position_body_m: ArrayLike,
+    prior_covariance_body_m2: ArrayLike,
+    options: ProfileFitOptions = ProfileFitOptions(),
+    timer: Callable[[], float] | None = None,
+) -> ProfileFit:
+    """Camera position on the surface from observed horizon pixels and a known attitude.
+
+    ``uv_observed_px`` (N, 2) as imaged; ``R_cam_from_body`` (3, 3); the prior (3,) m and its
+    (3, 3) covariance in the body frame (only its horizontal part is used, for the grid).
+    ``ValueError`` on malformed inputs; a fit that cannot proceed is a result with ``ok`` False.
+    """
+    o = options
+    uv = np.asarray(uv_observed_px, dtype=np.float64)
+    if uv.ndim != 2 or uv.shape[1] != 2 or uv.shape[0] < o.min_points:
+        raise ValueError(f"uv_observed_px must be (N >= {o.min_points}, 2), got {uv.shape}")
+    if not np.isfinite(uv).all():
+        raise ValueError("uv_observed_px holds NaN or inf; drop those points first")
+    R = np.asarray(R_cam_from_body, dtype=np.float64).reshape(3, 3)
+    prior = np.asarray(prior_position_body_m, dtype=np.float64).reshape(3)
+    C = np.asarray(prior_covariance_body_m2, dtype=np.float64)
+    if C.shape != (3, 3) or not np.isfinite(C).all():
+        raise ValueError(f"prior_covariance_body_m2 must be a finite (3, 3), got {C.shape}")
+    normals = curve_normals(uv)
+
+    p0 = on_ground(terrain, prior, o.height_above_ground_m)
+    if p0 is None:
+        return _failed(prior, "the prior position is outside the DEM (no height there)")
+    start, n_grid = _grid_start(terrain, camera, R, uv, normals, p0, C, o)
+
+    def evaluate(p: F64) -> ProfileResiduals:
+        return profile_residuals(terrain, camera, R, p, uv, normals, o.horizon)
+
+    p = start
+    res = evaluate(p)
+    if res.n_ok < o.min_points:
+        return _failed(
+            start,
+            f"the DEM predicts a horizon for only {res.n_ok} of {uv.shape[0]} observed pixels at "
+            "the start position; check the attitude (is the camera pointed at the horizon?)",
+            n_grid=n_grid,
+        )
+    floor_px = o.huber_k * o.pixel_sigma_px
+    lam = o.initial_damping
+    history: list[FitIteration] = []
+    converged = False
+    rejections = 0
+    for _ in range(o.max_iterations):
+        t0 = timer() if timer else None
+        threshold = huber_threshold_px(res, floor_px, o.huber_anneal)
+        cost = robust_cost(res, threshold, o.missing_px)
+        H, g, B = _normal_equations(terrain, res, threshold, o)
+        try:
+            delta = -np.linalg.solve(H + lam * np.diag(np.diag(H)), g)
+        except np.linalg.LinAlgError:
+            return _failed(p, "the horizon does not constrain the position (singular normal "
+                           "equations)", res=res, n_grid=n_grid, history=history)  # fmt: skip
+        step = float(np.linalg.norm(delta))
+        if step > o.max_step_m:
+            delta *= o.max_step_m / step
+            step = o.max_step_m
+        cand = on_ground(terrain, p + B @ delta, o.height_above_ground_m)
+        new = evaluate(cand) if cand is not None else None
+        c_new = math.inf
+        if new is not None and new.n_ok >= o.min_points:
+            c_new = robust_cost(new, threshold, o.missing_px)
+        accepted = c_new < cost
+        history.append(
+            FitIteration(
+                p_body=cand if cand is not None else p + B @ delta,
+                accepted=accepted,
+                cost=c_new,
+                step_m=step,
+                damping=lam,
+                n_points=new.n_ok if new is not None else 0,
+                elapsed_s=(timer() - t0) if timer and t0 is not None else None,
+            )
+        )
+        if accepted and new is not None and cand is not None:
+            p, res = cand, new
+            lam = max(lam / 10.0, 1e-9)
+            rejections = 0
+            sigma_step = math.sqrt(max(float(delta @ H @ delta), 0.0))
+            if step < o.convergence_m or sigma_step < o.convergence_sigma:
+                converged = True
+                break
+        else:
+            lam *= 10.0
+            rejections += 1
+            if rejections >= o.max_rejections:
+                # No step lowers the cost: a minimum, to the resolution of the prediction.
+                converged = True
+                break
+    H = _normal_equations(terrain, res, huber_threshold_px(res, floor_px, o.huber_anneal), o)[0]
+    try:
+        cov: F64 | None = np.asarray(np.linalg.inv(H), dtype=np.float64)
+    except np.linalg.LinAlgError:
+        cov = None
+    a = res.r_px[res.ok]
+    return ProfileFit(
+        ok=True,
+        reason=None,
+        p_body=p,
+        start_p_body=start,
+        residuals=res,
+        covariance_horizontal_enu_m2=cov,
+        converged=converged,
+        iterations=tuple(history),
+        grid_evaluations=n_grid,
+        rms_px=float(np.sqrt(np.mean(a**2))) if a.size else math.nan,
+    )
+
+
+def _normal_equations(
+    terrain: Terrain, res: ProfileResiduals, threshold_px: float, o: ProfileFitOptions
+) -> tuple[F64, F64, F64]:
+    """Gauss–Newton information H (2, 2) m^-2, gradient g (2,) and the ground basis (3, 2)."""
+    B = ground_tangent_basis(terrain, res.p_body)
+    w = np.where(res.ok, irls_weights(res.r_px, threshold_px), 0.0)
+    w = w / o.pixel_sigma_px**2
+    Jh = res.J @ B
+    H: F64 = (Jh * w[:, None]).T @ Jh
+    g: F64 = (Jh * w[:, None]).T @ res.r_px
+    return H, g, B
+
+
+def _grid_start(
+    terrain: Terrain,
+    camera: CameraModel,
+    R: F64,
+    uv: F64,
+    normals: F64,
+    p0: F64,
+    C: F64,
+    o: ProfileFitOptions,
+) -> tuple[F64, int]:
+    """The grid point with the lowest median |residual| (``p0`` itself without a grid)."""
+    if o.grid_points == 1:
+        return p0, 0
+    E = R_enu_from_body_radial(p0)[:2]  # east, north in body axes
+    Ch = E @ C @ E.T
+    Ch = 0.5 * (Ch + Ch.T)
+    evals, evecs = np.linalg.eigh(Ch)
+    if not evals[0] > 0.0:
+        raise ValueError("prior_covariance_body_m2 must be positive definite horizontally")
+    sub = np.unique(np.linspace(0, uv.shape[0] - 1, o.grid_sample_points).round().astype(int))
+    s = np.linspace(-o.grid_sigma, o.grid_sigma, o.grid_points)
+    best, best_cost, n = p0, math.inf, 0
+    for a in s:
+        for b in s:
+            offset_en = evecs @ (np.sqrt(evals) * np.array([a, b]))
+            q = on_ground(terrain, p0 + E.T @ offset_en, o.height_above_ground_m)
+            if q is None:
+                continue
+            res = profile_residuals(terrain, camera, R, q, uv[sub], normals[sub], o.horizon)
+            n += 1
+            c = median_abs_residual(res, o.missing_px)
+            if c < best_cost:
+                best, best_cost = q, c
+    return best, n
+
+
+def _failed(
+    p: F64,
+    reason: str,
+    *,
+    res: ProfileResiduals | None = None,
+    n_grid: int = 0,
+    history: list[FitIteration] | None = None,
+) -> ProfileFit:
+    return ProfileFit(
+        ok=False,
+        reason=reason,
+        p_body=p,
+        start_p_body=p,
+        residuals=res,
+        covariance_horizontal_enu_m2=None,
+        converged=False,
+        iterations=tuple(history or ()),
+        grid_evaluations=n_grid,
+        rms_px=math.nan,
+    )

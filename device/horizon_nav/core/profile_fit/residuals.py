@@ -1,0 +1,83 @@
+"""Horizon residuals at a candidate position, and their Jacobian.
+
+At a position ``p`` the horizon is predicted in the vertical plane of every observed pixel
+(`predict_along_pixels`), so predicted point i pairs with observed pixel i by construction.
+Residual i is the predicted-minus-observed pixel offset along the observed curve's normal.
+
+Jacobian: the horizon point is the highest point along its ray, so (envelope theorem) to first
+order the elevation changes with the observer as if that terrain point were fixed:
+``d r_i / d p = n_i^T d(uv)/d(p_cam) (-R)``. This is exact at first order even though a
+different terrain point becomes the horizon after a finite move, which is why the fit predicts
+again after every step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from horizon_nav.core.camera import CameraModel
+from horizon_nav.core.dem.terrain import Terrain
+from horizon_nav.core.horizon.predict import HorizonOptions, predict_along_pixels
+from horizon_nav.core.pnp._inputs import project_with_jacobian
+
+F64 = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class ProfileResiduals:
+    """Residuals of the observed horizon against the one predicted at ``p_body``.
+
+    ``ok`` (N,): a horizon point was predicted for pixel i and lies in front of the camera.
+    ``r_px`` (N,) normal residuals (0 where not ok); ``J`` (N, 3) px/m d r / d p (body
+    frame, 0 where not ok); ``points_body`` (N, 3) the predicted horizon points (NaN where
+    not ok).
+    """
+
+    p_body: F64
+    points_body: F64
+    ok: BoolArray
+    r_px: F64
+    J: F64
+
+    @property
+    def n_ok(self) -> int:
+        return int(np.count_nonzero(self.ok))
+
+
+def profile_residuals(
+    terrain: Terrain,
+    camera: CameraModel,
+    R_cam_from_body: F64,
+    p_body: F64,
+    uv_px: F64,
+    normals: F64,
+    horizon: HorizonOptions,
+) -> ProfileResiduals:
+    """Predict the horizon at ``p_body`` along the observed pixels and compare (see module)."""
+    n = uv_px.shape[0]
+    pred = predict_along_pixels(
+        terrain,
+        p_cam_body=p_body,
+        R_cam_from_body=R_cam_from_body,
+        camera=camera,
+        uv_px=uv_px,
+        fov_widening=1.0,
+        options=horizon,
+    )
+    X = pred.p_body[:n]
+    p_cam = (X - p_body) @ R_cam_from_body.T
+    with np.errstate(invalid="ignore"):
+        ok = pred.profile.ok[:n] & np.isfinite(p_cam).all(axis=1) & (p_cam[:, 2] > 0.0)
+    safe = np.where(ok[:, None], p_cam, np.array([0.0, 0.0, 1.0]))
+    uv_pred, J_cam, _z = project_with_jacobian(camera, safe)
+    ok &= np.isfinite(uv_pred).all(axis=1)
+    r = np.einsum("ni,ni->n", normals, uv_pred - uv_px)
+    J = -np.einsum("ni,nij,jk->nk", normals, J_cam, R_cam_from_body)
+    r = np.where(ok, r, 0.0)
+    J = np.where(ok[:, None], J, 0.0)
+    points = np.where(ok[:, None], X, np.nan)
+    return ProfileResiduals(p_body=p_body, points_body=points, ok=ok, r_px=r, J=J)
