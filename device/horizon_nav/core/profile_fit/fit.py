@@ -59,8 +59,15 @@ class ProfileFitOptions:
     standard deviations), ``grid_sample_points`` (48 observed pixels per grid evaluation).
     ``max_iterations`` (20: LM predictions), ``max_rejections`` (3: consecutive rejected trials
     that end the fit at a minimum), ``max_step_m`` (200: longest step), ``convergence_m``
-    (0.05), ``convergence_sigma`` (0.1), ``initial_damping`` (1e-3), ``min_points`` (10
-    predicted points a position needs). ``horizon``: how the horizon is predicted.
+    (0.05), ``convergence_sigma`` (0.1), ``initial_damping`` (1e-3), ``secant`` (True: Broyden
+    correction of the Jacobian, see `_normal_equations`), ``min_points`` (10 predicted points a
+    position needs). ``max_starts`` (4): descents from the best distinct grid points, tried in
+    turn until one ends with a mean Huber loss per observed point <= ``accept_loss`` (0.65
+    sigma^2; a correct fit has 0.5, a wrong valley that matches most of the horizon but not a
+    part of it has more); the best of those tried is kept. When none is accepted the
+    grid is refined (spacing halved, up to ``grid_levels`` (3) levels: 5, 9, 17 points per axis):
+    near horizons (a crater rim 100 m away) have valleys narrower than the coarse spacing.
+    ``horizon``: how the horizon is predicted.
     """
 
     pixel_sigma_px: float = 0.1
@@ -77,6 +84,10 @@ class ProfileFitOptions:
     convergence_m: float = 0.05
     convergence_sigma: float = 0.1
     initial_damping: float = 1e-3
+    secant: bool = True
+    max_starts: int = 4
+    grid_levels: int = 3
+    accept_loss: float = 0.65
     min_points: int = 10
     horizon: HorizonOptions = HorizonOptions(method="sweep")
 
@@ -106,6 +117,7 @@ class FitIteration:
     damping: float
     n_points: int  # predicted points at the candidate
     elapsed_s: float | None
+    first_of_start: bool = False  # the first trial from a new start position
 
 
 @dataclass(frozen=True)
@@ -123,6 +135,8 @@ class ProfileFit:
     iterations: tuple[FitIteration, ...]
     grid_evaluations: int
     rms_px: float
+    starts: int = 1  # descents run (a bad valley makes the fit try the next grid start)
+    mean_loss: float = math.nan  # mean Huber loss per observed point, sigma^2 (0.5: a good fit)
 
 
 def fit_position(
@@ -158,35 +172,105 @@ def fit_position(
     p0 = on_ground(terrain, prior, o.height_above_ground_m)
     if p0 is None:
         return _failed(prior, "the prior position is outside the DEM (no height there)")
-    start, n_grid = _grid_start(terrain, camera, R, uv, normals, p0, C, o)
 
     def evaluate(p: F64) -> ProfileResiduals:
         return profile_residuals(terrain, camera, R, p, uv, normals, o.horizon)
 
+    history: list[FitIteration] = []
+    best: _Descent | None = None
+    problem = "no start position"
+    n_grid = 0
+    first_start: F64 = p0
+    for level in range(o.grid_levels if o.grid_points > 1 else 1):
+        points = (o.grid_points - 1) * 2**level + 1
+        starts, n = _grid_starts(terrain, camera, R, uv, normals, p0, C, o, points)
+        n_grid += n
+        if level == 0:
+            first_start = starts[0]
+        for start in starts[: o.max_starts]:
+            d = _descend(terrain, evaluate, start, o, timer)
+            history.extend(d.iterations)
+            if d.res is None or d.res.n_ok < o.min_points:
+                problem = d.problem
+                continue
+            if best is None or d.quality < best.quality:
+                best = d
+            if best.quality <= o.accept_loss:
+                break
+        if best is not None and best.quality <= o.accept_loss:
+            break
+    if best is None or best.res is None:
+        return _failed(first_start, problem, n_grid=n_grid, history=history)
+    res = best.res
+    floor_px = o.huber_k * o.pixel_sigma_px
+    H = _normal_equations(terrain, res, huber_threshold_px(res, floor_px, o.huber_anneal), o)[0]
+    try:
+        cov: F64 | None = np.asarray(np.linalg.inv(H), dtype=np.float64)
+    except np.linalg.LinAlgError:
+        cov = None
+    a = res.r_px[res.ok]
+    return ProfileFit(
+        ok=True,
+        reason=None,
+        p_body=best.p,
+        start_p_body=best.start,
+        residuals=res,
+        covariance_horizontal_enu_m2=cov,
+        converged=best.converged,
+        iterations=tuple(history),
+        grid_evaluations=n_grid,
+        rms_px=float(np.sqrt(np.mean(a**2))) if a.size else math.nan,
+        starts=sum(1 for it in history if it.first_of_start) or 1,
+        mean_loss=best.quality,
+    )
+
+
+@dataclass
+class _Descent:
+    start: F64
+    p: F64
+    res: ProfileResiduals | None
+    iterations: list[FitIteration]
+    converged: bool
+    quality: float  # mean Huber loss per observed point (sigma^2), missing points included
+    problem: str
+
+
+def _descend(
+    terrain: Terrain,
+    evaluate: Callable[[F64], ProfileResiduals],
+    start: F64,
+    o: ProfileFitOptions,
+    timer: Callable[[], float] | None,
+) -> _Descent:
+    """Levenberg–Marquardt from ``start`` (module docstring, step 2)."""
     p = start
     res = evaluate(p)
+    history: list[FitIteration] = []
     if res.n_ok < o.min_points:
-        return _failed(
-            start,
-            f"the DEM predicts a horizon for only {res.n_ok} of {uv.shape[0]} observed pixels at "
-            "the start position; check the attitude (is the camera pointed at the horizon?)",
-            n_grid=n_grid,
-        )
+        return _Descent(
+            start, p, None, history, False, math.inf,
+            f"the DEM predicts a horizon for only {res.n_ok} of {res.ok.size} observed pixels "
+            "at the start position; check the attitude (is the camera pointed at the horizon?)",
+        )  # fmt: skip
     floor_px = o.huber_k * o.pixel_sigma_px
     lam = o.initial_damping
-    history: list[FitIteration] = []
     converged = False
     rejections = 0
+    secant: tuple[F64, F64, NDArray[np.bool_]] | None = None
     for _ in range(o.max_iterations):
         t0 = timer() if timer else None
         threshold = huber_threshold_px(res, floor_px, o.huber_anneal)
         cost = robust_cost(res, threshold, o.missing_px)
-        H, g, B = _normal_equations(terrain, res, threshold, o)
+        H, g, B = _normal_equations(terrain, res, threshold, o, secant)
         try:
-            delta = -np.linalg.solve(H + lam * np.diag(np.diag(H)), g)
+            delta: F64 = np.asarray(
+                -np.linalg.solve(H + lam * np.diag(np.diag(H)), g), dtype=np.float64
+            )
         except np.linalg.LinAlgError:
-            return _failed(p, "the horizon does not constrain the position (singular normal "
-                           "equations)", res=res, n_grid=n_grid, history=history)  # fmt: skip
+            return _Descent(start, p, res, history, False, math.inf,
+                            "the horizon does not constrain the position (singular normal "
+                            "equations)")  # fmt: skip
         step = float(np.linalg.norm(delta))
         if step > o.max_step_m:
             delta *= o.max_step_m / step
@@ -206,9 +290,11 @@ def fit_position(
                 damping=lam,
                 n_points=new.n_ok if new is not None else 0,
                 elapsed_s=(timer() - t0) if timer and t0 is not None else None,
+                first_of_start=not history,
             )
         )
         if accepted and new is not None and cand is not None:
+            secant = (new.r_px - res.r_px, delta, new.ok & res.ok) if o.secant else None
             p, res = cand, new
             lam = max(lam / 10.0, 1e-9)
             rejections = 0
@@ -223,40 +309,39 @@ def fit_position(
                 # No step lowers the cost: a minimum, to the resolution of the prediction.
                 converged = True
                 break
-    H = _normal_equations(terrain, res, huber_threshold_px(res, floor_px, o.huber_anneal), o)[0]
-    try:
-        cov: F64 | None = np.asarray(np.linalg.inv(H), dtype=np.float64)
-    except np.linalg.LinAlgError:
-        cov = None
-    a = res.r_px[res.ok]
-    return ProfileFit(
-        ok=True,
-        reason=None,
-        p_body=p,
-        start_p_body=start,
-        residuals=res,
-        covariance_horizontal_enu_m2=cov,
-        converged=converged,
-        iterations=tuple(history),
-        grid_evaluations=n_grid,
-        rms_px=float(np.sqrt(np.mean(a**2))) if a.size else math.nan,
-    )
+    quality = robust_cost(res, floor_px, o.missing_px) / (res.ok.size * o.pixel_sigma_px**2)
+    return _Descent(start, p, res, history, converged, quality, "")
 
 
 def _normal_equations(
-    terrain: Terrain, res: ProfileResiduals, threshold_px: float, o: ProfileFitOptions
+    terrain: Terrain,
+    res: ProfileResiduals,
+    threshold_px: float,
+    o: ProfileFitOptions,
+    secant: tuple[F64, F64, NDArray[np.bool_]] | None = None,
 ) -> tuple[F64, F64, F64]:
-    """Gauss–Newton information H (2, 2) m^-2, gradient g (2,) and the ground basis (3, 2)."""
+    """Gauss–Newton information H (2, 2) m^-2, gradient g (2,) and the ground basis (3, 2).
+
+    ``secant`` (dr, dx, ok) of the last accepted step: the Jacobian is corrected (Broyden
+    rank-one) to reproduce the residual change that step produced. The analytic Jacobian is
+    first-order exact, but in the long, shallow valleys of near horizons its error along the
+    valley makes plain Gauss–Newton crawl; the secant condition restores the step length.
+    """
     B = ground_tangent_basis(terrain, res.p_body)
     w = np.where(res.ok, irls_weights(res.r_px, threshold_px), 0.0)
     w = w / o.pixel_sigma_px**2
     Jh = res.J @ B
+    if secant is not None:
+        dr, dx, both = secant
+        nx = float(dx @ dx)
+        if nx > 0.0:
+            Jh = Jh + np.where(both[:, None], np.outer(dr - Jh @ dx, dx) / nx, 0.0)
     H: F64 = (Jh * w[:, None]).T @ Jh
     g: F64 = (Jh * w[:, None]).T @ res.r_px
     return H, g, B
 
 
-def _grid_start(
+def _grid_starts(
     terrain: Terrain,
     camera: CameraModel,
     R: F64,
@@ -265,10 +350,14 @@ def _grid_start(
     p0: F64,
     C: F64,
     o: ProfileFitOptions,
-) -> tuple[F64, int]:
-    """The grid point with the lowest median |residual| (``p0`` itself without a grid)."""
-    if o.grid_points == 1:
-        return p0, 0
+    grid_points: int,
+) -> tuple[list[F64], int]:
+    """Start positions, best first: ``grid_points`` x ``grid_points`` positions by median
+    |residual|, keeping only those at least 1.5 grid spacings from a better one (one start per
+    valley). ``[p0]`` without a grid.
+    """
+    if grid_points == 1:
+        return [p0], 0
     E = R_enu_from_body_radial(p0)[:2]  # east, north in body axes
     Ch = E @ C @ E.T
     Ch = 0.5 * (Ch + Ch.T)
@@ -276,8 +365,8 @@ def _grid_start(
     if not evals[0] > 0.0:
         raise ValueError("prior_covariance_body_m2 must be positive definite horizontally")
     sub = np.unique(np.linspace(0, uv.shape[0] - 1, o.grid_sample_points).round().astype(int))
-    s = np.linspace(-o.grid_sigma, o.grid_sigma, o.grid_points)
-    best, best_cost, n = p0, math.inf, 0
+    s = np.linspace(-o.grid_sigma, o.grid_sigma, grid_points)
+    scored: list[tuple[float, F64]] = []
     for a in s:
         for b in s:
             offset_en = evecs @ (np.sqrt(evals) * np.array([a, b]))
@@ -285,11 +374,16 @@ def _grid_start(
             if q is None:
                 continue
             res = profile_residuals(terrain, camera, R, q, uv[sub], normals[sub], o.horizon)
-            n += 1
-            c = median_abs_residual(res, o.missing_px)
-            if c < best_cost:
-                best, best_cost = q, c
-    return best, n
+            scored.append((median_abs_residual(res, o.missing_px), q))
+    if not scored:
+        return [p0], 0
+    scored.sort(key=lambda t: t[0])
+    spacing = 2.0 * o.grid_sigma * math.sqrt(float(evals[0])) / (grid_points - 1)
+    starts: list[F64] = []
+    for _c, q in scored:
+        if all(np.linalg.norm(q - k) > 1.5 * spacing for k in starts):
+            starts.append(q)
+    return starts, len(scored)
 
 
 def _failed(

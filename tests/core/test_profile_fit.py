@@ -1,0 +1,153 @@
+"""The horizon-profile fit and locate_profile on the real GLD100 DEM."""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from horizon_nav.core.camera import paper_camera
+from horizon_nav.core.dem import load_site_terrain
+from horizon_nav.core.frames import R_cam_from_enu, R_enu_from_body_radial, geodetic_to_body
+from horizon_nav.core.horizon.predict import observer_above_ground, predict_camera_horizon
+from horizon_nav.core.locate import LocateFailed, LocateFix
+from horizon_nav.core.locate_profile import ProfileLocateOptions, locate_profile
+from horizon_nav.core.profile_fit import (
+    ProfileFitOptions,
+    curve_normals,
+    fit_position,
+    profile_residuals,
+)
+
+
+def test_curve_normals_are_perpendicular_and_point_up() -> None:
+    u = np.linspace(0.0, 1000.0, 200)
+    v = 500.0 + 100.0 * np.sin(u / 150.0)
+    uv = np.stack((u, v), axis=1)
+    rng = np.random.default_rng(0)
+    perm = rng.permutation(len(u))  # order must not matter
+    n = curve_normals(uv[perm])
+    tangent = np.stack((np.ones_like(u), (100.0 / 150.0) * np.cos(u / 150.0)), axis=1)
+    tangent /= np.linalg.norm(tangent, axis=1)[:, None]
+    inner = slice(2, -2)
+    assert np.allclose(np.linalg.norm(n, axis=1), 1.0)
+    dots = np.einsum("ni,ni->n", n, tangent[perm])
+    assert np.abs(dots[np.argsort(perm)][inner]).max() < 1e-3
+    assert np.all(n[:, 1] < 0.0)  # up the image
+    with pytest.raises(ValueError, match="repeat"):
+        curve_normals(np.array([[1.0, 2.0], [1.0, 2.0], [3.0, 4.0]]))
+
+
+@pytest.fixture(scope="module")
+def scene(gld100_path: Path):  # type: ignore[no-untyped-def]
+    """A level camera at 25.5 N 30.5 E looking at azimuth 45 (a distant horizon)."""
+    lat, lon = 25.5, 30.5
+    terrain = load_site_terrain([gld100_path], lat_deg=lat, lon_deg=lon, radius_m=155_000.0)
+    obs = observer_above_ground(terrain, math.radians(lat), math.radians(lon))
+    cam = paper_camera()
+    R = R_cam_from_enu(math.radians(45.0), 0.0) @ obs.R_enu_from_body
+    truth = predict_camera_horizon(
+        terrain, p_cam_body=obs.p_body, R_cam_from_body=R, camera=cam, n_points=512,
+        fov_widening=1.0,
+    )  # fmt: skip
+    uv = truth.image_px[truth.in_image]
+    uv = uv + np.random.default_rng(3).normal(0.0, 0.1, uv.shape)
+    return terrain, obs, cam, R, uv
+
+
+def test_jacobian_matches_finite_differences(scene) -> None:  # type: ignore[no-untyped-def]
+    """The envelope-theorem Jacobian (terrain point held fixed) against re-predicting the
+    horizon after a small move: they agree where the horizon is distant."""
+    terrain, obs, cam, R, uv = scene
+    n = curve_normals(uv)
+    opts = ProfileFitOptions().horizon
+    base = profile_residuals(terrain, cam, R, obs.p_body, uv, n, opts)
+    E = R_enu_from_body_radial(obs.p_body)
+    for axis in (0, 1):
+        d = E[axis] * 2.0  # 2 m east / north
+        plus = profile_residuals(terrain, cam, R, obs.p_body + d, uv, n, opts)
+        minus = profile_residuals(terrain, cam, R, obs.p_body - d, uv, n, opts)
+        ok = base.ok & plus.ok & minus.ok
+        fd = (plus.r_px - minus.r_px)[ok] / 4.0
+        an = base.J[ok] @ E[axis]
+        scale = np.abs(an).max()
+        assert scale > 0.0
+        assert np.median(np.abs(fd - an)) < 0.05 * scale
+
+
+def test_fit_recovers_the_position_from_a_prior_400_m_off(scene) -> None:  # type: ignore[no-untyped-def]
+    terrain, obs, cam, R, uv = scene
+    prior = obs.p_body + R.T @ np.array([-250.0, 0.0, 300.0])
+    fit = fit_position(
+        terrain, camera=cam, uv_observed_px=uv, R_cam_from_body=R,
+        prior_position_body_m=prior, prior_covariance_body_m2=np.eye(3) * 300.0**2,
+        timer=time.perf_counter,
+    )  # fmt: skip
+    assert fit.ok, fit.reason
+    err = np.linalg.norm(fit.p_body - obs.p_body)
+    assert err < 5.0, f"{err:.2f} m after {len(fit.iterations)} iterations"
+    assert fit.rms_px < 0.2
+    assert fit.grid_evaluations == 25
+    assert fit.covariance_horizontal_enu_m2 is not None
+    assert np.all(np.linalg.eigvalsh(fit.covariance_horizontal_enu_m2) > 0.0)
+    assert all(it.elapsed_s is not None for it in fit.iterations)
+
+
+@pytest.mark.parametrize("solver", ["tdlt", "epnp", "sqpnp"])
+def test_locate_profile_with_each_solver(scene, solver: str) -> None:  # type: ignore[no-untyped-def]
+    terrain, obs, cam, R, uv = scene
+    prior = obs.p_body + R.T @ np.array([200.0, 0.0, -300.0])
+    fix = locate_profile(
+        terrain, camera=cam, uv_observed_px=uv, R_cam_from_body=R,
+        prior_position_body_m=prior, prior_covariance_body_m2=np.eye(3) * 300.0**2,
+        solver=solver,  # type: ignore[arg-type]
+    )  # fmt: skip
+    assert isinstance(fix, LocateFix), fix
+    e_enu = R_enu_from_body_radial(obs.p_body) @ (fix.position_body_m - obs.p_body)
+    horizontal = math.hypot(e_enu[0], e_enu[1])
+    # TDLT holds the star-tracker attitude; 6-DOF solvers trade position for attitude.
+    limit = 5.0 if solver == "tdlt" else 60.0
+    assert horizontal < limit, f"{solver}: {horizontal:.2f} m"
+    assert fix.method.startswith(f"profile+{solver}")
+    assert fix.covariance_enu_m2 is not None
+    # The height pseudo-measurement (sigma 1 m) bounds the vertical sigma.
+    assert math.sqrt(fix.covariance_enu_m2[2, 2]) <= 1.0 + 1e-9
+    assert abs(fix.lat_deg - 25.5) < 0.01 and abs(fix.lon_deg - 30.5) < 0.01
+
+
+def test_without_surface_constraint_height_is_free(scene) -> None:  # type: ignore[no-untyped-def]
+    terrain, obs, cam, R, uv = scene
+    fix = locate_profile(
+        terrain, camera=cam, uv_observed_px=uv, R_cam_from_body=R,
+        prior_position_body_m=obs.p_body, prior_covariance_body_m2=np.eye(3) * 100.0**2,
+        options=ProfileLocateOptions(surface_sigma_m=None),
+    )  # fmt: skip
+    assert isinstance(fix, LocateFix), fix
+    assert fix.covariance_enu_m2 is not None and math.sqrt(fix.covariance_enu_m2[2, 2]) > 0.0
+
+
+def test_bad_inputs_are_explained(scene) -> None:  # type: ignore[no-untyped-def]
+    terrain, obs, cam, R, uv = scene
+    cov = np.eye(3) * 100.0**2
+    kw = dict(terrain=terrain, camera=cam, R_cam_from_body=R, prior_covariance_body_m2=cov)
+    bad = uv.copy()
+    bad[5, 1] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        fit_position(uv_observed_px=bad, prior_position_body_m=obs.p_body, **kw)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="N >= 10"):
+        fit_position(uv_observed_px=uv[:5], prior_position_body_m=obs.p_body, **kw)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="solver"):
+        locate_profile(uv_observed_px=uv, prior_position_body_m=obs.p_body, solver="dlt", **kw)  # type: ignore[arg-type]
+    far = geodetic_to_body(0.0, 0.0, 0.0, terrain.body)  # far outside the DEM window
+    res = fit_position(uv_observed_px=uv, prior_position_body_m=far, **kw)  # type: ignore[arg-type]
+    assert not res.ok and res.reason and "outside the DEM" in res.reason
+    R_sky = R_cam_from_enu(math.radians(45.0), math.radians(80.0)) @ obs.R_enu_from_body
+    sky = locate_profile(
+        terrain, camera=cam, uv_observed_px=uv, R_cam_from_body=R_sky,
+        prior_position_body_m=obs.p_body, prior_covariance_body_m2=cov,
+    )  # fmt: skip
+    assert isinstance(sky, LocateFailed)
+    assert "horizon" in sky.reason
