@@ -124,9 +124,10 @@ Each run: a random site in the region, the observer 1.7 m above the DEM, the pap
 (1024 x 1024 px, 30 deg) level at a random azimuth; the horizon ray-traced at the true pose
 plus pixel noise is the observation; the prior is offset in the true camera frame's x and z.
 The fix comes from locate_profile (surface-constrained horizon-profile fit, then the chosen
-solver). Runs draw from (seed, run index): the same seed gives the same runs for any
---workers or --scheduler. Errors are in the true camera frame (x right, y down, z boresight)
-and the local horizontal plane. --report DIR writes the paper's figures and a summary.md.
+solver), or with --method paper from the paper's bootstrap of GNC association + solver.
+Runs draw from (seed, run index): the same seed gives the same runs for any --workers or
+--scheduler. Errors are in the true camera frame (x right, y down, z boresight) and the local
+horizontal plane. --report DIR writes the paper's figures and a summary.md.
 """
 
 
@@ -153,6 +154,13 @@ def _add_batch(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         choices=["tdlt", "epnp", "sqpnp"],
         default="tdlt",
         help="final pose solver: tdlt holds the attitude, epnp/sqpnp solve 6 DOF",
+    )
+    p.add_argument(
+        "--method",
+        choices=["profile", "paper"],
+        default="profile",
+        help="profile: our surface-constrained profile fit; paper: the paper's 20 bootstrap "
+        "iterations of GNC association + solver (slow, for comparison)",
     )
     p.add_argument(
         "--perturb-m",
@@ -274,6 +282,7 @@ def _cmd_batch(args: argparse.Namespace) -> int:
         region=tuple(args.region),
         runs=args.runs,
         solver=args.solver,
+        method=args.method,
         perturb_m=args.perturb_m,
         prior_distribution=args.prior,
         pixel_noise_px=args.pixel_noise_px,

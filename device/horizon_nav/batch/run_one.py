@@ -6,6 +6,7 @@ runs on the same region.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from typing import Any
@@ -13,14 +14,16 @@ from typing import Any
 import numpy as np
 
 from horizon_nav.batch.scenario import BatchConfig, Scenario, draw_scenario
-from horizon_nav.core.camera import paper_camera
+from horizon_nav.core.associate import associate_gnc
+from horizon_nav.core.camera import CameraModel, paper_camera
 from horizon_nav.core.dem.errors import DemError
 from horizon_nav.core.dem.site import load_site_terrain
 from horizon_nav.core.dem.terrain import Terrain
 from horizon_nav.core.frames import R_enu_from_body_radial
-from horizon_nav.core.locate import LocateFix
+from horizon_nav.core.locate import LocateFailed, LocateFix, LocateOptions, locate
 from horizon_nav.core.locate_profile import ProfileLocateOptions, locate_profile
 from horizon_nav.core.pnp import Pose
+from horizon_nav.core.profile_fit import ProfileFitOptions
 
 _terrains: dict[tuple[str, str | None, tuple[float, ...], float], tuple[Terrain, Terrain]] = {}
 
@@ -69,17 +72,7 @@ def run_one(config_json: dict[str, Any], index: int) -> dict[str, Any]:
         return _failed_record(index, None, f"scenario: {exc}", 0.0)
     t0 = time.perf_counter()
     try:
-        fix = locate_profile(
-            chart,
-            camera=camera,
-            uv_observed_px=sc.uv_observed_px,
-            R_cam_from_body=sc.R_given,
-            prior_position_body_m=sc.prior_body,
-            prior_covariance_body_m2=sc.prior_covariance_body_m2,
-            solver=config.solver,
-            options=ProfileLocateOptions(),
-            timer=time.perf_counter,
-        )
+        fix = _locate(chart, camera, sc, config)
     except (ValueError, DemError) as exc:
         return _failed_record(index, sc, f"error: {exc}", time.perf_counter() - t0)
     elapsed = time.perf_counter() - t0
@@ -88,6 +81,50 @@ def run_one(config_json: dict[str, Any], index: int) -> dict[str, Any]:
         rec["iterations"] = fix.iterations
         return rec
     return _record(sc, fix, elapsed, six_dof=config.solver != "tdlt")
+
+
+def _locate(
+    chart: Terrain, camera: CameraModel, sc: Scenario, config: BatchConfig
+) -> LocateFix | LocateFailed:
+    """Our method (``profile``) or the paper's bootstrap with GNC association (``paper``)."""
+    if config.method == "profile":
+        return locate_profile(
+            chart,
+            camera=camera,
+            uv_observed_px=sc.uv_observed_px,
+            R_cam_from_body=sc.R_given,
+            prior_position_body_m=sc.prior_body,
+            prior_covariance_body_m2=sc.prior_covariance_body_m2,
+            solver=config.solver,
+            options=ProfileLocateOptions(
+                fit=ProfileFitOptions(pixel_sigma_px=max(config.pixel_noise_px, 0.01))
+            ),
+            timer=time.perf_counter,
+        )
+    # The paper's trust region: a covariance over the step in camera axes, (3, 3) for TDLT,
+    # (6, 6) [rotation, translation] for the 6-DOF solvers.
+    cov_cam = sc.R_given @ sc.prior_covariance_body_m2 @ sc.R_given.T
+    cov_cam = 0.5 * (cov_cam + cov_cam.T)
+    if config.solver != "tdlt":
+        sigma_rot = max(config.attitude_noise_arcsec, 5.0) * math.pi / (180.0 * 3600.0)
+        cov = np.zeros((6, 6))
+        cov[:3, :3] = np.eye(3) * sigma_rot**2
+        cov[3:, 3:] = cov_cam
+        cov_cam = cov
+    associate = functools.partial(
+        associate_gnc, pixel_sigma_px=max(config.pixel_noise_px, 0.01), solver=config.solver
+    )
+    return locate(
+        chart,
+        camera=camera,
+        uv_observed_px=sc.uv_observed_px,
+        R_cam_from_body=sc.R_given,
+        prior_position_body_m=sc.prior_body,
+        prior_covariance=cov_cam,
+        associate=associate,
+        options=LocateOptions(),
+        timer=time.perf_counter,
+    )
 
 
 def _base(index: int, sc: Scenario | None) -> dict[str, Any]:

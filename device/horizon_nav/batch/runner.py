@@ -59,7 +59,7 @@ def run_batch(
     records.sort(key=lambda r: r["index"])
     return {
         "solver": config.solver,
-        "method": "profile",
+        "method": config.method,
         "software_version": __version__,
         "config": {**cfg, "workers": workers if scheduler is None else None,
                    "scheduler": None if scheduler is None else str(scheduler)},

@@ -40,6 +40,7 @@ class BatchConfig:
     region: tuple[float, float, float, float]  # lat min, lat max, lon min, lon max (deg)
     runs: int
     solver: Literal["tdlt", "epnp", "sqpnp"] = "tdlt"
+    method: Literal["profile", "paper"] = "profile"
     perturb_m: float = 500.0
     prior_distribution: Literal["uniform", "gaussian"] = "uniform"
     pixel_noise_px: float = 0.1
@@ -61,6 +62,8 @@ class BatchConfig:
             raise ValueError(f"--runs must be >= 1, got {self.runs}")
         if self.perturb_m < 0 or self.pixel_noise_px < 0 or self.attitude_noise_arcsec < 0:
             raise ValueError("--perturb-m, --pixel-noise-px, --attitude-noise-arcsec must be >= 0")
+        if self.method not in ("profile", "paper"):
+            raise ValueError(f"--method must be 'profile' or 'paper', got {self.method!r}")
         if self.observed_points < 16:
             raise ValueError(f"--observed-points must be >= 16, got {self.observed_points}")
 
@@ -135,6 +138,7 @@ def draw_scenario(
         offset = np.array([ox, 0.0, oz])
         s = config.prior_sigma_m()
         cov_cam = np.diag([s * s, 25.0, s * s])
+        cov_body = R_given.T @ cov_cam @ R_given
         return Scenario(
             index=index,
             lat_deg=lat,
@@ -146,7 +150,7 @@ def draw_scenario(
             uv_observed_px=uv,
             prior_offset_cam_m=offset,
             prior_body=obs.p_body + R.T @ offset,
-            prior_covariance_body_m2=R_given.T @ cov_cam @ R_given,
+            prior_covariance_body_m2=0.5 * (cov_body + cov_body.T),
         )
     raise DemOutsideCoverage(
         f"run {index}: no site with DEM heights and a horizon in view after {SITE_ATTEMPTS} "

@@ -6,9 +6,10 @@
    plane). The chosen solver runs once on those pairs, weighted by
    ``w_i / sigma^2 (n_i n_i^T + tangent_weight t_i t_i^T)`` (``n``/``t`` the observed curve's
    normal/tangent, ``w`` the Huber weight): the along-curve error of a pair says nothing, so
-   it gets almost no weight. TDLT holds the star-tracker attitude; EPnP / SQPnP start from
-   OpenCV's pose or the fitted pose (whichever fits the weighted pairs better) and the
-   weighted LM `refine_pose` solves all six degrees of freedom.
+   it gets almost no weight. TDLT holds the star-tracker attitude; EPnP / SQPnP solve all six
+   degrees of freedom: OpenCV's pose (unweighted) refined by the weighted LM `refine_pose`.
+   The fitted pose is deliberately not used as their start, so that the solvers are compared
+   on the same pairs (their weakness on near-coplanar distant points shows).
 3. The user stands ``height_above_ground_m`` above the DEM: that is a pseudo-measurement of
    the solved position's height with sigma ``surface_sigma_m`` (the DEM's vertical error plus
    how well the height is known), fused by a Kalman update. None skips it.
@@ -165,30 +166,19 @@ def _solve(
                 camera, X, uv, start.R_cam_from_body, weights=info,
                 options=TdltOptions(gates=gates),
             )  # fmt: skip
-        starts = [start]
         init = solve_pnp_opencv(
             camera, X, uv, algorithm=solver, weights=info,
             options=OpenCvPnPOptions(refine=False, gates=GateOptions(max_rms_px=math.inf)),
         )  # fmt: skip
         cand = init.pose if init.ok else init.candidate_pose
-        if cand is not None:
-            starts.append(cand)
-        best = min(starts, key=lambda s: _weighted_cost(camera, s, X, uv, info))
+        if cand is None:
+            return init
         return refine_pose(
-            camera, X, uv, best, weights=info, options=RefineOptions(gates=gates),
+            camera, X, uv, cand, weights=info, options=RefineOptions(gates=gates),
             method=f"{solver}+refine",
         )  # fmt: skip
     except ValueError as exc:
         return PnPResult.failure(method=solver, reason=f"solver input: {exc}", n_points=len(X))
-
-
-def _weighted_cost(camera: CameraModel, pose: Pose, X: F64, uv: F64, info: F64) -> float:
-    p = pose.to_cam(X)
-    if not np.all(p[:, 2] > 0.0):
-        return math.inf
-    d = camera.project(p) - uv
-    c = float(np.einsum("ni,nij,nj->", d, info, d))
-    return c if math.isfinite(c) else math.inf
 
 
 def _fuse_surface_height(

@@ -84,10 +84,18 @@ def project_model(camera: CameraModel, pose: Pose, X: F64) -> tuple[F64, BoolArr
 
 
 def weighted_distance_px2(
-    camera: CameraModel, pose: Pose, X: F64, uv: F64, rows: I64, cols: I64, a: F64
+    camera: CameraModel,
+    pose: Pose,
+    X: F64,
+    uv: F64,
+    rows: I64,
+    cols: I64,
+    a: F64,
+    normals: F64 | None = None,
 ) -> float:
     """``sum a_k d_k^2 / sum a_k`` (px^2) over pairs (observed ``rows``, model ``cols``) at
-    ``pose``; inf when a paired model point is behind the camera."""
+    ``pose``; inf when a paired model point is behind the camera. With ``normals`` (N, 2) of
+    the observed curve, ``d_k`` is the distance across the curve only."""
     total = float(np.sum(a))
     if not total > 0.0:
         return math.nan
@@ -95,7 +103,11 @@ def weighted_distance_px2(
     if not np.all(p[:, 2] > 0.0):
         return math.inf
     d = camera.project(p) - uv[rows]
-    val = float(np.sum(a * np.einsum("ki,ki->k", d, d))) / total
+    if normals is not None:
+        dn = np.einsum("ki,ki->k", d, normals[rows])
+        val = float(np.sum(a * dn * dn)) / total
+    else:
+        val = float(np.sum(a * np.einsum("ki,ki->k", d, d))) / total
     return val if math.isfinite(val) else math.inf
 
 
@@ -127,9 +139,16 @@ def weighted_solve(
     current: Pose,
     solver: SolverName,
     options: SolverOptions,
+    normals: F64 | None = None,
+    tangent_weight: float = 1e-4,
 ) -> PnPResult:
     """Pose from weighted pairs: pair k is model point ``cols[k]`` observed at ``uv[rows[k]]``
     with pixel information ``assoc[k] * info_scale_px2`` (px^-2).
+
+    ``normals`` (N, 2) of the observed horizon curve: the information becomes
+    ``a (n n^T + tangent_weight t t^T)`` with ``n`` the pairs' weighted mean normal, so a model
+    point may slide along the observed curve at almost no cost (the samplings of observed and
+    predicted horizons never correspond point for point).
 
     The pairs of each model point j are first merged into one correspondence: ``m_j`` observed
     at the ``assoc``-weighted mean pixel of its pairs, with information ``sum_k assoc[k] *
@@ -156,7 +175,18 @@ def weighted_solve(
         / a_j[js, None]
     )
     Xp, uvp = X[js], pbar
-    w = a_j[js] * info_scale_px2
+    w: F64 = np.asarray(a_j[js] * info_scale_px2, dtype=np.float64)
+    if normals is not None:
+        nbar = np.stack(
+            [np.bincount(cols, weights=assoc * normals[rows, k], minlength=m)[js] for k in (0, 1)],
+            axis=1,
+        )
+        nbar = np.asarray(nbar, dtype=np.float64)
+        nbar = nbar / np.maximum(np.linalg.norm(nbar, axis=1), 1e-300)[:, None]
+        tbar = np.stack((-nbar[:, 1], nbar[:, 0]), axis=1)
+        nn = np.einsum("ki,kj->kij", nbar, nbar)
+        tt = np.einsum("ki,kj->kij", tbar, tbar)
+        w = w[:, None, None] * (nn + tangent_weight * tt)
     n = int(js.size)
     try:
         if solver == "tdlt":
@@ -172,7 +202,9 @@ def weighted_solve(
             cand = init.pose if init.ok else init.candidate_pose
             if cand is not None:
                 starts.append(cand)
-        costs = [weighted_distance_px2(camera, s, X, uv, rows, cols, assoc) for s in starts]
+        costs = [
+            weighted_distance_px2(camera, s, X, uv, rows, cols, assoc, normals) for s in starts
+        ]
         start = starts[int(np.argmin(np.where(np.isnan(costs), np.inf, costs)))]
         return refine_pose(
             camera, Xp, uvp, start, weights=w, options=options.refine, method=f"{solver}+refine"

@@ -145,6 +145,11 @@ def associate_gnc(
         )
 
     n, m = uv.shape[0], X.shape[0]
+    normals = None
+    if opts.residual == "normal":
+        from horizon_nav.core.profile_fit.normals import curve_normals
+
+        normals = curve_normals(uv)
     gamma = softposit_gamma(n, m)
     alpha = softposit_alpha(pixel_sigma_px)
     info_scale = 1.0 / pixel_sigma_px**2
@@ -161,9 +166,14 @@ def associate_gnc(
         use = a >= opts.min_pair_weight
         r_u, c_u, a_u = rows[use], cols[use], a[use]
         n_eff = float(np.sum(a))
-        d_before = (
-            float(np.sum(a_u * d2[use]) / np.sum(a_u)) if a_u.size and np.sum(a_u) > 0 else math.nan
-        )
+        if normals is None:
+            d_before = (
+                float(np.sum(a_u * d2[use]) / np.sum(a_u))
+                if a_u.size and np.sum(a_u) > 0
+                else math.nan
+            )
+        else:
+            d_before = _common.weighted_distance_px2(camera, pose, X, uv, r_u, c_u, a_u, normals)
 
         rejected_by: RejectedBy | None = None
         rejection: str | None = None
@@ -186,6 +196,7 @@ def associate_gnc(
                 current=pose,
                 solver=solver,
                 options=opts.solver,
+                normals=normals,
             )
             last_candidate = res
             solver_method = res.method
@@ -199,7 +210,7 @@ def associate_gnc(
                 ref = pose if opts.trust_region.reference == "previous" else pose0
                 m2 = trust.distance_sq(_common.pose_step(ref, cand))
                 thr = trust.chi2_threshold
-                d_after = _common.weighted_distance_px2(camera, cand, X, uv, r_u, c_u, a_u)
+                d_after = _common.weighted_distance_px2(camera, cand, X, uv, r_u, c_u, a_u, normals)
                 if not m2 <= thr:
                     rejected_by, rejection = (
                         "trust_region",

@@ -155,6 +155,9 @@ class GncOptions:
 
     ``projection_rtol`` (default 0): the projection check accepts a candidate when its weighted
     projective distance is at most ``(1 + projection_rtol)`` times the current pose's.
+    ``residual`` (default ``"point"``, the paper's): the solve and the projection check weigh
+    the full pixel distance of each pair; ``"normal"`` only its component across the observed
+    horizon curve (point-to-curve; see `_common.weighted_solve`).
     ``sinkhorn``, ``trust_region``, ``solver``: `SinkhornOptions`, `TrustRegionOptions`,
     `SolverOptions`.
     """
@@ -167,6 +170,7 @@ class GncOptions:
     kernel_rtol: float = 1e-12
     min_pair_weight: float = 1e-6
     projection_rtol: float = 0.0
+    residual: Literal["point", "normal"] = "point"
     sinkhorn: SinkhornOptions = field(default_factory=SinkhornOptions)
     trust_region: TrustRegionOptions = field(default_factory=TrustRegionOptions)
     solver: SolverOptions = field(default_factory=SolverOptions)
@@ -186,6 +190,8 @@ class GncOptions:
             raise ValueError(f"kernel_rtol must be in (0, 1), got {self.kernel_rtol}")
         if not 0.0 <= self.min_pair_weight < 1.0:
             raise ValueError(f"min_pair_weight must be in [0, 1), got {self.min_pair_weight}")
+        if self.residual not in ("point", "normal"):
+            raise ValueError(f"residual must be 'point' or 'normal', got {self.residual!r}")
         if not (self.projection_rtol >= 0.0 and math.isfinite(self.projection_rtol)):
             raise ValueError(f"projection_rtol must be finite and >= 0, got {self.projection_rtol}")
 
