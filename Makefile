@@ -5,7 +5,7 @@ UV ?= $(shell command -v uv 2>/dev/null || echo $(HOME)/.local/bin/uv)
 RUN := $(UV) run --frozen
 export HORIZON_NAV_DATA ?= $(abspath ../shared/data)
 
-.PHONY: help setup demo test lint typecheck pytest bench clean
+.PHONY: help setup demo test lint typecheck pytest bench bench-batch clean
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
@@ -36,9 +36,27 @@ pytest: setup ## the test suite (real data from $$HORIZON_NAV_DATA)
 	$(RUN) python -m horizon_nav.core.kernels.warmup  # compile once, before parallel workers
 	$(RUN) pytest -n 2 --durations=10
 
-bench: setup ## benchmarks -> BENCHMARKS.md
+bench: setup ## kernel benchmarks -> BENCHMARKS.md
 	$(RUN) horizon-nav bench --out BENCHMARKS.md
 
+GLD100 := $(HORIZON_NAV_DATA)/moon/gld100_taurus_serenitatis_18N30N_24E36E.tif
+KEPLER := $(HORIZON_NAV_DATA)/moon/kepler_lola_47m_ortho.tif
+BATCH := $(RUN) horizon-nav batch --no-progress --workers 2
+B := bench_out
+BATCH_CMDS := \
+  for s in tdlt epnp sqpnp; do $(BATCH) --dem $(GLD100) --region 25 26 30 31 --runs 2500 --solver $$s --json $(B)/gld100_$$s.json --report $(B)/report_$$s; done; \
+  $(BATCH) --dem $(GLD100) --region 25 26 30 31 --runs 500 --perturb-m 1000 --json $(B)/gld100_tdlt_prior1km.json; \
+  $(RUN) horizon-nav dem-resample --dem $(KEPLER) --pixel-m 118 --out $(B)/kepler_118m.tif; \
+  $(BATCH) --dem $(KEPLER) --map-dem $(B)/kepler_118m.tif --region 7.95 8.30 -38.18 -37.84 --runs 500 --attitude-noise-arcsec 25 --json $(B)/kepler_realistic_tdlt.json; \
+  $(BATCH) --dem $(GLD100) --region 25 26 30 31 --runs 50 --method paper --json $(B)/gld100_paper_tdlt.json
+
+bench-batch: setup ## the batch analysis (about an hour on 2 cores) -> BENCHMARKS.md
+	mkdir -p $(B)
+	set -e; $(BATCH_CMDS)
+	$(RUN) horizon-nav bench --out BENCHMARKS.md --batch $(B)/gld100_tdlt.json $(B)/gld100_epnp.json \
+	  $(B)/gld100_sqpnp.json $(B)/gld100_tdlt_prior1km.json $(B)/kepler_realistic_tdlt.json \
+	  $(B)/gld100_paper_tdlt.json --batch-command "make bench-batch  # see the Makefile: BATCH_CMDS"
+
 clean: ## remove caches and outputs
-	rm -rf demo_out .pytest_cache .ruff_cache .mypy_cache
+	rm -rf demo_out bench_out .pytest_cache .ruff_cache .mypy_cache
 	find device tests -name __pycache__ -type d -prune -exec rm -rf {} +

@@ -112,6 +112,21 @@ def _add_bench(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     )
     p.add_argument("--out", type=Path, default=Path("BENCHMARKS.md"), help="report file")
     p.add_argument("--repeats", type=int, default=15, help="timed repetitions per figure")
+    p.add_argument(
+        "--batch",
+        nargs="+",
+        type=Path,
+        metavar="RESULT.json",
+        help="instead of timing the kernels, rewrite the batch-analysis section from these "
+        "`horizon-nav batch` results",
+    )
+    p.add_argument(
+        "--batch-command",
+        action="append",
+        default=[],
+        metavar="CMD",
+        help="command line that made the results (repeat; shown in the section)",
+    )
 
 
 BATCH_EPILOG = """\
@@ -163,6 +178,13 @@ def _add_batch(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         "iterations of GNC association + solver (slow, for comparison)",
     )
     p.add_argument(
+        "--gnc-residual",
+        choices=["point", "normal"],
+        default="point",
+        help="--method paper: GNC solves on the full pixel distance (the paper's) or only "
+        "across the observed horizon curve",
+    )
+    p.add_argument(
         "--perturb-m",
         type=float,
         default=500.0,
@@ -208,6 +230,25 @@ def _add_batch(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+def _add_dem_resample(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser(
+        "dem-resample",
+        help="write a coarser copy of a projected DEM (the map of the realistic batch case)",
+        formatter_class=_Formatter,
+        description=(
+            "Block-average a projected DEM to a coarser pixel size in its own CRS, as float32 "
+            "metres. Use it as --map-dem of `horizon-nav batch` to predict from a coarser map "
+            "than the terrain the observations are traced on."
+        ),
+        epilog="example:\n  horizon-nav dem-resample --dem "
+        "../shared/data/moon/kepler_lola_47m_ortho.tif \\\n"
+        "      --pixel-m 118 --out kepler_118m.tif",
+    )
+    p.add_argument("--dem", required=True, type=Path, metavar="PATH", help="source DEM")
+    p.add_argument("--pixel-m", required=True, type=float, help="output pixel size (m)")
+    p.add_argument("--out", required=True, type=Path, metavar="OUT.tif", help="output GeoTIFF")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="horizon-nav",
@@ -226,6 +267,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_demo(sub)
     _add_bench(sub)
     _add_batch(sub)
+    _add_dem_resample(sub)
     return parser
 
 
@@ -268,7 +310,10 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from horizon_nav.batch import bench
 
-    text = bench.run(data_dir=args.data, out=args.out, repeats=args.repeats)
+    if args.batch:
+        text = bench.run_batch_section(args.batch, out=args.out, commands=args.batch_command)
+    else:
+        text = bench.run(data_dir=args.data, out=args.out, repeats=args.repeats)
     print(text)
     return 0
 
@@ -283,6 +328,7 @@ def _cmd_batch(args: argparse.Namespace) -> int:
         runs=args.runs,
         solver=args.solver,
         method=args.method,
+        gnc_residual=args.gnc_residual,
         perturb_m=args.perturb_m,
         prior_distribution=args.prior,
         pixel_noise_px=args.pixel_noise_px,
@@ -306,6 +352,15 @@ def _cmd_batch(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_dem_resample(args: argparse.Namespace) -> int:
+    from horizon_nav.commands import dem_resample
+
+    info = dem_resample.resample(args.dem, args.out, args.pixel_m)
+    for k, v in info.items():
+        print(f"{k:16s}  {v:.6g}" if isinstance(v, float) else f"{k:16s}  {v}")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -319,6 +374,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "demo": _cmd_demo,
         "bench": _cmd_bench,
         "batch": _cmd_batch,
+        "dem-resample": _cmd_dem_resample,
     }
     try:
         return handlers[args.command](args)

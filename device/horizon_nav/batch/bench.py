@@ -196,16 +196,9 @@ def run(*, data_dir: Path | None, out: Path, repeats: int = 15) -> str:
     )
     progress.update()
     progress.close()
-    commit = (
-        subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
-        ).stdout.strip()
-        or "unknown"
-    )
+    commit = _commit()
     lines = [
-        "# Benchmarks",
-        "",
-        "Written by `make bench` (`horizon-nav bench`); do not edit by hand.",
+        "## Terrain and horizon kernels (issue 2)",
         "",
         f"- machine: {_machine()}",
         f"- commit: {commit}; repeats per figure: {repeats} (plus one warm-up); one core",
@@ -229,6 +222,29 @@ def run(*, data_dir: Path | None, out: Path, repeats: int = 15) -> str:
         "than the machine above.",
         "",
     ]
+    from horizon_nav.batch.bench_batch import replace_section
+
     text = "\n".join(lines)
-    out.write_text(text)
+    out.write_text(replace_section(out, "kernels", text))
     return text
+
+
+def run_batch_section(paths: list[Path], *, out: Path, commands: list[str]) -> str:
+    """Rewrite the batch-analysis section of ``out`` from batch result files."""
+    from horizon_nav.batch.bench_batch import batch_section, replace_section
+
+    for p in paths:
+        if not p.is_file():
+            raise FileNotFoundError(f"batch result {p} not found; run `make bench-batch` first")
+    text = batch_section(paths, commit=_commit(), machine=_machine(), commands=commands)
+    out.write_text(replace_section(out, "batch", text))
+    return text
+
+
+def _commit() -> str:
+    return (
+        subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
+        ).stdout.strip()
+        or "unknown"
+    )

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from horizon_nav.batch.scenario import BatchConfig, Scenario, draw_scenario
-from horizon_nav.core.associate import associate_gnc
+from horizon_nav.core.associate import GncOptions, associate_gnc
 from horizon_nav.core.camera import CameraModel, paper_camera
 from horizon_nav.core.dem.errors import DemError
 from horizon_nav.core.dem.site import load_site_terrain
@@ -112,7 +112,10 @@ def _locate(
         cov[3:, 3:] = cov_cam
         cov_cam = cov
     associate = functools.partial(
-        associate_gnc, pixel_sigma_px=max(config.pixel_noise_px, 0.01), solver=config.solver
+        associate_gnc,
+        pixel_sigma_px=max(config.pixel_noise_px, 0.01),
+        solver=config.solver,
+        options=GncOptions(residual=config.gnc_residual),
     )
     return locate(
         chart,

@@ -41,6 +41,7 @@ class BatchConfig:
     runs: int
     solver: Literal["tdlt", "epnp", "sqpnp"] = "tdlt"
     method: Literal["profile", "paper"] = "profile"
+    gnc_residual: Literal["point", "normal"] = "point"  # method "paper" only
     perturb_m: float = 500.0
     prior_distribution: Literal["uniform", "gaussian"] = "uniform"
     pixel_noise_px: float = 0.1
@@ -64,6 +65,10 @@ class BatchConfig:
             raise ValueError("--perturb-m, --pixel-noise-px, --attitude-noise-arcsec must be >= 0")
         if self.method not in ("profile", "paper"):
             raise ValueError(f"--method must be 'profile' or 'paper', got {self.method!r}")
+        if self.gnc_residual not in ("point", "normal"):
+            raise ValueError(
+                f"--gnc-residual must be 'point' or 'normal', got {self.gnc_residual!r}"
+            )
         if self.observed_points < 16:
             raise ValueError(f"--observed-points must be >= 16, got {self.observed_points}")
 
