@@ -297,3 +297,17 @@ def test_bad_inputs_are_failed_results() -> None:
         associate_gnc(CAMERA, s.uv, s.model, **{**kw, "prior_covariance": np.eye(2)})
     with pytest.raises(ValueError, match="mu never grows"):
         GncOptions(mu_factor=1.0)
+
+
+def test_gnc_point_to_curve_residual_converges() -> None:
+    """With only the across-curve residual, model points may slide along the observed curve,
+    so the two samplings need not correspond; GNC must still land on the truth."""
+    s = make_scene(6)
+    g = associate_gnc(
+        CAMERA, s.uv, s.model, prior=s.prior, prior_covariance=PRIOR_COV, pixel_sigma_px=0.1,
+        options=GncOptions(residual="normal"),
+    )  # fmt: skip
+    assert g.ok, f"seed {s.seed}: {g.reason}"
+    assert err_m(g.pose, s.pose) < 10.0, f"seed {s.seed}: {err_m(g.pose, s.pose):.2f} m"
+    with pytest.raises(ValueError, match="residual"):
+        GncOptions(residual="l1")  # type: ignore[arg-type]

@@ -432,7 +432,7 @@ def draw_xz_coupling(batches: list[Batch], path: Path) -> Path:
         _xz_scatter(axes[0, i], b)
         _error_vs_prior(axes[1, i], b)
     fig.suptitle(
-        "Lateral (x) / boresight (z) error coupling, and what converges from how far off",
+        "Lateral (x) / boresight (z) error coupling,\nand what converges from how far off",
         fontsize=12,
     )
     return _save(fig, path)

@@ -173,10 +173,12 @@ def _solve(
         cand = init.pose if init.ok else init.candidate_pose
         if cand is None:
             return init
+        # Converged at 0.1 mm / 1 nrad: far below the noise; the default 1e-7 m can take more
+        # than 50 LM iterations on this near-degenerate geometry.
+        refine = RefineOptions(max_iterations=100, step_tol_m=1e-4, step_tol_rad=1e-9, gates=gates)
         return refine_pose(
-            camera, X, uv, cand, weights=info, options=RefineOptions(gates=gates),
-            method=f"{solver}+refine",
-        )  # fmt: skip
+            camera, X, uv, cand, weights=info, options=refine, method=f"{solver}+refine"
+        )
     except ValueError as exc:
         return PnPResult.failure(method=solver, reason=f"solver input: {exc}", n_points=len(X))
 

@@ -80,8 +80,15 @@ def estimate(
     options: CovarianceOptions,
 ) -> CovarianceEstimate | str:
     """Covariances from the information ``H`` ((3,3) for dof 3, (6,6) for dof 6, in the
-    internal parameters), or a reason string when ``H`` is singular."""
-    eig = np.linalg.eigvalsh(H)
+    internal parameters), or a reason string when ``H`` is singular.
+
+    The condition number is that of ``H`` with unit diagonal (Jacobi scaling): radians and
+    metres, and points tens of kilometres away, put the raw diagonal 10 orders of magnitude
+    apart without any parameter being unobservable."""
+    d = np.sqrt(np.clip(np.diag(H), 0.0, None))
+    if not np.all(d > 0.0):
+        return "information matrix singular: a pose parameter has no information at all"
+    eig = np.linalg.eigvalsh(H / np.outer(d, d))
     cond = float(eig[-1] / eig[0]) if eig[0] > 0.0 else float("inf")
     if not np.isfinite(cond) or cond > MAX_CONDITION:
         return (

@@ -67,6 +67,10 @@ class ProfileFitOptions:
     part of it has more); the best of those tried is kept. When none is accepted the
     grid is refined (spacing halved, up to ``grid_levels`` (3) levels: 5, 9, 17 points per axis):
     near horizons (a crater rim 100 m away) have valleys narrower than the coarse spacing.
+    Then, if still none is accepted, grids of these half-widths (``local_search_m``, 80 and 30
+    m) around the best fit so far, two descents each.
+    ``coarse_points`` (128; 0 turns it off): the descent first runs on this many observed
+    pixels until its step is below ``coarse_convergence_m`` (2 m), then on all of them.
     ``horizon``: how the horizon is predicted.
     """
 
@@ -77,16 +81,19 @@ class ProfileFitOptions:
     height_above_ground_m: float = 1.7
     grid_points: int = 5
     grid_sigma: float = 2.0
-    grid_sample_points: int = 48
+    grid_sample_points: int = 24
     max_iterations: int = 20
     max_rejections: int = 3
     max_step_m: float = 200.0
     convergence_m: float = 0.05
-    convergence_sigma: float = 0.1
+    convergence_sigma: float = 0.25
     initial_damping: float = 1e-3
     secant: bool = True
+    coarse_points: int = 128
+    coarse_convergence_m: float = 2.0
     max_starts: int = 4
     grid_levels: int = 3
+    local_search_m: tuple[float, ...] = (80.0, 30.0)
     accept_loss: float = 0.65
     min_points: int = 10
     horizon: HorizonOptions = HorizonOptions(method="sweep")
@@ -173,7 +180,11 @@ def fit_position(
     if p0 is None:
         return _failed(prior, "the prior position is outside the DEM (no height there)")
 
-    def evaluate(p: F64) -> ProfileResiduals:
+    coarse = _subsample(uv.shape[0], o.coarse_points) if o.coarse_points else None
+
+    def evaluate(p: F64, use_coarse: bool) -> ProfileResiduals:
+        if use_coarse and coarse is not None:
+            return profile_residuals(terrain, camera, R, p, uv[coarse], normals[coarse], o.horizon)
         return profile_residuals(terrain, camera, R, p, uv, normals, o.horizon)
 
     history: list[FitIteration] = []
@@ -199,6 +210,19 @@ def fit_position(
                 break
         if best is not None and best.quality <= o.accept_loss:
             break
+    # Still not explained: the right valley may be narrower than the finest grid (a rim 100 m
+    # away) but close to the best fit. Search small grids around it.
+    for half_width in o.local_search_m:
+        if best is None or best.quality <= o.accept_loss:
+            break
+        C_local = np.eye(3) * (half_width / o.grid_sigma) ** 2
+        starts, n = _grid_starts(terrain, camera, R, uv, normals, best.p, C_local, o, o.grid_points)
+        n_grid += n
+        for start in starts[:2]:
+            d = _descend(terrain, evaluate, start, o, timer)
+            history.extend(d.iterations)
+            if d.res is not None and d.res.n_ok >= o.min_points and d.quality < best.quality:
+                best = d
     if best is None or best.res is None:
         return _failed(first_start, problem, n_grid=n_grid, history=history)
     res = best.res
@@ -238,27 +262,62 @@ class _Descent:
 
 def _descend(
     terrain: Terrain,
-    evaluate: Callable[[F64], ProfileResiduals],
+    evaluate: Callable[[F64, bool], ProfileResiduals],
     start: F64,
     o: ProfileFitOptions,
     timer: Callable[[], float] | None,
 ) -> _Descent:
-    """Levenberg–Marquardt from ``start`` (module docstring, step 2)."""
-    p = start
-    res = evaluate(p)
+    """Levenberg–Marquardt from ``start`` (module docstring, step 2): first on a subsample of
+    ``coarse_points`` observed pixels (4x cheaper predictions while the steps are long), then
+    on all of them from where the coarse descent stopped."""
     history: list[FitIteration] = []
+    p = start
+    budget = o.max_iterations
+    if o.coarse_points:
+        coarse = evaluate(p, True)
+        if coarse.n_ok >= o.min_points:
+            p, _res, used, _conv = _lm(
+                terrain, lambda q: evaluate(q, True), coarse, o, timer, history, budget,
+                o.coarse_convergence_m,
+            )  # fmt: skip
+            budget = max(budget - used, o.max_rejections + 1)
+    res = evaluate(p, False)
     if res.n_ok < o.min_points:
         return _Descent(
             start, p, None, history, False, math.inf,
             f"the DEM predicts a horizon for only {res.n_ok} of {res.ok.size} observed pixels "
             "at the start position; check the attitude (is the camera pointed at the horizon?)",
         )  # fmt: skip
+    p, res, _used, converged = _lm(
+        terrain, lambda q: evaluate(q, False), res, o, timer, history, budget, o.convergence_m
+    )
+    floor_px = o.huber_k * o.pixel_sigma_px
+    quality = robust_cost(res, floor_px, o.missing_px) / (res.ok.size * o.pixel_sigma_px**2)
+    return _Descent(start, p, res, history, converged, quality, "")
+
+
+def _lm(
+    terrain: Terrain,
+    evaluate: Callable[[F64], ProfileResiduals],
+    res: ProfileResiduals,
+    o: ProfileFitOptions,
+    timer: Callable[[], float] | None,
+    history: list[FitIteration],
+    max_iterations: int,
+    convergence_m: float,
+) -> tuple[F64, ProfileResiduals, int, bool]:
+    """LM iterations from the residuals ``res`` at ``res.p_body``; appends to ``history``.
+    Returns the position, its residuals, the iterations used and whether it converged."""
+    p = res.p_body
     floor_px = o.huber_k * o.pixel_sigma_px
     lam = o.initial_damping
     converged = False
     rejections = 0
+    used = 0
+    first = not history
     secant: tuple[F64, F64, NDArray[np.bool_]] | None = None
-    for _ in range(o.max_iterations):
+    for _ in range(max_iterations):
+        used += 1
         t0 = timer() if timer else None
         threshold = huber_threshold_px(res, floor_px, o.huber_anneal)
         cost = robust_cost(res, threshold, o.missing_px)
@@ -268,9 +327,7 @@ def _descend(
                 -np.linalg.solve(H + lam * np.diag(np.diag(H)), g), dtype=np.float64
             )
         except np.linalg.LinAlgError:
-            return _Descent(start, p, res, history, False, math.inf,
-                            "the horizon does not constrain the position (singular normal "
-                            "equations)")  # fmt: skip
+            break  # the horizon does not constrain the position here: keep what we have
         step = float(np.linalg.norm(delta))
         if step > o.max_step_m:
             delta *= o.max_step_m / step
@@ -290,16 +347,17 @@ def _descend(
                 damping=lam,
                 n_points=new.n_ok if new is not None else 0,
                 elapsed_s=(timer() - t0) if timer and t0 is not None else None,
-                first_of_start=not history,
+                first_of_start=first,
             )
         )
+        first = False
         if accepted and new is not None and cand is not None:
             secant = (new.r_px - res.r_px, delta, new.ok & res.ok) if o.secant else None
             p, res = cand, new
             lam = max(lam / 10.0, 1e-9)
             rejections = 0
             sigma_step = math.sqrt(max(float(delta @ H @ delta), 0.0))
-            if step < o.convergence_m or sigma_step < o.convergence_sigma:
+            if step < convergence_m or sigma_step < o.convergence_sigma:
                 converged = True
                 break
         else:
@@ -309,8 +367,7 @@ def _descend(
                 # No step lowers the cost: a minimum, to the resolution of the prediction.
                 converged = True
                 break
-    quality = robust_cost(res, floor_px, o.missing_px) / (res.ok.size * o.pixel_sigma_px**2)
-    return _Descent(start, p, res, history, converged, quality, "")
+    return p, res, used, converged
 
 
 def _normal_equations(
@@ -341,6 +398,12 @@ def _normal_equations(
     return H, g, B
 
 
+def _subsample(n: int, k: int) -> NDArray[np.int64]:
+    """``k`` indices spread evenly over ``n`` (all of them when ``k >= n``)."""
+    out: NDArray[np.int64] = np.unique(np.linspace(0, n - 1, min(k, n)).round().astype(np.int64))
+    return out
+
+
 def _grid_starts(
     terrain: Terrain,
     camera: CameraModel,
@@ -364,7 +427,7 @@ def _grid_starts(
     evals, evecs = np.linalg.eigh(Ch)
     if not evals[0] > 0.0:
         raise ValueError("prior_covariance_body_m2 must be positive definite horizontally")
-    sub = np.unique(np.linspace(0, uv.shape[0] - 1, o.grid_sample_points).round().astype(int))
+    sub = _subsample(uv.shape[0], o.grid_sample_points)
     s = np.linspace(-o.grid_sigma, o.grid_sigma, grid_points)
     scored: list[tuple[float, F64]] = []
     for a in s:
