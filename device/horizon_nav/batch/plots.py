@@ -120,3 +120,52 @@ def plot_camera_views(views, *, camera, path: Path) -> Path:  # type: ignore[no-
     np.atleast_1d(axes)[0].legend(loc="lower left", fontsize=7)
     fig.suptitle("Predicted horizon in the paper's 1024 x 1024, 30 deg camera", fontsize=11)
     return _save(fig, path)
+
+
+def plot_fix(
+    *,
+    camera,  # type: ignore[no-untyped-def]
+    uv_observed: np.ndarray,
+    uv_at_prior: np.ndarray,
+    uv_at_fix: np.ndarray,
+    offsets_en_m: dict[str, np.ndarray],
+    sigma_en_m2: np.ndarray | None,
+    title: str,
+    path: Path,
+) -> Path:
+    """Left: observed horizon and the horizon predicted at the prior and at the fix. Right: the
+    prior, the fix (with its 3-sigma ellipse) and the truth in local east/north metres."""
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4.6), gridspec_kw={"width_ratios": [1.6, 1]})
+    ax.plot(uv_at_prior[:, 0], uv_at_prior[:, 1], "-", color="tab:orange", lw=1.2,
+            label="predicted at the prior")  # fmt: skip
+    ax.plot(uv_observed[:, 0], uv_observed[:, 1], ".", ms=2.5, color="k", label="observed")
+    ax.plot(uv_at_fix[:, 0], uv_at_fix[:, 1], "-", color="tab:green", lw=1.0,
+            label="predicted at the fix")  # fmt: skip
+    ax.set_xlim(0, camera.width_px)
+    v = np.concatenate([uv_observed[:, 1], uv_at_prior[:, 1]])
+    v = v[np.isfinite(v) & (np.abs(v - camera.height_px / 2) < 2 * camera.height_px)]
+    pad = max(20.0, 0.1 * float(np.ptp(v))) if v.size else 50.0
+    if v.size:
+        ax.set_ylim(float(v.max()) + pad, float(v.min()) - pad)
+    ax.set_xlabel("u (px)")
+    ax.set_ylabel("v (px)")
+    ax.legend(fontsize=8, loc="best")
+    ax.set_title("horizon in the image", fontsize=10)
+    styles = {"prior": ("tab:orange", "o"), "fix": ("tab:green", "*"), "truth": ("k", "+")}
+    for name, en in offsets_en_m.items():
+        c, m = styles.get(name, ("tab:blue", "x"))
+        bx.plot(en[0], en[1], m, color=c, ms=12, label=name)
+    if sigma_en_m2 is not None and "fix" in offsets_en_m:
+        w, vec = np.linalg.eigh(sigma_en_m2)
+        t = np.linspace(0, 2 * np.pi, 100)
+        ell = vec @ (3.0 * np.sqrt(np.clip(w, 0, None))[:, None] * np.stack([np.cos(t), np.sin(t)]))
+        f = offsets_en_m["fix"]
+        bx.plot(f[0] + ell[0], f[1] + ell[1], "-", color="tab:green", lw=1, label="fix 3 sigma")
+    bx.set_aspect("equal", adjustable="datalim")
+    bx.set_xlabel("east of the truth (m)")
+    bx.set_ylabel("north of the truth (m)")
+    bx.grid(alpha=0.3)
+    bx.legend(fontsize=8, loc="best")
+    bx.set_title("position", fontsize=10)
+    fig.suptitle(title, fontsize=11)
+    return _save(fig, path)
