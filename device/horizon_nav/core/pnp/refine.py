@@ -43,7 +43,8 @@ class RefineOptions:
 
     ``max_iterations`` (default 50): LM iterations (accepted or rejected steps); not converged
     by then is a failed result. ``step_tol_rad`` (default 1e-11 rad) and ``step_tol_m``
-    (default 1e-7 m): converged when an accepted step is below both. ``initial_damping``
+    (default 1e-7 m): converged when an accepted step is below both, or below
+    ``step_tol_sigma`` (default 1e-4) standard deviations of the solution. ``initial_damping``
     (default 1e-6): Marquardt lambda at the start. ``gates``, ``covariance``: see
     `GateOptions`, `CovarianceOptions`.
     """
@@ -52,13 +53,14 @@ class RefineOptions:
     step_tol_rad: float = 1e-11
     step_tol_m: float = 1e-7
     initial_damping: float = 1e-6
+    step_tol_sigma: float = 1e-4
     gates: GateOptions = field(default_factory=GateOptions)
     covariance: CovarianceOptions = field(default_factory=CovarianceOptions)
 
     def __post_init__(self) -> None:
         if self.max_iterations < 1:
             raise ValueError(f"max_iterations must be >= 1, got {self.max_iterations}")
-        for name in ("step_tol_rad", "step_tol_m", "initial_damping"):
+        for name in ("step_tol_rad", "step_tol_m", "initial_damping", "step_tol_sigma"):
             v = getattr(self, name)
             if not (v > 0.0 and math.isfinite(v)):
                 raise ValueError(f"{name} must be a positive finite number, got {v}")
@@ -134,10 +136,14 @@ def _refine(
         except np.linalg.LinAlgError:
             lam *= 10.0
             continue
+        # Small: below the absolute tolerances, or below step_tol_sigma standard deviations
+        # of the solution (sqrt(step^T H step)): on near-degenerate geometry (distant, nearly
+        # coplanar points) LM can creep along a flat valley in metre-sized steps that are
+        # statistically nothing.
         small = (
             float(np.linalg.norm(step[:3])) <= opts.step_tol_rad
             and float(np.linalg.norm(step[3:])) <= opts.step_tol_m
-        )
+        ) or math.sqrt(max(float(step @ H @ step), 0.0)) <= opts.step_tol_sigma
         trial = _apply(pose, step) if np.all(np.isfinite(step)) else None
         if trial is None:
             lam *= 10.0

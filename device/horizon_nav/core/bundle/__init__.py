@@ -1,0 +1,24 @@
+"""Capture bundles: one directory per button press (`format` documents version 1)."""
+
+from horizon_nav.core.bundle.format import (
+    FORMAT,
+    VERSION,
+    BundleError,
+    BundleInfo,
+    Exposure,
+    Prior,
+)
+from horizon_nav.core.bundle.io import Bundle, read_bundle, write_bundle, write_result
+
+__all__ = [
+    "FORMAT",
+    "VERSION",
+    "Bundle",
+    "BundleError",
+    "BundleInfo",
+    "Exposure",
+    "Prior",
+    "read_bundle",
+    "write_bundle",
+    "write_result",
+]

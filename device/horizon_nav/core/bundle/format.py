@@ -1,0 +1,162 @@
+"""The capture bundle: one directory per button press (format version 1).
+
+The same format for the simulator, the device and replay::
+
+    <bundle>/
+      bundle.json   what was captured (below)
+      star.png      16-bit grey star image
+      horizon.png   16-bit grey horizon image
+      imu.csv       t_ns + gyro (rad/s) + accelerometer (m/s^2) in the IMU frame, SI units in
+                    the column names (`horizon_nav.core.imu.io`)
+      truth.json    simulated bundles only: the true pose at both images
+      result.json   once solved: the fix, or why it failed
+
+``bundle.json`` (all times UTC ns; angles in degrees only where named ``_deg``)::
+
+    {"format": "horizon-nav-bundle", "version": 1, "bundle_id", "device_id",
+     "software_version", "created_t_ns", "body": "moon" | "earth",
+     "camera": {CameraModel.to_dict()}, "R_imu_from_cam": 3x3,
+     "star": {"file", "t_ns", "exposure_s", "gain"},
+     "horizon": {"file", "t_ns", "exposure_s", "gain"},
+     "imu": {"file", "sensor"},
+     "prior": {"lat_deg", "lon_deg", "height_m" | null, "sigma_horizontal_m"},
+     "config": {...}}
+
+A reader refuses a bundle of another format or a newer version with a message that says so;
+missing or malformed files are `BundleError` naming the file and what is wrong.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from horizon_nav.core.camera import CameraModel
+
+FORMAT = "horizon-nav-bundle"
+VERSION = 1
+F64 = NDArray[np.float64]
+
+
+class BundleError(ValueError):
+    """A capture bundle that cannot be read or written (the message names the file)."""
+
+
+@dataclass(frozen=True)
+class Exposure:
+    file: str
+    t_ns: int
+    exposure_s: float
+    gain: float = 1.0
+
+
+@dataclass(frozen=True)
+class Prior:
+    lat_deg: float
+    lon_deg: float
+    height_m: float | None
+    sigma_horizontal_m: float
+
+
+@dataclass(frozen=True)
+class BundleInfo:
+    """The contents of ``bundle.json``."""
+
+    bundle_id: str
+    device_id: str
+    software_version: str
+    created_t_ns: int
+    body: str
+    camera: CameraModel
+    R_imu_from_cam: F64
+    star: Exposure
+    horizon: Exposure
+    imu_file: str
+    imu_sensor: str
+    prior: Prior
+    config: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "format": FORMAT,
+            "version": VERSION,
+            "bundle_id": self.bundle_id,
+            "device_id": self.device_id,
+            "software_version": self.software_version,
+            "created_t_ns": int(self.created_t_ns),
+            "body": self.body,
+            "camera": self.camera.to_dict(),
+            "R_imu_from_cam": np.asarray(self.R_imu_from_cam).tolist(),
+            "star": _exposure_json(self.star),
+            "horizon": _exposure_json(self.horizon),
+            "imu": {"file": self.imu_file, "sensor": self.imu_sensor},
+            "prior": {
+                "lat_deg": self.prior.lat_deg,
+                "lon_deg": self.prior.lon_deg,
+                "height_m": self.prior.height_m,
+                "sigma_horizontal_m": self.prior.sigma_horizontal_m,
+            },
+            "config": self.config,
+        }
+
+    @classmethod
+    def from_json(cls, d: Any, *, source: str) -> BundleInfo:
+        if not isinstance(d, dict):
+            raise BundleError(f"{source}: not a JSON object")
+        if d.get("format") != FORMAT:
+            raise BundleError(f"{source}: not a capture bundle (format {d.get('format')!r})")
+        v = d.get("version")
+        if not isinstance(v, int) or v > VERSION or v < 1:
+            raise BundleError(
+                f"{source}: bundle format version {v!r}; this software reads up to {VERSION}: "
+                "update horizon-nav"
+            )
+        try:
+            R = np.asarray(d["R_imu_from_cam"], dtype=np.float64)
+            if R.shape != (3, 3) or not np.allclose(R @ R.T, np.eye(3), atol=1e-6):
+                raise BundleError(f"{source}: R_imu_from_cam is not a 3x3 rotation")
+            p = d["prior"]
+            return cls(
+                bundle_id=str(d["bundle_id"]),
+                device_id=str(d["device_id"]),
+                software_version=str(d["software_version"]),
+                created_t_ns=int(d["created_t_ns"]),
+                body=_body(d["body"], source),
+                camera=CameraModel.from_dict(d["camera"], source=f"{source}: camera"),
+                R_imu_from_cam=R,
+                star=_exposure(d["star"], "star", source),
+                horizon=_exposure(d["horizon"], "horizon", source),
+                imu_file=str(d["imu"]["file"]),
+                imu_sensor=str(d["imu"].get("sensor", "unknown")),
+                prior=Prior(
+                    lat_deg=float(p["lat_deg"]),
+                    lon_deg=float(p["lon_deg"]),
+                    height_m=None if p.get("height_m") is None else float(p["height_m"]),
+                    sigma_horizontal_m=float(p["sigma_horizontal_m"]),
+                ),
+                config=dict(d.get("config", {})),
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            if isinstance(exc, BundleError):
+                raise
+            raise BundleError(f"{source}: missing or malformed field: {exc!r}") from exc
+
+
+def _body(v: Any, source: str) -> str:
+    if v not in ("moon", "earth"):
+        raise BundleError(f"{source}: body must be 'moon' or 'earth', got {v!r}")
+    return str(v)
+
+
+def _exposure_json(e: Exposure) -> dict[str, Any]:
+    return {"file": e.file, "t_ns": int(e.t_ns), "exposure_s": e.exposure_s, "gain": e.gain}
+
+
+def _exposure(d: Any, name: str, source: str) -> Exposure:
+    e = Exposure(str(d["file"]), int(d["t_ns"]), float(d["exposure_s"]), float(d.get("gain", 1)))
+    if not e.exposure_s > 0:
+        raise BundleError(f"{source}: {name}.exposure_s must be > 0, got {e.exposure_s}")
+    return e

@@ -1,0 +1,131 @@
+"""Read and write capture bundles (see `format`). Writes go through a temporary name and a
+rename, so a full disk or a crash never leaves a half-written bundle behind."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from horizon_nav.core.bundle.format import BundleError, BundleInfo
+from horizon_nav.core.imu import ImuSamples
+from horizon_nav.core.imu.io import read_imu_csv, write_imu_csv
+
+U16 = NDArray[np.uint16]
+
+
+@dataclass(frozen=True)
+class Bundle:
+    path: Path
+    info: BundleInfo
+    star: U16
+    horizon: U16
+    imu: ImuSamples
+    truth: dict[str, Any] | None
+    result: dict[str, Any] | None
+
+
+def _write_png16(path: Path, image: U16) -> None:
+    import cv2
+
+    img = np.asarray(image)
+    if img.dtype != np.uint16 or img.ndim != 2:
+        raise BundleError(f"{path.name}: images are 2-D uint16, got {img.dtype} {img.shape}")
+    if not cv2.imwrite(str(path), img):
+        raise BundleError(f"cannot write {path} (disk full or not writable?)")
+
+
+def _read_png16(path: Path) -> U16:
+    import cv2
+
+    if not path.is_file():
+        raise BundleError(f"{path}: missing")
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise BundleError(f"{path}: not a readable PNG (corrupt or truncated)")
+    if img.dtype != np.uint16 or img.ndim != 2:
+        raise BundleError(f"{path}: expected a 16-bit grey PNG, got {img.dtype} {img.shape}")
+    out: U16 = np.asarray(img, dtype=np.uint16)
+    return out
+
+
+def write_bundle(
+    path: Path,
+    info: BundleInfo,
+    *,
+    star: U16,
+    horizon: U16,
+    imu: ImuSamples,
+    truth: dict[str, Any] | None = None,
+) -> Path:
+    """Write a new bundle directory at ``path`` (it must not exist)."""
+    path = Path(path)
+    if path.exists():
+        raise BundleError(f"{path} exists: a bundle is never overwritten; choose a new --out")
+    tmp = path.with_name(f".{path.name}.partial")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    try:
+        tmp.mkdir(parents=True)
+        _write_png16(tmp / info.star.file, star)
+        _write_png16(tmp / info.horizon.file, horizon)
+        write_imu_csv(tmp / info.imu_file, imu)
+        if truth is not None:
+            _write_json(tmp / "truth.json", truth)
+        _write_json(tmp / "bundle.json", info.to_json())
+        os.replace(tmp, path)
+    except OSError as exc:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise BundleError(f"cannot write the bundle {path}: {exc}; free space and retry") from exc
+    return path
+
+
+def write_result(path: Path, result: dict[str, Any]) -> None:
+    """``result.json`` of a solved bundle (replaces an older one)."""
+    _write_json(Path(path) / "result.json", result)
+
+
+def _write_json(path: Path, data: dict[str, Any]) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w", encoding="utf-8") as f:
+        json.dump(data, f, indent=1, allow_nan=False)
+        f.write("\n")
+    os.replace(tmp, path)
+
+
+def _read_json(path: Path) -> Any:
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise BundleError(f"{path}: missing") from None
+    except (OSError, json.JSONDecodeError) as exc:
+        raise BundleError(f"{path}: not valid JSON ({exc})") from exc
+
+
+def read_bundle(path: Path) -> Bundle:
+    """Read and check a bundle directory."""
+    path = Path(path)
+    if not path.is_dir():
+        raise BundleError(f"{path}: not a bundle directory")
+    info = BundleInfo.from_json(_read_json(path / "bundle.json"), source=str(path / "bundle.json"))
+    star = _read_png16(path / info.star.file)
+    horizon = _read_png16(path / info.horizon.file)
+    for name, img in (("star", star), ("horizon", horizon)):
+        if img.shape != (info.camera.height_px, info.camera.width_px):
+            raise BundleError(
+                f"{path}: {name} image is {img.shape[1]} x {img.shape[0]} px but the camera "
+                f"model is {info.camera.width_px} x {info.camera.height_px}"
+            )
+    try:
+        imu = read_imu_csv(path / info.imu_file)
+    except ValueError as exc:
+        raise BundleError(f"{path / info.imu_file}: {exc}") from exc
+    truth = _read_json(path / "truth.json") if (path / "truth.json").exists() else None
+    result = _read_json(path / "result.json") if (path / "result.json").exists() else None
+    return Bundle(path, info, star, horizon, imu, truth, result)
