@@ -53,7 +53,7 @@ def _write(path: Path) -> Path:
 def test_round_trip(tmp_path: Path) -> None:
     p = _write(tmp_path / "b")
     b = read_bundle(p)
-    assert b.info == _info() or b.info.to_json() == _info().to_json()
+    assert b.info.to_json() == _info().to_json()
     assert b.star.dtype == np.uint16 and b.star.shape == (1024, 1024)
     assert len(b.imu) == 100 and b.truth == {"lat_deg": 25.5} and b.result is None
     write_result(p, {"ok": True})

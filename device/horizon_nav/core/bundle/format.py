@@ -61,7 +61,7 @@ class Prior:
     sigma_horizontal_m: float
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class BundleInfo:
     """The contents of ``bundle.json``."""
 
