@@ -8,6 +8,8 @@ from pathlib import Path
 import pytest
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
+# The user's cache, read before any fixture (builtin_cache) points HORIZON_NAV_CACHE elsewhere.
+_USER_CACHE = os.environ.get("HORIZON_NAV_CACHE")
 
 
 def data_dir() -> Path:
@@ -64,3 +66,16 @@ def builtin_cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
     d = tmp_path_factory.mktemp("cache")
     os.environ["HORIZON_NAV_CACHE"] = str(d)
     return d
+
+
+@pytest.fixture(scope="session")
+def tetra3_sky_dir() -> Path:
+    """The eight real night-sky frames and cedar-solve's solutions for them."""
+    return require_data("stars/tetra3_sky/cedar_solve_0.5.1_solutions.json").parent
+
+
+@pytest.fixture(scope="session")
+def star_cache_dir() -> Path:
+    """Where star pattern databases are cached between test runs: the project's cache
+    ($HORIZON_NAV_CACHE, else ~/.cache/horizon-nav) as it was when the tests started."""
+    return Path(_USER_CACHE) if _USER_CACHE else Path.home() / ".cache" / "horizon-nav"
