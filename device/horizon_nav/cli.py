@@ -249,6 +249,60 @@ def _add_dem_resample(sub: argparse._SubParsersAction[argparse.ArgumentParser]) 
     p.add_argument("--out", required=True, type=Path, metavar="OUT.tif", help="output GeoTIFF")
 
 
+def _add_simulate(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser(
+        "simulate",
+        help="render a whole capture (star image, slew + IMU, horizon image) into a bundle",
+        formatter_class=_Formatter,
+        description=(
+            "Simulate one button press at a known truth: the star image (Hipparcos stars at "
+            "the true attitude), the slew to the horizon with simulated IMU samples, and the "
+            "horizon image ray-traced from the DEM lit by the Sun at that UTC. Writes a capture "
+            "bundle (bundle.json, star.png, horizon.png, imu.csv, truth.json)."
+        ),
+        epilog="example:\n  horizon-nav simulate --dem "
+        "../shared/data/moon/gld100_taurus_serenitatis_18N30N_24E36E.tif \\\n"
+        "      --lat 25.5 --lon 30.5 --azimuth-deg 200 --out capture1\n"
+        "Without --utc the first 2027 time with the Sun 20-45 deg up at the site is used.",
+    )
+    p.add_argument("--dem", required=True, type=Path, metavar="PATH", help="DEM of the site")
+    p.add_argument("--lat", required=True, type=float, metavar="DEG", help="true latitude")
+    p.add_argument("--lon", required=True, type=float, metavar="DEG", help="true longitude")
+    p.add_argument(
+        "--azimuth-deg",
+        required=True,
+        type=float,
+        metavar="A",
+        help="heading of the horizon image (deg from north; best with the Sun behind)",
+    )
+    p.add_argument("--utc", metavar="ISO", help="time of the star image, e.g. 2027-01-05T12:00Z")
+    p.add_argument("--seed", type=int, default=0, help="noise seed")
+    p.add_argument("--imu", choices=["mems", "tactical"], default="mems", help="IMU model")
+    p.add_argument("--out", required=True, type=Path, metavar="DIR", help="new bundle directory")
+
+
+def _add_locate(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser(
+        "locate",
+        help="solve a capture bundle: stars -> attitude, gyro through the slew, horizon -> fix",
+        formatter_class=_Formatter,
+        description=(
+            "Locate from a capture bundle: star attitude (tetra3rs, database cached once per "
+            "FOV), the gyro carried through the slew, the horizon extracted from the image, "
+            "then the horizon-profile fit and the chosen solver. Writes result.json into the "
+            "bundle. With --json prints {ok, reason, lat_deg, lon_deg, height_m, "
+            "position_body_m, covariance_enu_m2, stages, elapsed_s}."
+        ),
+    )
+    p.add_argument("bundle", type=Path, metavar="DIR", help="capture bundle directory")
+    p.add_argument("--dem", required=True, type=Path, metavar="PATH", help="DEM (the map)")
+    p.add_argument("--prior-lat", type=float, metavar="DEG", help="prior latitude (else bundle's)")
+    p.add_argument("--prior-lon", type=float, metavar="DEG", help="prior longitude")
+    p.add_argument("--prior-sigma-m", type=float, default=100.0, help="prior 1-sigma (m)")
+    p.add_argument("--solver", choices=["tdlt", "epnp", "sqpnp"], default="tdlt")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="horizon-nav",
@@ -268,6 +322,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_bench(sub)
     _add_batch(sub)
     _add_dem_resample(sub)
+    _add_simulate(sub)
+    _add_locate(sub)
     return parser
 
 
@@ -361,6 +417,38 @@ def _cmd_dem_resample(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from horizon_nav.commands import capture
+
+    info = capture.simulate(
+        dem=args.dem, lat_deg=args.lat, lon_deg=args.lon, azimuth_deg=args.azimuth_deg,
+        utc=args.utc, seed=args.seed, imu=args.imu, out=args.out,
+    )  # fmt: skip
+    print(f"bundle   {info['bundle']}\nutc      {info['utc']}\nrendered {info['elapsed_s']:.1f} s")
+    return 0
+
+
+def _cmd_locate(args: argparse.Namespace) -> int:
+    from horizon_nav.commands import capture
+
+    res = capture.locate(
+        bundle_dir=args.bundle, dem=args.dem, prior_lat_deg=args.prior_lat,
+        prior_lon_deg=args.prior_lon, prior_sigma_m=args.prior_sigma_m, solver=args.solver,
+    )  # fmt: skip
+    if args.json:
+        print(json.dumps(res))
+    elif res["ok"]:
+        t = res["elapsed_s"]
+        lat, lon, h = res["lat_deg"], res["lon_deg"], res["height_m"]
+        print(f"fix      {lat:.6f} N {lon:.6f} E, height {h:.1f} m")
+        if "truth_error_m" in res:
+            print(f"truth    {res['truth_error_m']['horizontal']:.2f} m horizontal")
+        print("stages   " + ", ".join(f"{k} {v * 1e3:.0f} ms" for k, v in t.items()))
+    else:
+        print(f"no fix: {res['reason']}")
+    return 0 if res["ok"] else 1
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -375,6 +463,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         "bench": _cmd_bench,
         "batch": _cmd_batch,
         "dem-resample": _cmd_dem_resample,
+        "simulate": _cmd_simulate,
+        "locate": _cmd_locate,
     }
     try:
         return handlers[args.command](args)

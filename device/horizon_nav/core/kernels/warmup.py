@@ -16,7 +16,8 @@ from horizon_nav.core.bodies import EARTH, MOON, Body
 
 def warm_up() -> None:
     """Run the sweep (with and without the crest search), the bisection and the samplers on
-    a small cone on the Moon and on the Earth (sphere and ellipsoid code paths)."""
+    a small cone on the Moon and on the Earth (sphere and ellipsoid code paths), and the
+    horizon extraction on a small synthetic image."""
     from horizon_nav.core.dem.layer import layer_from_lonlat_grid
     from horizon_nav.core.dem.terrain import Terrain
     from horizon_nav.core.horizon.predict import (
@@ -38,6 +39,17 @@ def warm_up() -> None:
             horizon_profile(terrain, obs, az, opts)
         cast_ray(terrain, obs.p_body, obs.R_enu_from_body[1] - 0.01 * obs.R_enu_from_body[2])
         terrain_heights(terrain, np.radians([10.0]), np.radians([20.0]))
+    _warm_extraction()
+
+
+def _warm_extraction() -> None:
+    """The horizon-extraction kernels, on a synthetic sky-over-ground step image."""
+    from horizon_nav.core.horizon.extract import extract_horizon
+
+    rows = np.arange(64, dtype=np.float64)[:, None]
+    image = np.where(rows > 30.0 + 0.1 * np.arange(64)[None, :], 2000.0, 10.0)
+    image = image + np.random.default_rng(0).normal(0.0, 3.0, image.shape)
+    extract_horizon(np.clip(image, 0, 65535).astype(np.uint16))
 
 
 def _cone_layer(body: Body, make):  # type: ignore[no-untyped-def]

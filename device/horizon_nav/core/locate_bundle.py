@@ -1,0 +1,176 @@
+"""`locate_bundle`: a fix from a capture bundle, every stage with its diagnostics.
+
+1. **stars**: lost-in-space attitude of the star image (`core.stars`), turned into the body
+   frame at the star image's time (`R_body_from_icrs`).
+2. **imu**: the gyro bias from the still window before the star image (when it is still), the
+   attitude carried through the slew to the horizon image (`core.imu`).
+3. **horizon**: the horizon extracted from the horizon image (`core.horizon.extract`).
+4. **solve**: `locate_profile` with the carried attitude and the prior.
+
+A stage that fails stops the pipeline with its reason (``{"ok": false, "reason": ...}``); the
+stages that ran keep their diagnostics. core reads no clock: pass ``timer``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from horizon_nav.core.bundle import Bundle
+from horizon_nav.core.dem.terrain import Terrain
+from horizon_nav.core.frames import geodetic_to_body
+from horizon_nav.core.horizon.extract import HorizonExtraction, extract_horizon
+from horizon_nav.core.imu import (
+    SlewFailed,
+    SlewOptions,
+    estimate_gyro_bias,
+    integrate_gyro,
+    propagate_camera_attitude,
+)
+from horizon_nav.core.locate import LocateFix
+from horizon_nav.core.locate_profile import ProfileLocateOptions, Solver, locate_profile
+from horizon_nav.core.raytrace import terrain_heights
+from horizon_nav.core.stars import StarAttitude, load_star_database, solve_star_attitude
+from horizon_nav.core.stars.frames import R_body_from_icrs
+
+F64 = NDArray[np.float64]
+ARCSEC = math.pi / (180.0 * 3600.0)
+
+
+@dataclass(frozen=True)
+class BundlePrior:
+    lat_deg: float
+    lon_deg: float
+    sigma_m: float
+
+
+def locate_bundle(
+    bundle: Bundle,
+    terrain: Terrain,
+    *,
+    star_cache_dir: Path,
+    prior: BundlePrior | None = None,
+    solver: Solver = "tdlt",
+    options: ProfileLocateOptions | None = None,
+    timer: Callable[[], float] | None = None,
+) -> dict[str, Any]:
+    """The JSON of `horizon-nav locate` (see its --help): ok, reason, position, covariance,
+    per-stage diagnostics and per-stage elapsed seconds."""
+    options = ProfileLocateOptions() if options is None else options
+    info = bundle.info
+    cam = info.camera
+    stages: dict[str, Any] = {}
+    elapsed: dict[str, float] = {}
+    t_all = timer() if timer else 0.0
+
+    def lap(name: str, t0: float) -> None:
+        if timer:
+            elapsed[name] = timer() - t0
+
+    def failed(reason: str) -> dict[str, Any]:
+        if timer:
+            elapsed["total"] = timer() - t_all
+        return {"ok": False, "reason": reason, "lat_deg": None, "lon_deg": None,
+                "height_m": None, "position_body_m": None, "covariance_enu_m2": None,
+                "stages": stages, "elapsed_s": elapsed}  # fmt: skip
+
+    # 1. stars
+    t0 = timer() if timer else 0.0
+    db = load_star_database(cam, star_cache_dir)
+    att = solve_star_attitude(bundle.star, cam, db)
+    lap("stars", t0)
+    if not isinstance(att, StarAttitude):
+        stages["stars"] = {"ok": False, "reason": att.reason}
+        return failed(f"stars: {att.reason}")
+    R_body_icrs = R_body_from_icrs(info.star.t_ns, info.body)
+    R_cam0 = att.R_cam_from_icrs @ R_body_icrs.T
+    stages["stars"] = {
+        "ok": True,
+        "centroids": att.n_centroids,
+        "matched": att.n_matched,
+        "used": att.n_used,
+        "residual_rms_arcsec": att.residual_rms_arcsec,
+        "sigma_arcsec": (np.sqrt(np.diag(att.covariance_rad2)) / ARCSEC).tolist(),
+    }
+
+    # 2. imu
+    t0 = timer() if timer else 0.0
+    imu = bundle.imu
+    still = estimate_gyro_bias(imu, int(imu.t_ns[0]), info.star.t_ns)
+    b = still.bias_rad_s if still.still else np.zeros(3)
+    bias = (float(b[0]), float(b[1]), float(b[2]))
+    slew = integrate_gyro(imu, info.star.t_ns, info.horizon.t_ns, SlewOptions(bias_rad_s=bias))
+    lap("imu", t0)
+    if isinstance(slew, SlewFailed):
+        stages["imu"] = {"ok": False, "reason": slew.reason}
+        return failed(f"imu: {slew.reason}")
+    R_cam1 = propagate_camera_attitude(R_cam0, slew, info.R_imu_from_cam)
+    stages["imu"] = {
+        "ok": True,
+        "duration_s": slew.duration_s,
+        "rotation_deg": slew.rotation_deg,
+        "samples": slew.samples_used,
+        "bias_removed_deg_h": (np.degrees(np.asarray(bias)) * 3600).tolist(),
+        "bias_note": still.reason,
+    }
+
+    # 3. horizon
+    t0 = timer() if timer else 0.0
+    ext = extract_horizon(bundle.horizon, camera=cam)
+    lap("horizon", t0)
+    if not isinstance(ext, HorizonExtraction):
+        stages["horizon"] = {"ok": False, "reason": ext.reason}
+        return failed(f"horizon: {ext.reason}")
+    stages["horizon"] = {
+        "ok": True,
+        "points": ext.n_points,
+        "median_sigma_px": float(np.median(ext.sigma_px)),
+    }
+
+    # 4. solve
+    t0 = timer() if timer else 0.0
+    pr = prior or BundlePrior(info.prior.lat_deg, info.prior.lon_deg,
+                              info.prior.sigma_horizontal_m)  # fmt: skip
+    lat, lon = math.radians(pr.lat_deg), math.radians(pr.lon_deg)
+    g, _ = terrain_heights(terrain, np.array([lat]), np.array([lon]))
+    if not math.isfinite(float(g[0])):
+        stages["solve"] = {"ok": False, "reason": "prior outside the DEM"}
+        return failed(f"solve: the prior {pr.lat_deg}, {pr.lon_deg} is outside the DEM")
+    p_prior = geodetic_to_body(lat, lon, float(g[0]) + 1.7, terrain.body)
+    fix = locate_profile(
+        terrain, camera=cam, uv_observed_px=ext.uv_px, R_cam_from_body=R_cam1,
+        prior_position_body_m=p_prior, prior_covariance_body_m2=np.eye(3) * pr.sigma_m**2,
+        solver=solver, options=options, timer=timer,
+    )  # fmt: skip
+    lap("solve", t0)
+    if not isinstance(fix, LocateFix):
+        stages["solve"] = {"ok": False, "reason": fix.reason, "iterations": fix.iterations}
+        return failed(f"solve: {fix.reason}")
+    stages["solve"] = {
+        "ok": True,
+        "method": fix.method,
+        "iterations": fix.iterations,
+        "grid_evaluations": fix.grid_evaluations,
+        "rms_px": fix.rms_px,
+    }
+    if timer:
+        elapsed["total"] = timer() - t_all
+    return {
+        "ok": True,
+        "reason": None,
+        "lat_deg": fix.lat_deg,
+        "lon_deg": fix.lon_deg,
+        "height_m": fix.height_m,
+        "position_body_m": fix.position_body_m.tolist(),
+        "covariance_enu_m2": None
+        if fix.covariance_enu_m2 is None
+        else fix.covariance_enu_m2.tolist(),
+        "stages": stages,
+        "elapsed_s": elapsed,
+    }

@@ -1,0 +1,186 @@
+"""A whole press-to-locate capture, simulated: star image, slew, IMU samples, horizon image.
+
+Truth: the user stands ``height_above_ground_m`` above the DEM at (lat, lon), points the
+camera at the sky (``star_elevation_deg``) at UTC ``t_ns``, slews to the horizon at
+``azimuth_deg`` (the boresight pitched to the predicted horizon there, so it sits mid-image)
+and takes the horizon image ``slew_s + 3`` seconds later. The IMU (`sim.imu`, mounted with
+``R_imu_from_cam``) samples from 2 s before the star image (a still window for the gyro bias)
+until after the horizon image. Everything is drawn from ``seed``; the bundle's prior is the
+truth offset by ``prior_offset_m`` in a random horizontal direction.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from horizon_nav import __version__
+from horizon_nav.core.bundle import BundleInfo, Exposure, Prior, write_bundle
+from horizon_nav.core.camera import CameraModel, paper_camera
+from horizon_nav.core.dem.terrain import Terrain
+from horizon_nav.core.frames import R_cam_from_enu, body_to_geodetic
+from horizon_nav.core.horizon.predict import HorizonOptions, horizon_profile, observer_above_ground
+from horizon_nav.core.stars.frames import R_body_from_icrs
+from horizon_nav.sim.imu import PROFILES, SlewTrajectory, simulate_imu
+from horizon_nav.sim.render_horizon import HorizonRenderOptions, render_horizon, sun_direction_body
+from horizon_nav.sim.render_stars import StarFieldOptions, render_star_field
+from horizon_nav.sim.star_catalog import load_hipparcos
+
+F64 = NDArray[np.float64]
+GRAVITY_M_S2 = {"moon": 1.62, "earth": 9.80665}
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be rendered as asked (the message says what to change)."""
+
+
+@dataclass(frozen=True)
+class ScenarioOptions:
+    azimuth_deg: float
+    t_ns: int
+    seed: int = 0
+    imu_profile: str = "mems"
+    imu_rate_hz: float = 200.0
+    star_elevation_deg: float = 60.0
+    slew_s: float = 6.0
+    prior_offset_m: float = 300.0
+    prior_sigma_m: float = 300.0
+    min_sun_elevation_deg: float = 3.0
+    height_above_ground_m: float = 1.7
+
+
+def _so3_log(R: F64) -> F64:
+    from scipy.spatial.transform import Rotation
+
+    out: F64 = np.asarray(Rotation.from_matrix(R).as_rotvec(), dtype=np.float64)
+    return out
+
+
+def simulate_capture(
+    terrain: Terrain,
+    *,
+    lat_deg: float,
+    lon_deg: float,
+    out_dir: Path,
+    options: ScenarioOptions,
+    cache_dir: Path | None = None,
+    camera: CameraModel | None = None,
+) -> Path:
+    """Render and write the capture bundle (see module docstring); returns its path."""
+    o = options
+    if o.imu_profile not in PROFILES:
+        raise ScenarioError(f"--imu must be one of {sorted(PROFILES)}, got {o.imu_profile!r}")
+    cam = paper_camera() if camera is None else camera
+    rng = np.random.default_rng(o.seed)
+    body = terrain.body.name.lower()
+    obs = observer_above_ground(
+        terrain, math.radians(lat_deg), math.radians(lon_deg),
+        height_above_ground_m=o.height_above_ground_m,
+    )  # fmt: skip
+    az = math.radians(o.azimuth_deg)
+    prof = horizon_profile(terrain, obs, np.array([az]), HorizonOptions(method="sweep"))
+    el = float(prof.elevation_rad[0]) if prof.ok[0] else 0.0
+    R_cam1 = R_cam_from_enu(az, el) @ obs.R_enu_from_body
+    R_cam0 = R_cam_from_enu(az + math.pi, math.radians(o.star_elevation_deg)) @ obs.R_enu_from_body
+
+    t_star = int(o.t_ns)
+    t_horizon = t_star + int((o.slew_s + 3.0) * 1e9)
+    sun = sun_direction_body(t_horizon)
+    sun_el = math.degrees(math.asin(float(np.clip(obs.R_enu_from_body[2] @ sun, -1, 1))))
+    if sun_el < o.min_sun_elevation_deg:
+        raise ScenarioError(
+            f"the Sun is {sun_el:.1f} deg above the horizon at {lat_deg:.4f}, {lon_deg:.4f} at "
+            f"that time (need >= {o.min_sun_elevation_deg:g} deg to light the terrain): choose "
+            "another --utc (a lunar day lasts 29.5 Earth days)"
+        )
+
+    # The slew: one smooth rotation from the star pointing to the horizon pointing.
+    R_imu_from_cam = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+    R_imu0_from_imu1 = R_imu_from_cam @ R_cam0 @ R_cam1.T @ R_imu_from_cam.T
+    phi = _so3_log(R_imu0_from_imu1)
+    angle = float(np.linalg.norm(phi))
+    trajectory = SlewTrajectory(
+        axis1=tuple(phi / angle), angle1_rad=angle, axis2=(0.0, 0.0, 1.0), angle2_rad=0.0,  # type: ignore[arg-type]
+        duration_s=o.slew_s, start_s=3.0,
+    )  # fmt: skip
+    t_imu0 = t_star - 2_000_000_000
+    up_imu0 = R_imu_from_cam @ R_cam0 @ obs.R_enu_from_body[2]
+    imu = simulate_imu(
+        trajectory, t0_ns=t_imu0, duration_s=o.slew_s + 3.0 + 2.0 + 1.0, rate_hz=o.imu_rate_hz,
+        model=PROFILES[o.imu_profile], up_imu0=up_imu0, gravity_m_s2=GRAVITY_M_S2.get(body, 1.62),
+        rng=rng,
+    )  # fmt: skip
+
+    catalog = load_hipparcos(cache_dir)
+    R_cam0_from_icrs = R_cam0 @ R_body_from_icrs(t_star, body)
+    stars = render_star_field(catalog, cam, R_cam0_from_icrs, t_ns=t_star, rng=rng,
+                              options=StarFieldOptions())  # fmt: skip
+    horizon = render_horizon(
+        terrain, camera=cam, p_cam_body=obs.p_body, R_cam_from_body=R_cam1, sun_dir_body=sun,
+        rng=rng, options=HorizonRenderOptions(sky="black" if body == "moon" else "bright"),
+    )  # fmt: skip
+
+    bearing = rng.uniform(0.0, 2.0 * math.pi)
+    offset_enu = o.prior_offset_m * np.array([math.sin(bearing), math.cos(bearing), 0.0])
+    lat_p, lon_p, _h = body_to_geodetic(obs.p_body + obs.R_enu_from_body.T @ offset_enu,
+                                        terrain.body)  # fmt: skip
+    info = BundleInfo(
+        bundle_id=f"sim-{o.seed}-{t_star}",
+        device_id="sim",
+        software_version=__version__,
+        created_t_ns=t_horizon,
+        body=body,
+        camera=cam,
+        R_imu_from_cam=R_imu_from_cam,
+        star=Exposure("star.png", t_star, 0.2),
+        horizon=Exposure("horizon.png", t_horizon, 0.01),
+        imu_file="imu.csv",
+        imu_sensor=f"sim {PROFILES[o.imu_profile].name}",
+        prior=Prior(math.degrees(float(lat_p)), math.degrees(float(lon_p)), None, o.prior_sigma_m),
+        config={"scenario": {k: getattr(o, k) for k in o.__dataclass_fields__}},
+    )
+    truth: dict[str, Any] = {
+        "lat_deg": lat_deg,
+        "lon_deg": lon_deg,
+        "height_m": obs.height_m,
+        "p_body_m": obs.p_body.tolist(),
+        "R_cam_from_body_star": R_cam0.tolist(),
+        "R_cam_from_body_horizon": R_cam1.tolist(),
+        "sun_dir_body": sun.tolist(),
+        "sun_elevation_deg": sun_el,
+        "stars_in_image": len(stars.hip),
+        "skyline_v_px": [None if not math.isfinite(v) else float(v) for v in horizon.skyline_v_px],
+    }
+    return write_bundle(out_dir, info, star=stars.image, horizon=horizon.image_dn, imu=imu,
+                        truth=truth)  # fmt: skip
+
+
+def sunlit_time_ns(
+    terrain: Terrain,
+    lat_deg: float,
+    lon_deg: float,
+    *,
+    start_ns: int,
+    elevation_deg: tuple[float, float] = (20.0, 45.0),
+    step_s: float = 6 * 3600.0,
+    max_days: float = 40.0,
+) -> int:
+    """The first time from ``start_ns`` (in ``step_s`` steps) when the Sun stands within
+    ``elevation_deg`` above the local horizontal at the site; `ScenarioError` if none."""
+    obs = observer_above_ground(terrain, math.radians(lat_deg), math.radians(lon_deg))
+    up = obs.R_enu_from_body[2]
+    t = int(start_ns)
+    for _ in range(int(max_days * 86400 / step_s)):
+        el = math.degrees(math.asin(float(np.clip(up @ sun_direction_body(t), -1, 1))))
+        if elevation_deg[0] <= el <= elevation_deg[1]:
+            return t
+        t += int(step_s * 1e9)
+    raise ScenarioError(
+        f"no time within {max_days:g} days of the start has the Sun {elevation_deg} deg up at "
+        f"{lat_deg}, {lon_deg} (polar site?): give --utc"
+    )
