@@ -5,7 +5,7 @@ UV ?= $(shell command -v uv 2>/dev/null || echo $(HOME)/.local/bin/uv)
 RUN := $(UV) run --frozen
 export HORIZON_NAV_DATA ?= $(abspath ../shared/data)
 
-.PHONY: help setup demo test lint typecheck pytest bench bench-batch clean
+.PHONY: help setup demo test lint typecheck pytest bench bench-batch bench-images clean
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
@@ -38,6 +38,9 @@ pytest: setup ## the test suite (real data from $$HORIZON_NAV_DATA)
 
 bench: setup ## kernel benchmarks -> BENCHMARKS.md
 	$(RUN) horizon-nav bench --out BENCHMARKS.md
+
+bench-images: setup ## image pipeline: rendered captures located, star ID, extraction -> BENCHMARKS.md
+	$(RUN) horizon-nav bench --images --out BENCHMARKS.md
 
 GLD100 := $(HORIZON_NAV_DATA)/moon/gld100_taurus_serenitatis_18N30N_24E36E.tif
 KEPLER := $(HORIZON_NAV_DATA)/moon/kepler_lola_47m_ortho.tif

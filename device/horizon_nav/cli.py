@@ -121,6 +121,12 @@ def _add_bench(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         "`horizon-nav batch` results",
     )
     p.add_argument(
+        "--images",
+        action="store_true",
+        help="instead of timing the kernels, run the image-pipeline benchmark (rendered "
+        "captures located end to end, star ID on rendered fields, extraction accuracy)",
+    )
+    p.add_argument(
         "--batch-command",
         action="append",
         default=[],
@@ -366,7 +372,12 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from horizon_nav.batch import bench
 
-    if args.batch:
+    if args.images:
+        from horizon_nav.batch.bench_images import run_images_section
+        from horizon_nav.commands.terrain_source import cache_dir
+
+        text = run_images_section(data_dir=args.data, out=args.out, cache=cache_dir())
+    elif args.batch:
         text = bench.run_batch_section(args.batch, out=args.out, commands=args.batch_command)
     else:
         text = bench.run(data_dir=args.data, out=args.out, repeats=args.repeats)

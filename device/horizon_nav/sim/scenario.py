@@ -1,12 +1,13 @@
 """A whole press-to-locate capture, simulated: star image, slew, IMU samples, horizon image.
 
 Truth: the user stands ``height_above_ground_m`` above the DEM at (lat, lon), points the
-camera at the sky (``star_elevation_deg``) at UTC ``t_ns``, slews to the horizon at
-``azimuth_deg`` (the boresight pitched to the predicted horizon there, so it sits mid-image)
-and takes the horizon image ``slew_s + 3`` seconds later. The IMU (`sim.imu`, mounted with
-``R_imu_from_cam``) samples from 2 s before the star image (a still window for the gyro bias)
-until after the horizon image. Everything is drawn from ``seed``; the bundle's prior is the
-truth offset by ``prior_offset_m`` in a random horizontal direction.
+camera at the sky (``star_elevation_deg`` up, at ``azimuth_deg``) at UTC ``t_ns``, slews
+down to the horizon at ``azimuth_deg`` (the boresight pitched to the predicted horizon
+there, so it sits mid-image) and takes the horizon image ``slew_s + 3`` seconds later. The
+IMU (`sim.imu`, mounted with ``R_imu_from_cam``) samples from 2 s before the star image (a
+still window for the gyro bias) until after the horizon image. Everything is drawn from
+``seed``; the bundle's prior is the truth offset by ``prior_offset_m`` in a random
+horizontal direction.
 """
 
 from __future__ import annotations
@@ -86,7 +87,8 @@ def simulate_capture(
     prof = horizon_profile(terrain, obs, np.array([az]), HorizonOptions(method="sweep"))
     el = float(prof.elevation_rad[0]) if prof.ok[0] else 0.0
     R_cam1 = R_cam_from_enu(az, el) @ obs.R_enu_from_body
-    R_cam0 = R_cam_from_enu(az + math.pi, math.radians(o.star_elevation_deg)) @ obs.R_enu_from_body
+    # The user looks up at the stars in the direction they will then face: a pitch-down slew.
+    R_cam0 = R_cam_from_enu(az, math.radians(o.star_elevation_deg)) @ obs.R_enu_from_body
 
     t_star = int(o.t_ns)
     t_horizon = t_star + int((o.slew_s + 3.0) * 1e9)

@@ -1,0 +1,229 @@
+"""The image-pipeline section of BENCHMARKS.md (issue 4): the paper's single-image experiment,
+star identification on rendered fields, horizon-extraction accuracy, render times.
+
+Each site: a random point in 25-26 N 30-31 E on GLD100, a time with the Sun 20-45 deg up, the
+horizon image taken with the Sun behind the camera (+-40 deg), a prior 400 m off (the paper's
+single-image set-up), the tactical and the MEMS IMU. `locate_bundle` solves each; its LM
+positions give the error after each iteration.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from horizon_nav.batch.bench import GLD100, _commit, _data_dir, _machine
+from horizon_nav.batch.bench_batch import replace_section
+from horizon_nav.core.camera import paper_camera
+from horizon_nav.core.frames import R_enu_from_body_radial
+from horizon_nav.core.horizon.predict import observer_above_ground
+
+START_NS = 1_798_761_600_000_000_000  # 2027-01-01
+STAGES = ("stars", "imu", "horizon", "solve", "total")
+
+
+def _sun_azimuth(obs: Any, sun: np.ndarray) -> float:
+    e = obs.R_enu_from_body @ sun
+    return math.atan2(e[0], e[1])
+
+
+def _single_image(terrain: Any, cache: Path, n_sites: int, rng: np.random.Generator,
+                  progress: tqdm) -> list[dict[str, Any]]:  # fmt: skip
+    from horizon_nav.core.bundle import read_bundle
+    from horizon_nav.core.locate_bundle import BundlePrior, locate_bundle
+    from horizon_nav.sim.render_horizon import sun_direction_body
+    from horizon_nav.sim.scenario import ScenarioOptions, simulate_capture, sunlit_time_ns
+
+    rows = []
+    tmp = Path(tempfile.mkdtemp(prefix="hn-bench-"))
+    for i in range(n_sites):
+        lat, lon = 25.0 + rng.uniform(0.1, 0.9), 30.0 + rng.uniform(0.1, 0.9)
+        t = sunlit_time_ns(terrain, lat, lon, start_ns=START_NS + int(rng.uniform(0, 20) * 86400e9))
+        obs = observer_above_ground(terrain, math.radians(lat), math.radians(lon))
+        az = math.degrees(_sun_azimuth(obs, sun_direction_body(t))) + 180 + rng.uniform(-40, 40)
+        for imu in ("tactical", "mems"):
+            out = tmp / f"s{i}_{imu}"
+            simulate_capture(terrain, lat_deg=lat, lon_deg=lon, out_dir=out, cache_dir=cache,
+                             options=ScenarioOptions(azimuth_deg=az, t_ns=t, seed=i,
+                                                     imu_profile=imu, prior_offset_m=400.0,
+                                                     prior_sigma_m=400.0))  # fmt: skip
+            b = read_bundle(out)
+            t0 = time.perf_counter()
+            prior = BundlePrior(b.info.prior.lat_deg, b.info.prior.lon_deg, 400.0)
+            res = locate_bundle(b, terrain, star_cache_dir=cache, prior=prior,
+                                timer=time.perf_counter)  # fmt: skip
+            wall = time.perf_counter() - t0
+            p_true = np.asarray(b.truth["p_body_m"]) if b.truth else None
+            err = None
+            if res["ok"] and p_true is not None:
+                e = R_enu_from_body_radial(p_true) @ (np.asarray(res["position_body_m"]) - p_true)
+                err = math.hypot(e[0], e[1])
+            rows.append({"site": i, "imu": imu, "lat": lat, "lon": lon, "az": az % 360,
+                         "ok": res["ok"], "reason": res["reason"], "error_m": err,
+                         "elapsed": res["elapsed_s"], "wall_s": wall})  # fmt: skip
+            progress.update()
+    return rows
+
+
+def _star_id(cache: Path, n: int, rng: np.random.Generator, progress: tqdm) -> dict[str, Any]:
+    from horizon_nav.core.stars import StarAttitude, load_star_database, solve_star_attitude
+    from horizon_nav.sim.render_stars import R_cam_from_icrs_pointing, render_star_field
+    from horizon_nav.sim.star_catalog import load_hipparcos
+
+    cam = paper_camera()
+    cat = load_hipparcos(cache)
+    db = load_star_database(cam, cache)
+    errs, times, failed, false = [], [], 0, 0
+    for _ in range(n):
+        ra = rng.uniform(0, 2 * math.pi)
+        dec = math.asin(rng.uniform(-1, 1))
+        R = R_cam_from_icrs_pointing(ra, dec, rng.uniform(0, 2 * math.pi))
+        field = render_star_field(cat, cam, R, t_ns=START_NS, rng=rng)
+        t0 = time.perf_counter()
+        att = solve_star_attitude(field.image, cam, db)
+        times.append(time.perf_counter() - t0)
+        if not isinstance(att, StarAttitude):
+            failed += 1
+            continue
+        z_true, z_est = R[2], att.R_cam_from_icrs[2]
+        ang = math.degrees(math.acos(min(1.0, float(z_true @ z_est)))) * 3600
+        if ang > 60.0:
+            false += 1
+        else:
+            errs.append(ang)
+    progress.update()
+    return {"n": n, "failed": failed, "false": false, "errs": errs, "times": times}
+
+
+def _extraction(terrain: Any, n: int, rng: np.random.Generator, progress: tqdm) -> dict[str, Any]:
+    from horizon_nav.core.frames import R_cam_from_enu
+    from horizon_nav.core.horizon.extract import HorizonExtraction, extract_horizon
+    from horizon_nav.sim.render_horizon import (
+        pixel_rays_cam,
+        render_horizon,
+        sun_direction_from_enu,
+    )
+
+    cam = paper_camera()
+    rays = pixel_rays_cam(cam)
+    d_all, t_render, t_extract, lost = [], [], [], 0
+    for _ in range(n):
+        lat, lon = 25.0 + rng.uniform(0.1, 0.9), 30.0 + rng.uniform(0.1, 0.9)
+        obs = observer_above_ground(terrain, math.radians(lat), math.radians(lon))
+        az = rng.uniform(0, 2 * math.pi)
+        R = R_cam_from_enu(az, 0.0) @ obs.R_enu_from_body
+        sun = sun_direction_from_enu(obs.R_enu_from_body, az + math.pi + rng.uniform(-0.7, 0.7),
+                                     math.radians(rng.uniform(15, 45)))  # fmt: skip
+        t0 = time.perf_counter()
+        r = render_horizon(terrain, camera=cam, p_cam_body=obs.p_body, R_cam_from_body=R,
+                           sun_dir_body=sun, rng=rng, rays_cam=rays)  # fmt: skip
+        t_render.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        ext = extract_horizon(r.image_dn, camera=cam)
+        t_extract.append(time.perf_counter() - t0)
+        if not isinstance(ext, HorizonExtraction):
+            lost += 1
+            continue
+        cols = np.round(ext.uv_px[:, 0]).astype(int)
+        truth = r.skyline_v_px[cols]
+        ok = np.isfinite(truth)
+        d_all.append(ext.uv_px[ok, 1] - truth[ok])
+    progress.update()
+    d = np.concatenate(d_all) if d_all else np.zeros(0)
+    return {"n": n, "lost": lost, "d": d, "t_render": t_render, "t_extract": t_extract}
+
+
+def run_images_section(*, data_dir: Path | None, out: Path, cache: Path, sites: int = 10,
+                       star_fields: int = 200, extraction_images: int = 10) -> str:  # fmt: skip
+    from horizon_nav.core.dem.site import load_site_terrain
+    from horizon_nav.core.kernels.warmup import warm_up
+
+    warm_up()
+    dem = _data_dir(data_dir) / GLD100
+    if not dem.exists():
+        raise FileNotFoundError(f"benchmark DEM {dem} missing; pass --data or set HORIZON_NAV_DATA")
+    terrain = load_site_terrain([dem], lat_deg=25.5, lon_deg=30.5, radius_m=175_000.0)
+    rng = np.random.default_rng(2027)
+    progress = tqdm(total=2 * sites + 2, desc="bench images", unit="step")
+    single = _single_image(terrain, cache, sites, rng, progress)
+    stars = _star_id(cache, star_fields, rng, progress)
+    ext = _extraction(terrain, extraction_images, rng, progress)
+    progress.close()
+    text = _format(single, stars, ext, sites, star_fields, extraction_images)
+    out.write_text(replace_section(out, "images", text))
+    return text
+
+
+def _pct(v: list[float] | np.ndarray, q: float) -> float:
+    return float(np.percentile(v, q)) if len(v) else math.nan
+
+
+def _format(single: list[dict[str, Any]], stars: dict[str, Any], ext: dict[str, Any],
+            sites: int, n_fields: int, n_images: int) -> str:  # fmt: skip
+    lines = [
+        "## Image pipeline (issue 4)",
+        "",
+        f"- machine: {_machine()}; commit {_commit()}; one core",
+        "- made by `make bench-images` (`horizon-nav bench --images`)",
+        "",
+        f"### The paper's single-image experiment ({sites} sites in 25-26 N 30-31 E on GLD100, "
+        "prior 400 m off, rendered images, Sun behind the camera)",
+        "",
+        "| IMU | fixes | median horizontal | max horizontal | failed | median stars / imu / "
+        "horizon / solve / total (ms) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for imu in ("tactical", "mems"):
+        rs = [r for r in single if r["imu"] == imu]
+        ok = [r for r in rs if r["ok"] and r["error_m"] is not None]
+        e = [r["error_m"] for r in ok]
+        st = {k: statistics.median([r["elapsed"].get(k, math.nan) for r in ok]) * 1e3
+              for k in ("stars", "imu", "horizon", "solve", "total")} if ok else {}  # fmt: skip
+        lines.append(
+            f"| {imu} | {len(ok)}/{len(rs)} | {_pct(e, 50):.2f} m | "
+            f"{(max(e) if e else math.nan):.1f} m | {len(rs) - len(ok)} | "
+            + " / ".join(f"{st.get(k, math.nan):.0f}" for k in STAGES)
+            + " |"
+        )
+    reasons = [r["reason"] for r in single if not r["ok"]]
+    if reasons:
+        lines += ["", "Failures: " + "; ".join(sorted(set(x[:100] for x in reasons)))]
+    lines += [
+        "",
+        "The paper: 400 m -> 73 m after 20 iterations (SQPnP, one rendered image). Goals: <= 10 "
+        "m with TDLT; the whole press-to-fix computation <= 250 ms on one core (the `total` "
+        "column: star attitude with the database loaded, gyro integration, extraction, fit).",
+        "",
+        f"### Star identification on {n_fields} rendered Hipparcos fields (random attitudes, "
+        "30 deg FOV, mag <= 7.5, noise and hot pixels)",
+        "",
+        '| solved | false (> 60") | boresight error median / p95 / max | time median / p95 |',
+        "|---|---|---|---|",
+        f"| {100 * (stars['n'] - stars['failed'] - stars['false']) / stars['n']:.1f} % | "
+        f'{stars["false"]} | {_pct(stars["errs"], 50):.2f}" / {_pct(stars["errs"], 95):.2f}" '
+        f'/ {(max(stars["errs"]) if stars["errs"] else math.nan):.2f}" | '
+        f"{_pct(stars['times'], 50) * 1e3:.1f} ms / {_pct(stars['times'], 95) * 1e3:.1f} ms |",
+        "",
+        'Goals: >= 99.5 % solved, no false solutions, <= 5" cross-boresight. The eight real '
+        'frames: worst 4.9" against cedar-solve (tests/core/test_stars.py).',
+        "",
+        f"### Horizon extraction against the rendered silhouette ({n_images} images)",
+        "",
+        "| points | bias | RMS | p99 abs | lost images | render median | extraction median |",
+        "|---|---|---|---|---|---|---|",
+        f"| {ext['d'].size} | {float(np.mean(ext['d'])):+.4f} px | "
+        f"{float(np.sqrt(np.mean(ext['d'] ** 2))):.4f} px | "
+        f"{_pct(np.abs(ext['d']), 99):.3f} px | {ext['lost']} | "
+        f"{_pct(ext['t_render'], 50):.2f} s | {_pct(ext['t_extract'], 50) * 1e3:.1f} ms |",
+        "",
+        "Goals: <= 0.1 px RMS, <= 0.02 px bias; extraction <= 20 ms and render <= 2 s per "
+        "1024^2 image on one core.",
+    ]
+    return "\n".join(lines)
