@@ -79,3 +79,16 @@ def star_cache_dir() -> Path:
     """Where star pattern databases are cached between test runs: the project's cache
     ($HORIZON_NAV_CACHE, else ~/.cache/horizon-nav) as it was when the tests started."""
     return Path(_USER_CACHE) if _USER_CACHE else Path.home() / ".cache" / "horizon-nav"
+
+
+@pytest.fixture(scope="session")
+def gld100_site(gld100_path: Path):  # type: ignore[no-untyped-def]
+    """GLD100 within 60 km of 25.5 N 30.5 E and the observer 1.7 m above it there (shared by
+    the rendering and extraction tests)."""
+    import math
+
+    from horizon_nav.core.dem import load_site_terrain
+    from horizon_nav.core.horizon.predict import observer_above_ground
+
+    terrain = load_site_terrain([gld100_path], lat_deg=25.5, lon_deg=30.5, radius_m=60_000)
+    return terrain, observer_above_ground(terrain, math.radians(25.5), math.radians(30.5))

@@ -314,8 +314,10 @@ def build_parser() -> argparse.ArgumentParser:
         prog="horizon-nav",
         description=(
             "Horizon Nav: locate yourself on the Moon (or rugged Earth terrain) from the stars "
-            "and the horizon. The command line offers horizon prediction and the batch analysis "
-            "of the fix pipeline (horizon_nav.core.profile_fit, .locate_profile, .pnp)."
+            "and the horizon. `simulate` renders a button press into a capture bundle, `locate` "
+            "solves one from its images; `horizon` predicts a horizon; `batch` is the paper's "
+            "Monte Carlo of the fix; `demo` runs on built-in terrain; `bench` writes "
+            "BENCHMARKS.md."
         ),
         formatter_class=_Formatter,
         epilog=EPILOG,

@@ -5,14 +5,12 @@ from __future__ import annotations
 
 import math
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.special import ndtr
 
 from horizon_nav.core.camera import CameraModel, Distortion, paper_camera
-from horizon_nav.core.dem import load_site_terrain
 from horizon_nav.core.dem.terrain import Terrain
 from horizon_nav.core.frames import R_cam_from_enu
 from horizon_nav.core.horizon.extract import (
@@ -26,7 +24,6 @@ from horizon_nav.core.horizon.extract import (
 from horizon_nav.core.horizon.predict import (
     HorizonOptions,
     Observer,
-    observer_above_ground,
     predict_camera_horizon,
 )
 from horizon_nav.core.locate import LocateFix
@@ -44,13 +41,13 @@ SEED = 7
 
 
 @pytest.fixture(scope="module")
-def terrain(gld100_path: Path) -> Terrain:
-    return load_site_terrain([gld100_path], lat_deg=SITE_LAT, lon_deg=SITE_LON, radius_m=60_000)
+def terrain(gld100_site) -> Terrain:  # type: ignore[no-untyped-def]
+    return gld100_site[0]  # type: ignore[no-any-return]
 
 
 @pytest.fixture(scope="module")
-def observer(terrain: Terrain) -> Observer:
-    return observer_above_ground(terrain, math.radians(SITE_LAT), math.radians(SITE_LON))
+def observer(gld100_site) -> Observer:  # type: ignore[no-untyped-def]
+    return gld100_site[1]  # type: ignore[no-any-return]
 
 
 def _scene(
