@@ -97,7 +97,13 @@ def _locate(
             prior_covariance_body_m2=sc.prior_covariance_body_m2,
             solver=config.solver,
             options=ProfileLocateOptions(
-                fit=ProfileFitOptions(pixel_sigma_px=max(config.pixel_noise_px, 0.01))
+                fit=ProfileFitOptions(
+                    pixel_sigma_px=max(config.pixel_noise_px, 0.01),
+                    # refine the attitude within its noise when the run perturbs it
+                    attitude_sigma_rad=(config.attitude_noise_arcsec * math.pi / 648000.0)
+                    if config.attitude_noise_arcsec > 0
+                    else None,
+                )
             ),
             timer=time.perf_counter,
         )

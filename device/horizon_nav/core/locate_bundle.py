@@ -35,6 +35,7 @@ from horizon_nav.core.imu import (
 )
 from horizon_nav.core.locate import LocateFix
 from horizon_nav.core.locate_profile import ProfileLocateOptions, Solver, locate_profile
+from horizon_nav.core.profile_fit import ProfileFitOptions
 from horizon_nav.core.raytrace import terrain_heights
 from horizon_nav.core.stars import StarAttitude, load_star_database, solve_star_attitude
 from horizon_nav.core.stars.frames import R_body_from_icrs
@@ -62,7 +63,10 @@ def locate_bundle(
 ) -> dict[str, Any]:
     """The JSON of `horizon-nav locate` (see its --help): ok, reason, position, covariance,
     per-stage diagnostics and per-stage elapsed seconds."""
-    options = ProfileLocateOptions() if options is None else options
+    if options is None:
+        # The horizon image's attitude comes from the stars through the gyro: the paper's
+        # 20-30" (1 sigma). The fit refines it within that prior.
+        options = ProfileLocateOptions(fit=ProfileFitOptions(attitude_sigma_rad=30.0 * ARCSEC))
     info = bundle.info
     cam = info.camera
     stages: dict[str, Any] = {}

@@ -107,7 +107,8 @@ def locate_profile(
     ok = res.ok
     X, uvo = res.points_body[ok], uv[ok]
     info = _pair_information(uv, res.r_px, options)[ok]
-    start = Pose.from_camera_position(fit.p_body, R)
+    R_fit = R if fit.R_cam_from_body is None else fit.R_cam_from_body
+    start = Pose.from_camera_position(fit.p_body, R_fit)
     solved = _solve(camera, X, uvo, info, start, solver, options.gates)
     if not solved.ok or solved.pose is None:
         return LocateFailed(

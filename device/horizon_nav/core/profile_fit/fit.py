@@ -33,6 +33,7 @@ from horizon_nav.core.camera import CameraModel
 from horizon_nav.core.dem.terrain import Terrain
 from horizon_nav.core.frames import R_enu_from_body_radial
 from horizon_nav.core.horizon.predict import HorizonOptions
+from horizon_nav.core.pnp import so3_exp
 from horizon_nav.core.profile_fit.cost import (
     huber_threshold_px,
     irls_weights,
@@ -71,6 +72,9 @@ class ProfileFitOptions:
     m) around the best fit so far, two descents each.
     ``coarse_points`` (128; 0 turns it off): the descent first runs on this many observed
     pixels until its step is below ``coarse_convergence_m`` (2 m), then on all of them.
+    ``attitude_sigma_rad`` (None): 1-sigma of the given attitude per axis; set, the descent also
+    refines the attitude (a small rotation held to the given one by this prior): a pitch
+    error otherwise turns into a position error of metres per arcsecond on far horizons.
     ``horizon``: how the horizon is predicted.
     """
 
@@ -92,6 +96,7 @@ class ProfileFitOptions:
     coarse_points: int = 128
     coarse_convergence_m: float = 2.0
     max_starts: int = 4
+    attitude_sigma_rad: float | None = None
     grid_levels: int = 3
     local_search_m: tuple[float, ...] = (80.0, 30.0)
     accept_loss: float = 0.65
@@ -142,6 +147,7 @@ class ProfileFit:
     iterations: tuple[FitIteration, ...]
     grid_evaluations: int
     rms_px: float
+    R_cam_from_body: F64 | None = None  # the attitude of the fit (refined when asked)
     starts: int = 1  # descents run (a bad valley makes the fit try the next grid start)
     mean_loss: float = math.nan  # mean Huber loss per observed point, sigma^2 (0.5: a good fit)
 
@@ -182,10 +188,11 @@ def fit_position(
 
     coarse = _subsample(uv.shape[0], o.coarse_points) if o.coarse_points else None
 
-    def evaluate(p: F64, use_coarse: bool) -> ProfileResiduals:
+    def evaluate(p: F64, use_coarse: bool, R_now: F64 | None = None) -> ProfileResiduals:
+        Rk = R if R_now is None else R_now
         if use_coarse and coarse is not None:
-            return profile_residuals(terrain, camera, R, p, uv[coarse], normals[coarse], o.horizon)
-        return profile_residuals(terrain, camera, R, p, uv, normals, o.horizon)
+            return profile_residuals(terrain, camera, Rk, p, uv[coarse], normals[coarse], o.horizon)
+        return profile_residuals(terrain, camera, Rk, p, uv, normals, o.horizon)
 
     history: list[FitIteration] = []
     best: _Descent | None = None
@@ -199,7 +206,7 @@ def fit_position(
         if level == 0:
             first_start = starts[0]
         for start in starts[: o.max_starts]:
-            d = _descend(terrain, evaluate, start, o, timer)
+            d = _descend(terrain, evaluate, start, o, timer, R)
             history.extend(d.iterations)
             if d.res is None or d.res.n_ok < o.min_points:
                 problem = d.problem
@@ -219,7 +226,7 @@ def fit_position(
         starts, n = _grid_starts(terrain, camera, R, uv, normals, best.p, C_local, o, o.grid_points)
         n_grid += n
         for start in starts[:2]:
-            d = _descend(terrain, evaluate, start, o, timer)
+            d = _descend(terrain, evaluate, start, o, timer, R)
             history.extend(d.iterations)
             if d.res is not None and d.res.n_ok >= o.min_points and d.quality < best.quality:
                 best = d
@@ -227,9 +234,11 @@ def fit_position(
         return _failed(first_start, problem, n_grid=n_grid, history=history)
     res = best.res
     floor_px = o.huber_k * o.pixel_sigma_px
-    H = _normal_equations(terrain, res, huber_threshold_px(res, floor_px, o.huber_anneal), o)[0]
+    H = _normal_equations(
+        terrain, res, huber_threshold_px(res, floor_px, o.huber_anneal), o, None, R
+    )[0]
     try:
-        cov: F64 | None = np.asarray(np.linalg.inv(H), dtype=np.float64)
+        cov: F64 | None = np.asarray(np.linalg.inv(H)[:2, :2], dtype=np.float64)
     except np.linalg.LinAlgError:
         cov = None
     a = res.r_px[res.ok]
@@ -244,6 +253,7 @@ def fit_position(
         iterations=tuple(history),
         grid_evaluations=n_grid,
         rms_px=float(np.sqrt(np.mean(a**2))) if a.size else math.nan,
+        R_cam_from_body=res.R_cam_from_body,
         starts=sum(1 for it in history if it.first_of_start) or 1,
         mean_loss=best.quality,
     )
@@ -262,26 +272,29 @@ class _Descent:
 
 def _descend(
     terrain: Terrain,
-    evaluate: Callable[[F64, bool], ProfileResiduals],
+    evaluate: Callable[..., ProfileResiduals],
     start: F64,
     o: ProfileFitOptions,
     timer: Callable[[], float] | None,
+    R_given: F64,
 ) -> _Descent:
     """Levenberg–Marquardt from ``start`` (module docstring, step 2): first on a subsample of
     ``coarse_points`` observed pixels (4x cheaper predictions while the steps are long), then
     on all of them from where the coarse descent stopped."""
     history: list[FitIteration] = []
     p = start
+    R_start: F64 | None = None
     budget = o.max_iterations
     if o.coarse_points:
         coarse = evaluate(p, True)
         if coarse.n_ok >= o.min_points:
-            p, _res, used, _conv = _lm(
-                terrain, lambda q: evaluate(q, True), coarse, o, timer, history, budget,
-                o.coarse_convergence_m,
+            p, res_c, used, _conv = _lm(
+                terrain, lambda q, Rq: evaluate(q, True, Rq), coarse, o, timer, history, budget,
+                o.coarse_convergence_m, R_given,
             )  # fmt: skip
+            R_start = res_c.R_cam_from_body
             budget = max(budget - used, o.max_rejections + 1)
-    res = evaluate(p, False)
+    res = evaluate(p, False, R_start)
     if res.n_ok < o.min_points:
         return _Descent(
             start, p, None, history, False, math.inf,
@@ -289,8 +302,9 @@ def _descend(
             "at the start position; check the attitude (is the camera pointed at the horizon?)",
         )  # fmt: skip
     p, res, _used, converged = _lm(
-        terrain, lambda q: evaluate(q, False), res, o, timer, history, budget, o.convergence_m
-    )
+        terrain, lambda q, Rq: evaluate(q, False, Rq), res, o, timer, history, budget,
+        o.convergence_m, R_given,
+    )  # fmt: skip
     floor_px = o.huber_k * o.pixel_sigma_px
     quality = robust_cost(res, floor_px, o.missing_px) / (res.ok.size * o.pixel_sigma_px**2)
     return _Descent(start, p, res, history, converged, quality, "")
@@ -298,17 +312,22 @@ def _descend(
 
 def _lm(
     terrain: Terrain,
-    evaluate: Callable[[F64], ProfileResiduals],
+    evaluate: Callable[[F64, F64], ProfileResiduals],
     res: ProfileResiduals,
     o: ProfileFitOptions,
     timer: Callable[[], float] | None,
     history: list[FitIteration],
     max_iterations: int,
     convergence_m: float,
+    R_given: F64,
 ) -> tuple[F64, ProfileResiduals, int, bool]:
     """LM iterations from the residuals ``res`` at ``res.p_body``; appends to ``history``.
-    Returns the position, its residuals, the iterations used and whether it converged."""
+    Returns the position, its residuals (with the attitude they were computed at), the
+    iterations used and whether it converged. With ``o.attitude_sigma_rad`` the attitude is
+    refined too, held to the given one by that prior."""
     p = res.p_body
+    assert res.R_cam_from_body is not None
+    R = res.R_cam_from_body
     floor_px = o.huber_k * o.pixel_sigma_px
     lam = o.initial_damping
     converged = False
@@ -320,27 +339,32 @@ def _lm(
         used += 1
         t0 = timer() if timer else None
         threshold = huber_threshold_px(res, floor_px, o.huber_anneal)
-        cost = robust_cost(res, threshold, o.missing_px)
-        H, g, B = _normal_equations(terrain, res, threshold, o, secant)
+        cost = _total_cost(res, threshold, o, R, R_given)
+        H, g, B = _normal_equations(terrain, res, threshold, o, secant, R_given)
         try:
             delta: F64 = np.asarray(
                 -np.linalg.solve(H + lam * np.diag(np.diag(H)), g), dtype=np.float64
             )
         except np.linalg.LinAlgError:
             break  # the horizon does not constrain the position here: keep what we have
-        step = float(np.linalg.norm(delta))
+        step = float(np.linalg.norm(delta[:2]))
         if step > o.max_step_m:
             delta *= o.max_step_m / step
             step = o.max_step_m
-        cand = on_ground(terrain, p + B @ delta, o.height_above_ground_m)
-        new = evaluate(cand) if cand is not None else None
+        if delta.size > 2 and o.attitude_sigma_rad is not None:
+            rot = float(np.linalg.norm(delta[2:]))
+            if rot > 3.0 * o.attitude_sigma_rad:  # the prior makes larger turns implausible
+                delta[2:] *= 3.0 * o.attitude_sigma_rad / rot
+        R_cand = so3_exp(delta[2:]) @ R if delta.size > 2 else R
+        cand = on_ground(terrain, p + B @ delta[:2], o.height_above_ground_m)
+        new = evaluate(cand, R_cand) if cand is not None else None
         c_new = math.inf
         if new is not None and new.n_ok >= o.min_points:
-            c_new = robust_cost(new, threshold, o.missing_px)
+            c_new = _total_cost(new, threshold, o, R_cand, R_given)
         accepted = c_new < cost
         history.append(
             FitIteration(
-                p_body=cand if cand is not None else p + B @ delta,
+                p_body=cand if cand is not None else p + B @ delta[:2],
                 accepted=accepted,
                 cost=c_new,
                 step_m=step,
@@ -353,7 +377,7 @@ def _lm(
         first = False
         if accepted and new is not None and cand is not None:
             secant = (new.r_px - res.r_px, delta, new.ok & res.ok) if o.secant else None
-            p, res = cand, new
+            p, res, R = cand, new, R_cand
             lam = max(lam / 10.0, 1e-9)
             rejections = 0
             sigma_step = math.sqrt(max(float(delta @ H @ delta), 0.0))
@@ -376,8 +400,11 @@ def _normal_equations(
     threshold_px: float,
     o: ProfileFitOptions,
     secant: tuple[F64, F64, NDArray[np.bool_]] | None = None,
+    R_given: F64 | None = None,
 ) -> tuple[F64, F64, F64]:
-    """Gauss–Newton information H (2, 2) m^-2, gradient g (2,) and the ground basis (3, 2).
+    """Gauss–Newton information H (2, 2) m^-2, gradient g (2,) and the ground basis (3, 2);
+    with ``o.attitude_sigma_rad``, H (5, 5) and g (5,) over (east, north, omega) with the
+    attitude prior (omega: the small rotation from ``R_given``, camera axes, rad).
 
     ``secant`` (dr, dx, ok) of the last accepted step: the Jacobian is corrected (Broyden
     rank-one) to reproduce the residual change that step produced. The analytic Jacobian is
@@ -388,14 +415,47 @@ def _normal_equations(
     w = np.where(res.ok, irls_weights(res.r_px, threshold_px), 0.0)
     w = w / o.pixel_sigma_px**2
     Jh = res.J @ B
-    if secant is not None:
+    if o.attitude_sigma_rad is not None and res.J_rot is not None:
+        Jh = np.concatenate((Jh, res.J_rot), axis=1)
+    if secant is not None and secant[1].size == Jh.shape[1]:
         dr, dx, both = secant
-        nx = float(dx @ dx)
-        if nx > 0.0:
-            Jh = Jh + np.where(both[:, None], np.outer(dr - Jh @ dx, dx) / nx, 0.0)
+        dx_pos = dx[:2]
+        nx = float(dx_pos @ dx_pos)
+        if nx > 0.0:  # correct the position columns only (metres and radians do not mix)
+            Jh = Jh.copy()
+            Jh[:, :2] += np.where(both[:, None], np.outer(dr - Jh @ dx, dx_pos) / nx, 0.0)
     H: F64 = (Jh * w[:, None]).T @ Jh
     g: F64 = (Jh * w[:, None]).T @ res.r_px
+    if H.shape[0] == 5 and o.attitude_sigma_rad is not None:
+        omega = _attitude_offset(res, R_given)
+        H[2:, 2:] += np.eye(3) / o.attitude_sigma_rad**2
+        g[2:] += omega / o.attitude_sigma_rad**2
     return H, g, B
+
+
+def _attitude_offset(res: ProfileResiduals, R_given: F64 | None) -> F64:
+    """The rotation vector (rad, camera axes) from the given attitude to the residuals' one."""
+    if R_given is None or res.R_cam_from_body is None:
+        return np.zeros(3)
+    from scipy.spatial.transform import Rotation
+
+    out: F64 = np.asarray(
+        Rotation.from_matrix(res.R_cam_from_body @ R_given.T).as_rotvec(), dtype=np.float64
+    )
+    return out
+
+
+def _total_cost(
+    res: ProfileResiduals, threshold_px: float, o: ProfileFitOptions, R: F64, R_given: F64
+) -> float:
+    """Robust cost in units of sigma^2 (half a chi-square), plus the attitude prior."""
+    c = robust_cost(res, threshold_px, o.missing_px) / o.pixel_sigma_px**2
+    if o.attitude_sigma_rad is not None:
+        from scipy.spatial.transform import Rotation
+
+        omega = Rotation.from_matrix(R @ R_given.T).as_rotvec()
+        c += 0.5 * float(omega @ omega) / o.attitude_sigma_rad**2
+    return c
 
 
 def _subsample(n: int, k: int) -> NDArray[np.int64]:

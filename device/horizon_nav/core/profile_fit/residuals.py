@@ -42,6 +42,8 @@ class ProfileResiduals:
     ok: BoolArray
     r_px: F64
     J: F64
+    R_cam_from_body: F64 | None = None  # the attitude the residuals were computed at
+    J_rot: F64 | None = None  # (N, 3) px/rad: d r / d omega, R -> exp([omega]x) R
 
     @property
     def n_ok(self) -> int:
@@ -77,7 +79,15 @@ def profile_residuals(
     ok &= np.isfinite(uv_pred).all(axis=1)
     r = np.einsum("ni,ni->n", normals, uv_pred - uv_px)
     J = -np.einsum("ni,nij,jk->nk", normals, J_cam, R_cam_from_body)
+    # Attitude: p_cam -> exp([omega]x) p_cam, so d p_cam / d omega = -[p_cam]x.
+    from horizon_nav.core.pnp import skew
+
+    J_rot = -np.einsum("ni,nij,njk->nk", normals, J_cam, skew(safe))
     r = np.where(ok, r, 0.0)
     J = np.where(ok[:, None], J, 0.0)
+    J_rot = np.where(ok[:, None], J_rot, 0.0)
     points = np.where(ok[:, None], X, np.nan)
-    return ProfileResiduals(p_body=p_body, points_body=points, ok=ok, r_px=r, J=J)
+    return ProfileResiduals(
+        p_body=p_body, points_body=points, ok=ok, r_px=r, J=J, R_cam_from_body=R_cam_from_body,
+        J_rot=J_rot,
+    )  # fmt: skip
