@@ -27,6 +27,7 @@ from horizon_nav.core.horizon.predict import observer_above_ground
 
 START_NS = 1_798_761_600_000_000_000  # 2027-01-01
 STAGES = ("stars", "imu", "horizon", "solve", "total")
+ITER_COLUMNS = (0, 1, 2, 3, 5, 10, 20)  # 0: the prior
 
 
 def _sun_azimuth(obs: Any, sun: np.ndarray) -> float:
@@ -65,9 +66,16 @@ def _single_image(terrain: Any, cache: Path, n_sites: int, rng: np.random.Genera
             if res["ok"] and p_true is not None:
                 e = R_enu_from_body_radial(p_true) @ (np.asarray(res["position_body_m"]) - p_true)
                 err = math.hypot(e[0], e[1])
+            track = []
+            if p_true is not None and res["stages"].get("solve", {}).get("ok"):
+                solve = res["stages"]["solve"]
+                E = R_enu_from_body_radial(p_true)
+                for q in [solve["prior_body_m"], *solve["track_body_m"]]:
+                    e = E @ (np.asarray(q) - p_true)
+                    track.append(math.hypot(e[0], e[1]))
             rows.append({"site": i, "imu": imu, "lat": lat, "lon": lon, "az": az % 360,
                          "ok": res["ok"], "reason": res["reason"], "error_m": err,
-                         "elapsed": res["elapsed_s"], "wall_s": wall})  # fmt: skip
+                         "elapsed": res["elapsed_s"], "wall_s": wall, "track": track})  # fmt: skip
             progress.update()
     return rows
 
@@ -192,6 +200,19 @@ def _format(single: list[dict[str, Any]], stars: dict[str, Any], ext: dict[str, 
             + " / ".join(f"{st.get(k, math.nan):.0f}" for k in STAGES)
             + " |"
         )
+    lines += ["", "Error after each iteration (median over the tactical sites; an iteration is one "
+              "prediction + solve of the fit, the coarse grid comes before iteration 1):", "",
+              "| iteration | " + " | ".join(str(k) for k in ITER_COLUMNS) + " | final |",
+              "|---|" + "---|" * (len(ITER_COLUMNS) + 1)]  # fmt: skip
+    tracks = [r["track"] for r in single if r["imu"] == "tactical" and r["track"]]
+    if tracks:
+        cells = []
+        for k in ITER_COLUMNS:
+            vals = [t[min(k, len(t) - 1)] for t in tracks]
+            cells.append(f"{statistics.median(vals):.1f} m")
+        done = [r["error_m"] for r in single if r["imu"] == "tactical" and r["error_m"] is not None]
+        final = statistics.median(done)
+        lines.append("| median horizontal error | " + " | ".join(cells) + f" | {final:.2f} m |")
     reasons = [r["reason"] for r in single if not r["ok"]]
     if reasons:
         lines += ["", "Failures: " + "; ".join(sorted(set(x[:100] for x in reasons)))]

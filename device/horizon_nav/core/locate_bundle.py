@@ -162,6 +162,9 @@ def locate_bundle(
         "iterations": fix.iterations,
         "grid_evaluations": fix.grid_evaluations,
         "rms_px": fix.rms_px,
+        # the position after each iteration (LM trial, accepted or not: then unchanged)
+        "track_body_m": [s.position_body_m.tolist() for s in fix.steps],
+        "prior_body_m": p_prior.tolist(),
     }
     if timer:
         elapsed["total"] = timer() - t_all
