@@ -51,6 +51,7 @@ BATCH_CMDS := \
   $(BATCH) --dem $(GLD100) --region 25 26 30 31 --runs 500 --perturb-m 1000 --json $(B)/gld100_tdlt_prior1km.json; \
   $(RUN) horizon-nav dem-resample --dem $(KEPLER) --pixel-m 118 --out $(B)/kepler_118m.tif; \
   $(BATCH) --dem $(KEPLER) --map-dem $(B)/kepler_118m.tif --region 7.95 8.30 -38.18 -37.84 --runs 500 --attitude-noise-arcsec 25 --json $(B)/kepler_realistic_tdlt.json; \
+  $(BATCH) --dem $(KEPLER) --map-dem $(B)/kepler_118m.tif --region 7.95 8.30 -38.18 -37.84 --runs 500 --attitude-noise-arcsec 25 --refine-attitude --json $(B)/kepler_realistic_tdlt_refine.json; \
   $(BATCH) --dem $(GLD100) --region 25 26 30 31 --runs 50 --method paper --json $(B)/gld100_paper_tdlt.json
 
 bench-batch: setup ## the batch analysis (about an hour on 2 cores) -> BENCHMARKS.md
@@ -58,6 +59,7 @@ bench-batch: setup ## the batch analysis (about an hour on 2 cores) -> BENCHMARK
 	set -e; $(BATCH_CMDS)
 	$(RUN) horizon-nav bench --out BENCHMARKS.md --batch $(B)/gld100_tdlt.json $(B)/gld100_epnp.json \
 	  $(B)/gld100_sqpnp.json $(B)/gld100_tdlt_prior1km.json $(B)/kepler_realistic_tdlt.json \
+	  $(B)/kepler_realistic_tdlt_refine.json \
 	  $(B)/gld100_paper_tdlt.json --batch-command "make bench-batch  # see the Makefile: BATCH_CMDS"
 
 clean: ## remove caches and outputs

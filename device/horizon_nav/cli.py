@@ -212,6 +212,11 @@ def _add_batch(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         help="attitude error given to the solver, 1 sigma per axis (25 = realistic)",
     )
     p.add_argument(
+        "--refine-attitude",
+        action="store_true",
+        help="profile: also refine the attitude, held to the given one by the attitude noise",
+    )
+    p.add_argument(
         "--map-dem",
         metavar="PATH",
         help="predict from this DEM instead of --dem (the realistic case)",
@@ -398,6 +403,7 @@ def _cmd_batch(args: argparse.Namespace) -> int:
         solver=args.solver,
         method=args.method,
         gnc_residual=args.gnc_residual,
+        refine_attitude=args.refine_attitude,
         perturb_m=args.perturb_m,
         prior_distribution=args.prior,
         pixel_noise_px=args.pixel_noise_px,

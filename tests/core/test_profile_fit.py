@@ -151,3 +151,30 @@ def test_bad_inputs_are_explained(scene) -> None:  # type: ignore[no-untyped-def
     )  # fmt: skip
     assert isinstance(sky, LocateFailed)
     assert "horizon" in sky.reason
+
+
+def test_attitude_refinement_absorbs_a_pitch_error(scene) -> None:  # type: ignore[no-untyped-def]
+    """A 30" pitch error (a gyro scale-factor error over the slew) moves a far-horizon fix by
+    many metres when the attitude is held; refined under a 30" prior it mostly does not."""
+    from horizon_nav.core.pnp import so3_exp
+
+    terrain, obs, cam, R, uv = scene
+    R_off = so3_exp(np.array([math.radians(30.0 / 3600.0), 0.0, 0.0])) @ R
+    prior = obs.p_body + R.T @ np.array([150.0, 0.0, -200.0])
+    kw = dict(camera=cam, uv_observed_px=uv, R_cam_from_body=R_off, prior_position_body_m=prior,
+              prior_covariance_body_m2=np.eye(3) * 300.0**2)  # fmt: skip
+    held = fit_position(terrain, **kw)  # type: ignore[arg-type]
+    refined = fit_position(
+        terrain, options=ProfileFitOptions(attitude_sigma_rad=math.radians(30.0 / 3600.0)), **kw
+    )  # type: ignore[arg-type]
+    assert held.ok and refined.ok
+    e_held = float(np.linalg.norm(held.p_body - obs.p_body))
+    e_refined = float(np.linalg.norm(refined.p_body - obs.p_body))
+    assert e_refined < 0.5 * e_held, (e_held, e_refined)
+    assert refined.R_cam_from_body is not None
+
+    # the refined attitude moved back towards the truth
+    def angle(A: np.ndarray, B: np.ndarray) -> float:
+        return math.acos(min(1.0, (np.trace(A @ B.T) - 1.0) / 2.0))
+
+    assert angle(refined.R_cam_from_body, R) < angle(R_off, R)

@@ -38,6 +38,8 @@ def _case(cfg: dict[str, Any]) -> str:
         parts.append(f"map {Path(cfg['map_dem']).name}")
     if cfg.get("attitude_noise_arcsec"):
         parts.append(f'{cfg["attitude_noise_arcsec"]:g}" attitude')
+    if cfg.get("refine_attitude"):
+        parts.append("attitude refined")
     parts.append(f"prior ±{cfg['perturb_m']:g} m {cfg.get('prior_distribution', 'uniform')}")
     return ", ".join(parts)
 
@@ -53,6 +55,8 @@ def _goals(results: list[dict[str, Any]]) -> list[str]:
         for d in results:
             c = d["config"]
             if (d["solver"], d.get("method", "profile")) != (solver, method):
+                continue
+            if c.get("refine_attitude"):
                 continue
             if bool(c.get("map_dem")) == realistic and c["perturb_m"] == 500.0:
                 return d

@@ -99,9 +99,9 @@ def _locate(
             options=ProfileLocateOptions(
                 fit=ProfileFitOptions(
                     pixel_sigma_px=max(config.pixel_noise_px, 0.01),
-                    # refine the attitude within its noise when the run perturbs it
+                    # refine the attitude within its noise (when asked and perturbed)
                     attitude_sigma_rad=(config.attitude_noise_arcsec * math.pi / 648000.0)
-                    if config.attitude_noise_arcsec > 0
+                    if config.refine_attitude and config.attitude_noise_arcsec > 0
                     else None,
                 )
             ),

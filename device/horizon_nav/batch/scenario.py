@@ -42,6 +42,7 @@ class BatchConfig:
     solver: Literal["tdlt", "epnp", "sqpnp"] = "tdlt"
     method: Literal["profile", "paper"] = "profile"
     gnc_residual: Literal["point", "normal"] = "point"  # method "paper" only
+    refine_attitude: bool = False  # profile: refine the attitude within its noise
     perturb_m: float = 500.0
     prior_distribution: Literal["uniform", "gaussian"] = "uniform"
     pixel_noise_px: float = 0.1
