@@ -33,6 +33,7 @@ def _locate(
 def test_locates_a_simulated_capture(capture: Path, gld100_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
     truth = json.loads((capture / "truth.json").read_text())
     assert truth["sun_elevation_deg"] > 3.0 and truth["stars_in_image"] > 20
+    assert truth["stars_in_horizon_sky"] > 0  # stars above the skyline must not fool extraction
     code, res = _locate(capture, gld100_path, capsys)
     assert code == 0 and res["ok"], res["reason"]
     assert set(res["stages"]) == {"stars", "imu", "horizon", "solve"}

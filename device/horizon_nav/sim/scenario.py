@@ -122,9 +122,11 @@ def simulate_capture(
     R_cam0_from_icrs = R_cam0 @ R_body_from_icrs(t_star, body)
     stars = render_star_field(catalog, cam, R_cam0_from_icrs, t_ns=t_star, rng=rng,
                               options=StarFieldOptions())  # fmt: skip
+    sky_stars = _stars_above_horizon(terrain, catalog, cam, obs.p_body, R_cam1, t_horizon, body)
     horizon = render_horizon(
         terrain, camera=cam, p_cam_body=obs.p_body, R_cam_from_body=R_cam1, sun_dir_body=sun,
         rng=rng, options=HorizonRenderOptions(sky="black" if body == "moon" else "bright"),
+        stars_px_e=sky_stars if body == "moon" else None,
     )  # fmt: skip
 
     bearing = rng.uniform(0.0, 2.0 * math.pi)
@@ -156,10 +158,50 @@ def simulate_capture(
         "sun_dir_body": sun.tolist(),
         "sun_elevation_deg": sun_el,
         "stars_in_image": len(stars.hip),
+        "stars_in_horizon_sky": len(sky_stars),
         "skyline_v_px": [None if not math.isfinite(v) else float(v) for v in horizon.skyline_v_px],
     }
     return write_bundle(out_dir, info, star=stars.image, horizon=horizon.image_dn, imu=imu,
                         truth=truth)  # fmt: skip
+
+
+def _stars_above_horizon(
+    terrain: Terrain,
+    catalog: Any,
+    cam: CameraModel,
+    p_body: F64,
+    R_cam_from_body: F64,
+    t_ns: int,
+    body: str,
+    *,
+    zero_mag_e: float = 2.0e4,
+    limit_mag: float = 6.0,
+    margin_px: float = 3.0,
+) -> F64:
+    """(K, 3) u, v, electrons of the catalogue stars in the black sky of the horizon image
+    (the 0.01 s exposure: 2e4 e- for magnitude 0), those behind the terrain left out."""
+    from horizon_nav.core.horizon.predict import predict_camera_horizon
+
+    cat = catalog.brighter_than(limit_mag)
+    R_cam_from_icrs = R_cam_from_body @ R_body_from_icrs(t_ns, body)
+    v = cat.unit_vectors_icrs(t_ns) @ R_cam_from_icrs.T
+    front = v[:, 2] > 0.05
+    uv, seen = cam.project_with_mask(v[front])
+    mag = cat.mag[front]
+    inside = seen & (uv[:, 0] >= 0) & (uv[:, 0] < cam.width_px) & (uv[:, 1] >= 0)
+    inside &= uv[:, 1] < cam.height_px
+    uv, mag = uv[inside], mag[inside]
+    skyline = predict_camera_horizon(terrain, p_cam_body=p_body, R_cam_from_body=R_cam_from_body,
+                                     camera=cam, n_points=256, fov_widening=1.05)  # fmt: skip
+    ok = skyline.profile.ok & np.isfinite(skyline.image_px).all(axis=1)
+    if ok.sum() < 2:
+        return np.zeros((0, 3))
+    su, sv = skyline.image_px[ok, 0], skyline.image_px[ok, 1]
+    order = np.argsort(su)
+    v_horizon = np.interp(uv[:, 0], su[order], sv[order])
+    above = uv[:, 1] < v_horizon - margin_px
+    flux = zero_mag_e * 10.0 ** (-0.4 * mag[above])
+    return np.column_stack((uv[above], flux))
 
 
 def sunlit_time_ns(
