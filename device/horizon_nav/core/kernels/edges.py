@@ -171,6 +171,28 @@ def _pdf(z):  # type: ignore[no-untyped-def]
     return math.exp(-0.5 * z * z) / math.sqrt(2.0 * math.pi)
 
 
+@njit(cache=True, inline="always")
+def _esf_row(J, k, x, sg, b, c):  # type: ignore[no-untyped-def]
+    """Row k of the step-model Jacobian at offset x (pixel-integrated blurred step and ramp);
+    returns the model's two basis values (B0, B1)."""
+    zp = (x + 0.5) / sg
+    zm = (x - 0.5) / sg
+    Pp = _cdf(zp)
+    Pm = _cdf(zm)
+    pp = _pdf(zp)
+    pm = _pdf(zm)
+    B0 = ((x + 0.5) * Pp + sg * pp) - ((x - 0.5) * Pm + sg * pm)
+    Kp = 0.5 * ((x + 0.5) ** 2 + sg * sg) * Pp + 0.5 * sg * (x + 0.5) * pp
+    Km = 0.5 * ((x - 0.5) ** 2 + sg * sg) * Pm + 0.5 * sg * (x - 0.5) * pm
+    B1 = Kp - Km
+    J[k, 0] = 1.0
+    J[k, 1] = B0
+    J[k, 2] = B1
+    J[k, 3] = -(b * (Pp - Pm) + c * B0)
+    J[k, 4] = b * (pp - pm) + c * sg * (Pp - Pm)
+    return B0, B1
+
+
 @njit(cache=True)
 def _solve_spd(M, b, p):  # type: ignore[no-untyped-def]
     """Solve M x = b for the leading p x p block of a symmetric positive definite M (Cholesky,
@@ -246,26 +268,9 @@ def fit_esf(A, sign, lines, s0, sigma0, before, after, iterations, fit_sigma):  
                 for r in range(5):
                     M[q, r] = 0.0
             for k in range(m):
-                x = base - before + k - e
-                zp = (x + 0.5) / sg
-                zm = (x - 0.5) / sg
-                Pp = _cdf(zp)
-                Pm = _cdf(zm)
-                pp = _pdf(zp)
-                pm = _pdf(zm)
-                Gp = (x + 0.5) * Pp + sg * pp
-                Gm = (x - 0.5) * Pm + sg * pm
-                Kp = 0.5 * ((x + 0.5) ** 2 + sg * sg) * Pp + 0.5 * sg * (x + 0.5) * pp
-                Km = 0.5 * ((x - 0.5) ** 2 + sg * sg) * Pm + 0.5 * sg * (x - 0.5) * pm
-                B0 = Gp - Gm
-                B1 = Kp - Km
+                B0, B1 = _esf_row(J, k, base - before + k - e, sg, b, c)
                 res = y[k] - (a + b * B0 + c * B1)
                 rss += res * res
-                J[k, 0] = 1.0
-                J[k, 1] = B0
-                J[k, 2] = B1
-                J[k, 3] = -(b * (Pp - Pm) + c * B0)
-                J[k, 4] = b * (pp - pm) + c * sg * (Pp - Pm)
                 for q in range(p):
                     g[q] += J[k, q] * res
                     for r in range(q + 1):
@@ -292,22 +297,7 @@ def fit_esf(A, sign, lines, s0, sigma0, before, after, iterations, fit_sigma):  
                 for r in range(5):
                     M[q, r] = 0.0
             for k in range(m):
-                x = base - before + k - e
-                zp = (x + 0.5) / sg
-                zm = (x - 0.5) / sg
-                Pp = _cdf(zp)
-                Pm = _cdf(zm)
-                pp = _pdf(zp)
-                pm = _pdf(zm)
-                Gp = (x + 0.5) * Pp + sg * pp
-                Gm = (x - 0.5) * Pm + sg * pm
-                Kp = 0.5 * ((x + 0.5) ** 2 + sg * sg) * Pp + 0.5 * sg * (x + 0.5) * pp
-                Km = 0.5 * ((x - 0.5) ** 2 + sg * sg) * Pm + 0.5 * sg * (x - 0.5) * pm
-                J[k, 0] = 1.0
-                J[k, 1] = Gp - Gm
-                J[k, 2] = Kp - Km
-                J[k, 3] = -(b * (Pp - Pm) + c * (Gp - Gm))
-                J[k, 4] = b * (pp - pm) + c * sg * (Pp - Pm)
+                _esf_row(J, k, base - before + k - e, sg, b, c)
                 for q in range(p):
                     for r in range(q + 1):
                         M[q, r] += J[k, q] * J[k, r]
