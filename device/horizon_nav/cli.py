@@ -444,6 +444,17 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         utc=args.utc, seed=args.seed, imu=args.imu, out=args.out,
     )  # fmt: skip
     print(f"bundle   {info['bundle']}\nutc      {info['utc']}\nrendered {info['elapsed_s']:.1f} s")
+    sun_az, sun_el = info["sun_azimuth_deg"], info["sun_elevation_deg"]
+    print(f"sun      azimuth {sun_az:.1f} deg, {sun_el:.1f} deg up")
+    sys.stdout.flush()
+    if info["view_to_sun_deg"] < 90.0:
+        back = (info["sun_azimuth_deg"] + 180.0) % 360.0
+        print(
+            f"warning: the view is {info['view_to_sun_deg']:.0f} deg from the Sun: the terrain "
+            "facing the camera may be unlit and the horizon invisible; "
+            f"try --azimuth-deg {back:.0f}",
+            file=sys.stderr,
+        )
     return 0
 
 

@@ -346,3 +346,19 @@ def test_distorted_camera_and_residual_scaled_covariance() -> None:
     np.testing.assert_allclose(
         scaled.covariance_cam, plain.covariance_cam * plain.residual_variance, rtol=1e-12
     )
+
+
+def test_batched_rotation_helpers_match_the_sequential_product() -> None:
+    from horizon_nav.core.pnp import ordered_product, so3_exp, so3_exp_batch
+
+    rng = np.random.default_rng(5)
+    # Large, tiny (series branch) and zero rotation vectors, an odd count to exercise padding.
+    w = np.concatenate((rng.normal(0, 0.7, (20, 3)), rng.normal(0, 1e-6, (6, 3)), np.zeros((1, 3))))
+    Rs = so3_exp_batch(w)
+    for k in range(len(w)):
+        np.testing.assert_allclose(Rs[k], so3_exp(w[k]), atol=1e-15)
+    expected = np.eye(3)
+    for R in Rs:
+        expected = expected @ R
+    np.testing.assert_allclose(ordered_product(Rs), expected, atol=1e-13)
+    np.testing.assert_array_equal(ordered_product(np.empty((0, 3, 3))), np.eye(3))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from datetime import UTC, datetime, timedelta
@@ -56,7 +57,15 @@ def simulate(
         cache_dir=cache_dir(),
     )  # fmt: skip
     utc_text = datetime.fromtimestamp(t_ns / 1e9, tz=UTC).isoformat()
-    return {"bundle": str(path), "utc": utc_text, "elapsed_s": time.perf_counter() - t0}
+    truth = json.loads((path / "truth.json").read_text())
+    sun_az = float(truth["sun_azimuth_deg"])
+    # Facing the Sun, the slopes that face the camera are in their own shadow: no lit skyline.
+    off_sun = abs((azimuth_deg - sun_az + 180.0) % 360.0 - 180.0)
+    return {
+        "bundle": str(path), "utc": utc_text, "elapsed_s": time.perf_counter() - t0,
+        "sun_azimuth_deg": sun_az, "sun_elevation_deg": float(truth["sun_elevation_deg"]),
+        "view_to_sun_deg": off_sun,
+    }  # fmt: skip
 
 
 def locate(

@@ -93,7 +93,9 @@ def simulate_capture(
     t_star = int(o.t_ns)
     t_horizon = t_star + int((o.slew_s + 3.0) * 1e9)
     sun = sun_direction_body(t_horizon)
-    sun_el = math.degrees(math.asin(float(np.clip(obs.R_enu_from_body[2] @ sun, -1, 1))))
+    sun_enu = obs.R_enu_from_body @ sun
+    sun_el = math.degrees(math.asin(float(np.clip(sun_enu[2], -1, 1))))
+    sun_az = math.degrees(math.atan2(float(sun_enu[0]), float(sun_enu[1]))) % 360.0
     if sun_el < o.min_sun_elevation_deg:
         raise ScenarioError(
             f"the Sun is {sun_el:.1f} deg above the horizon at {lat_deg:.4f}, {lon_deg:.4f} at "
@@ -157,6 +159,7 @@ def simulate_capture(
         "R_cam_from_body_horizon": R_cam1.tolist(),
         "sun_dir_body": sun.tolist(),
         "sun_elevation_deg": sun_el,
+        "sun_azimuth_deg": sun_az,
         "stars_in_image": len(stars.hip),
         "stars_in_horizon_sky": len(sky_stars),
         "skyline_v_px": [None if not math.isfinite(v) else float(v) for v in horizon.skyline_v_px],

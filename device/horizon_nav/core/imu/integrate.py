@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from horizon_nav.core.imu.samples import ImuSamples, find_gaps
-from horizon_nav.core.pnp import so3_exp
+from horizon_nav.core.pnp import ordered_product, so3_exp, so3_exp_batch
 
 F64 = NDArray[np.float64]
 
@@ -129,13 +129,10 @@ def integrate_gyro(
     t_in = inside.t_ns[(inside.t_ns > t0_ns) & (inside.t_ns < t1_ns)].astype(np.float64)
     nodes = np.concatenate(([float(t0_ns)], t_in, [float(t1_ns)]))
     rates = np.stack([np.interp(nodes, ts, w[:, k]) for k in range(3)], axis=1)
-    R = np.eye(3)
-    turned = 0.0
-    for k in range(nodes.size - 1):
-        dt = (nodes[k + 1] - nodes[k]) * 1e-9
-        step = 0.5 * (rates[k] + rates[k + 1]) * dt
-        R = R @ so3_exp(step)
-        turned += float(np.linalg.norm(step))
+    dt = np.diff(nodes)[:, None] * 1e-9
+    steps = 0.5 * (rates[:-1] + rates[1:]) * dt
+    R = ordered_product(so3_exp_batch(steps))
+    turned = float(np.linalg.norm(steps, axis=1).sum())
     duration = (t1_ns - t0_ns) * 1e-9
     if np.any(body != 0.0):
         # The body frame turned by body_rate * T: measured rates include it; remove it.

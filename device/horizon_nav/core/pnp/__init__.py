@@ -18,7 +18,7 @@ from horizon_nav.core.pnp.opencv_pnp import (
     solve_pnp_opencv,
     solve_sqpnp,
 )
-from horizon_nav.core.pnp.pose import Pose, skew, so3_exp
+from horizon_nav.core.pnp.pose import Pose, ordered_product, skew, so3_exp, so3_exp_batch
 from horizon_nav.core.pnp.refine import RefineOptions, refine_pose
 from horizon_nav.core.pnp.result import GateOptions, PnPResult, evaluate_pose
 from horizon_nav.core.pnp.tdlt import TdltOptions, solve_tdlt
@@ -32,9 +32,11 @@ __all__ = [
     "RefineOptions",
     "TdltOptions",
     "evaluate_pose",
+    "ordered_product",
     "refine_pose",
     "skew",
     "so3_exp",
+    "so3_exp_batch",
     "solve_epnp",
     "solve_pnp_opencv",
     "solve_sqpnp",

@@ -50,6 +50,36 @@ def so3_exp(omega_rad: ArrayLike) -> F64:
     return out
 
 
+def so3_exp_batch(omega_rad: ArrayLike) -> F64:
+    """Rotation matrices (N, 3, 3) of the rotation vectors ``omega_rad`` (N, 3) (Rodrigues)."""
+    w = np.asarray(omega_rad, dtype=np.float64).reshape(-1, 3)
+    theta2 = np.einsum("ij,ij->i", w, w)
+    theta = np.sqrt(theta2)
+    small = theta < 1e-4
+    safe = np.where(small, 1.0, theta)
+    # Below 1e-4 rad the series to theta^4 is exact to float64 precision.
+    a = np.where(small, 1.0 - theta2 / 6.0 + theta2**2 / 120.0, np.sin(safe) / safe)
+    b = np.where(small, 0.5 - theta2 / 24.0 + theta2**2 / 720.0,
+                 (1.0 - np.cos(safe)) / (safe * safe))  # fmt: skip
+    W = skew(w)
+    out: F64 = np.eye(3) + a[:, None, None] * W + b[:, None, None] * (W @ W)
+    return out
+
+
+def ordered_product(R: ArrayLike) -> F64:
+    """``R[0] @ R[1] @ ... @ R[N-1]`` of a stack (N, 3, 3), by pairwise products (log2 N
+    vectorised rounds instead of N Python-level multiplications)."""
+    M = np.asarray(R, dtype=np.float64).reshape(-1, 3, 3)
+    if M.shape[0] == 0:
+        return np.eye(3)
+    while M.shape[0] > 1:
+        if M.shape[0] % 2:
+            M = np.concatenate((M, np.eye(3)[None]), axis=0)
+        M = M[0::2] @ M[1::2]
+    out: F64 = M[0]
+    return out
+
+
 def _as_rotation(R: ArrayLike, name: str) -> F64:
     arr = np.array(R, dtype=np.float64)
     if arr.shape != (3, 3):
