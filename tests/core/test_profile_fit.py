@@ -113,8 +113,11 @@ def test_locate_profile_with_each_solver(scene, solver: str) -> None:  # type: i
     assert horizontal < limit, f"{solver}: {horizontal:.2f} m"
     assert fix.method.startswith(f"profile+{solver}")
     assert fix.covariance_enu_m2 is not None
-    # The height pseudo-measurement (sigma 1 m) bounds the vertical sigma.
-    assert math.sqrt(fix.covariance_enu_m2[2, 2]) <= 1.0 + 1e-9
+    # The height pseudo-measurement (sigma 1 m) bounds the vertical sigma; with TDLT the
+    # horizontal uncertainty adds its climb on the local slope.
+    C = fix.covariance_enu_m2
+    slack = 0.1 * math.sqrt(C[0, 0] + C[1, 1]) if solver == "tdlt" else 0.0
+    assert math.sqrt(C[2, 2]) <= 1.0 + slack + 1e-9
     assert abs(fix.lat_deg - 25.5) < 0.01 and abs(fix.lon_deg - 30.5) < 0.01
 
 
@@ -178,3 +181,48 @@ def test_attitude_refinement_absorbs_a_pitch_error(scene) -> None:  # type: igno
         return math.acos(min(1.0, (np.trace(A @ B.T) - 1.0) / 2.0))
 
     assert angle(refined.R_cam_from_body, R) < angle(R_off, R)
+
+
+def test_a_straight_near_crest_gives_no_information_along_itself() -> None:
+    """Terrain z = 15 + 0.05 north - 0.1 |east - 150 m|: walking north on it slides the
+    observer along the crest line, so the horizon does not change at all. The Jacobian must
+    say so (it used to leak the along-curve motion of the crest through the observed
+    normals' pixel noise and claim centimetre precision along it)."""
+    from horizon_nav.core.bodies import MOON
+    from horizon_nav.core.dem.layer import layer_from_lonlat_grid
+    from horizon_nav.core.dem.terrain import Terrain
+    from horizon_nav.core.profile_fit.ground import ground_tangent_basis, on_ground
+
+    n, step = 241, 0.0001  # about 3 m cells
+    lat = 10.012 - np.arange(n) * step
+    lon = 19.988 + np.arange(n) * step
+    m_per_deg = math.radians(1.0) * MOON.mean_radius_m
+    east = (lon - 20.0) * m_per_deg * math.cos(math.radians(10.0))
+    north = (lat - 10.0) * m_per_deg
+    z = 15.0 + 0.05 * north[:, None] - 0.1 * np.abs(east[None, :] - 150.0)
+    layer = layer_from_lonlat_grid(z, lat_north_deg=float(lat[0]), lon_west_deg=float(lon[0]),
+                                   lat_step_deg=step, lon_step_deg=step, body=MOON)  # fmt: skip
+    terrain = Terrain.of(layer)
+    cam = paper_camera()
+    obs = observer_above_ground(terrain, math.radians(10.0), math.radians(20.0))
+    R = R_cam_from_enu(math.radians(90.0), math.radians(3.0)) @ obs.R_enu_from_body
+    seen = predict_camera_horizon(terrain, p_cam_body=obs.p_body, R_cam_from_body=R,
+                                  camera=cam, n_points=256, fov_widening=1.0)  # fmt: skip
+    uv = seen.image_px[seen.in_image]
+    assert uv.shape[0] > 100
+    uv = uv + np.random.default_rng(4).normal(0.0, 0.1, uv.shape)
+    normals = curve_normals(uv)
+    o = ProfileFitOptions()
+    res = profile_residuals(terrain, cam, R, obs.p_body, uv, normals, o.horizon)
+    B = ground_tangent_basis(terrain, obs.p_body)
+    j_east, j_north = (res.J @ B).T
+    ok = res.ok
+    # Walking 2 m north changes nothing; the Jacobian agrees.
+    moved = on_ground(terrain, obs.p_body + 2.0 * B[:, 1], 1.7)
+    assert moved is not None
+    res2 = profile_residuals(terrain, cam, R, moved, uv, normals, o.horizon)
+    both = ok & res2.ok
+    assert np.sqrt(np.mean((res2.r_px - res.r_px)[both] ** 2)) < 0.01
+    assert np.sqrt(np.mean(j_north[ok] ** 2)) < 0.01  # px per metre
+    # Walking east (towards the crest) does change the horizon, and J predicts it.
+    assert np.sqrt(np.mean(j_east[ok] ** 2)) > 0.05

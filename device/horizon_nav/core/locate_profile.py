@@ -6,13 +6,20 @@
    plane). The chosen solver runs once on those pairs, weighted by
    ``w_i / sigma^2 (n_i n_i^T + tangent_weight t_i t_i^T)`` (``n``/``t`` the observed curve's
    normal/tangent, ``w`` the Huber weight): the along-curve error of a pair says nothing, so
-   it gets almost no weight. TDLT holds the star-tracker attitude; EPnP / SQPnP solve all six
-   degrees of freedom: OpenCV's pose (unweighted) refined by the weighted LM `refine_pose`.
-   The fitted pose is deliberately not used as their start, so that the solvers are compared
-   on the same pairs (their weakness on near-coplanar distant points shows).
+   it gets almost no weight. TDLT holds the star-tracker attitude; as the fit already is the
+   translation-only solve, TDLT checks it through its gates and the fit's position is the one
+   reported. EPnP / SQPnP solve all six degrees of freedom: OpenCV's pose (unweighted) refined
+   by the weighted LM `refine_pose`. The fitted pose is deliberately not used as their start,
+   so that the solvers are compared on the same pairs (their weakness on near-coplanar
+   distant points shows).
 3. The user stands ``height_above_ground_m`` above the DEM: that is a pseudo-measurement of
    the solved position's height with sigma ``surface_sigma_m`` (the DEM's vertical error plus
    how well the height is known), fused by a Kalman update. None skips it.
+4. The fix's covariance (TDLT, with the surface height): the fit's horizontal covariance,
+   from the information of the profile residuals, carried along the ground, plus the height
+   sigma. The weighted solve's own covariance holds the paired terrain points fixed and is
+   far too small where a near horizon slides along itself; the 6-DOF solvers still report
+   theirs (read it as a lower bound).
 """
 
 from __future__ import annotations
@@ -42,7 +49,7 @@ from horizon_nav.core.pnp import (
 )
 from horizon_nav.core.profile_fit import ProfileFit, ProfileFitOptions, curve_normals, fit_position
 from horizon_nav.core.profile_fit.cost import irls_weights
-from horizon_nav.core.profile_fit.ground import height_gradient
+from horizon_nav.core.profile_fit.ground import ground_tangent_basis, height_gradient
 from horizon_nav.core.raytrace import terrain_heights
 
 F64 = NDArray[np.float64]
@@ -119,9 +126,18 @@ def locate_profile(
     pose = solved.pose
     p = pose.p_cam_body
     cov = solved.covariance_position_body
+    if solver == "tdlt":
+        # The fit is the translation-only solve itself, on the horizon as the DEM draws it;
+        # the linear solve on its pairs (terrain points held fixed) checks it through the
+        # gates but is less accurate (batch median 0.79 m against 0.39 m): report the fit.
+        p = fit.p_body
+        pose = Pose.from_camera_position(p, pose.R_cam_from_body)
     if options.surface_sigma_m is not None and cov is not None:
         p, cov = _fuse_surface_height(terrain, p, cov, options)
         pose = Pose.from_camera_position(p, pose.R_cam_from_body)
+        if solver == "tdlt" and fit.covariance_horizontal_enu_m2 is not None:
+            cov = _profile_covariance(terrain, p, fit.covariance_horizontal_enu_m2,
+                                      options.surface_sigma_m)  # fmt: skip
     lat, lon, h = body_to_geodetic(p, terrain.body)
     R_enu = R_enu_from_body_radial(p)
     return LocateFix(
@@ -182,6 +198,19 @@ def _solve(
         )
     except ValueError as exc:
         return PnPResult.failure(method=solver, reason=f"solver input: {exc}", n_points=len(X))
+
+
+def _profile_covariance(terrain: Terrain, p: F64, cov_en: F64, surface_sigma_m: float) -> F64:
+    """Body-frame covariance of a fix on the ground: the fit's (east, north) covariance
+    (from the profile residuals' information, which knows that a horizon sliding along
+    itself says nothing) carried along the ground, plus the height sigma along the vertical.
+
+    The weighted solve's own covariance treats the paired terrain points as fixed landmarks
+    and claims centimetres along near, straight horizons that do not constrain it at all."""
+    B = ground_tangent_basis(terrain, p)
+    up = R_enu_from_body_radial(p)[2]
+    out: F64 = B @ cov_en @ B.T + surface_sigma_m**2 * np.outer(up, up)
+    return 0.5 * (out + out.T)
 
 
 def _fuse_surface_height(

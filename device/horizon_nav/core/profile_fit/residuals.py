@@ -78,11 +78,15 @@ def profile_residuals(
     uv_pred, J_cam, _z = project_with_jacobian(camera, safe)
     ok &= np.isfinite(uv_pred).all(axis=1)
     r = np.einsum("ni,ni->n", normals, uv_pred - uv_px)
-    J = -np.einsum("ni,nij,jk->nk", normals, J_cam, R_cam_from_body)
+    # Image motion of the (fixed, envelope theorem) horizon point per camera move and turn.
     # Attitude: p_cam -> exp([omega]x) p_cam, so d p_cam / d omega = -[p_cam]x.
     from horizon_nav.core.pnp import skew
 
-    J_rot = -np.einsum("ni,nij,njk->nk", normals, J_cam, skew(safe))
+    m_pos = -np.einsum("nij,jk->nik", J_cam, R_cam_from_body)
+    m_rot = -np.einsum("nij,njk->nik", J_cam, skew(safe))
+    gain = _along_vertical_gain(uv_pred, ok, normals, J_cam, R_cam_from_body, p_body)
+    J = np.einsum("ni,nik->nk", gain, m_pos)
+    J_rot = np.einsum("ni,nik->nk", gain, m_rot)
     r = np.where(ok, r, 0.0)
     J = np.where(ok[:, None], J, 0.0)
     J_rot = np.where(ok[:, None], J_rot, 0.0)
@@ -91,3 +95,46 @@ def profile_residuals(
         p_body=p_body, points_body=points, ok=ok, r_px=r, J=J, R_cam_from_body=R_cam_from_body,
         J_rot=J_rot,
     )  # fmt: skip
+
+
+def _along_vertical_gain(
+    uv_pred: F64, ok: BoolArray, normals: F64, J_cam: F64, R: F64, p_body: F64
+) -> F64:
+    """(N, 2) row vectors g_i with d r_i = g_i . (image motion of the horizon point).
+
+    The predicted point for pixel i is where the predicted curve crosses the image line of
+    pixel i's vertical plane (direction ``v_i``). When the curve moves by ``m`` that crossing
+    moves by ``v (n_p . m) / (n_p . v)`` (``n_p`` the predicted curve's normal), so
+    ``g = (n_obs . v) n_p / (n_p . v)``. Motion along the predicted curve changes nothing:
+    with ``g = n_obs`` it leaked into the residual through the observed normals' pixel noise
+    and made the Jacobian (and the fix covariance) claim information along near horizons
+    that slide along themselves. Where the predicted curve has no usable tangent (a step
+    between ridges, a near-vertical edge) the fixed-point gain ``n_obs`` is kept.
+    """
+    n = uv_pred.shape[0]
+    gain = normals.copy()
+    idx = np.flatnonzero(ok)
+    if idx.size < 3:
+        return gain
+    order = idx[np.argsort(uv_pred[idx, 0], kind="stable")]
+    pts = uv_pred[order]
+    tangent = np.gradient(pts, axis=0)
+    length = np.linalg.norm(tangent, axis=1)
+    good = length > 0.0
+    tangent[good] /= length[good, None]
+    n_p = np.stack((tangent[:, 1], -tangent[:, 0]), axis=1)
+    n_obs = normals[order]
+    n_p *= np.where(np.einsum("ni,ni->n", n_p, n_obs) < 0.0, -1.0, 1.0)[:, None]
+    # The image direction of the local vertical at each predicted point.
+    up_cam = R @ (p_body / np.linalg.norm(p_body))
+    v = np.einsum("nij,j->ni", J_cam[order], up_cam)
+    v_len = np.linalg.norm(v, axis=1)
+    good &= v_len > 0.0
+    v = v / np.where(v_len > 0.0, v_len, 1.0)[:, None]
+    npv = np.einsum("ni,ni->n", n_p, v)
+    # Trust the predicted tangent where it agrees with the observed one (no ridge step).
+    good &= (np.abs(npv) > 0.3) & (np.einsum("ni,ni->n", n_p, n_obs) > np.cos(np.radians(30.0)))
+    g = (np.einsum("ni,ni->n", n_obs, v) / np.where(good, npv, 1.0))[:, None] * n_p
+    gain[order[good]] = g[good]
+    assert gain.shape == (n, 2)
+    return gain
