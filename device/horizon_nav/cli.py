@@ -321,8 +321,8 @@ def build_parser() -> argparse.ArgumentParser:
             "Horizon Nav: locate yourself on the Moon (or rugged Earth terrain) from the stars "
             "and the horizon. `simulate` renders a button press into a capture bundle, `locate` "
             "solves one from its images; `horizon` predicts a horizon; `batch` is the paper's "
-            "Monte Carlo of the fix; `demo` runs on built-in terrain; `bench` writes "
-            "BENCHMARKS.md."
+            "Monte Carlo of the fix, `filter-mc` that of the navigation filter; `demo` runs on "
+            "built-in terrain; `bench` writes BENCHMARKS.md."
         ),
         formatter_class=_Formatter,
         epilog=EPILOG,
@@ -334,6 +334,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_demo(sub)
     _add_bench(sub)
     _add_batch(sub)
+    from horizon_nav.commands import filter_mc
+
+    filter_mc.add_parser(sub, _Formatter)
     _add_dem_resample(sub)
     _add_simulate(sub)
     _add_locate(sub)
@@ -427,6 +430,12 @@ def _cmd_batch(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_filter_mc(args: argparse.Namespace) -> int:
+    from horizon_nav.commands import filter_mc
+
+    return filter_mc.run(args)
+
+
 def _cmd_dem_resample(args: argparse.Namespace) -> int:
     from horizon_nav.commands import dem_resample
 
@@ -492,6 +501,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "demo": _cmd_demo,
         "bench": _cmd_bench,
         "batch": _cmd_batch,
+        "filter-mc": _cmd_filter_mc,
         "dem-resample": _cmd_dem_resample,
         "simulate": _cmd_simulate,
         "locate": _cmd_locate,

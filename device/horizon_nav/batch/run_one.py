@@ -28,9 +28,11 @@ from horizon_nav.core.profile_fit import ProfileFitOptions
 _terrains: dict[tuple[str, str | None, tuple[float, ...], float], tuple[Terrain, Terrain]] = {}
 
 
-def region_radius_m(config: BatchConfig, body_radius_m: float) -> float:
+def region_radius_m(
+    region: tuple[float, float, float, float], max_range_m: float, body_radius_m: float
+) -> float:
     """Radius around the region's centre that holds every site's horizon out to max range."""
-    la0, la1, lo0, lo1 = config.region
+    la0, la1, lo0, lo1 = region
     lat_c, lon_c = math.radians(0.5 * (la0 + la1)), math.radians(0.5 * (lo0 + lo1))
     worst = 0.0
     for la in (la0, la1):
@@ -38,27 +40,33 @@ def region_radius_m(config: BatchConfig, body_radius_m: float) -> float:
             a, b = math.radians(la), math.radians(lo)
             c = math.sin(a) * math.sin(lat_c) + math.cos(a) * math.cos(lat_c) * math.cos(b - lon_c)
             worst = max(worst, math.acos(max(-1.0, min(1.0, c))))
-    return worst * body_radius_m + config.max_range_m * 1.02 + 1000.0
+    return worst * body_radius_m + max_range_m * 1.02 + 1000.0
 
 
-def terrains(config: BatchConfig) -> tuple[Terrain, Terrain]:
-    """(truth, map) terrain of the region, cached per process."""
-    key = (config.dem, config.map_dem, tuple(config.region), config.max_range_m)
+def region_terrains(
+    dem: str, map_dem: str | None, region: tuple[float, float, float, float], max_range_m: float
+) -> tuple[Terrain, Terrain]:
+    """(truth, map) terrain of a region, cached per process (the map is the truth unless a
+    separate ``map_dem`` is given)."""
+    key = (dem, map_dem, tuple(region), max_range_m)
     if key not in _terrains:
         from horizon_nav.core.dem.io import open_dem
 
-        la0, la1, lo0, lo1 = config.region
+        la0, la1, lo0, lo1 = region
         lat_c, lon_c = 0.5 * (la0 + la1), 0.5 * (lo0 + lo1)
-        with open_dem(config.dem) as src:
-            radius = region_radius_m(config, src.body.mean_radius_m)
-        truth = load_site_terrain([config.dem], lat_deg=lat_c, lon_deg=lon_c, radius_m=radius)
+        with open_dem(dem) as src:
+            radius = region_radius_m(region, max_range_m, src.body.mean_radius_m)
+        truth = load_site_terrain([dem], lat_deg=lat_c, lon_deg=lon_c, radius_m=radius)
         chart = truth
-        if config.map_dem:
-            chart = load_site_terrain(
-                [config.map_dem], lat_deg=lat_c, lon_deg=lon_c, radius_m=radius
-            )
+        if map_dem:
+            chart = load_site_terrain([map_dem], lat_deg=lat_c, lon_deg=lon_c, radius_m=radius)
         _terrains[key] = (truth, chart)
     return _terrains[key]
+
+
+def terrains(config: BatchConfig) -> tuple[Terrain, Terrain]:
+    """(truth, map) terrain of the batch's region, cached per process."""
+    return region_terrains(config.dem, config.map_dem, config.region, config.max_range_m)
 
 
 def run_one(config_json: dict[str, Any], index: int) -> dict[str, Any]:

@@ -1,32 +1,17 @@
-"""Run a batch analysis: many `run_one` runs on local processes or a Dask cluster.
-
-Runs are independent and each draws its randomness from (seed, index), so the result is the
-same for any number of workers; records are returned in index order. Workers are spawned
-single-threaded (BLAS, numba) so that K workers use K cores and timings mean "one core".
-"""
+"""Run a batch analysis: many `run_one` runs on local processes or a Dask cluster
+(`parallel.map_runs`)."""
 
 from __future__ import annotations
 
 import math
-import os
-from collections.abc import Callable, Iterator
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any
 
 import numpy as np
 
 from horizon_nav import __version__
+from horizon_nav.batch.parallel import Progress, map_runs
 from horizon_nav.batch.run_one import run_one
 from horizon_nav.batch.scenario import BatchConfig
-
-SINGLE_THREAD_ENV = {
-    "OMP_NUM_THREADS": "1",
-    "OPENBLAS_NUM_THREADS": "1",
-    "MKL_NUM_THREADS": "1",
-    "NUMBA_NUM_THREADS": "1",
-}
-
-Progress = Callable[[int], None]
 
 
 def run_batch(
@@ -46,17 +31,8 @@ def run_batch(
     if workers < 1:
         raise ValueError(f"--workers must be >= 1, got {workers}")
     cfg = config.to_json()
-    if scheduler is not None:
-        records = list(_dask(cfg, config.runs, scheduler, progress))
-    elif workers == 1:
-        records = []
-        for i in range(config.runs):
-            records.append(run_one(cfg, i))
-            if progress:
-                progress(i + 1)
-    else:
-        records = list(_local(cfg, config.runs, workers, progress))
-    records.sort(key=lambda r: r["index"])
+    records = map_runs(run_one, cfg, config.runs, workers=workers, scheduler=scheduler,
+                       progress=progress)  # fmt: skip
     return {
         "solver": config.solver,
         "method": config.method,
@@ -66,52 +42,6 @@ def run_batch(
         "runs": records,
         "summary": summarise(records),
     }  # fmt: skip
-
-
-def _init_worker() -> None:
-    os.environ.update(SINGLE_THREAD_ENV)
-
-
-def _local(
-    cfg: dict[str, Any], n: int, workers: int, progress: Progress | None
-) -> Iterator[dict[str, Any]]:
-    import multiprocessing as mp
-
-    saved = {k: os.environ.get(k) for k in SINGLE_THREAD_ENV}
-    os.environ.update(SINGLE_THREAD_ENV)  # inherited by the spawned workers at import time
-    try:
-        ctx = mp.get_context("spawn")
-        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker) as pool:
-            futures = [pool.submit(run_one, cfg, i) for i in range(n)]
-            for done, fut in enumerate(as_completed(futures), start=1):
-                yield fut.result()
-                if progress:
-                    progress(done)
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
-
-
-def _dask(
-    cfg: dict[str, Any], n: int, scheduler: Any, progress: Progress | None
-) -> Iterator[dict[str, Any]]:
-    from distributed import Client
-    from distributed import as_completed as dask_completed
-
-    own = isinstance(scheduler, str)
-    client = Client(scheduler, timeout="30s") if own else scheduler
-    try:
-        futures = client.map(run_one, [cfg] * n, range(n), pure=False)
-        for done, fut in enumerate(dask_completed(futures), start=1):
-            yield fut.result()
-            if progress:
-                progress(done)
-    finally:
-        if own:
-            client.close()
 
 
 def _median(values: list[float]) -> float | None:

@@ -75,6 +75,11 @@ class ProfileFitOptions:
     ``attitude_sigma_rad`` (None): 1-sigma of the given attitude per axis; set, the descent also
     refines the attitude (a small rotation held to the given one by this prior): a pitch
     error otherwise turns into a position error of metres per arcsecond on far horizons.
+    ``ambiguity_check`` (False; about +40 ms): after the fit, coarse descents from the
+    ``ambiguity_starts`` (2) best grid starts more than 3 sigma away (`_other_valleys`): a
+    clearly better valley replaces the fit; one that explains the horizon about as well
+    widens the covariance to hold both. Turn it on where fixes feed a filter: the gate can
+    only catch a wrong fix whose covariance is honest.
     ``horizon``: how the horizon is predicted.
     """
 
@@ -100,6 +105,8 @@ class ProfileFitOptions:
     grid_levels: int = 3
     local_search_m: tuple[float, ...] = (80.0, 30.0)
     accept_loss: float = 0.65
+    ambiguity_check: bool = False
+    ambiguity_starts: int = 2
     min_points: int = 10
     horizon: HorizonOptions = HorizonOptions(method="sweep")
 
@@ -150,6 +157,7 @@ class ProfileFit:
     R_cam_from_body: F64 | None = None  # the attitude of the fit (refined when asked)
     starts: int = 1  # descents run (a bad valley makes the fit try the next grid start)
     mean_loss: float = math.nan  # mean Huber loss per observed point, sigma^2 (0.5: a good fit)
+    alternative_p_body: F64 | None = None  # another valley explaining the horizon as well
 
 
 def fit_position(
@@ -199,12 +207,14 @@ def fit_position(
     problem = "no start position"
     n_grid = 0
     first_start: F64 = p0
+    level0_starts: list[F64] = []
     for level in range(o.grid_levels if o.grid_points > 1 else 1):
         points = (o.grid_points - 1) * 2**level + 1
         starts, n = _grid_starts(terrain, camera, R, uv, normals, p0, C, o, points)
         n_grid += n
         if level == 0:
             first_start = starts[0]
+            level0_starts = starts if n else []
         for start in starts[: o.max_starts]:
             d = _descend(terrain, evaluate, start, o, timer, R)
             history.extend(d.iterations)
@@ -241,6 +251,26 @@ def fit_position(
         cov: F64 | None = np.asarray(np.linalg.inv(H)[:2, :2], dtype=np.float64)
     except np.linalg.LinAlgError:
         cov = None
+    alternative = None
+    if o.ambiguity_check and cov is not None and level0_starts:
+        better, alternative = _other_valleys(terrain, evaluate, best, cov, level0_starts, o,
+                                             timer, R)  # fmt: skip
+        if better is not None:
+            d = _descend(terrain, evaluate, better, o, timer, R)
+            history.extend(d.iterations)
+            if d.res is not None and d.res.n_ok >= o.min_points and d.quality < best.quality:
+                best = d
+                res = d.res
+                H = _normal_equations(
+                    terrain, res, huber_threshold_px(res, floor_px, o.huber_anneal), o, None, R
+                )[0]
+                try:
+                    cov = np.asarray(np.linalg.inv(H)[:2, :2], dtype=np.float64)
+                except np.linalg.LinAlgError:
+                    cov = None
+        if alternative is not None and cov is not None:
+            d_en = R_enu_from_body_radial(best.p)[:2] @ (alternative - best.p)
+            cov = cov + np.outer(d_en, d_en)
     a = res.r_px[res.ok]
     return ProfileFit(
         ok=True,
@@ -256,6 +286,7 @@ def fit_position(
         R_cam_from_body=res.R_cam_from_body,
         starts=sum(1 for it in history if it.first_of_start) or 1,
         mean_loss=best.quality,
+        alternative_p_body=alternative,
     )
 
 
@@ -456,6 +487,61 @@ def _total_cost(
         omega = Rotation.from_matrix(R @ R_given.T).as_rotvec()
         c += 0.5 * float(omega @ omega) / o.attitude_sigma_rad**2
     return c
+
+
+def _other_valleys(
+    terrain: Terrain,
+    evaluate: Callable[..., ProfileResiduals],
+    best: _Descent,
+    cov_en: F64,
+    starts: list[F64],
+    o: ProfileFitOptions,
+    timer: Callable[[], float] | None,
+    R_given: F64,
+) -> tuple[F64 | None, F64 | None]:
+    """(a better valley, an equally good one), each None when not found.
+
+    Descents on the coarse pixels only (about a tenth of the fit's cost each) from the
+    ``ambiguity_starts`` best-scoring grid starts more than 3 sigma from the fit. A near,
+    featureless horizon can match in two places: a fix that only knows one of them claims a
+    precision it does not have, and a filter that trusts it follows the wrong one. A valley
+    clearly better than the fit's (the fit stopped in a local minimum that passed the
+    acceptance loss) is returned first, for a full descent.
+    """
+    E = R_enu_from_body_radial(best.p)[:2]
+    info = np.linalg.inv(cov_en)
+
+    def mahalanobis(q: F64) -> float:
+        d = E @ (q - best.p)
+        return math.sqrt(max(float(d @ info @ d), 0.0))
+
+    far = [q for q in starts if mahalanobis(q) > 3.0][: o.ambiguity_starts]
+    if not far:
+        return None, None
+    here = evaluate(best.p, True, best.res.R_cam_from_body if best.res else None)
+    if here.n_ok < o.min_points:
+        return None, None
+    floor_px = o.huber_k * o.pixel_sigma_px
+    n = here.ok.size * o.pixel_sigma_px**2
+    q_here = robust_cost(here, floor_px, o.missing_px) / n
+    similar: F64 | None = None
+    for start in far:
+        coarse = evaluate(start, True)
+        if coarse.n_ok < o.min_points:
+            continue
+        p_alt, res_alt, _used, _conv = _lm(
+            terrain, lambda q, Rq: evaluate(q, True, Rq), coarse, o, timer, [],
+            max(o.max_iterations // 2, 1), o.coarse_convergence_m, R_given,
+        )  # fmt: skip
+        if mahalanobis(p_alt) <= 3.0:
+            continue  # it came back to the fit's valley
+        q_alt = robust_cost(res_alt, floor_px, o.missing_px) / n
+        # The mean loss of a correct fit scatters by about 0.5 sqrt(2 / N) (0.06 on 128 px).
+        if q_alt < q_here - 0.1:
+            return p_alt, None
+        if similar is None and q_alt <= max(o.accept_loss, q_here + 0.1):
+            similar = p_alt
+    return None, similar
 
 
 def _subsample(n: int, k: int) -> NDArray[np.int64]:

@@ -1,0 +1,103 @@
+"""Map independent Monte Carlo runs over local processes or a Dask cluster.
+
+Runs are independent and each draws its randomness from (seed, index), so the result is the
+same for any number of workers; records come back in index order. Workers are spawned
+single-threaded (BLAS, numba) so that K workers use K cores and timings mean "one core".
+Used by the batch analysis and the filter Monte Carlo.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterator
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from typing import Any
+
+SINGLE_THREAD_ENV = {
+    "OMP_NUM_THREADS": "1",
+    "OPENBLAS_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
+    "NUMBA_NUM_THREADS": "1",
+}
+
+Progress = Callable[[int], None]
+RunFn = Callable[[dict[str, Any], int], dict[str, Any]]
+
+
+def map_runs(
+    fn: RunFn,
+    cfg: dict[str, Any],
+    runs: int,
+    *,
+    workers: int = 1,
+    scheduler: Any = None,
+    progress: Progress | None = None,
+) -> list[dict[str, Any]]:
+    """``[fn(cfg, i) for i in range(runs)]`` (each record holding ``"index"``), in index order.
+
+    ``fn`` must be importable (a module-level function) for the process pool and Dask.
+    ``workers``: local processes (1 runs in this process). ``scheduler``: a Dask distributed
+    scheduler address (``tcp://host:port``) or a `distributed.Client`-compatible object; when
+    given, the runs go there and ``workers`` is ignored. ``progress`` is called with the number
+    of runs finished so far.
+    """
+    if workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {workers}")
+    if scheduler is not None:
+        records = list(_dask(fn, cfg, runs, scheduler, progress))
+    elif workers == 1:
+        records = []
+        for i in range(runs):
+            records.append(fn(cfg, i))
+            if progress:
+                progress(i + 1)
+    else:
+        records = list(_local(fn, cfg, runs, workers, progress))
+    records.sort(key=lambda r: r["index"])
+    return records
+
+
+def _init_worker() -> None:
+    os.environ.update(SINGLE_THREAD_ENV)
+
+
+def _local(
+    fn: RunFn, cfg: dict[str, Any], n: int, workers: int, progress: Progress | None
+) -> Iterator[dict[str, Any]]:
+    import multiprocessing as mp
+
+    saved = {k: os.environ.get(k) for k in SINGLE_THREAD_ENV}
+    os.environ.update(SINGLE_THREAD_ENV)  # inherited by the spawned workers at import time
+    try:
+        ctx = mp.get_context("spawn")
+        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker) as pool:
+            futures = [pool.submit(fn, cfg, i) for i in range(n)]
+            for done, fut in enumerate(as_completed(futures), start=1):
+                yield fut.result()
+                if progress:
+                    progress(done)
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _dask(
+    fn: RunFn, cfg: dict[str, Any], n: int, scheduler: Any, progress: Progress | None
+) -> Iterator[dict[str, Any]]:
+    from distributed import Client
+    from distributed import as_completed as dask_completed
+
+    own = isinstance(scheduler, str)
+    client = Client(scheduler, timeout="30s") if own else scheduler
+    try:
+        futures = client.map(fn, [cfg] * n, range(n), pure=False)
+        for done, fut in enumerate(dask_completed(futures), start=1):
+            yield fut.result()
+            if progress:
+                progress(done)
+    finally:
+        if own:
+            client.close()

@@ -1,0 +1,283 @@
+"""`NavigationEkf`: constant-velocity EKF over position fixes, with an innovation gate.
+
+A fix that disagrees with the track by more than the gate (chi-square of the innovation with
+3 degrees of freedom at ``gate_probability``) is rejected and reported, never absorbed: one
+wrong fix (an ambiguous horizon matched to the wrong ridge) must not drag the track away.
+When enough consecutive fixes are rejected *and agree with each other* (each step between
+them passes the same gate, allowing for the motion the track predicts), the track itself is
+the suspect (it was started from a bad prior, or the user was carried): the filter widens its
+covariance to cover the latest fix, takes it, and says so. "Enough" is
+``reset_after_rejections``, or as many as the fixes that confirmed the track (at most
+``max_reset_rejections``): evidence against a track must outweigh the evidence for it.
+Rejected fixes that disagree among themselves are the pipeline's mistakes (an ambiguous
+horizon matched in different places) and leave the track alone.
+
+Covariances are symmetrised after every step and updates use the Joseph form, which keeps
+``P`` positive definite in floating point whatever the gain.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.stats import chi2
+
+from horizon_nav.core.ekf.model import ConstantVelocity
+
+F64 = NDArray[np.float64]
+
+
+class EkfInputError(ValueError):
+    """A measurement or time the filter cannot take (the message says which and why)."""
+
+
+@dataclass(frozen=True)
+class FilterState:
+    """The estimate at ``t_ns``: ``x`` (6,) = position (m) and velocity (m/s), body frame."""
+
+    t_ns: int
+    x: F64
+    P: F64
+
+    @property
+    def position_body_m(self) -> F64:
+        out: F64 = self.x[:3]
+        return out
+
+    @property
+    def velocity_body_m_s(self) -> F64:
+        out: F64 = self.x[3:]
+        return out
+
+    @property
+    def position_covariance_m2(self) -> F64:
+        out: F64 = self.P[:3, :3]
+        return out
+
+
+@dataclass(frozen=True)
+class UpdateOutcome:
+    """What one measurement did. ``nis`` = innovation^T S^-1 innovation, ``gate`` its limit."""
+
+    kind: str  # "fix" or "surface"
+    t_ns: int
+    accepted: bool
+    innovation: F64
+    innovation_covariance: F64
+    nis: float
+    gate: float
+    reason: str | None = None  # why it was rejected
+    reset: bool = False  # the track was widened to take this fix (after rejections)
+
+
+def _check_covariance(C: ArrayLike, n: int, name: str) -> F64:
+    M = np.asarray(C, dtype=np.float64)
+    if M.shape != (n, n):
+        raise EkfInputError(f"{name} must be ({n}, {n}), got {M.shape}")
+    if not np.isfinite(M).all():
+        raise EkfInputError(f"{name} holds NaN or inf")
+    scale = max(float(np.max(np.abs(M))), 1e-300)
+    if float(np.max(np.abs(M - M.T))) > 1e-9 * scale:
+        raise EkfInputError(f"{name} is not symmetric (max |C - C^T| = "
+                            f"{float(np.max(np.abs(M - M.T))):.3g})")  # fmt: skip
+    try:
+        np.linalg.cholesky(M)
+    except np.linalg.LinAlgError:
+        eig = np.linalg.eigvalsh(0.5 * (M + M.T))
+        raise EkfInputError(
+            f"{name} is not positive definite (smallest eigenvalue {eig[0]:.3g}): a fix "
+            "without a usable covariance cannot be weighed; drop it or give its covariance"
+        ) from None
+    out: F64 = 0.5 * (M + M.T)
+    return out
+
+
+def _check_vector(v: ArrayLike, n: int, name: str) -> F64:
+    a = np.asarray(v, dtype=np.float64).reshape(-1)
+    if a.shape != (n,) or not np.isfinite(a).all():
+        raise EkfInputError(f"{name} must be {n} finite numbers, got {np.asarray(v).tolist()}")
+    return a
+
+
+class NavigationEkf:
+    """Constant-velocity filter; see the module docstring.
+
+    ``gate_probability`` (0.999): a consistent fix passes the gate with this probability
+    (None: no gate). ``reset_after_rejections`` (3; None: never): the fewest agreeing
+    rejected fixes in a row that widen the track; a track confirmed by more accepted fixes
+    needs as many (at most ``max_reset_rejections``, 10).
+    """
+
+    def __init__(
+        self,
+        model: ConstantVelocity | None = None,
+        *,
+        gate_probability: float | None = 0.999,
+        reset_after_rejections: int | None = 3,
+        reset_velocity_sigma_m_s: float = 1.0,
+        max_reset_rejections: int = 10,
+    ) -> None:
+        if gate_probability is not None and not 0.0 < gate_probability < 1.0:
+            raise ValueError(f"gate_probability must be in (0, 1) or None, got {gate_probability}")
+        if reset_after_rejections is not None and reset_after_rejections < 1:
+            raise ValueError(f"reset_after_rejections must be >= 1, got {reset_after_rejections}")
+        self.model = model or ConstantVelocity()
+        self.gate_probability = gate_probability
+        self.reset_after_rejections = reset_after_rejections
+        self.reset_velocity_sigma_m_s = reset_velocity_sigma_m_s
+        self.max_reset_rejections = max(max_reset_rejections, reset_after_rejections or 1)
+        self._state: FilterState | None = None
+        self._rejected: list[tuple[int, F64, F64]] = []  # consecutive rejected fixes
+        self._confirmed = 0  # fixes accepted since the track started or was widened
+
+    # -- state -------------------------------------------------------------------------------
+
+    @property
+    def initialized(self) -> bool:
+        return self._state is not None
+
+    @property
+    def state(self) -> FilterState:
+        if self._state is None:
+            raise EkfInputError("the filter has no state yet: initialize it (from a prior or "
+                                "the first fix) before predicting or updating")  # fmt: skip
+        return self._state
+
+    def initialize(
+        self,
+        t_ns: int,
+        position_body_m: ArrayLike,
+        position_covariance_m2: ArrayLike,
+        velocity_body_m_s: ArrayLike = (0.0, 0.0, 0.0),
+        velocity_covariance: ArrayLike | None = None,
+    ) -> FilterState:
+        """Start (or restart) the track. ``velocity_covariance`` defaults to
+        ``reset_velocity_sigma_m_s``^2 per axis."""
+        p = _check_vector(position_body_m, 3, "position_body_m")
+        v = _check_vector(velocity_body_m_s, 3, "velocity_body_m_s")
+        Pp = _check_covariance(position_covariance_m2, 3, "position_covariance_m2")
+        Pv = (
+            np.eye(3) * self.reset_velocity_sigma_m_s**2
+            if velocity_covariance is None
+            else _check_covariance(velocity_covariance, 3, "velocity_covariance")
+        )
+        P = np.zeros((6, 6))
+        P[:3, :3], P[3:, 3:] = Pp, Pv
+        self._state = FilterState(int(t_ns), np.concatenate((p, v)), P)
+        self._rejected = []
+        self._confirmed = 0
+        return self._state
+
+    # -- propagation -------------------------------------------------------------------------
+
+    def predict(self, t_ns: int) -> FilterState:
+        """Propagate to ``t_ns`` (>= the state's time; irregular steps are fine)."""
+        s = self.state
+        t_ns = int(t_ns)
+        if t_ns < s.t_ns:
+            raise EkfInputError(
+                f"time went backwards: asked for {t_ns} ns but the filter is at {s.t_ns} ns "
+                f"({(s.t_ns - t_ns) * 1e-9:.3f} s later); fixes must come in time order "
+                "(check the device clock or sort the captures)"
+            )
+        dt = (t_ns - s.t_ns) * 1e-9
+        if dt == 0.0:
+            return s
+        F = self.model.transition(dt)
+        Q = self.model.process_noise(dt, up_body=s.x[:3] if np.any(s.x[:3]) else None)
+        P = F @ s.P @ F.T + Q
+        self._state = FilterState(t_ns, F @ s.x, 0.5 * (P + P.T))
+        return self._state
+
+    # -- measurements ------------------------------------------------------------------------
+
+    def update_position(
+        self, t_ns: int, position_body_m: ArrayLike, covariance_m2: ArrayLike
+    ) -> UpdateOutcome:
+        """A position fix (body frame, m) with its covariance (3, 3), at ``t_ns``."""
+        z = _check_vector(position_body_m, 3, "fix position_body_m")
+        R = _check_covariance(covariance_m2, 3, "fix covariance_m2")
+        s = self.predict(t_ns)
+        H = np.zeros((3, 6))
+        H[:, :3] = np.eye(3)
+        out = self.apply(t_ns, z - s.x[:3], H, R, kind="fix")
+        if out.accepted:
+            self._rejected = []
+            self._confirmed += 1
+            return out
+        self._rejected.append((int(t_ns), z, R))
+        if self.reset_after_rejections is None:
+            return out
+        # A track that n fixes agreed with is given up only after as many disagree in a row.
+        n = min(max(self.reset_after_rejections, self._confirmed), self.max_reset_rejections)
+        if len(self._rejected) < n:
+            return out
+        recent = self._rejected[-n:]
+        if not self._agree(recent, out.gate):
+            return replace(out, reason=f"{out.reason}; the last {n} rejected fixes disagree "
+                           "with each other too: keeping the track")  # fmt: skip
+        # Widen the track to cover the fix (and let the velocity start again), then take the
+        # fix with its own covariance: a fix vague along some direction moves the track only
+        # along the others, where a hard restart at the fix would adopt its worst direction.
+        st = self.state
+        d = z - st.x[:3]
+        P = st.P.copy()
+        P[:3, :3] += np.eye(3) * float(d @ d)  # isotropic: d dT would couple the axes
+        P[3:, :] = 0.0
+        P[:, 3:] = 0.0
+        P[3:, 3:] = np.eye(3) * self.reset_velocity_sigma_m_s**2
+        self._state = FilterState(st.t_ns, st.x.copy(), P)
+        self._rejected = []
+        self._confirmed = 0
+        taken = self.apply(t_ns, d, H, R, kind="fix", gate=False)
+        return replace(
+            taken, accepted=False, reset=True, nis=out.nis, gate=out.gate,
+            reason=f"{out.reason}; {n} fixes in a row agree with each other but not with "
+            "the track: widened the track to take this fix",
+        )  # fmt: skip
+
+    def _agree(self, fixes: list[tuple[int, F64, F64]], gate: float) -> bool:
+        """Do consecutive fixes agree, given the motion the track predicts between them?"""
+        v, Pv = self.state.x[3:], self.state.P[3:, 3:]
+        for (t0, z0, R0), (t1, z1, R1) in itertools.pairwise(fixes):
+            dt = (t1 - t0) * 1e-9
+            Q = self.model.process_noise(dt, up_body=z1)[:3, :3]
+            d = z1 - z0 - v * dt
+            C = R0 + R1 + Pv * dt * dt + Q
+            if float(d @ np.linalg.solve(C, d)) > gate:
+                return False
+        return True
+
+    def apply(
+        self, t_ns: int, innovation: F64, H: F64, R: F64, *, kind: str, gate: bool = True
+    ) -> UpdateOutcome:
+        """A measurement already linearised at the current state (``t_ns`` must be the state's
+        time: call `predict` first): innovation (m,), Jacobian H (m, 6), noise R (m, m)."""
+        s = self.state
+        if int(t_ns) != s.t_ns:
+            raise EkfInputError(f"apply() at {t_ns} ns but the state is at {s.t_ns} ns: "
+                                "predict to the measurement time first")  # fmt: skip
+        m = innovation.shape[0]
+        S = H @ s.P @ H.T + R
+        S = 0.5 * (S + S.T)
+        d2 = float(innovation @ np.linalg.solve(S, innovation))
+        limit = math.inf
+        if gate and self.gate_probability is not None:
+            limit = float(chi2.ppf(self.gate_probability, m))
+        if not d2 <= limit:
+            sig = np.sqrt(np.diag(S))
+            return UpdateOutcome(
+                kind, s.t_ns, False, innovation, S, d2, limit,
+                reason=(f"{kind} rejected: innovation chi2 {d2:.1f} > gate {limit:.1f} "
+                        f"(|innovation| {np.linalg.norm(innovation):.1f} m, predicted sigma "
+                        f"{', '.join(f'{v:.1f}' for v in sig)} m)"),
+            )  # fmt: skip
+        K = np.linalg.solve(S, H @ s.P).T  # P H^T S^-1 (S and P symmetric)
+        I_KH = np.eye(6) - K @ H
+        P = I_KH @ s.P @ I_KH.T + K @ R @ K.T
+        self._state = FilterState(s.t_ns, s.x + K @ innovation, 0.5 * (P + P.T))
+        return UpdateOutcome(kind, s.t_ns, True, innovation, S, d2, limit)

@@ -1,0 +1,213 @@
+"""One filter Monte Carlo run in a worker: draw a site and its truth trajectory, start the
+filter from a perturbed prior, take a fix at every epoch, record the post-update errors.
+
+Every random draw comes from ``numpy.random.default_rng([seed, index])``: a run is the same
+whichever worker runs it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from horizon_nav.batch.run_one import region_terrains
+from horizon_nav.core.camera import CameraModel, paper_camera
+from horizon_nav.core.dem.errors import DemError, DemOutsideCoverage
+from horizon_nav.core.dem.terrain import Terrain
+from horizon_nav.core.ekf import (
+    ConstantVelocity,
+    EkfInputError,
+    NavigationEkf,
+    nees,
+    surface_update,
+)
+from horizon_nav.core.frames import R_enu_from_body_radial
+from horizon_nav.core.horizon.predict import predict_camera_horizon
+from horizon_nav.core.locate import LocateFix
+from horizon_nav.core.locate_profile import ProfileLocateOptions, locate_profile
+from horizon_nav.core.pnp import so3_exp
+from horizon_nav.core.profile_fit import ProfileFitOptions
+from horizon_nav.filter_mc.config import FilterMcConfig
+from horizon_nav.sim.trajectories import (
+    TruthEpoch,
+    epoch_times,
+    landmark_azimuth,
+    rotation,
+    traverse,
+)
+
+F64 = NDArray[np.float64]
+ARCSEC = math.pi / (180.0 * 3600.0)
+SITE_ATTEMPTS = 20
+MIN_POINTS = 16
+
+
+@dataclass(frozen=True)
+class _Fix:
+    z: F64 | None  # None: the pipeline gave no fix
+    R: F64 | None
+    reason: str | None
+    elapsed_s: float
+
+
+def draw_trajectory(
+    terrain: Terrain, config: FilterMcConfig, rng: np.random.Generator, camera: CameraModel
+) -> tuple[float, float, list[TruthEpoch]]:
+    """(lat deg, lon deg, epochs) of a site uniform in the region whose whole trajectory stays
+    on the DEM with a horizon in view at every epoch."""
+    la0, la1, lo0, lo1 = config.region
+    times = epoch_times(config.duration_s, config.interval_s)
+    for _ in range(SITE_ATTEMPTS):
+        lat, lon = float(rng.uniform(la0, la1)), float(rng.uniform(lo0, lo1))
+        az0 = float(rng.uniform(0.0, 2.0 * math.pi))
+        try:
+            if config.scenario == "traverse":
+                heading = landmark_azimuth(terrain, math.radians(lat), math.radians(lon))
+                epochs = traverse(terrain, math.radians(lat), math.radians(lon),
+                                  heading_rad=heading, speed_m_s=config.speed_m_s, times_s=times,
+                                  eye_height_m=config.height_above_ground_m)  # fmt: skip
+            else:
+                epochs = rotation(terrain, math.radians(lat), math.radians(lon),
+                                  azimuth0_rad=az0, times_s=times,
+                                  eye_height_m=config.height_above_ground_m)  # fmt: skip
+        except DemOutsideCoverage:
+            continue
+        return lat, lon, epochs
+    raise DemOutsideCoverage(
+        f"no site with DEM heights along the whole {config.scenario} after {SITE_ATTEMPTS} "
+        f"draws in region {config.region}; check that the region lies inside the DEM"
+    )
+
+
+def _pipeline_fix(
+    truth: Terrain, chart: Terrain, camera: CameraModel, config: FilterMcConfig,
+    epoch: TruthEpoch, prior_p: F64, prior_cov: F64, rng: np.random.Generator,
+) -> _Fix:  # fmt: skip
+    """Ray-trace the horizon at the true pose, add the noise, locate from the prior."""
+    seen = predict_camera_horizon(
+        truth, p_cam_body=epoch.p_body, R_cam_from_body=epoch.R_cam_from_body, camera=camera,
+        n_points=config.observed_points, fov_widening=1.0,
+    )  # fmt: skip
+    uv = seen.image_px[seen.in_image]
+    # Draw the noise whatever happens, so later epochs see the same numbers.
+    noise = rng.normal(0.0, config.pixel_noise_px, uv.shape)
+    omega = rng.normal(0.0, config.attitude_noise_arcsec * ARCSEC, 3)
+    if uv.shape[0] < MIN_POINTS:
+        return _Fix(None, None, f"only {uv.shape[0]} horizon points in the image", 0.0)
+    R_given = so3_exp(omega) @ epoch.R_cam_from_body
+    t0 = time.perf_counter()
+    try:
+        fix = locate_profile(
+            chart, camera=camera, uv_observed_px=uv + noise, R_cam_from_body=R_given,
+            prior_position_body_m=prior_p,
+            prior_covariance_body_m2=prior_cov + np.eye(3) * config.fit_prior_floor_m**2,
+            solver=config.solver,  # type: ignore[arg-type]
+            options=ProfileLocateOptions(
+                fit=ProfileFitOptions(
+                    pixel_sigma_px=max(config.pixel_noise_px, 0.01),
+                    ambiguity_check=True,  # a wrong valley must not claim a small covariance
+                    # the attitude is refined within its noise, so that the fix's covariance
+                    # holds the attitude's share of the error
+                    attitude_sigma_rad=config.attitude_noise_arcsec * ARCSEC
+                    if config.attitude_noise_arcsec > 0
+                    else None,
+                )
+            ),
+        )  # fmt: skip
+    except (ValueError, DemError) as exc:
+        return _Fix(None, None, f"error: {exc}", time.perf_counter() - t0)
+    elapsed = time.perf_counter() - t0
+    if not isinstance(fix, LocateFix):
+        return _Fix(None, None, fix.reason, elapsed)
+    if fix.covariance_body_m2 is None:
+        return _Fix(None, None, "the solver gave no covariance", elapsed)
+    return _Fix(fix.position_body_m, fix.covariance_body_m2, None, elapsed)
+
+
+def _gaussian_fix(config: FilterMcConfig, epoch: TruthEpoch, rng: np.random.Generator) -> _Fix:
+    """Truth + N(0, R), R diagonal in the true camera frame."""
+    R_cam = np.diag(np.square(config.gaussian_sigma_cam_m))
+    R = epoch.R_cam_from_body.T @ R_cam @ epoch.R_cam_from_body
+    R = 0.5 * (R + R.T)
+    z = epoch.p_body + np.linalg.cholesky(R) @ rng.normal(0.0, 1.0, 3)
+    return _Fix(z, R, None, 0.0)
+
+
+def _initial_covariance(p_body: F64, config: FilterMcConfig) -> tuple[F64, F64]:
+    R_enu = R_enu_from_body_radial(p_body)
+    s, sv = config.prior_sigma_m, config.prior_vertical_sigma_m
+    P_pos = R_enu.T @ np.diag([s * s, s * s, sv * sv]) @ R_enu
+    return 0.5 * (P_pos + P_pos.T), np.eye(3) * config.velocity_sigma_m_s**2
+
+
+def _r(v: float, digits: int = 4) -> float | None:
+    return None if not math.isfinite(v) else round(float(v), digits)
+
+
+def run_one(config_json: dict[str, Any], index: int) -> dict[str, Any]:
+    """One run as a JSON record: the site, and per epoch the post-update ENU error and
+    sigma, NEES, the fix's outcome (accepted / rejected / reset / failed) and NIS."""
+    config = FilterMcConfig.from_json(config_json)
+    truth, chart = region_terrains(config.dem, config.map_dem, config.region, config.max_range_m)
+    camera = paper_camera()
+    rng = np.random.default_rng([config.seed, index])
+    try:
+        lat, lon, epochs = draw_trajectory(truth, config, rng, camera)
+    except DemError as exc:
+        return {"index": index, "failed": True, "reason": f"scenario: {exc}", "epochs": []}
+    ekf = NavigationEkf(
+        ConstantVelocity(config.accel_noise_horizontal, config.accel_noise_vertical),
+        gate_probability=config.gate_probability,
+    )
+    first = epochs[0]
+    P_pos, P_vel = _initial_covariance(first.p_body, config)
+    p0 = first.p_body + rng.multivariate_normal(np.zeros(3), P_pos)
+    v0 = first.v_body + rng.multivariate_normal(np.zeros(3), P_vel)
+    ekf.initialize(0, p0, P_pos, v0, P_vel)
+    rows: list[dict[str, Any]] = []
+    for ep in epochs:
+        t_ns = round(ep.t_s * 1e9)
+        pred = ekf.predict(t_ns)
+        if config.fixes == "pipeline":
+            fix = _pipeline_fix(truth, chart, camera, config, ep, pred.x[:3], pred.P[:3, :3], rng)
+        else:
+            fix = _gaussian_fix(config, ep, rng)
+        row: dict[str, Any] = {"t_s": ep.t_s, "fix_elapsed_s": _r(fix.elapsed_s, 5)}
+        if fix.z is None or fix.R is None:
+            row.update(status="failed", reason=fix.reason, nis=None, fix_error_horizontal_m=None)
+        else:
+            try:
+                out = ekf.update_position(t_ns, fix.z, fix.R)
+            except EkfInputError as exc:
+                row.update(status="failed", reason=f"filter refused the fix: {exc}", nis=None,
+                           fix_error_horizontal_m=None)  # fmt: skip
+            else:
+                status = "reset" if out.reset else ("accepted" if out.accepted else "rejected")
+                e_fix = R_enu_from_body_radial(ep.p_body) @ (fix.z - ep.p_body)
+                row.update(status=status, reason=out.reason, nis=_r(out.nis),
+                           fix_error_horizontal_m=_r(math.hypot(e_fix[0], e_fix[1])))  # fmt: skip
+        if config.surface_constraint:
+            try:
+                surface_update(ekf, chart, eye_height_m=config.height_above_ground_m,
+                               sigma_m=config.surface_sigma_m)  # fmt: skip
+            except EkfInputError as exc:
+                row["surface"] = str(exc)
+        s = ekf.state
+        R_enu = R_enu_from_body_radial(ep.p_body)
+        e = s.x - np.concatenate((ep.p_body, ep.v_body))
+        P_enu = R_enu @ s.P[:3, :3] @ R_enu.T
+        row.update(
+            error_enu_m=[_r(v) for v in R_enu @ e[:3]],
+            sigma_enu_m=[_r(math.sqrt(max(v, 0.0))) for v in np.diag(P_enu)],
+            velocity_error_m_s=_r(float(np.linalg.norm(e[3:]))),
+            nees=_r(float(nees(e, s.P))),
+            nees_position=_r(float(nees(e[:3], s.P[:3, :3]))),
+        )
+        rows.append(row)
+    return {"index": index, "failed": False, "reason": None, "lat_deg": lat, "lon_deg": lon,
+            "azimuth0_deg": math.degrees(epochs[0].azimuth_rad), "epochs": rows}  # fmt: skip
