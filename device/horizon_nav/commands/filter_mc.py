@@ -72,6 +72,10 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser], formatt
     p.add_argument("--gaussian-sigma-m", nargs=3, type=float, default=[2.0, 1.0, 5.0],
                    metavar=("LATERAL", "VERTICAL", "BORESIGHT"),
                    help="gaussian fixes: sigma in the camera frame")  # fmt: skip
+    p.add_argument("--observed-points", type=int, default=512,
+                   help="pipeline fixes: observed horizon points across the image")  # fmt: skip
+    p.add_argument("--max-range-m", type=float, default=150_000.0,
+                   help="horizon search range (smaller loads less terrain)")  # fmt: skip
     p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
                    help="local worker processes (1 = in this process)")  # fmt: skip
     p.add_argument("--scheduler", metavar="ADDR",
@@ -114,6 +118,7 @@ def run(args: argparse.Namespace) -> int:
         solver=args.solver, pixel_noise_px=args.pixel_noise_px,
         attitude_noise_arcsec=args.attitude_noise_arcsec,
         gaussian_sigma_cam_m=tuple(args.gaussian_sigma_m),  # type: ignore[arg-type]
+        observed_points=args.observed_points, max_range_m=args.max_range_m,
     )  # fmt: skip
     _check_writable(args.json)
     bar = None

@@ -78,6 +78,9 @@ class FilterMcConfig:
             raise ValueError(f"--gaussian-sigma-m must be > 0, got {self.gaussian_sigma_cam_m}")
         if not 0.0 < self.gate_probability < 1.0:
             raise ValueError(f"--gate-probability must be in (0, 1), got {self.gate_probability}")
+        if self.observed_points < 16 or not self.max_range_m > 0:
+            raise ValueError(f"need --observed-points >= 16 and --max-range-m > 0, got "
+                             f"{self.observed_points}, {self.max_range_m}")  # fmt: skip
         if self.speed_m_s < 0 or self.pixel_noise_px < 0 or self.attitude_noise_arcsec < 0:
             raise ValueError("--speed-m-s, pixel and attitude noise must be >= 0")
 

@@ -1,0 +1,129 @@
+"""The filter Monte Carlo: scenarios, determinism, the CLI contract, bad input."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from horizon_nav.cli import main
+from horizon_nav.filter_mc.config import FilterMcConfig
+from horizon_nav.filter_mc.run_one import run_one
+from horizon_nav.filter_mc.summary import summarise
+
+REGION = (25.4, 25.6, 30.4, 30.6)
+CONTRACT = {"scenario", "runs", "fixes", "final_error_horizontal_m", "final_error_3d_m",
+            "nees_mean", "nees_bounds", "rejected_fixes_fraction"}  # fmt: skip
+
+
+def _config(dem: Path, **kw: Any) -> dict[str, Any]:
+    base: dict[str, Any] = dict(
+        dem=str(dem), scenario="rotation", runs=1, region=REGION, fixes="gaussian",
+        max_range_m=40_000.0, observed_points=256,
+    )  # fmt: skip
+    base.update(kw)
+    return FilterMcConfig(**base).to_json()
+
+
+def _strip_timing(rec: dict[str, Any]) -> dict[str, Any]:
+    return {**rec, "epochs": [{k: v for k, v in e.items() if k != "fix_elapsed_s"}
+                              for e in rec["epochs"]]}  # fmt: skip
+
+
+def test_a_run_is_drawn_from_seed_and_index_and_has_every_epoch(gld100_path: Path) -> None:
+    cfg = _config(gld100_path)
+    a, b = run_one(cfg, 2), run_one(cfg, 2)
+    assert _strip_timing(a) == _strip_timing(b)
+    assert run_one(_config(gld100_path, seed=1), 2)["lat_deg"] != a["lat_deg"]
+    assert len(a["epochs"]) == 31 and a["epochs"][-1]["t_s"] == 60.0
+    assert all(e["status"] in ("accepted", "rejected", "reset") for e in a["epochs"])
+    # Gaussian fixes of sigma (2, 1, 5) m: 31 of them bring the error well under the prior's.
+    e = a["epochs"][-1]["error_enu_m"]
+    assert math.hypot(e[0], e[1]) < 10.0
+    assert a["epochs"][-1]["sigma_enu_m"][0] < a["epochs"][0]["sigma_enu_m"][0]
+
+
+def test_gaussian_fixes_give_a_consistent_filter(gld100_path: Path) -> None:
+    """Truth without acceleration, fixes exactly as noisy as they claim: the position NEES
+    must not exceed its chi-square bound (the velocity, held still, makes it conservative)."""
+    cfg = _config(gld100_path, duration_s=20.0)
+    runs = [run_one(cfg, i) for i in range(40)]
+    s = summarise(runs)
+    assert s["runs_used"] == 40 and s["failed_fixes_fraction"] == 0.0
+    pos = np.array([[e["nees_position"] for e in r["epochs"]] for r in runs])
+    assert pos.mean() < 3.0 * 1.3  # chi2(3) has mean 3
+    assert s["rejected_fixes_fraction"] < 0.02
+
+
+def test_pipeline_fixes_track_a_short_traverse(gld100_path: Path) -> None:
+    cfg = _config(gld100_path, scenario="traverse", fixes="pipeline", duration_s=6.0)
+    rec = run_one(cfg, 0)
+    assert not rec["failed"], rec["reason"]
+    assert len(rec["epochs"]) == 4
+    assert all(e["fix_elapsed_s"] is not None for e in rec["epochs"])
+    e = rec["epochs"][-1]["error_enu_m"]
+    assert math.hypot(e[0], e[1]) < 10.0
+
+
+def test_cli_contract(
+    gld100_path: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out, rep = tmp_path / "mc.json", tmp_path / "rep"
+    code = main(["filter-mc", "--dem", str(gld100_path), "--scenario", "traverse", "--runs", "3",
+                 "--fixes", "gaussian", "--seed", "4", "--region", *map(str, REGION),
+                 "--max-range-m", "40000", "--workers", "1", "--no-progress",
+                 "--json", str(out), "--report", str(rep)])  # fmt: skip
+    assert code == 0, capsys.readouterr().err
+    d = json.loads(out.read_text())
+    assert set(d) >= CONTRACT
+    assert d["scenario"] == "traverse" and d["runs"] == 3 and d["fixes"] == "gaussian"
+    assert set(d["final_error_horizontal_m"]) == {"median", "p95"}
+    lo, hi = d["nees_bounds"]
+    assert 0 < lo < 6.0 < hi
+    assert 0.0 <= d["rejected_fixes_fraction"] <= 1.0
+    for name in ("residuals.png", "nees.png", "errors.png", "summary.md"):
+        assert (rep / name).stat().st_size > 0
+    assert "final horizontal" in capsys.readouterr().out
+
+
+def test_a_region_outside_the_dem_is_a_clear_error(
+    gld100_path: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "mc.json"
+    code = main(["filter-mc", "--dem", str(gld100_path), "--scenario", "rotation", "--runs", "2",
+                 "--fixes", "gaussian", "--region", "60", "60.1", "30", "30.1", "--workers", "1",
+                 "--no-progress", "--json", str(out)])  # fmt: skip
+    assert code == 2
+    assert "outside" in capsys.readouterr().err and not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [
+        (["--runs", "0"], "--runs must be >= 1"),
+        (["--scenario", "spiral"], "invalid choice"),
+        (["--interval-s", "0"], "interval"),
+    ],
+)
+def test_bad_arguments_are_clear_errors(
+    gld100_path: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str],
+    match: str,
+) -> None:  # fmt: skip
+    base = {"--scenario": "rotation", "--runs": "2"}
+    argv = ["filter-mc", "--dem", str(gld100_path), "--json", str(tmp_path / "x.json")]
+    merged = dict(base)
+    for k, v in zip(args[::2], args[1::2], strict=True):
+        merged[k] = v
+    for k, v in merged.items():
+        argv += [k, v]
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # argparse
+        code = int(exc.code or 0)
+    assert code == 2
+    assert match in capsys.readouterr().err
+    assert not (tmp_path / "x.json").exists()
