@@ -5,7 +5,7 @@ UV ?= $(shell command -v uv 2>/dev/null || echo $(HOME)/.local/bin/uv)
 RUN := $(UV) run --frozen
 export HORIZON_NAV_DATA ?= $(abspath ../shared/data)
 
-.PHONY: help setup demo test lint typecheck pytest bench bench-batch bench-images clean
+.PHONY: help setup demo test lint typecheck pytest bench bench-batch bench-filter bench-images clean
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
@@ -61,6 +61,20 @@ bench-batch: setup ## the batch analysis (about an hour on 2 cores) -> BENCHMARK
 	  $(B)/gld100_sqpnp.json $(B)/gld100_tdlt_prior1km.json $(B)/kepler_realistic_tdlt.json \
 	  $(B)/kepler_realistic_tdlt_refine.json \
 	  $(B)/gld100_paper_tdlt.json --batch-command "make bench-batch  # see the Makefile: BATCH_CMDS"
+
+FILTER := $(RUN) horizon-nav filter-mc --no-progress --workers 2 --dem $(GLD100) --region 25 26 30 31 --runs 1000
+FILTER_CMDS := \
+  for s in traverse rotation; do $(FILTER) --scenario $$s --json $(B)/filter_$${s}_pipeline.json --report $(B)/filter_$$s; done; \
+  for s in traverse rotation; do $(FILTER) --scenario $$s --fixes gaussian --json $(B)/filter_$${s}_gaussian.json; done; \
+  $(FILTER) --scenario rotation --fixes gaussian --accel-noise 0.005 --json $(B)/filter_rotation_gaussian_q0005.json
+
+bench-filter: setup ## the navigation filter's Monte Carlo (about an hour on 2 cores) -> BENCHMARKS.md
+	mkdir -p $(B)
+	set -e; $(FILTER_CMDS)
+	$(RUN) horizon-nav bench --out BENCHMARKS.md --filter $(B)/filter_traverse_pipeline.json \
+	  $(B)/filter_rotation_pipeline.json $(B)/filter_traverse_gaussian.json \
+	  $(B)/filter_rotation_gaussian.json $(B)/filter_rotation_gaussian_q0005.json \
+	  --batch-command "make bench-filter  # see the Makefile: FILTER_CMDS"
 
 clean: ## remove caches and outputs
 	rm -rf demo_out bench_out .pytest_cache .ruff_cache .mypy_cache

@@ -121,6 +121,14 @@ def _add_bench(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         "`horizon-nav batch` results",
     )
     p.add_argument(
+        "--filter",
+        nargs="+",
+        type=Path,
+        metavar="RESULT.json",
+        help="instead of timing the kernels, rewrite the navigation-filter section from these "
+        "`horizon-nav filter-mc` results",
+    )
+    p.add_argument(
         "--images",
         action="store_true",
         help="instead of timing the kernels, run the image-pipeline benchmark (rendered "
@@ -389,6 +397,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         text = run_images_section(data_dir=args.data, out=args.out, cache=cache_dir())
     elif args.batch:
         text = bench.run_batch_section(args.batch, out=args.out, commands=args.batch_command)
+    elif args.filter:
+        text = bench.run_filter_section(args.filter, out=args.out, commands=args.batch_command)
     else:
         text = bench.run(data_dir=args.data, out=args.out, repeats=args.repeats)
     print(text)

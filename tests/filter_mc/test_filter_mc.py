@@ -127,3 +127,27 @@ def test_bad_arguments_are_clear_errors(
     assert code == 2
     assert match in capsys.readouterr().err
     assert not (tmp_path / "x.json").exists()
+
+
+def test_bench_section_from_results(gld100_path: Path, tmp_path: Path) -> None:
+    from horizon_nav.batch.bench_batch import replace_section
+    from horizon_nav.filter_mc.bench_filter import filter_section
+    from horizon_nav.filter_mc.summary import result_json
+
+    paths = []
+    for scenario in ("traverse", "rotation"):
+        cfg = _config(gld100_path, scenario=scenario, duration_s=10.0)
+        runs = [run_one(cfg, i) for i in range(3)]
+        # Label one as pipeline so the goals table shows (the numbers are Gaussian ones).
+        d = result_json({**cfg, "fixes": "pipeline" if scenario == "traverse" else "gaussian"},
+                        runs, "test")  # fmt: skip
+        p = tmp_path / f"{scenario}.json"
+        p.write_text(json.dumps(d))
+        paths.append(p)
+    text = filter_section(paths, commit="abc", machine="m", commands=["make bench-filter"])
+    assert "| traverse | pipeline | 3 |" in text and "| rotation | gaussian | 3 |" in text
+    assert "traverse: median horizontal after 60 s <= 3 m" in text
+    bench = tmp_path / "B.md"
+    bench.write_text("# Benchmarks\n\n<!-- section: filter -->\nold\n<!-- end: filter -->\n")
+    new = replace_section(bench, "filter", text)
+    assert "old" not in new and new.count("<!-- section: filter -->") == 1

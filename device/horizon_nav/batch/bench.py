@@ -241,6 +241,19 @@ def run_batch_section(paths: list[Path], *, out: Path, commands: list[str]) -> s
     return text
 
 
+def run_filter_section(paths: list[Path], *, out: Path, commands: list[str]) -> str:
+    """Rewrite the navigation-filter section of ``out`` from filter-mc result files."""
+    from horizon_nav.batch.bench_batch import replace_section
+    from horizon_nav.filter_mc.bench_filter import filter_section
+
+    for p in paths:
+        if not p.is_file():
+            raise FileNotFoundError(f"filter result {p} not found; run `make bench-filter` first")
+    text = filter_section(paths, commit=_commit(), machine=_machine(), commands=commands)
+    out.write_text(replace_section(out, "filter", text))
+    return text
+
+
 def _commit() -> str:
     return (
         subprocess.run(

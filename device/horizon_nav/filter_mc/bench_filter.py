@@ -1,0 +1,90 @@
+"""The navigation-filter section of BENCHMARKS.md, from `horizon-nav filter-mc` results.
+
+The statistics are recomputed from each file's run records (`summarise`), so a section can
+show figures added after the runs were made.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from horizon_nav.filter_mc.summary import summarise
+
+PAPER_FILTERED_M = 50.0  # "filtered: position errors of 50 m or better"
+
+
+def _f(v: float | None, digits: int = 3) -> str:
+    return "n/a" if v is None else f"{v:.{digits}g}"
+
+
+def _run_nees(runs: list[dict[str, Any]]) -> np.ndarray:
+    return np.array([np.mean([e["nees"] for e in r["epochs"]]) for r in runs if r.get("epochs")])
+
+
+def filter_section(paths: list[Path], *, commit: str, machine: str, commands: list[str]) -> str:
+    rows, goals = [], []
+    for p in paths:
+        d = json.loads(p.read_text())
+        runs = d["run_records"]
+        s = summarise(runs)
+        per_run = _run_nees(runs)
+        lo, hi = s["nees_bounds"]
+        trimmed = (
+            float(np.sort(per_run)[: int(0.95 * per_run.size)].mean()) if per_run.size else None
+        )
+        times = [e["fix_elapsed_s"] for r in runs for e in r["epochs"] if e["fix_elapsed_s"]]
+        fix_time = "-"
+        if d["fixes"] == "pipeline" and times:
+            fix_time = f"{1e3 * float(np.median(times)):.0f} ms"
+        h = s["final_error_horizontal_m"]
+        rows.append(
+            f"| {d['scenario']} | {d['fixes']} | {s['runs_used']} | {_f(h['median'])} m | "
+            f"{_f(h['p95'])} m | {_f(s['final_error_3d_m']['median'])} m | "
+            f"{_f(s['nees_mean'])} ({lo:.2f}-{hi:.2f}) | {_f(float(np.median(per_run)))} | "
+            f"{_f(trimmed)} | {100 * s['nees_epochs_inside_fraction']:.0f} % | "
+            f"{_f(s['nis_mean'])} | {100 * s['rejected_fixes_fraction']:.2f} % | "
+            f"{100 * s['failed_fixes_fraction']:.2f} % | {s['resets']} | "
+            f"{fix_time} | <= {PAPER_FILTERED_M:g} m |"
+        )
+        if d["fixes"] == "pipeline":
+            ok_h = h["median"] is not None and h["median"] <= 3.0
+            ok_n = lo <= s["nees_mean"] <= hi
+            goals.append(f"| {d['scenario']}: median horizontal after 60 s <= 3 m | "
+                         f"{_f(h['median'])} m | {'yes' if ok_h else '**no**'} |")  # fmt: skip
+            goals.append(f"| {d['scenario']}: mean NEES inside the 95 % bounds | "
+                         f"{_f(s['nees_mean'])} | {'yes' if ok_n else '**no**'} |")  # fmt: skip
+    lines = [
+        "## Navigation filter (issue 5)",
+        "",
+        f"- machine: {machine}; commit {commit}; 2 worker processes",
+        "- made by `make bench-filter`:",
+        "",
+        "```sh",
+        *commands,
+        "```",
+        "",
+        "| scenario | fixes | runs | final horizontal median | p95 | final 3-D median | "
+        "mean NEES (95 % bounds) | median run NEES | mean NEES, worst 5 % of runs left out | "
+        "epochs with mean NEES inside | mean NIS (3 dof) | fixes rejected | fixes failed | "
+        "track resets | time per fix | paper |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        *rows,
+        "",
+        "| goal | measured | met |",
+        "|---|---|---|",
+        *goals,
+        "",
+        "An image every 2 s for 60 s (31 fixes), GLD100 sites uniform in 25-26 N 30-31 E; the "
+        "filter starts 100 m (1 sigma, horizontal) off. NEES is of the 6-dof state after each "
+        "update; its 95 % bounds are those of a per-epoch mean over the runs. `pipeline` "
+        'fixes run the horizon-profile fit (TDLT, attitude refined within 5", ambiguity '
+        "check on) on the horizon ray-traced at the true pose (0.1 px noise), with the "
+        "filter's prediction as the prior and the fit's covariance as R; `gaussian` fixes are "
+        "truth + N(0, R), R = diag(2, 1, 5 m) in the camera frame. Figures: "
+        "`bench_out/filter_*/` (`--report`).",
+    ]
+    return "\n".join(lines)
