@@ -8,7 +8,13 @@ from horizon_nav.core.bundle.format import (
     Exposure,
     Prior,
 )
-from horizon_nav.core.bundle.io import Bundle, read_bundle, write_bundle, write_result
+from horizon_nav.core.bundle.io import (
+    Bundle,
+    read_bundle,
+    remove_partial,
+    write_bundle,
+    write_result,
+)
 
 __all__ = [
     "FORMAT",
@@ -19,6 +25,7 @@ __all__ = [
     "Exposure",
     "Prior",
     "read_bundle",
+    "remove_partial",
     "write_bundle",
     "write_result",
 ]

@@ -1,5 +1,7 @@
-"""Read and write capture bundles (see `format`). Writes go through a temporary name and a
-rename, so a full disk or a crash never leaves a half-written bundle behind."""
+"""Read and write capture bundles (see `format`). Writes go to a temporary directory whose
+files are flushed to the disk (fsync) before it is renamed into place and the parent directory
+is flushed: a full disk, a crash or a power cut at any point leaves either the whole bundle or
+only a ``.<name>.partial`` directory, which the next writer (or `remove_partial`) deletes."""
 
 from __future__ import annotations
 
@@ -31,14 +33,32 @@ class Bundle:
     result: dict[str, Any] | None
 
 
+def _write_durable(path: Path, data: bytes) -> None:
+    """Write ``data`` and flush it to the disk before returning."""
+    with open(path, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def _fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
 def _write_png16(path: Path, image: U16) -> None:
     import cv2
 
     img = np.asarray(image)
     if img.dtype != np.uint16 or img.ndim != 2:
         raise BundleError(f"{path.name}: images are 2-D uint16, got {img.dtype} {img.shape}")
-    if not cv2.imwrite(str(path), img):
-        raise BundleError(f"cannot write {path} (disk full or not writable?)")
+    ok, encoded = cv2.imencode(".png", img)
+    if not ok:
+        raise BundleError(f"cannot encode {path.name} as PNG")
+    _write_durable(path, encoded.tobytes())
 
 
 def _read_png16(path: Path) -> U16:
@@ -76,10 +96,14 @@ def write_bundle(
         _write_png16(tmp / info.star.file, star)
         _write_png16(tmp / info.horizon.file, horizon)
         write_imu_csv(tmp / info.imu_file, imu)
+        with open(tmp / info.imu_file, "rb+") as f:
+            os.fsync(f.fileno())
         if truth is not None:
             _write_json(tmp / "truth.json", truth)
         _write_json(tmp / "bundle.json", info.to_json())
+        _fsync_dir(tmp)
         os.replace(tmp, path)
+        _fsync_dir(path.parent)
     except OSError as exc:
         shutil.rmtree(tmp, ignore_errors=True)
         raise BundleError(f"cannot write the bundle {path}: {exc}; free space and retry") from exc
@@ -87,16 +111,33 @@ def write_bundle(
 
 
 def write_result(path: Path, result: dict[str, Any]) -> None:
-    """``result.json`` of a solved bundle (replaces an older one)."""
-    _write_json(Path(path) / "result.json", result)
+    """``result.json`` of a solved bundle (replaces an older one atomically)."""
+    try:
+        _write_json(Path(path) / "result.json", result)
+    except OSError as exc:
+        raise BundleError(f"cannot write {Path(path) / 'result.json'}: {exc}; free space and "
+                          "solve the bundle again (horizon-nav locate)") from exc  # fmt: skip
 
 
 def _write_json(path: Path, data: dict[str, Any]) -> None:
     tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w", encoding="utf-8") as f:
-        json.dump(data, f, indent=1, allow_nan=False)
-        f.write("\n")
-    os.replace(tmp, path)
+    text = json.dumps(data, indent=1, allow_nan=False) + "\n"
+    try:
+        _write_durable(tmp, text.encode("utf-8"))
+        os.replace(tmp, path)
+    except OSError:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def remove_partial(directory: Path) -> list[Path]:
+    """Delete the ``.*.partial`` directories interrupted writes left in ``directory``."""
+    removed = []
+    for p in sorted(Path(directory).glob(".*.partial")):
+        if p.is_dir():
+            shutil.rmtree(p, ignore_errors=True)
+            removed.append(p)
+    return removed
 
 
 def _read_json(path: Path) -> Any:
