@@ -13,6 +13,11 @@ quantisation; for the accelerometer white noise, bias and quantisation. Two prof
 `SlewTrajectory` turns the device from the star pointing to the horizon by two smooth
 rotations about different axes (so the rate axis moves: the integrator's coning error shows);
 its rate is analytic, so the integrator is tested against exact truth.
+
+`simulate_imu` draws a whole precomputed trajectory at once; `ImuErrorProcess` applies the same
+error terms to samples produced chunk by chunk (an IMU read as a clock advances, the appliance's
+``imu_sim`` backend), its state (biases, scale factor, Gauss–Markov and random-walk parts)
+carried from one chunk to the next.
 """
 
 from __future__ import annotations
@@ -172,7 +177,7 @@ def simulate_imu(
         phi = math.exp(-dt / model.gyro_bias_tau_s)
         from scipy.signal import lfilter
 
-        q = model.gyro_bias_instability * math.sqrt(1.0 - phi * phi)
+        q = _gauss_markov_drive_sigma(model, phi)
         drive = rng.normal(0.0, q, (n, 3))
         drive[0] = rng.normal(0.0, model.gyro_bias_instability, 3)  # stationary start
         gm = lfilter([1.0], [1.0, -phi], drive, axis=0)  # first-order Gauss-Markov
@@ -181,9 +186,104 @@ def simulate_imu(
         w = w * sf + bias + gm + rrw + white
         f = f + rng.normal(0.0, model.accel_bias, 3)
         f = f + rng.normal(0.0, model.accel_noise_density * math.sqrt(rate_hz), (n, 3))
-        if model.gyro_lsb > 0:
-            w = np.round(w / model.gyro_lsb) * model.gyro_lsb
-        if model.accel_lsb > 0:
-            f = np.round(f / model.accel_lsb) * model.accel_lsb
+        w = _quantise(w, model.gyro_lsb)
+        f = _quantise(f, model.accel_lsb)
     t_ns = t0_ns + np.round(t_s * 1e9).astype(np.int64)
     return ImuSamples.from_arrays(t_ns, w, f)
+
+
+def _gauss_markov_drive_sigma(model: ImuErrorModel, phi: float) -> float:
+    """Per-step drive sigma (rad/s) of the first-order Gauss–Markov bias with step factor
+    ``phi = exp(-dt / tau)``, so that its stationary sigma is ``gyro_bias_instability``."""
+    return model.gyro_bias_instability * math.sqrt(1.0 - phi * phi)
+
+
+def _quantise(x: F64, lsb: float) -> F64:
+    """Round to whole counts of ``lsb`` (0: unchanged)."""
+    if lsb > 0:
+        out: F64 = np.round(x / lsb) * lsb
+        return out
+    return x
+
+
+class ImuErrorProcess:
+    """`ImuErrorModel` errors applied to true samples delivered in chunks (streaming).
+
+    The same terms as `simulate_imu` (scale factor, turn-on bias, first-order Gauss–Markov bias
+    started from its stationary distribution, rate random walk, white noise, accelerometer bias
+    and noise, quantisation), with the per-capture draws made at construction and the
+    time-correlated parts carried across `apply` calls, so any split of a sample stream into
+    chunks gives statistically the same errors (not the same random numbers as
+    `simulate_imu`). `skip` advances the state over samples that are never delivered (a
+    dropout, an overflowed FIFO) in closed form. ``ideal`` leaves out every error.
+    All randomness comes from ``rng``.
+    """
+
+    def __init__(
+        self,
+        model: ImuErrorModel,
+        *,
+        rate_hz: float,
+        rng: np.random.Generator,
+        ideal: bool = False,
+    ) -> None:
+        if not (math.isfinite(rate_hz) and rate_hz > 0.0):
+            raise ValueError(f"rate_hz must be finite and > 0, got {rate_hz!r}")
+        self.model = model
+        self.rate_hz = float(rate_hz)
+        self.ideal = ideal
+        self._rng = rng
+        dt = 1.0 / self.rate_hz
+        self._phi = math.exp(-dt / model.gyro_bias_tau_s)
+        self._q = _gauss_markov_drive_sigma(model, self._phi)
+        self.scale_factor = 1.0 + rng.normal(0.0, model.gyro_scale_factor, 3)
+        self.turn_on_bias_rad_s = rng.normal(0.0, model.gyro_turn_on_bias, 3)
+        self.accel_bias_m_s2 = rng.normal(0.0, model.accel_bias, 3)
+        self._gm = rng.normal(0.0, model.gyro_bias_instability, 3)  # stationary start
+        self._rrw = np.zeros(3)
+
+    @property
+    def gyro_bias_rad_s(self) -> F64:
+        """(3,) the gyro's current additive bias (turn-on + Gauss–Markov + random walk), rad/s."""
+        out: F64 = self.turn_on_bias_rad_s + self._gm + self._rrw
+        return out
+
+    def apply(self, gyro_true_rad_s: F64, accel_true_m_s2: F64) -> tuple[F64, F64]:
+        """Measured (gyro rad/s, accel m/s^2), both (N, 3), for the next N true samples at
+        ``rate_hz`` (the same shapes in)."""
+        w = np.asarray(gyro_true_rad_s, dtype=np.float64).reshape(-1, 3)
+        f = np.asarray(accel_true_m_s2, dtype=np.float64).reshape(-1, 3)
+        if w.shape != f.shape:
+            raise ValueError(f"gyro and accel must both be (N, 3), got {w.shape} and {f.shape}")
+        n = w.shape[0]
+        if self.ideal or n == 0:
+            return w.copy(), f.copy()
+        from scipy.signal import lfilter
+
+        m, rng = self.model, self._rng
+        dt = 1.0 / self.rate_hz
+        drive = rng.normal(0.0, self._q, (n, 3))
+        gm, _zf = lfilter([1.0], [1.0, -self._phi], drive, axis=0, zi=self._phi * self._gm[None])
+        self._gm = np.asarray(gm[-1], dtype=np.float64).copy()
+        steps = rng.normal(0.0, m.gyro_rate_random_walk * math.sqrt(dt), (n, 3))
+        rrw = self._rrw + np.cumsum(steps, axis=0)
+        self._rrw = rrw[-1].copy()
+        white = rng.normal(0.0, m.gyro_noise_density * math.sqrt(self.rate_hz), (n, 3))
+        w = w * self.scale_factor + self.turn_on_bias_rad_s + gm + rrw + white
+        f = f + self.accel_bias_m_s2
+        f = f + rng.normal(0.0, m.accel_noise_density * math.sqrt(self.rate_hz), (n, 3))
+        return _quantise(w, m.gyro_lsb), _quantise(f, m.accel_lsb)
+
+    def skip(self, n_samples: int) -> None:
+        """Advance the correlated errors over ``n_samples`` undelivered samples (exactly in
+        distribution: the Gauss–Markov part decays by ``phi^n`` plus its accumulated drive, the
+        random walk grows by ``sqrt(n dt)``)."""
+        n = int(n_samples)
+        if n <= 0 or self.ideal:
+            return
+        m, rng = self.model, self._rng
+        decay = self._phi**n
+        sigma_gm = m.gyro_bias_instability * math.sqrt(max(1.0 - decay * decay, 0.0))
+        self._gm = self._gm * decay + rng.normal(0.0, sigma_gm, 3)
+        walk = m.gyro_rate_random_walk * math.sqrt(n / self.rate_hz)
+        self._rrw = self._rrw + rng.normal(0.0, walk, 3)
