@@ -5,7 +5,7 @@ UV ?= $(shell command -v uv 2>/dev/null || echo $(HOME)/.local/bin/uv)
 RUN := $(UV) run --frozen
 export HORIZON_NAV_DATA ?= $(abspath ../shared/data)
 
-.PHONY: help setup demo test lint typecheck pytest bench bench-batch bench-filter bench-images clean
+.PHONY: help setup demo test lint typecheck pytest bench bench-batch bench-filter bench-images proto clean
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
@@ -75,6 +75,9 @@ bench-filter: setup ## the navigation filter's Monte Carlo (about an hour on 2 c
 	  $(B)/filter_rotation_pipeline.json $(B)/filter_traverse_gaussian.json \
 	  $(B)/filter_rotation_gaussian.json $(B)/filter_rotation_gaussian_q0005.json \
 	  --batch-command "make bench-filter  # see the Makefile: FILTER_CMDS"
+
+proto: setup ## regenerate the Python protobuf code (horizon_nav/msgs/v1) from device/proto
+	$(RUN) python -m horizon_nav.msgs.codegen
 
 clean: ## remove caches and outputs
 	rm -rf demo_out bench_out .pytest_cache .ruff_cache .mypy_cache
