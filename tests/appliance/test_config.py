@@ -40,7 +40,7 @@ def test_layers_apply_in_order(tmp_path: Path) -> None:
         ("[lidar]\nx = 1\n", [], r"unknown section \[lidar\]"),
         ("[imu]\nrate_hz = 'fast'\n", [], r"imu\.rate_hz must be float"),
         ("", ["imu.backend=bmi088"], r"imu\.backend must be one of icm42688"),
-        ("", ["device.id=bad id!"], r"device\.id must be"),
+        ("", ["device.id=bad id!"], r"device\.id: "),
         ("", ["zenoh.listen=['localhost:7447']"], r"must look like tcp/HOST:PORT"),
         ("", ["solver.prior_lat_deg=25.0"], r"go together"),
         ("", ["imurate=5"], r"expected section\.key=value"),

@@ -32,13 +32,17 @@ class ConfigError(ValueError):
 
 @dataclass(frozen=True)
 class DeviceSection:
-    id: str = "hn-0001"  # the Zenoh key segment: letters, digits, '-', '_'
+    id: str = "hn-0001"  # the Zenoh key segment (msgs.keys: lower-case letters, digits, -, _)
     body: str = "moon"  # moon | earth
     mode: str = "hardware"  # hardware | sim
 
     def validate(self) -> None:
-        if not re.fullmatch(r"[A-Za-z0-9_-]{1,64}", self.id):
-            raise ValueError("device.id must be 1-64 letters, digits, '-' or '_'")
+        from horizon_nav.msgs.keys import InvalidKey, validate_device_id
+
+        try:
+            validate_device_id(self.id)
+        except InvalidKey as exc:
+            raise ValueError(f"device.id: {exc}") from None
         _choice("device.body", self.body, ("moon", "earth"))
         _choice("device.mode", self.mode, ("hardware", "sim"))
 
