@@ -30,7 +30,7 @@ class ExposureOptions:
 
     star_exposure_s: float = 0.2
     star_exposure_range_s: tuple[float, float] = (0.01, 2.0)
-    star_gain: float = 4.0
+    star_gain: float = 1.0
     max_gain: float = 16.0
     min_star_candidates: int = 12
     max_star_saturated: float = 0.002

@@ -1,0 +1,368 @@
+"""The capture runner: executes the state machine's effects on the devices and feeds what
+happened back as events.
+
+One loop (`poll`) takes button presses, Zenoh commands and, while slewing, the live attitude
+from the gyro; `capture` runs one press to its end (the demo and the tests). Effects run in
+the loop's thread: an exposure or a solve blocks it, while the `ImuRecorder` thread keeps
+draining the IMU. Every press is stored as a capture bundle before it is solved, so a solve
+that fails (or a process that dies) loses nothing: ``horizon-nav locate`` can redo it.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from horizon_nav import __version__
+from horizon_nav.appliance.capture import CaptureOptions, CaptureState, Phase, step
+from horizon_nav.appliance.capture.exposure import frame_stats
+from horizon_nav.appliance.capture.guidance import boresight_pointing
+from horizon_nav.appliance.capture.model import (
+    Announce,
+    BeginSlew,
+    Cancel,
+    CaptureError,
+    Effect,
+    Event,
+    Expose,
+    FrameCaptured,
+    Guide,
+    ImuDropout,
+    Indicate,
+    Press,
+    SaveBundle,
+    SlewUpdate,
+    Solve,
+    Solved,
+    SolveStars,
+    StarsSolved,
+    StorageError,
+    Tick,
+)
+from horizon_nav.appliance.hal.base import Button, Camera, Clock, Frame, HalError, Imu, Indicator
+from horizon_nav.appliance.imu_recorder import ImuRecorder
+from horizon_nav.appliance.storage import BundleStore
+from horizon_nav.core.bundle import BundleError, BundleInfo, Exposure, Prior, read_bundle
+from horizon_nav.core.bundle import write_result as save_result
+from horizon_nav.core.camera import CameraModel
+from horizon_nav.core.dem.terrain import Terrain
+from horizon_nav.core.ekf import EkfInputError, NavigationEkf
+from horizon_nav.core.frames import R_enu_from_body_radial, body_to_geodetic, geodetic_to_body
+from horizon_nav.core.horizon.predict import HorizonOptions, horizon_profile, observer_at
+from horizon_nav.core.imu import SlewFailed, integrate_gyro
+from horizon_nav.core.locate_bundle import BundlePrior, locate_bundle
+from horizon_nav.core.raytrace import terrain_heights
+from horizon_nav.core.stars import StarAttitude, load_star_database, solve_star_attitude
+from horizon_nav.core.stars.frames import R_body_from_icrs
+from horizon_nav.core.stars.solve import StarFailure
+
+log = logging.getLogger(__name__)
+F64 = NDArray[np.float64]
+S = 1_000_000_000
+STILL_WINDOW_S = 2.0  # IMU kept before the star exposure (gyro bias)
+
+
+@dataclass
+class Devices:
+    camera: Camera
+    imu: Imu
+    clock: Clock
+    button: Button | None = None
+    indicator: Indicator | None = None
+
+
+@dataclass(frozen=True)
+class RunnerSetup:
+    """What the runner needs besides the devices: the terrain around the site, the camera
+    model and mounting, the prior, where stars' databases are cached, the config snapshot
+    stored in each bundle; ``sim_user`` (sim mode): called with the target azimuth when the
+    slew starts, to move the simulated user; ``truth`` (sim mode): truth.json for a capture
+    from (star t_ns, horizon t_ns)."""
+
+    terrain: Terrain
+    camera_model: CameraModel
+    R_imu_from_cam: F64
+    device_id: str
+    prior: BundlePrior
+    star_cache_dir: Path
+    solver: str = "tdlt"
+    config_snapshot: dict[str, Any] = field(default_factory=dict)
+    imu_sensor: str = "imu"
+    sim_user: Callable[[float], None] | None = None
+    truth: Callable[[int, int], dict[str, Any]] | None = None
+    options: CaptureOptions = CaptureOptions()
+
+
+@dataclass
+class CaptureRecord:
+    """What one press left: the states it went through, the bundle and the result."""
+
+    states: list[CaptureState] = field(default_factory=list)
+    bundle: Path | None = None
+    result: dict[str, Any] | None = None
+
+
+Publisher = Callable[
+    [str, Any], None
+]  # (kind, payload) -> None; see `horizon_nav.appliance.service`
+
+
+class CaptureRunner:
+    def __init__(self, devices: Devices, setup: RunnerSetup, store: BundleStore,
+                 *, publish: Publisher | None = None) -> None:  # fmt: skip
+        self.dev = devices
+        self.setup = setup
+        self.store = store
+        self.publish = publish or (lambda kind, payload: None)
+        self.state = CaptureState(since_ns=devices.clock.now_ns())
+        self.events: deque[Event] = deque()
+        self.frames: dict[str, Frame] = {}
+        self.record = CaptureRecord()
+        self.prior = setup.prior
+        self.ekf = NavigationEkf()
+        self.recorder = ImuRecorder(devices.imu).start()
+        self._R_cam0: F64 | None = None
+        self._last_tick = 0
+        self._db: Any = None
+        self._horizon_el = self._horizon_table()
+
+    # -- set-up ------------------------------------------------------------------------------
+
+    def _horizon_table(self) -> F64:
+        """The horizon's elevation every degree of azimuth at the prior (slew guidance)."""
+        p = self._prior_position()
+        obs = observer_at(self.setup.terrain, p)
+        prof = horizon_profile(self.setup.terrain, obs, np.radians(np.arange(360.0)),
+                               HorizonOptions(method="sweep"))  # fmt: skip
+        out: F64 = np.where(prof.ok, prof.elevation_rad, 0.0)
+        return out
+
+    def _prior_position(self) -> F64:
+        lat, lon = math.radians(self.prior.lat_deg), math.radians(self.prior.lon_deg)
+        g, _ = terrain_heights(self.setup.terrain, np.array([lat]), np.array([lon]))
+        if not math.isfinite(float(g[0])):
+            raise BundleError(f"the prior {self.prior.lat_deg}, {self.prior.lon_deg} is outside "
+                              "the DEM: set solver.prior_lat_deg/lon_deg inside it")  # fmt: skip
+        out: F64 = geodetic_to_body(lat, lon, float(g[0]) + 1.7, self.setup.terrain.body)
+        return out
+
+    def warm_up(self) -> None:
+        """Load the star database now rather than at the first press."""
+        self._db = load_star_database(self.setup.camera_model, self.setup.star_cache_dir)
+
+    def close(self) -> None:
+        self.recorder.stop()
+
+    # -- the loop ----------------------------------------------------------------------------
+
+    def handle(self, event: Event) -> None:
+        """Step the machine with one event and run its effects (which may queue events)."""
+        now = self.dev.clock.now_ns()
+        self.state, effects = step(self.state, event, now, self.setup.options)
+        for eff in effects:
+            self._run(eff)
+
+    def poll(self, extra: list[Event] | None = None) -> None:
+        """One loop turn: queued events, the button, the slew, the timeouts."""
+        for ev in extra or []:
+            self.events.append(ev)
+        if self.dev.button is not None:
+            try:
+                for b in self.dev.button.poll(0.0):
+                    self.events.append(Press() if b.kind == "press" else
+                                       Cancel() if b.kind == "long_press" else Tick())  # fmt: skip
+            except HalError as exc:
+                log.warning("button: %s", exc)
+        if self.state.phase is Phase.SLEW:
+            ev = self._slew_update()
+            if ev is not None:
+                self.events.append(ev)
+        now = self.dev.clock.now_ns()
+        if now - self._last_tick > S // 2:
+            self._last_tick = now
+            self.events.append(Tick())
+        while self.events:
+            self.handle(self.events.popleft())
+
+    def capture(self, *, timeout_s: float = 120.0, press: Press | None = None) -> CaptureRecord:
+        """Press and run until the capture ends in FIX or FAILED (or ``timeout_s`` of wall
+        time pass)."""
+        self.record = CaptureRecord()
+        self.poll([press or Press()])
+        end = time.monotonic() + timeout_s
+        while self.state.phase not in (Phase.FIX, Phase.FAILED) and time.monotonic() < end:
+            time.sleep(0.01)
+            self.poll()
+        return self.record
+
+    # -- effects -----------------------------------------------------------------------------
+
+    def _run(self, eff: Effect) -> None:
+        if isinstance(eff, Announce):
+            self.record.states.append(eff.state)
+            self.publish("state", eff.state)
+        elif isinstance(eff, Indicate):
+            if self.dev.indicator is not None:
+                try:
+                    self.dev.indicator.show(eff.pattern)
+                except HalError as exc:
+                    log.warning("indicator: %s", exc)
+        elif isinstance(eff, Expose):
+            self._expose(eff)
+        elif isinstance(eff, SolveStars):
+            self._solve_stars(eff.capture_id)
+        elif isinstance(eff, BeginSlew):
+            if self.setup.sim_user is not None:
+                self.setup.sim_user(eff.azimuth_rad)
+        elif isinstance(eff, Guide):
+            self.publish("guide", eff)
+        elif isinstance(eff, SaveBundle):
+            self._save(eff.capture_id)
+        elif isinstance(eff, Solve):
+            self._solve(eff.capture_id)
+
+    def _expose(self, eff: Expose) -> None:
+        try:
+            frame = self.dev.camera.capture(exposure_s=eff.exposure_s, gain=eff.gain)
+            stats = frame_stats(frame.image, saturated_dn=frame.saturated_dn)
+        except (HalError, ValueError) as exc:
+            self.events.append(CaptureError(eff.capture_id, str(exc)))
+            return
+        self.frames[eff.kind] = frame
+        self.publish(f"image/{eff.kind}", frame)
+        self.events.append(FrameCaptured(eff.capture_id, eff.kind, stats))
+
+    def _solve_stars(self, capture_id: str) -> None:
+        frame = self.frames["star"]
+        if self._db is None:
+            self.warm_up()
+        att = solve_star_attitude(frame.image, self.setup.camera_model, self._db)
+        if not isinstance(att, StarAttitude):
+            too_few = att.failure in (StarFailure.NO_STARS, StarFailure.TOO_FEW_STARS)
+            self.events.append(StarsSolved(capture_id, False, reason=att.reason,
+                                           too_few_stars=too_few))  # fmt: skip
+            return
+        body = self.setup.terrain.body.name.lower()
+        self._R_cam0 = att.R_cam_from_icrs @ R_body_from_icrs(frame.t_ns, body).T
+        pointing = boresight_pointing(self._R_cam0, R_enu_from_body_radial(self._prior_position()))
+        self.events.append(StarsSolved(capture_id, True, n_matched=att.n_matched,
+                                       pointing_azimuth_rad=pointing.azimuth_rad))  # fmt: skip
+
+    def _slew_update(self) -> Event | None:
+        cid = self.state.capture_id
+        if cid is None or self._R_cam0 is None or "star" not in self.frames:
+            return None
+        t_star = self.frames["star"].t_ns
+        samples = self.recorder.window(t_star - 2 * STILL_WINDOW_S * S, self.dev.clock.now_ns())
+        if samples is None or int(samples.t_ns[-1]) <= t_star:
+            return None
+        slew = integrate_gyro(samples, t_star, int(samples.t_ns[-1]))
+        if isinstance(slew, SlewFailed):
+            if "dropout" in slew.reason.lower():
+                return ImuDropout(cid, slew.reason)
+            return None
+        R_ic = self.setup.R_imu_from_cam
+        R_now = R_ic.T @ slew.R_imu0_from_imu1.T @ R_ic @ self._R_cam0
+        pointing = boresight_pointing(R_now, R_enu_from_body_radial(self._prior_position()))
+        rate = float(np.linalg.norm(samples.gyro_rad_s[-1]))
+        k = round(math.degrees(pointing.azimuth_rad)) % 360
+        return SlewUpdate(cid, pointing.azimuth_rad, pointing.elevation_rad, rate,
+                          horizon_elevation_rad=float(self._horizon_el[k]))  # fmt: skip
+
+    def _save(self, capture_id: str) -> None:
+        star, horizon = self.frames["star"], self.frames["horizon"]
+        # The IMU until a little after the horizon image (the recorder lags by one poll).
+        deadline = time.monotonic() + 1.0
+        while time.monotonic() < deadline:
+            h = self.recorder.health()
+            if h.latest_t_ns is not None and h.latest_t_ns > horizon.t_ns + S // 10:
+                break
+            time.sleep(0.02)
+        imu = self.recorder.window(star.t_ns - int(STILL_WINDOW_S * S), horizon.t_ns + S // 5)
+        if imu is None:
+            self.events.append(StorageError(capture_id, "no IMU samples were recorded"))
+            return
+        info = BundleInfo(
+            bundle_id=capture_id, device_id=self.setup.device_id, software_version=__version__,
+            created_t_ns=horizon.t_ns, body=self.setup.terrain.body.name.lower(),
+            camera=self.setup.camera_model, R_imu_from_cam=self.setup.R_imu_from_cam,
+            star=Exposure("star.png", star.t_ns, star.exposure_s, star.gain),
+            horizon=Exposure("horizon.png", horizon.t_ns, horizon.exposure_s, horizon.gain),
+            imu_file="imu.csv", imu_sensor=self.setup.imu_sensor,
+            prior=Prior(self.prior.lat_deg, self.prior.lon_deg, None, self.prior.sigma_m),
+            config=self.setup.config_snapshot,
+        )  # fmt: skip
+        truth = self.setup.truth(star.t_ns, horizon.t_ns) if self.setup.truth else None
+        try:
+            self.record.bundle = self.store.save(info, star=star.image, horizon=horizon.image,
+                                                 imu=imu, truth=truth)  # fmt: skip
+        except BundleError as exc:
+            self.events.append(StorageError(capture_id, str(exc)))
+
+    def _solve(self, capture_id: str) -> None:
+        if self.record.bundle is None:
+            return  # the save failed: a StorageError is queued
+        t0 = time.perf_counter()
+        try:
+            bundle = read_bundle(self.record.bundle)
+        except BundleError as exc:
+            self.events.append(Solved(capture_id, {"ok": False, "reason": f"solve: {exc}"}))
+            return
+        try:
+            result = locate_bundle(
+                bundle, self.setup.terrain, star_cache_dir=self.setup.star_cache_dir,
+                prior=self.prior, solver=self.setup.solver,  # type: ignore[arg-type]
+                timer=time.perf_counter,
+            )  # fmt: skip
+        except ValueError as exc:
+            result = {"ok": False, "reason": f"solve: {exc}"}
+        result["elapsed_s"] = {**result.get("elapsed_s", {}), "wall": time.perf_counter() - t0}
+        if bundle.truth is not None and result.get("ok"):
+            result["truth_error_m"] = truth_error(bundle.truth, result)
+        try:
+            save_result(self.record.bundle, result)
+        except BundleError as exc:
+            log.warning("%s", exc)
+        self.record.result = result
+        if result.get("ok"):
+            self._filter(bundle.info.horizon.t_ns, result)
+        self.publish("fix", (bundle.info.bundle_id, result))
+        self.events.append(Solved(capture_id, result))
+
+    def _filter(self, t_ns: int, result: dict[str, Any]) -> None:
+        """The EKF update; the next press starts from the filter's position."""
+        p = np.asarray(result["position_body_m"], dtype=np.float64)
+        C_enu = np.asarray(result["covariance_enu_m2"], dtype=np.float64)
+        R = R_enu_from_body_radial(p)
+        C = R.T @ C_enu @ R
+        try:
+            if not self.ekf.initialized or t_ns < self.ekf.state.t_ns:
+                self.ekf.initialize(t_ns, p, 0.5 * (C + C.T))
+                outcome = None
+            else:
+                outcome = self.ekf.update_position(t_ns, p, 0.5 * (C + C.T))
+        except EkfInputError as exc:
+            log.warning("filter refused the fix: %s", exc)
+            return
+        s = self.ekf.state
+        lat, lon, _h = body_to_geodetic(s.position_body_m, self.setup.terrain.body)
+        sigma = math.sqrt(max(float(np.trace((R @ s.P[:3, :3] @ R.T)[:2, :2])), 1.0))
+        self.prior = BundlePrior(math.degrees(float(lat)), math.degrees(float(lon)),
+                                 max(sigma * 3.0, 50.0))  # fmt: skip
+        self.publish("track", (s, outcome))
+
+
+def truth_error(truth: dict[str, Any], result: dict[str, Any]) -> dict[str, float]:
+    """Horizontal and vertical error of a fix against the simulated truth (ENU at the truth)."""
+    p_true = np.asarray(truth["p_body_m"], dtype=np.float64)
+    e = R_enu_from_body_radial(p_true) @ (np.asarray(result["position_body_m"]) - p_true)
+    return {"horizontal": float(math.hypot(e[0], e[1])), "vertical": float(e[2])}

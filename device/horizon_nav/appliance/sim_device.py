@@ -1,0 +1,103 @@
+"""The device on simulated hardware: a `SimWorld` and the sim backends around it, the
+simulated user that slews where the guidance says, and the truth for each bundle.
+
+The user first points the camera at the sky with the Sun behind them (the terrain they will
+then face is lit), and when the state machine asks for the slew, turns to the horizon in
+``slew_s`` seconds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from horizon_nav.appliance.hal.button_sim import SimButton
+from horizon_nav.appliance.hal.camera_sim import SimCamera, SimCameraOptions
+from horizon_nav.appliance.hal.clock_sim import SimClock
+from horizon_nav.appliance.hal.imu_sim import SimImu, SimImuOptions
+from horizon_nav.appliance.hal.indicator_sim import SimIndicator
+from horizon_nav.appliance.hal.sim_world import SimWorld, SimWorldOptions
+from horizon_nav.appliance.runner import Devices, RunnerSetup
+from horizon_nav.core.camera import CameraModel, paper_camera
+from horizon_nav.core.dem.terrain import Terrain
+from horizon_nav.core.locate_bundle import BundlePrior
+from horizon_nav.sim.scenario import sunlit_time_ns
+
+DEFAULT_SEARCH_START_NS = 1_798_761_600_000_000_000  # 2027-01-01T00:00Z
+
+
+@dataclass(frozen=True)
+class SimDeviceOptions:
+    """``imu_profile`` (mems | tactical); ``slew_s``: how long the user takes to turn to the
+    horizon; ``speed``: sim seconds per wall second (1: real time); ``prior_offset_m``: how
+    far off the prior the device is told is (random bearing); ``seed``."""
+
+    imu_profile: str = "tactical"
+    slew_s: float = 3.0
+    speed: float = 1.0
+    prior_offset_m: float = 300.0
+    prior_sigma_m: float = 500.0
+    star_elevation_deg: float = 60.0
+    seed: int = 0
+
+
+@dataclass
+class SimDevice:
+    devices: Devices
+    world: SimWorld
+    button: SimButton
+    indicator: SimIndicator
+    imu: SimImu
+
+
+def build_sim_device(
+    terrain: Terrain,
+    *,
+    lat_deg: float,
+    lon_deg: float,
+    cache_dir: Path,
+    camera: CameraModel | None = None,
+    t_ns: int | None = None,
+    options: SimDeviceOptions = SimDeviceOptions(),
+) -> tuple[SimDevice, RunnerSetup]:
+    """The sim backends and the runner's set-up (prior ``prior_offset_m`` off the truth)."""
+    cam = camera or paper_camera()
+    if t_ns is None:
+        t_ns = sunlit_time_ns(terrain, lat_deg, lon_deg, start_ns=DEFAULT_SEARCH_START_NS)
+    start = t_ns
+    clock = SimClock(start, speed=options.speed)
+    probe = SimWorld(terrain, lat_deg=lat_deg, lon_deg=lon_deg, clock=clock, camera=cam,
+                     cache_dir=cache_dir)  # fmt: skip
+    sun_az, _sun_el = probe.sun_azimuth_elevation_rad(start)
+    away = math.degrees(sun_az + math.pi) % 360.0
+    world = SimWorld(
+        terrain, lat_deg=lat_deg, lon_deg=lon_deg, clock=clock, camera=cam, cache_dir=cache_dir,
+        options=SimWorldOptions(start_azimuth_deg=away,
+                                start_elevation_deg=options.star_elevation_deg),
+    )  # fmt: skip
+    camera_dev = SimCamera(world, options=SimCameraOptions(seed=options.seed))
+    imu = SimImu(world, options=SimImuOptions(profile=options.imu_profile, seed=options.seed))
+    button = SimButton(clock=clock)
+    indicator = SimIndicator(clock=clock)
+    devices = Devices(camera=camera_dev, imu=imu, clock=clock, button=button, indicator=indicator)
+    rng = np.random.default_rng(options.seed)
+    bearing = float(rng.uniform(0.0, 2.0 * math.pi))
+    r = float(terrain.body.mean_radius_m)
+    d_lat = math.degrees(options.prior_offset_m * math.cos(bearing) / r)
+    d_lon = math.degrees(options.prior_offset_m * math.sin(bearing)
+                         / (r * math.cos(math.radians(lat_deg))))  # fmt: skip
+    prior = BundlePrior(lat_deg + d_lat, lon_deg + d_lon, options.prior_sigma_m)
+
+    def user_slews(azimuth_rad: float) -> None:
+        world.slew_to(azimuth_rad, None, duration_s=options.slew_s)
+
+    setup = RunnerSetup(
+        terrain=terrain, camera_model=cam, R_imu_from_cam=world.R_imu_from_cam,
+        device_id="sim", prior=prior, star_cache_dir=cache_dir,
+        imu_sensor=f"sim {options.imu_profile}", sim_user=user_slews,
+        truth=lambda t0, t1: world.truth_json(star_t_ns=t0, horizon_t_ns=t1),
+    )  # fmt: skip
+    return SimDevice(devices, world, button, indicator, imu), setup
