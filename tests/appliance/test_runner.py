@@ -1,0 +1,98 @@
+"""The capture runner closed-loop on simulated hardware over GLD100: a press gives a fix
+near the truth; an IMU dropout fails clearly; a stored bundle replays to the same fix."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+
+from horizon_nav.appliance.capture import CaptureOptions, Failure, Phase
+from horizon_nav.appliance.capture.exposure import ExposureOptions
+from horizon_nav.appliance.hal.camera_replay import ReplayCamera
+from horizon_nav.appliance.hal.imu_replay import ReplayImu, replay_clock
+from horizon_nav.appliance.runner import CaptureRunner, Devices, RunnerSetup
+from horizon_nav.appliance.sim_device import SimDeviceOptions, build_sim_device
+from horizon_nav.appliance.storage import BundleStore
+from horizon_nav.core.bundle import read_bundle
+from horizon_nav.core.camera import CameraModel
+
+# A small camera with the paper's 30 deg field of view keeps rendering fast.
+F = 128.0 / math.tan(math.radians(15.0))
+SMALL = CameraModel(width_px=256, height_px=256, fx_px=F, fy_px=F, cx_px=127.5, cy_px=127.5)
+
+
+def _runner(gld100_site, star_cache_dir: Path, tmp_path: Path, **kw):  # type: ignore[no-untyped-def]
+    terrain, _obs = gld100_site
+    sim, setup = build_sim_device(
+        terrain, lat_deg=25.5, lon_deg=30.5, cache_dir=star_cache_dir, camera=SMALL,
+        options=SimDeviceOptions(speed=8.0, slew_s=2.0, **kw),
+    )  # fmt: skip
+    published: list[tuple[str, object]] = []
+    runner = CaptureRunner(
+        sim.devices, setup, BundleStore(tmp_path / "captures"),
+        publish=lambda kind, payload: published.append((kind, payload)),
+    )  # fmt: skip
+    return runner, sim, setup, published
+
+
+def test_a_press_on_simulated_hardware_gives_a_fix(gld100_site, star_cache_dir, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    runner, sim, _setup, published = _runner(gld100_site, star_cache_dir, tmp_path)
+    try:
+        rec = runner.capture(timeout_s=120)
+    finally:
+        runner.close()
+    phases = [s.phase for s in rec.states]
+    assert phases[0] is Phase.STAR_EXPOSURE and phases[-1] is Phase.FIX, rec.states[-1].message
+    for p in (Phase.STAR_SOLVE, Phase.SLEW, Phase.HORIZON_EXPOSURE, Phase.SOLVE):
+        assert p in phases
+    assert rec.result is not None and rec.result["ok"]
+    assert rec.result["truth_error_m"]["horizontal"] < 30.0  # prior 300 m off
+    b = read_bundle(rec.bundle)  # type: ignore[arg-type]
+    assert b.result is not None and b.truth is not None and b.info.device_id == "sim"
+    kinds = {k for k, _ in published}
+    assert {"state", "image/star", "image/horizon", "fix", "track"} <= kinds
+    assert runner.ekf.initialized
+    assert [p for _t, p in sim.indicator.history][-1] == "ok"
+
+
+def test_an_imu_dropout_mid_slew_fails_and_says_so(gld100_site, star_cache_dir, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    runner, sim, _setup, _pub = _runner(gld100_site, star_cache_dir, tmp_path)
+    now = sim.devices.clock.now_ns()
+    # Samples stop from 0.5 s (sim time) after the press for 2 s: during the slew.
+    sim.imu.add_dropout(now + 500_000_000, 2.0)
+    try:
+        rec = runner.capture(timeout_s=120)
+    finally:
+        runner.close()
+    last = rec.states[-1]
+    assert last.phase is Phase.FAILED and last.failure is Failure.IMU_DROPOUT, last.message
+    assert "press again" in last.message
+
+
+def test_a_stored_bundle_replays_to_the_same_fix(gld100_site, star_cache_dir, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    runner, _sim, setup, _pub = _runner(gld100_site, star_cache_dir, tmp_path)
+    try:
+        first = runner.capture(timeout_s=120)
+    finally:
+        runner.close()
+    assert first.result is not None and first.result["ok"], first.states[-1].message
+    bundle = read_bundle(first.bundle)  # type: ignore[arg-type]
+    clock = replay_clock(bundle, speed=8.0)  # time runs: the recorded slew plays out
+    devices = Devices(camera=ReplayCamera(bundle, clock=clock), imu=ReplayImu(bundle, clock=clock),
+                      clock=clock)  # fmt: skip
+    # Replay cannot retake an exposure: accept the recorded frames as they are.
+    replay_setup = RunnerSetup(**{**setup.__dict__, "sim_user": None, "truth": None,
+                                  "options": CaptureOptions(exposure=ExposureOptions(max_tries=1),
+                                                            settle_s=0.0)})  # fmt: skip
+    replay = CaptureRunner(devices, replay_setup, BundleStore(tmp_path / "replayed"))
+    try:
+        again = replay.capture(timeout_s=120)
+    finally:
+        replay.close()
+    if again.result is None:
+        pytest.fail(f"replay ended in {again.states[-1].phase}: {again.states[-1].message}")
+    assert again.result["ok"]
+    assert again.result["lat_deg"] == pytest.approx(first.result["lat_deg"], abs=1e-7)
+    assert again.result["lon_deg"] == pytest.approx(first.result["lon_deg"], abs=1e-7)
