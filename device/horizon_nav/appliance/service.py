@@ -1,0 +1,202 @@
+"""The device service: the capture runner, its telemetry and its commands, in one loop.
+
+`TelemetryPublisher` turns what the runner reports (states, frames, fixes, the track) into
+`horizon_nav.v1` messages on Zenoh; `serve` runs the loop until stopped, taking button
+presses and the ``cmd/locate``, ``cmd/cancel``, ``cmd/set_prior`` commands, and publishing
+health every few seconds. A publication that fails is counted and logged: telemetry never
+stops a capture.
+"""
+
+from __future__ import annotations
+
+import logging
+import shutil
+import threading
+import time
+from typing import Any
+
+from horizon_nav import __version__
+from horizon_nav.appliance.capture import CaptureState, Failure, Phase
+from horizon_nav.appliance.capture.model import Cancel, Press
+from horizon_nav.appliance.config import SCHEMA_VERSION, DeviceConfig
+from horizon_nav.appliance.runner import CaptureRunner
+from horizon_nav.appliance.telemetry import Telemetry
+from horizon_nav.core.locate_bundle import BundlePrior
+from horizon_nav.msgs import convert
+from horizon_nav.msgs.errors import MalformedMessage
+from horizon_nav.msgs.keys import Stream
+from horizon_nav.msgs.v1 import messages_pb2 as pb
+
+log = logging.getLogger(__name__)
+
+PHASE = {
+    Phase.IDLE: pb.CAPTURE_STATE_IDLE, Phase.STAR_EXPOSURE: pb.CAPTURE_STATE_STAR_EXPOSURE,
+    Phase.STAR_SOLVE: pb.CAPTURE_STATE_STAR_SOLVE, Phase.SLEW: pb.CAPTURE_STATE_SLEW,
+    Phase.HORIZON_EXPOSURE: pb.CAPTURE_STATE_HORIZON_EXPOSURE, Phase.SOLVE: pb.CAPTURE_STATE_SOLVE,
+    Phase.FIX: pb.CAPTURE_STATE_FIX, Phase.FAILED: pb.CAPTURE_STATE_FAILED,
+}  # fmt: skip
+FAILURE = {
+    None: pb.FAILURE_KIND_NONE, Failure.NO_STARS: pb.FAILURE_KIND_STARS,
+    Failure.STAR_ID_FAILED: pb.FAILURE_KIND_STARS, Failure.IMU_DROPOUT: pb.FAILURE_KIND_SLEW,
+    Failure.SLEW_TOO_FAST: pb.FAILURE_KIND_SLEW, Failure.NO_HORIZON: pb.FAILURE_KIND_HORIZON,
+    Failure.SOLVER_REJECTED: pb.FAILURE_KIND_SOLVE, Failure.TIMEOUT: pb.FAILURE_KIND_TIMEOUT,
+    Failure.CANCELLED: pb.FAILURE_KIND_CANCELLED, Failure.CAMERA_ERROR: pb.FAILURE_KIND_CAMERA,
+    Failure.STORAGE_ERROR: pb.FAILURE_KIND_STORAGE,
+}  # fmt: skip
+
+
+def state_message(s: CaptureState, header: pb.Header, request_id: str = "") -> pb.State:
+    msg = pb.State(header=header, state=PHASE[s.phase], message=s.message, since_t_ns=s.since_ns,
+                   attempt=s.attempt, bundle_id=s.capture_id or "", request_id=request_id,
+                   failure=FAILURE[s.failure])  # fmt: skip
+    if s.phase in (Phase.STAR_EXPOSURE, Phase.HORIZON_EXPOSURE) and s.exposure_s is not None:
+        msg.exposure.exposure_s = s.exposure_s
+        msg.exposure.gain = s.gain or 1.0
+        msg.exposure.start_t_ns = s.since_ns
+    if s.stars_matched is not None:
+        msg.stars_matched = s.stars_matched
+    return msg
+
+
+class TelemetryPublisher:
+    """The runner's ``publish`` callback: (kind, payload) -> a message on its stream."""
+
+    def __init__(self, telemetry: Telemetry | None, device_id: str, clock: Any, body: Any) -> None:
+        self.telemetry = telemetry
+        self.device_id = device_id
+        self.clock = clock
+        self.body = body
+        self.seq = 0
+        self.errors = 0
+        self.request_id = ""
+        self.fixes_ok = 0
+        self.fixes_failed = 0
+        self.accepted = 0
+        self.rejected = 0
+
+    def header(self) -> pb.Header:
+        self.seq += 1
+        return convert.make_header(self.device_id, self.seq, self.clock.now_ns())
+
+    def __call__(self, kind: str, payload: Any) -> None:
+        if self.telemetry is None:
+            return
+        try:
+            stream, msg = self._message(kind, payload)
+        except (MalformedMessage, ValueError, KeyError) as exc:
+            self.errors += 1
+            log.warning("telemetry: cannot publish %s: %s", kind, exc)
+            return
+        if msg is not None:
+            self.telemetry.publish(stream, msg)
+
+    def _message(self, kind: str, payload: Any) -> tuple[Stream, Any]:
+        h = self.header()
+        if kind == "state":
+            return Stream.STATE, state_message(payload, h, self.request_id)
+        if kind in ("image/star", "image/horizon"):
+            k = pb.IMAGE_KIND_STAR if kind == "image/star" else pb.IMAGE_KIND_HORIZON
+            stream = Stream.IMAGE_STAR if kind == "image/star" else Stream.IMAGE_HORIZON
+            return stream, convert.image_from_frame(payload, header=h, kind=k,
+                                                    thumbnail_max_px=256)  # fmt: skip
+        if kind == "fix":
+            bundle_id, result = payload
+            if result.get("ok"):
+                self.fixes_ok += 1
+            else:
+                self.fixes_failed += 1
+            return Stream.FIX, convert.fix_from_locate_result(
+                result, header=h, t_ns=self.clock.now_ns(), bundle_id=bundle_id,
+                request_id=self.request_id,
+            )  # fmt: skip
+        if kind == "track":
+            state, outcome = payload
+            if outcome is not None:
+                self.accepted += int(outcome.accepted)
+                self.rejected += int(not outcome.accepted)
+            else:
+                self.accepted += 1
+            return Stream.TRACK, convert.track_from_filter_state(
+                state, header=h, fixes_accepted=self.accepted, fixes_rejected=self.rejected,
+                last=outcome, body=self.body,
+            )  # fmt: skip
+        return Stream.LOG, None  # guidance lives in the state's message
+
+
+def health_message(runner: CaptureRunner, pub: TelemetryPublisher, started: float,
+                   telemetry: Telemetry | None) -> pb.Health:  # fmt: skip
+    h = pub.header()
+    rec = runner.recorder.health()
+    du = shutil.disk_usage(runner.store.root)
+    msg = pb.Health(header=h, disk_free_bytes=du.free, disk_total_bytes=du.total,
+                    uptime_s=time.monotonic() - started)  # fmt: skip
+    msg.camera.status = pb.DEVICE_STATUS_OK
+    msg.camera.backend = type(runner.dev.camera).__name__
+    msg.imu.status = pb.DEVICE_STATUS_OK if rec.read_errors == 0 else pb.DEVICE_STATUS_DEGRADED
+    msg.imu.backend = getattr(runner.dev.imu, "name", type(runner.dev.imu).__name__)
+    msg.imu.errors = rec.read_errors
+    msg.imu.detail = rec.last_error or ""
+    msg.link.status = pb.DEVICE_STATUS_OK if telemetry is not None else pb.DEVICE_STATUS_ABSENT
+    c = msg.counters
+    c.malformed_received = telemetry.malformed if telemetry else 0
+    c.messages_published = telemetry.published if telemetry else 0
+    c.publish_errors = pub.errors
+    c.fixes_ok, c.fixes_failed = pub.fixes_ok, pub.fixes_failed
+    c.captures = pub.fixes_ok + pub.fixes_failed
+    return msg
+
+
+def publish_config(telemetry: Telemetry, pub: TelemetryPublisher, config: DeviceConfig) -> None:
+    msg = convert.config_from_toml(
+        config.to_toml(), header=pub.header(), schema_version=SCHEMA_VERSION,
+        software_version=__version__,
+    )  # fmt: skip
+    telemetry.publish(Stream.CONFIG, msg)
+
+
+def handle_command(runner: CaptureRunner, pub: TelemetryPublisher, stream: Stream,
+                   msg: Any) -> None:  # fmt: skip
+    """A validated command from Zenoh, as an event of the runner (or a new prior)."""
+    import math
+
+    if stream is Stream.CMD_LOCATE:
+        pub.request_id = msg.request_id
+        hint = msg.azimuth_hint_deg if msg.HasField("azimuth_hint_deg") else None
+        runner.poll([Press(msg.request_id, None if hint is None else math.radians(hint))])
+    elif stream is Stream.CMD_CANCEL:
+        runner.poll([Cancel(msg.request_id or None)])
+    elif stream is Stream.CMD_SET_PRIOR:
+        prior = convert.bundle_prior_from_set_prior(msg)
+        runner.prior = BundlePrior(prior.lat_deg, prior.lon_deg, prior.sigma_m)
+        log.info("prior set to %.6f, %.6f (sigma %.0f m)", prior.lat_deg, prior.lon_deg,
+                 prior.sigma_m)  # fmt: skip
+
+
+def serve(
+    runner: CaptureRunner,
+    pub: TelemetryPublisher,
+    telemetry: Telemetry | None,
+    config: DeviceConfig,
+    stop: threading.Event,
+    *,
+    health_every_s: float = 5.0,
+) -> None:
+    """The loop: until ``stop`` is set."""
+    started = time.monotonic()
+    last_health = 0.0
+    if telemetry is not None:
+        publish_config(telemetry, pub, config)
+    pub("state", runner.state)
+    while not stop.is_set():
+        if telemetry is not None:
+            while not telemetry.commands.empty():
+                cmd = telemetry.commands.get_nowait()
+                handle_command(runner, pub, cmd.stream, cmd.message)
+        runner.poll()
+        if telemetry is not None and time.monotonic() - last_health >= health_every_s:
+            last_health = time.monotonic()
+            try:
+                telemetry.publish(Stream.HEALTH, health_message(runner, pub, started, telemetry))
+            except (MalformedMessage, OSError) as exc:
+                log.warning("health: %s", exc)
+        stop.wait(0.01)
