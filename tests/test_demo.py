@@ -1,29 +1,81 @@
-"""`horizon-nav demo`, the README's main command, end to end on the built-in terrain."""
+"""`horizon-nav demo`, the README's main command: a press on simulated hardware over the
+built-in terrain, watched through a Zenoh subscriber, then the terrain plots."""
 
 from __future__ import annotations
 
 import json
+import socket
+import threading
+import time
 from pathlib import Path
 
 import pytest
+import zenoh
 
+from horizon_nav.appliance.config import ZenohSection
+from horizon_nav.appliance.telemetry import zenoh_config
 from horizon_nav.cli import main
+from horizon_nav.msgs.encoding import decode_sample
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
 
 
 @pytest.mark.usefixtures("builtin_cache")
-def test_demo_locates_and_writes_its_plots(
+def test_demo_presses_locates_publishes_and_plots(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    port = _free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    # The ground side: a peer that connects to the device's endpoint (retrying until it is up).
+    watcher = zenoh.open(zenoh_config(ZenohSection(listen=(), connect=(endpoint,))))
+    seen: list[tuple[str, object]] = []
+    sub = watcher.declare_subscriber(
+        "horizon_nav/demo/**",
+        lambda s: seen.append((str(s.key_expr),
+                               decode_sample(str(s.key_expr), s.payload.to_bytes(), s.encoding))),
+    )  # fmt: skip
     out = tmp_path / "demo"
-    assert main(["demo", "--out", str(out)]) == 0
-    text = capsys.readouterr().out
-    assert "fix " in text and "built-in" in text
-    summary = json.loads((out / "summary.json").read_text())
-    fix = summary["position_fix"]
-    assert not fix["failed"], fix
-    assert fix["prior_error_m"] > 300.0
-    assert fix["error_m"] < 20.0, fix  # from 320 m off; the noise floor here is metres
-    assert fix["method"].startswith("profile+tdlt")
+    codes: list[int] = []
+    t = threading.Thread(target=lambda: codes.append(
+        main(["demo", "--out", str(out), "--zenoh-listen", endpoint, "--json"])))  # fmt: skip
+    t.start()
+    t.join(timeout=240)
+    time.sleep(0.2)
+    sub.undeclare()
+    watcher.close()
+    assert codes == [0], capsys.readouterr().err
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert result["ok"] and result["error_horizontal_m"] < 50.0, result  # prior 300 m off
+    states = [s["state"] for s in result["states"]]
+    assert states[0] == "star_exposure" and states[-1] == "fix"
+    assert Path(result["bundle"], "result.json").is_file()
+    streams = {k.split("/", 2)[2] for k, _ in seen}
+    # The watcher may connect after the first publications (the star image): not after these.
+    assert {"state", "image/horizon", "fix", "track"} <= streams, streams
+    fix = next(r.message for k, r in seen if k.endswith("/fix"))  # type: ignore[attr-defined]
+    assert fix.ok and abs(fix.lat_deg - result["lat_deg"]) < 1e-9
+    terrain = json.loads((out / "terrain.json").read_text())
+    assert not terrain["position_fix"]["failed"]
+    assert terrain["position_fix"]["error_m"] < 20.0
     for name in ("horizon_profile.png", "horizon_map.png", "camera_views.png",
                  "position_fix.png"):  # fmt: skip
         assert (out / name).stat().st_size > 10_000, name
+
+
+@pytest.mark.usefixtures("builtin_cache")
+def test_a_taken_zenoh_port_is_a_clear_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    port = _free_port()
+    blocker = zenoh.open(zenoh_config(ZenohSection(listen=(f"tcp/127.0.0.1:{port}",))))
+    try:
+        code = main(["demo", "--out", str(tmp_path / "d"), "--zenoh-listen",
+                     f"tcp/127.0.0.1:{port}", "--no-terrain-plots"])  # fmt: skip
+    finally:
+        blocker.close()
+    assert code == 2
+    assert "zenoh.listen" in capsys.readouterr().err

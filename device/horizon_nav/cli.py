@@ -78,12 +78,22 @@ def _add_horizon(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
 def _add_demo(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser(
         "demo",
-        help="the most complete path so far, on the built-in terrain",
+        help="press to locate on simulated hardware (the main job)",
         formatter_class=_Formatter,
         description=(
-            "Generate (once) the built-in procedural lunar terrain, predict the horizon all "
-            "around its centre with both methods, check that they agree, predict what the "
-            "paper's 1024x1024 30-deg camera sees, and write plots. Needs no data files."
+            "Start the device service in sim mode on the built-in procedural lunar terrain "
+            "(generated once, cached), press the button, and run one whole capture: the star "
+            "image rendered from the Hipparcos catalogue, the simulated user slewing to the "
+            "horizon as the guidance says (gyro from the simulated IMU), the horizon image "
+            "ray-traced from the DEM, the fix solved from the images and compared with the "
+            "truth. Everything is published on Zenoh while it runs. Then plots of the terrain. "
+            "Needs no data files."
+        ),
+        epilog=(
+            "examples:\n  horizon-nav demo\n  horizon-nav demo --json\n"
+            "  horizon-nav demo --dem ../shared/data/moon/gld100_taurus_serenitatis_18N30N_24E36E"
+            ".tif --lat 25.5 --lon 30.5\n"
+            "Watch it: subscribe to horizon_nav/demo/** on the --zenoh-listen endpoint."
         ),
     )
     p.add_argument("--out", type=Path, default=Path("demo_out"), help="output directory")
@@ -95,6 +105,58 @@ def _add_demo(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument("--lat", type=float, metavar="DEG", help="site latitude (with --dem)")
     p.add_argument("--lon", type=float, metavar="DEG", help="site longitude (with --dem)")
+    p.add_argument(
+        "--zenoh-listen",
+        default="tcp/127.0.0.1:7447",
+        metavar="ENDPOINT",
+        help="where the device's Zenoh session listens",
+    )
+    p.add_argument(
+        "--imu", choices=["tactical", "mems"], default="tactical", help="simulated IMU class"
+    )
+    p.add_argument(
+        "--no-terrain-plots", action="store_true", help="only the press (skip the terrain plots)"
+    )
+    p.add_argument(
+        "--json",
+        action="store_true",
+        help='print {"ok", "lat_deg", "lon_deg", "error_horizontal_m", "states", "bundle"}',
+    )
+
+
+def _add_device(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser(
+        "device",
+        help="run the device service (hardware, or --sim)",
+        formatter_class=_Formatter,
+        description=(
+            "The appliance's service: the capture state machine on the configured hardware "
+            "backends (or simulated ones with --sim), capture bundles under storage.root, "
+            "telemetry and commands over Zenoh (horizon_nav/<device.id>/...). Runs until "
+            "interrupted. Configuration: the package defaults, then --config FILE (TOML), then "
+            "--set section.key=value."
+        ),
+        epilog=(
+            "examples:\n  horizon-nav device --config /etc/horizon-nav/device.toml\n"
+            "  horizon-nav device --sim --set storage.root=/tmp/captures "
+            "--set button.backend=keyboard\n"
+            "  horizon-nav device --print-config > device.toml   # a commented starting point"
+        ),
+    )
+    p.add_argument("--config", type=Path, metavar="FILE", help="TOML configuration")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help="override one setting (value in TOML syntax); repeat",
+    )
+    p.add_argument("--sim", action="store_true", help="simulated hardware")
+    p.add_argument(
+        "--print-config",
+        action="store_true",
+        help="print the resolved configuration as TOML and exit",
+    )
 
 
 def _add_bench(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -340,6 +402,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     _add_horizon(sub)
     _add_demo(sub)
+    _add_device(sub)
     _add_bench(sub)
     _add_batch(sub)
     from horizon_nav.commands import filter_mc
@@ -380,11 +443,36 @@ def _cmd_horizon(args: argparse.Namespace) -> int:
 def _cmd_demo(args: argparse.Namespace) -> int:
     from horizon_nav.commands import demo
 
-    report = demo.run(
-        out_dir=args.out, dem_paths=tuple(args.dem or ()), lat_deg=args.lat, lon_deg=args.lon
+    report, out = demo.run(
+        out_dir=args.out,
+        dem_paths=tuple(args.dem or ()),
+        lat_deg=args.lat,
+        lon_deg=args.lon,
+        zenoh_listen=args.zenoh_listen,
+        imu=args.imu,
+        terrain_plots=not args.no_terrain_plots,
     )
-    print(report)
-    return 0
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(report)
+    return 0 if out["ok"] else 1
+
+
+def _cmd_device(args: argparse.Namespace) -> int:
+    from horizon_nav.appliance.config import load
+    from horizon_nav.commands import device
+
+    sets = list(args.set)
+    if args.sim and not any(x.startswith("storage.root") for x in sets):
+        from horizon_nav.commands.terrain_source import cache_dir
+
+        sets.append(f"storage.root={json.dumps(str(cache_dir() / 'captures'))}")
+    config = load(args.config, sets)
+    if args.print_config:
+        print(config.to_toml(), end="")
+        return 0
+    return device.run(config, sim=args.sim)
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
@@ -459,9 +547,15 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from horizon_nav.commands import capture
 
     info = capture.simulate(
-        dem=args.dem, lat_deg=args.lat, lon_deg=args.lon, azimuth_deg=args.azimuth_deg,
-        utc=args.utc, seed=args.seed, imu=args.imu, out=args.out,
-    )  # fmt: skip
+        dem=args.dem,
+        lat_deg=args.lat,
+        lon_deg=args.lon,
+        azimuth_deg=args.azimuth_deg,
+        utc=args.utc,
+        seed=args.seed,
+        imu=args.imu,
+        out=args.out,
+    )
     print(f"bundle   {info['bundle']}\nutc      {info['utc']}\nrendered {info['elapsed_s']:.1f} s")
     sun_az, sun_el = info["sun_azimuth_deg"], info["sun_elevation_deg"]
     print(f"sun      azimuth {sun_az:.1f} deg, {sun_el:.1f} deg up")
@@ -481,9 +575,13 @@ def _cmd_locate(args: argparse.Namespace) -> int:
     from horizon_nav.commands import capture
 
     res = capture.locate(
-        bundle_dir=args.bundle, dem=args.dem, prior_lat_deg=args.prior_lat,
-        prior_lon_deg=args.prior_lon, prior_sigma_m=args.prior_sigma_m, solver=args.solver,
-    )  # fmt: skip
+        bundle_dir=args.bundle,
+        dem=args.dem,
+        prior_lat_deg=args.prior_lat,
+        prior_lon_deg=args.prior_lon,
+        prior_sigma_m=args.prior_sigma_m,
+        solver=args.solver,
+    )
     if args.json:
         print(json.dumps(res))
     elif res["ok"]:
@@ -503,12 +601,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     level = logging.WARNING - 10 * min(args.verbose, 2)
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+    from horizon_nav.appliance.hal.base import HalError
+    from horizon_nav.core.bundle import BundleError
     from horizon_nav.core.camera import CameraModelError
     from horizon_nav.core.dem.errors import DemError
 
     handlers = {
         "horizon": _cmd_horizon,
         "demo": _cmd_demo,
+        "device": _cmd_device,
         "bench": _cmd_bench,
         "batch": _cmd_batch,
         "filter-mc": _cmd_filter_mc,
@@ -518,7 +619,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     }
     try:
         return handlers[args.command](args)
-    except (DemError, CameraModelError, ValueError, OSError) as exc:
+    except (DemError, CameraModelError, BundleError, HalError, ValueError, OSError) as exc:
         print(f"horizon-nav {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

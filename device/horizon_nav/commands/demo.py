@@ -1,44 +1,98 @@
-"""``horizon-nav demo``: the most complete real path so far, on terrain the project makes.
+"""``horizon-nav demo``: press to locate, on simulated hardware, with terrain the project
+makes (the README's main command).
 
-Until the device services exist this is: built-in procedural terrain -> horizon prediction all
-around the site with both methods (checked against each other) -> what the paper's camera
-would see at four headings -> a position fix: the horizon observed at the true pose (ray-traced
-plus 0.1 px noise) located from a prior 320 m off (`locate_profile`, TDLT) -> plots and a JSON
-summary in the output directory.
+The device service starts in sim mode on the built-in procedural terrain (or ``--dem`` at
+``--lat``/``--lon``), publishing on Zenoh (``--zenoh-listen``, default tcp/127.0.0.1:7447, no
+multicast scouting): the button is pressed, the sim camera renders the star field, the
+simulated user slews to the horizon as the guidance says while the sim IMU records it, the
+horizon image is ray-traced, and the fix is solved from the images and compared with the truth.
+Then a look at the terrain (horizon all around, camera views, plots).
 """
 
 from __future__ import annotations
 
 import json
-import math
 import time
 from pathlib import Path
+from typing import Any
 
-import numpy as np
-from tqdm import tqdm
+from horizon_nav.appliance.capture import Phase
+from horizon_nav.appliance.config import DeviceConfig, load
+from horizon_nav.commands.demo_terrain import terrain_report
+from horizon_nav.commands.device import build_service
 
-from horizon_nav.commands.terrain_source import choose_terrain
-from horizon_nav.core.camera import paper_camera
-from horizon_nav.core.dem.site import load_site_terrain
-from horizon_nav.core.frames import R_cam_from_enu
-from horizon_nav.core.horizon.predict import (
-    CameraHorizon,
-    HorizonOptions,
-    horizon_profile,
-    observer_above_ground,
-    predict_camera_horizon,
-)
+DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 
-FIX_KEYS = (
-    "heading_deg",
-    "prior_error_m",
-    "error_m",
-    "sigma_horizontal_m",
-    "iterations",
-    "elapsed_s",
-    "method",
-    "failed",
-)
+
+def _config(
+    out_dir: Path,
+    dem_paths: tuple[str, ...],
+    lat: float | None,
+    lon: float | None,
+    zenoh_listen: str,
+    imu: str,
+) -> DeviceConfig:
+    root = json.dumps(str(out_dir / "captures"))
+    sets = [
+        'device.id="demo"',
+        'device.mode="sim"',
+        f"storage.root={root}",
+        f"zenoh.listen=[{json.dumps(zenoh_listen)}]",
+        f'imu.sim_profile="{imu}"',
+        "storage.min_free_bytes=0",
+    ]
+    if dem_paths:
+        sets.append(f"solver.dem={json.dumps(list(dem_paths))}")
+        if lat is None or lon is None:
+            raise ValueError("--lat and --lon are required with --dem")
+        sets += [f"sim.lat_deg={lat}", f"sim.lon_deg={lon}"]
+    return load(None, sets)
+
+
+def _stage_lines(result: dict[str, Any]) -> list[str]:
+    st, el = result.get("stages", {}), result.get("elapsed_s", {})
+
+    def ms(name: str) -> str:
+        v = el.get(name)
+        return "" if v is None else f" ({v * 1e3:.0f} ms)"
+
+    lines = []
+    s = st.get("stars") or {}
+    if s:
+        lines.append(
+            f"stars         {s.get('matched', 0)} matched of {s.get('centroids', 0)}, "
+            f'{s.get("residual_rms_arcsec", float("nan")):.1f}" rms'
+            if s.get("ok")
+            else f"stars         failed: {s.get('reason')}"
+        )
+        lines[-1] += ms("stars")
+    i = st.get("imu") or {}
+    if i:
+        lines.append(
+            (
+                f"gyro          slew of {i.get('rotation_deg', 0):.1f} deg over "
+                f"{i.get('duration_s', 0):.1f} s"
+                if i.get("ok")
+                else f"gyro          failed: {i.get('reason')}"
+            )
+            + ms("imu")
+        )
+    h = st.get("horizon") or {}
+    if h:
+        lines.append(
+            (
+                f"horizon       {h.get('points', 0)} points extracted"
+                if h.get("ok")
+                else f"horizon       failed: {h.get('reason')}"
+            )
+            + ms("horizon")
+        )
+    if "solve" in el:
+        lines.append(
+            f"solve         {result.get('stages', {}).get('solve', {}).get('method', '')}"
+            f"{ms('solve')}"
+        )
+    return lines
 
 
 def run(
@@ -47,197 +101,64 @@ def run(
     dem_paths: tuple[str, ...] = (),
     lat_deg: float | None = None,
     lon_deg: float | None = None,
-) -> str:
-    from horizon_nav.batch import plots
-
-    steps = tqdm(total=6, desc="demo", unit="step", leave=False)
+    zenoh_listen: str = DEFAULT_LISTEN,
+    imu: str = "tactical",
+    terrain_plots: bool = True,
+) -> tuple[str, dict[str, Any]]:
+    """(report text, the --json dict)."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    steps.set_postfix_str("terrain")
-    choice = choose_terrain(dem_paths)
-    lat = lat_deg if lat_deg is not None else choice.default_lat_deg
-    lon = lon_deg if lon_deg is not None else choice.default_lon_deg
-    if lat is None or lon is None:
-        raise ValueError("--lat and --lon are required with --dem")
-    terrain = load_site_terrain(choice.paths, lat_deg=lat, lon_deg=lon, radius_m=155_000.0)
-    obs = observer_above_ground(terrain, math.radians(lat), math.radians(lon))
-    steps.update()
-
-    steps.set_postfix_str("horizon (sweep + bisect)")
-    az = np.radians(np.linspace(0.0, 360.0, 720, endpoint=False))
     t0 = time.perf_counter()
-    sweep = horizon_profile(terrain, obs, az, HorizonOptions(method="sweep"))
-    t_sweep = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    bisect = horizon_profile(terrain, obs, az, HorizonOptions(method="bisect"))
-    t_bisect = time.perf_counter() - t0
-    both = sweep.ok & bisect.ok
-    diff = np.degrees(np.abs(sweep.elevation_rad - bisect.elevation_rad))[both]
-    steps.update()
-
-    steps.set_postfix_str("camera views")
-    cam = paper_camera()
-    views: list[tuple[float, CameraHorizon]] = []
-    for heading in (0.0, 90.0, 180.0, 270.0):
-        ok = sweep.ok
-        el_here = np.interp(
-            heading, np.degrees(az[ok]), np.degrees(sweep.elevation_rad[ok]), period=360.0
-        )
-        R_cam_from_body = (
-            R_cam_from_enu(math.radians(heading), math.radians(el_here)) @ obs.R_enu_from_body
-        )
-        views.append(
-            (
-                heading,
-                predict_camera_horizon(
-                    terrain,
-                    p_cam_body=obs.p_body,
-                    R_cam_from_body=R_cam_from_body,
-                    camera=cam,
-                    n_points=512,
-                ),
-            )
-        )
-    steps.update()
-
-    steps.set_postfix_str("position fix")
-    fix = _demo_fix(terrain, obs, cam, sweep, az)
-    steps.update()
-
-    steps.set_postfix_str("plots")
-    radius = float(np.linalg.norm(obs.p_body)) - obs.height_m
-    from horizon_nav.commands.horizon import ground_range_m
-
-    rng = ground_range_m(sweep, radius)
-    profile_png = plots.plot_horizon_profile(
-        azimuth_deg=np.degrees(az),
-        elevation_deg=np.degrees(sweep.elevation_rad),
-        range_m=rng,
-        ok=sweep.ok,
-        title=f"{terrain.name}: horizon at {lat:.4f} N {lon:.4f} E",
-        path=out_dir / "horizon_profile.png",
-    )
-    map_png = plots.plot_horizon_map(
-        terrain_layer=terrain.layers[0],
-        observer=obs,
-        profile=sweep,
-        path=out_dir / "horizon_map.png",
-    )
-    views_png = plots.plot_camera_views(views, camera=cam, path=out_dir / "camera_views.png")
-    fix_png = plots.plot_fix(
-        camera=cam,
-        uv_observed=fix["uv_observed"],
-        uv_at_prior=fix["uv_at_prior"],
-        uv_at_fix=fix["uv_at_fix"],
-        offsets_en_m=fix["offsets_en_m"],
-        sigma_en_m2=fix["sigma_en_m2"],
-        title=f"Position fix at heading {fix['heading_deg']:.0f} deg: prior "
-        f"{fix['prior_error_m']:.0f} m off -> {fix['error_m']:.2f} m "
-        f"({fix['iterations']} iterations, {fix['elapsed_s'] * 1e3:.0f} ms)",
-        path=out_dir / "position_fix.png",
-    )
-    steps.update()
-
-    summary = {
-        "terrain": terrain.name,
-        "builtin_terrain": choice.builtin,
-        "site": {"lat_deg": lat, "lon_deg": lon, "ground_height_m": obs.ground_height_m},
-        "points": int(az.size),
-        "sweep_s": t_sweep,
-        "bisect_s": t_bisect,
-        "sweep_vs_bisect_deg": {"median": float(np.median(diff)), "max": float(diff.max())},
-        "horizon_range_km": {
-            "median": float(np.median(rng[sweep.ok]) / 1e3),
-            "max": float(np.max(rng[sweep.ok]) / 1e3),
-        },
-        "camera_views": [
-            {"heading_deg": h, "points_in_image": int(v.in_image.sum())} for h, v in views
-        ],
-        "position_fix": {k: fix[k] for k in FIX_KEYS},
-        "plots": [str(profile_png), str(map_png), str(views_png), str(fix_png)],
-    }
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
-    steps.update()
-    steps.close()
-    lines = [
-        f"terrain       {terrain.name}{' (built-in procedural)' if choice.builtin else ''}",
-        f"site          {lat:.4f} N {lon:.4f} E, ground {obs.ground_height_m:.1f} m",
-        f"horizon       {az.size} azimuths: sweep {t_sweep * 1e3:.1f} ms, "
-        f"bisection {t_bisect * 1e3:.1f} ms",
-        f"agreement     median {np.median(diff):.5f} deg, max {diff.max():.4f} deg",
-        f"range         median {np.median(rng[sweep.ok]) / 1e3:.2f} km, "
-        f"max {np.max(rng[sweep.ok]) / 1e3:.1f} km",
-        "camera        paper camera (1024 px, 30 deg): "
-        + ", ".join(f"{h:.0f} deg: {int(v.in_image.sum())} pts" for h, v in views),
-        f"fix           heading {fix['heading_deg']:.0f} deg, prior {fix['prior_error_m']:.0f} m "
-        f"off -> {fix['error_m']:.2f} m (3-sigma {3 * fix['sigma_horizontal_m']:.2f} m), "
-        f"{fix['iterations']} iterations, {fix['elapsed_s'] * 1e3:.0f} ms",
-        f"outputs       {out_dir}/ (horizon_profile.png, horizon_map.png, camera_views.png, "
-        "position_fix.png, summary.json)",
-    ]
-    return "\n".join(lines)
-
-
-def _demo_fix(terrain, obs, cam, sweep, az) -> dict:  # type: ignore[no-untyped-def]
-    """Locate from a simulated observation at the heading with the farthest horizon."""
-    from horizon_nav.core.frames import R_enu_from_body_radial
-    from horizon_nav.core.locate import LocateFix
-    from horizon_nav.core.locate_profile import locate_profile
-
-    ok = sweep.ok
-    heading = float(np.degrees(az[ok][np.argmax(sweep.range_m[ok])]))
-    R = R_cam_from_enu(math.radians(heading), 0.0) @ obs.R_enu_from_body
-    truth = predict_camera_horizon(
-        terrain, p_cam_body=obs.p_body, R_cam_from_body=R, camera=cam, n_points=512,
-        fov_widening=1.0,
-    )  # fmt: skip
-    rng = np.random.default_rng(2026)
-    uv = truth.image_px[truth.in_image] + rng.normal(0.0, 0.1, (int(truth.in_image.sum()), 2))
-    prior = obs.p_body + R.T @ np.array([200.0, 0.0, -250.0])
-    t0 = time.perf_counter()
-    fix = locate_profile(
-        terrain, camera=cam, uv_observed_px=uv, R_cam_from_body=R, prior_position_body_m=prior,
-        prior_covariance_body_m2=np.eye(3) * 300.0**2, timer=time.perf_counter,
-    )  # fmt: skip
+    config = _config(out_dir, dem_paths, lat_deg, lon_deg, zenoh_listen, imu)
+    service = build_service(config, sim=True)
+    try:
+        service.runner.warm_up()
+        service.publisher("state", service.runner.state)
+        record = service.runner.capture(timeout_s=120.0)
+    finally:
+        service.close()
     elapsed = time.perf_counter() - t0
-    E = R_enu_from_body_radial(obs.p_body)
-    from horizon_nav.core.profile_fit.ground import on_ground
-
-    # What the camera would see at the prior, standing on the ground there (as the fit does).
-    prior_on_ground = on_ground(terrain, prior, 1.7)
-    at_prior = predict_camera_horizon(
-        terrain,
-        p_cam_body=prior if prior_on_ground is None else prior_on_ground,
-        R_cam_from_body=R,
-        camera=cam,
-        n_points=512,
-        fov_widening=1.0,
-    )
+    result = record.result or {}
+    final = record.states[-1] if record.states else service.runner.state
+    err = (result.get("truth_error_m") or {}).get("horizontal")
     out = {
-        "heading_deg": heading,
-        "prior_error_m": float(np.linalg.norm(prior - obs.p_body)),
-        "uv_observed": uv,
-        "uv_at_prior": at_prior.image_px,
-        "iterations": fix.iterations,
+        "ok": bool(result.get("ok")) and final.phase is Phase.FIX,
+        "lat_deg": result.get("lat_deg"),
+        "lon_deg": result.get("lon_deg"),
+        "error_horizontal_m": err,
+        "states": [
+            {"state": s.phase.value, "message": s.message, "t_ns": s.since_ns}
+            for s in record.states
+        ],
+        "bundle": None if record.bundle is None else str(record.bundle),
+        "reason": None if final.phase is Phase.FIX else final.message,
         "elapsed_s": elapsed,
-        "failed": not isinstance(fix, LocateFix),
     }
-    offsets = {"prior": (E @ (prior - obs.p_body))[:2], "truth": np.zeros(2)}
-    if isinstance(fix, LocateFix):
-        at_fix = predict_camera_horizon(
-            terrain, p_cam_body=fix.position_body_m, R_cam_from_body=R, camera=cam,
-            n_points=512, fov_widening=1.0,
-        )  # fmt: skip
-        offsets["fix"] = (E @ (fix.position_body_m - obs.p_body))[:2]
-        cov = fix.covariance_enu_m2
-        out |= {
-            "uv_at_fix": at_fix.image_px,
-            "error_m": float(np.linalg.norm(fix.position_body_m - obs.p_body)),
-            "sigma_en_m2": None if cov is None else cov[:2, :2],
-            "sigma_horizontal_m": math.nan if cov is None else math.sqrt(np.trace(cov[:2, :2])),
-            "method": fix.method,
-        }
+    world = service.sim.world if service.sim is not None else None
+    lines = [f"device        sim, Zenoh on {zenoh_listen} (key horizon_nav/demo/**)"]
+    if world is not None:
+        lines.append(
+            f"truth         {world.lat_deg:.5f} N {world.lon_deg:.5f} E "
+            f"(prior {service.runner.setup.prior.sigma_m:.0f} m sigma, 300 m off)"
+        )
+    lines.append(
+        "states        " + " -> ".join(dict.fromkeys(s.phase.value for s in record.states))
+    )
+    lines += _stage_lines(result)
+    if out["ok"]:
+        lines.append(
+            f"fix           {out['lat_deg']:.6f} N {out['lon_deg']:.6f} E, "
+            f"{err:.2f} m from the truth"
+            if err is not None
+            else "fix"
+        )
     else:
-        out |= {"uv_at_fix": np.full((0, 2), np.nan), "error_m": math.nan, "sigma_en_m2": None,
-                "sigma_horizontal_m": math.nan, "method": f"failed: {fix.reason}"}  # fmt: skip
-    out["offsets_en_m"] = offsets
-    return out
+        lines.append(f"no fix        {final.message}")
+    lines.append(f"bundle        {out['bundle']}")
+    lines.append(f"press to fix  {elapsed:.1f} s wall (including rendering the images)")
+    if terrain_plots and world is not None:
+        text = terrain_report(
+            out_dir=out_dir, dem_paths=dem_paths, lat_deg=world.lat_deg, lon_deg=world.lon_deg
+        )
+        lines += ["", text]
+    (out_dir / "summary.json").write_text(json.dumps(out, indent=1))
+    return "\n".join(lines), out

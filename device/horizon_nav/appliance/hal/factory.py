@@ -1,0 +1,88 @@
+"""Config strings to hardware backends (``camera.backend = "picamera2"`` ...).
+
+Only the chosen backend's module is imported, so a laptop without picamera2 or gpiod can
+still run the sim. The sim and replay backends share a world or a bundle and are built by
+`appliance.sim_device` and the replay command instead.
+"""
+
+from __future__ import annotations
+
+from horizon_nav.appliance.config import DeviceConfig
+from horizon_nav.appliance.hal.base import Button, Camera, Gnss, Imu, Indicator
+
+
+def open_camera(config: DeviceConfig) -> Camera:
+    c = config.camera
+    if c.backend == "picamera2":
+        from horizon_nav.appliance.hal.camera_picamera2 import Picamera2Camera
+
+        return Picamera2Camera()
+    if c.backend == "v4l2":
+        from horizon_nav.appliance.hal.camera_v4l2 import V4l2Camera, V4l2CameraOptions
+
+        return V4l2Camera(V4l2CameraOptions(device=c.device or "/dev/video0"))
+    if c.backend == "depthai":
+        from horizon_nav.appliance.hal.camera_depthai import DepthaiCamera
+
+        return DepthaiCamera()
+    raise ValueError(
+        f"camera.backend {c.backend!r} is not a hardware backend here: the sim "
+        "and replay cameras run through `horizon-nav device --sim` / replay"
+    )
+
+
+def open_imu(config: DeviceConfig) -> Imu:
+    i = config.imu
+    if i.backend == "icm42688":
+        from horizon_nav.appliance.hal.imu_icm42688 import Icm42688Options, open_icm42688
+
+        return open_icm42688(
+            Icm42688Options(bus=i.i2c_bus, address=i.i2c_address, odr_hz=i.rate_hz)
+        )
+    if i.backend == "serial":
+        from horizon_nav.appliance.hal.imu_serial import SerialImuOptions, open_serial_imu
+
+        return open_serial_imu(SerialImuOptions(port=i.serial_port, baud=i.baud, rate_hz=i.rate_hz))
+    if i.backend == "depthai":
+        from horizon_nav.appliance.hal.imu_depthai import open_depthai_imu
+
+        return open_depthai_imu()
+    raise ValueError(f"imu.backend {i.backend!r} is not a hardware backend")
+
+
+def open_button(config: DeviceConfig) -> Button:
+    b = config.button
+    if b.backend == "gpiod":
+        from horizon_nav.appliance.hal.button_gpiod import (
+            DebounceOptions,
+            GpiodButton,
+            GpiodButtonOptions,
+        )
+
+        return GpiodButton(
+            GpiodButtonOptions(
+                chip_path=b.chip,
+                line=b.line,
+                debounce=DebounceOptions(debounce_s=b.debounce_ms / 1e3),
+            )
+        )
+    if b.backend == "keyboard":
+        from horizon_nav.appliance.hal.button_keyboard import KeyboardButton
+
+        return KeyboardButton()
+    raise ValueError(f"button.backend {b.backend!r} is not a hardware backend")
+
+
+def open_gnss(config: DeviceConfig) -> Gnss | None:
+    g = config.gnss
+    if g.backend == "none":
+        return None
+    from horizon_nav.appliance.hal.gnss_nmea import NmeaGnss, NmeaGnssOptions
+
+    return NmeaGnss(NmeaGnssOptions(port=g.serial_port, baudrate=g.baud))
+
+
+def open_indicator(config: DeviceConfig) -> Indicator:
+    from horizon_nav.appliance.hal.indicator_gpio import GpioIndicator
+
+    return GpioIndicator()

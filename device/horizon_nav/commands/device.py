@@ -1,0 +1,141 @@
+"""``horizon-nav device``: the device service (real hardware, or ``--sim``), and the set-up
+the demo shares with it."""
+
+from __future__ import annotations
+
+import logging
+import signal
+import threading
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from horizon_nav.appliance.config import DeviceConfig
+from horizon_nav.appliance.runner import CaptureRunner, Devices, RunnerSetup
+from horizon_nav.appliance.service import TelemetryPublisher, serve
+from horizon_nav.appliance.storage import BundleStore, RetentionOptions
+from horizon_nav.appliance.telemetry import Telemetry
+from horizon_nav.commands.terrain_source import cache_dir, choose_terrain
+from horizon_nav.core.camera import paper_camera
+from horizon_nav.core.dem.site import load_site_terrain
+from horizon_nav.core.locate_bundle import BundlePrior
+
+log = logging.getLogger(__name__)
+TERRAIN_RADIUS_M = 155_000.0
+
+
+@dataclass
+class Service:
+    runner: CaptureRunner
+    telemetry: Telemetry | None
+    publisher: TelemetryPublisher
+    config: DeviceConfig
+    sim: Any = None  # the SimDevice in sim mode
+
+    def close(self) -> None:
+        self.runner.close()
+        if self.telemetry is not None:
+            self.telemetry.close()
+
+
+def build_service(
+    config: DeviceConfig, *, sim: bool, telemetry: bool = True, sim_speed: float = 1.0
+) -> Service:
+    """Terrain, devices, store, runner and telemetry from the configuration."""
+    store = BundleStore(
+        Path(config.storage.root),
+        RetentionOptions(
+            max_bundles=config.storage.max_bundles, min_free_bytes=config.storage.min_free_bytes
+        ),
+    )
+    cam = paper_camera()
+    sim_device = None
+    if sim:
+        from horizon_nav.appliance.sim_device import SimDeviceOptions, build_sim_device
+
+        choice = choose_terrain(list(config.solver.dem))
+        lat = config.sim.lat_deg if not choice.builtin else choice.default_lat_deg
+        lon = config.sim.lon_deg if not choice.builtin else choice.default_lon_deg
+        assert lat is not None and lon is not None
+        terrain = load_site_terrain(
+            choice.paths, lat_deg=lat, lon_deg=lon, radius_m=TERRAIN_RADIUS_M
+        )
+        sim_device, setup = build_sim_device(
+            terrain,
+            lat_deg=lat,
+            lon_deg=lon,
+            cache_dir=cache_dir(),
+            camera=cam,
+            options=SimDeviceOptions(
+                imu_profile=config.imu.sim_profile, seed=config.sim.seed, speed=sim_speed
+            ),
+        )
+        devices = sim_device.devices
+        setup = replace(
+            setup,
+            device_id=config.device.id,
+            solver=config.solver.solver,
+            config_snapshot=config.to_dict(),
+        )
+    else:
+        from horizon_nav.appliance.hal import factory
+        from horizon_nav.appliance.hal.clock_system import SystemClock
+
+        s = config.solver
+        if not s.dem or s.prior_lat_deg is None or s.prior_lon_deg is None:
+            raise ValueError(
+                "the device needs solver.dem and a prior (solver.prior_lat_deg, "
+                "solver.prior_lon_deg) in its config; or run with --sim"
+            )
+        terrain = load_site_terrain(
+            [Path(p) for p in s.dem],
+            lat_deg=s.prior_lat_deg,
+            lon_deg=s.prior_lon_deg,
+            radius_m=TERRAIN_RADIUS_M,
+        )
+        import numpy as np
+
+        from horizon_nav.appliance.hal.sim_world import R_IMU_FROM_CAM_DEFAULT
+
+        devices = Devices(
+            camera=factory.open_camera(config),
+            imu=factory.open_imu(config),
+            clock=SystemClock(),
+            button=factory.open_button(config),
+            indicator=factory.open_indicator(config),
+        )
+        setup = RunnerSetup(
+            terrain=terrain,
+            camera_model=cam,
+            R_imu_from_cam=np.asarray(R_IMU_FROM_CAM_DEFAULT, dtype=np.float64),
+            device_id=config.device.id,
+            prior=BundlePrior(s.prior_lat_deg, s.prior_lon_deg, s.prior_sigma_m),
+            star_cache_dir=cache_dir(),
+            solver=s.solver,
+            config_snapshot=config.to_dict(),
+            imu_sensor=config.imu.backend,
+        )
+    tel = Telemetry(config.zenoh, config.device.id) if telemetry else None
+    pub = TelemetryPublisher(tel, config.device.id, devices.clock, terrain.body)
+    runner = CaptureRunner(devices, setup, store, publish=pub)
+    return Service(runner, tel, pub, config, sim_device)
+
+
+def run(config: DeviceConfig, *, sim: bool) -> int:
+    """Serve until SIGINT / SIGTERM."""
+    service = build_service(config, sim=sim)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    service.runner.warm_up()
+    log.info(
+        "device %s serving (%s); Zenoh on %s",
+        config.device.id,
+        "sim" if sim else "hardware",
+        ", ".join(config.zenoh.listen) or "-",
+    )
+    try:
+        serve(service.runner, service.publisher, service.telemetry, config, stop)
+    finally:
+        service.close()
+    return 0
