@@ -62,6 +62,9 @@ bench-batch: setup ## the batch analysis (about an hour on 2 cores) -> BENCHMARK
 	  $(B)/kepler_realistic_tdlt_refine.json \
 	  $(B)/gld100_paper_tdlt.json --batch-command "make bench-batch  # see the Makefile: BATCH_CMDS"
 
+bench-device: setup ## presses on the sim device: per-stage compute, idle CPU/memory -> BENCHMARKS.md
+	$(RUN) horizon-nav bench --device --out BENCHMARKS.md
+
 FILTER := $(RUN) horizon-nav filter-mc --no-progress --workers 2 --dem $(GLD100) --region 25 26 30 31 --runs 1000
 FILTER_CMDS := \
   for s in traverse rotation; do $(FILTER) --scenario $$s --json $(B)/filter_$${s}_pipeline.json --report $(B)/filter_$$s; done; \

@@ -191,6 +191,12 @@ def _add_bench(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         "`horizon-nav filter-mc` results",
     )
     p.add_argument(
+        "--device",
+        action="store_true",
+        help="instead of timing the kernels, run presses on the sim device (per-stage compute, "
+        "idle CPU and memory of the service)",
+    )
+    p.add_argument(
         "--images",
         action="store_true",
         help="instead of timing the kernels, run the image-pipeline benchmark (rendered "
@@ -485,6 +491,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         text = run_images_section(data_dir=args.data, out=args.out, cache=cache_dir())
     elif args.batch:
         text = bench.run_batch_section(args.batch, out=args.out, commands=args.batch_command)
+    elif args.device:
+        from horizon_nav.batch.bench_device import run_device_section
+
+        text = run_device_section(out=args.out)
     elif args.filter:
         text = bench.run_filter_section(args.filter, out=args.out, commands=args.batch_command)
     else:
