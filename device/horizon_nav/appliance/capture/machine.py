@@ -209,63 +209,46 @@ def _frame(
     state: CaptureState, event: FrameCaptured, now_ns: int, o: CaptureOptions
 ) -> tuple[CaptureState, list[Effect]]:
     assert state.exposure_s is not None and state.gain is not None and state.capture_id
+    cid = state.capture_id
+    phase, policy, failure = {
+        "star": (Phase.STAR_EXPOSURE, next_star_exposure, Failure.NO_STARS),
+        "horizon": (Phase.HORIZON_EXPOSURE, next_horizon_exposure, Failure.NO_HORIZON),
+    }[event.kind]
+    if state.phase is not phase:
+        return _same(state)
     tries = state.exposure_tries + 1
-    if event.kind == "star" and state.phase is Phase.STAR_EXPOSURE:
-        d = next_star_exposure(
-            event.stats,
-            exposure_s=state.exposure_s,
-            gain=state.gain,
-            tries=tries,
-            options=o.exposure,
-        )
-        if d.action == "ok":
-            return _enter(
-                state,
-                now_ns,
-                Phase.STAR_SOLVE,
-                "identifying the stars",
-                SolveStars(state.capture_id),
-                exposure_tries=tries,
-            )
-        if d.action == "fail":
-            return _fail(state, now_ns, Failure.NO_STARS, d.reason or "no stars")
+    d = policy(
+        event.stats, exposure_s=state.exposure_s, gain=state.gain, tries=tries, options=o.exposure
+    )
+    if d.action == "fail":
+        return _fail(state, now_ns, failure, d.reason or failure.value)
+    if d.action == "retry":
         new = replace(
             state,
             exposure_s=d.exposure_s,
             gain=d.gain,
             exposure_tries=tries,
-            message=f"star image: trying {d.exposure_s:g} s at gain {d.gain:g}",
+            message=f"{event.kind} image: trying {d.exposure_s:g} s at gain {d.gain:g}",
         )
-        return new, [Expose(state.capture_id, "star", d.exposure_s, d.gain), Announce(new)]
-    if event.kind == "horizon" and state.phase is Phase.HORIZON_EXPOSURE:
-        d = next_horizon_exposure(
-            event.stats,
-            exposure_s=state.exposure_s,
-            gain=state.gain,
-            tries=tries,
-            options=o.exposure,
-        )
-        if d.action == "ok":
-            return _enter(
-                state,
-                now_ns,
-                Phase.SOLVE,
-                "solving the position",
-                SaveBundle(state.capture_id),
-                Solve(state.capture_id),
-                exposure_tries=tries,
-            )
-        if d.action == "fail":
-            return _fail(state, now_ns, Failure.NO_HORIZON, d.reason or "no horizon")
-        new = replace(
+        return new, [Expose(cid, event.kind, d.exposure_s, d.gain), Announce(new)]
+    if event.kind == "star":
+        return _enter(
             state,
-            exposure_s=d.exposure_s,
-            gain=d.gain,
+            now_ns,
+            Phase.STAR_SOLVE,
+            "identifying the stars",
+            SolveStars(cid),
             exposure_tries=tries,
-            message=f"horizon image: trying {d.exposure_s:g} s",
         )
-        return new, [Expose(state.capture_id, "horizon", d.exposure_s, d.gain), Announce(new)]
-    return _same(state)
+    return _enter(
+        state,
+        now_ns,
+        Phase.SOLVE,
+        "solving the position",
+        SaveBundle(cid),
+        Solve(cid),
+        exposure_tries=tries,
+    )
 
 
 def _stars(
