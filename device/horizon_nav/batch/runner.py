@@ -21,15 +21,8 @@ def run_batch(
     scheduler: str | None = None,
     progress: Progress | None = None,
 ) -> dict[str, Any]:
-    """The batch result dict of the CLI contract: ``solver``, ``config``, ``runs``, ``summary``.
-
-    ``workers``: local processes (1 runs in this process). ``scheduler``: a Dask distributed
-    scheduler address (``tcp://host:port``) or a `distributed.Client`-compatible object; when
-    given, the runs go there and ``workers`` is ignored. ``progress`` is called with the number
-    of runs finished so far.
-    """
-    if workers < 1:
-        raise ValueError(f"--workers must be >= 1, got {workers}")
+    """The batch result dict of the CLI contract: ``solver``, ``config``, ``runs``, ``summary``
+    (``workers``, ``scheduler``, ``progress``: as `parallel.map_runs`)."""
     cfg = config.to_json()
     records = map_runs(run_one, cfg, config.runs, workers=workers, scheduler=scheduler,
                        progress=progress)  # fmt: skip
