@@ -102,7 +102,8 @@ def batch_section(paths: list[Path], *, commit: str, machine: str, commands: lis
         s, cfg = d["summary"], d["config"]
         paper = PAPER.get(d["solver"], {})
         rows.append(
-            f"| {_case(cfg)} | {d.get('method', 'profile')} | {d['solver']} | {s['runs']} | "
+            f"| {_case(cfg)} | {d.get('method', 'profile')} | {d['solver']} | "
+            f"{cfg.get('commit', 'before 3520ad0')} | {s['runs']} | "
             f"{100 * s['failed_fraction']:.1f} % | {_fmt(s['median_horizontal_m'], ' m')} | "
             f"{_fmt(s['p95_horizontal_m'], ' m')} | {_fmt(s['median_3d_m'], ' m')} | "
             f"{_fmt(s['median_elapsed_s'], ' ms', 1e3)} | {_fmt(s['median_iterations'])} | "
@@ -121,10 +122,10 @@ def batch_section(paths: list[Path], *, commit: str, machine: str, commands: lis
         *commands,
         "```",
         "",
-        "| case | method | solver | runs | failed | median horizontal | p95 horizontal | "
+        "| case | method | solver | commit | runs | failed | median horizontal | p95 horizontal | "
         "median 3-D | median time per run | median iterations | median time per iteration | "
         "paper |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
         *rows,
         "",
         *_goals(results),

@@ -42,6 +42,9 @@ def run(
     finally:
         if bar is not None:
             bar.close()
+    from horizon_nav.batch.bench import _commit
+
+    result["config"]["commit"] = _commit()  # which code made these numbers
     write_json_atomic(json_out, result)
     if report_dir is not None:
         from horizon_nav.batch.report import write_report
