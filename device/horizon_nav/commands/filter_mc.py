@@ -140,8 +140,10 @@ def run(args: argparse.Namespace) -> int:
     finally:
         if bar is not None:
             bar.close()
-    result = result_json({**cfg, "workers": args.workers, "scheduler": args.scheduler}, runs,
-                         __version__)  # fmt: skip
+    from horizon_nav.batch.bench import _commit
+
+    result = result_json({**cfg, "workers": args.workers, "scheduler": args.scheduler,
+                          "commit": _commit()}, runs, __version__)  # fmt: skip
     write_json_atomic(args.json, result)
     print(summary_text(result))
     print(f"json              {args.json}")
