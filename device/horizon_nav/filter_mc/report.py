@@ -2,7 +2,8 @@
 
 - ``residuals.png``: post-update position error per axis (east, north, up) of every run
   (thin lines, up to 300 drawn) with the filter's own 1-3 sigma (RMS over the runs) and the
-  Monte Carlo 3-sigma (3 x the RMS error over the runs). The axes are local east/north/up
+  Monte Carlo 3-sigma (3 x the RMS error over the runs, and 3 x the robust spread that leaves
+  out the few runs locked onto a wrong valley). The axes are local east/north/up
   rather than the paper's camera frame: the camera turns in the rotation scenario.
 - ``nees.png``: mean NEES per epoch against its 95 % chi-square bounds; mean NIS likewise.
 - ``errors.png``: median and 95th percentile of the horizontal error over time, and the
@@ -38,6 +39,9 @@ def draw_residuals(a: dict[str, Any], title: str, path: Path) -> Path:
     fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
     sig = np.sqrt(np.nanmean(s**2, axis=0))  # (K, 3)
     mc = np.sqrt(np.nanmean(e**2, axis=0))
+    # The same spread without the few runs that lock onto a wrong valley (their errors of
+    # tens of metres dominate an RMS): 1.4826 x the median absolute error.
+    robust = 1.4826 * np.nanmedian(np.abs(e), axis=0)
     for k, (ax, name) in enumerate(zip(axes, ("east", "north", "up"), strict=True)):
         for run in e[:MAX_LINES, :, k]:
             ax.plot(t, run, color="tab:blue", lw=0.4, alpha=0.25)
@@ -48,6 +52,9 @@ def draw_residuals(a: dict[str, Any], title: str, path: Path) -> Path:
             t, 3 * mc[:, k], color="tab:red", lw=1.2, label="Monte Carlo 3σ" if k == 0 else None
         )
         ax.plot(t, -3 * mc[:, k], color="tab:red", lw=1.2)
+        ax.plot(t, 3 * robust[:, k], color="tab:red", lw=1.0, ls="--",
+                label="Monte Carlo 3σ (robust)" if k == 0 else None)  # fmt: skip
+        ax.plot(t, -3 * robust[:, k], color="tab:red", lw=1.0, ls="--")
         lim = float(np.nanmax(4 * sig[1:, k])) if t.size > 1 else float(4 * sig[0, k])
         ax.set_ylim(-lim, lim)
         ax.set_ylabel(f"{name} error (m)")
@@ -64,6 +71,8 @@ def draw_nees(a: dict[str, Any], title: str, path: Path) -> Path:
     lo, hi = chi2_mean_bounds(6, n, 0.95)
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     ax1.plot(t, np.nanmean(a["nees"], axis=0), "o-", ms=3, label="mean NEES (6 dof)")
+    ax1.plot(t, np.nanmedian(a["nees"], axis=0), "s--", ms=3, color="tab:gray",
+             label="median NEES (chi2(6) median: 5.35)")  # fmt: skip
     ax1.axhspan(lo, hi, color="tab:green", alpha=0.2, label=f"95 % bounds, {n} runs")
     ax1.axhline(6.0, color="k", lw=0.8)
     ax1.set_yscale("log")
