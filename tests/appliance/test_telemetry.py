@@ -95,3 +95,22 @@ def test_a_taken_port_is_a_clear_error() -> None:
             Telemetry(ZenohSection(listen=(f"tcp/127.0.0.1:{port}",)), DEVICE)
     finally:
         first.close()
+
+
+def test_slew_guidance_rides_on_the_state_message() -> None:
+    import math
+
+    from horizon_nav.appliance.capture import CaptureState, Phase
+    from horizon_nav.appliance.capture.model import Guide
+    from horizon_nav.appliance.service import state_message
+
+    s = CaptureState(phase=Phase.SLEW, since_ns=5, capture_id="cap-1", attempt=1,
+                     message="turn left 30 deg", target_azimuth_rad=math.radians(350.0))  # fmt: skip
+    g = Guide("cap-1", math.radians(-30.0), math.radians(-40.0), too_fast=True)
+    msg = state_message(s, make_header(DEVICE, 1, 10), guide=g)
+    payload, _enc = encode(msg)  # validates
+    back = decode(payload, _enc, pb.State)
+    assert back.guidance.delta_azimuth_deg == pytest.approx(-30.0)
+    assert back.guidance.too_fast and back.guidance.target_azimuth_deg == pytest.approx(350.0)
+    idle = state_message(CaptureState(), make_header(DEVICE, 2, 10), guide=g)
+    assert not idle.HasField("guidance")

@@ -10,6 +10,7 @@ stops a capture.
 from __future__ import annotations
 
 import logging
+import math
 import shutil
 import threading
 import time
@@ -17,7 +18,7 @@ from typing import Any
 
 from horizon_nav import __version__
 from horizon_nav.appliance.capture import CaptureState, Failure, Phase
-from horizon_nav.appliance.capture.model import Cancel, Press
+from horizon_nav.appliance.capture.model import Cancel, Guide, Press
 from horizon_nav.appliance.config import SCHEMA_VERSION, DeviceConfig
 from horizon_nav.appliance.runner import CaptureRunner
 from horizon_nav.appliance.telemetry import Telemetry
@@ -45,7 +46,8 @@ FAILURE = {
 }  # fmt: skip
 
 
-def state_message(s: CaptureState, header: pb.Header, request_id: str = "") -> pb.State:
+def state_message(s: CaptureState, header: pb.Header, request_id: str = "",
+                  guide: Guide | None = None) -> pb.State:  # fmt: skip
     msg = pb.State(header=header, state=PHASE[s.phase], message=s.message, since_t_ns=s.since_ns,
                    attempt=s.attempt, bundle_id=s.capture_id or "", request_id=request_id,
                    failure=FAILURE[s.failure])  # fmt: skip
@@ -55,6 +57,11 @@ def state_message(s: CaptureState, header: pb.Header, request_id: str = "") -> p
         msg.exposure.start_t_ns = s.since_ns
     if s.stars_matched is not None:
         msg.stars_matched = s.stars_matched
+    if s.phase is Phase.SLEW and guide is not None and s.target_azimuth_rad is not None:
+        msg.guidance.delta_azimuth_deg = math.degrees(guide.delta_azimuth_rad)
+        msg.guidance.delta_elevation_deg = math.degrees(guide.delta_elevation_rad)
+        msg.guidance.too_fast = guide.too_fast
+        msg.guidance.target_azimuth_deg = math.degrees(s.target_azimuth_rad) % 360.0
     return msg
 
 
@@ -73,6 +80,9 @@ class TelemetryPublisher:
         self.fixes_failed = 0
         self.accepted = 0
         self.rejected = 0
+        self.guide: Guide | None = None
+        self._last_guide_s = 0.0
+        self._state: CaptureState | None = None
 
     def header(self) -> pb.Header:
         self.seq += 1
@@ -91,9 +101,17 @@ class TelemetryPublisher:
             self.telemetry.publish(stream, msg)
 
     def _message(self, kind: str, payload: Any) -> tuple[Stream, Any]:
+        if kind == "guide":
+            # Guidance rides on the state: republished at most 5 times a second.
+            self.guide = payload
+            if self._state is None or time.monotonic() - self._last_guide_s < 0.2:
+                return Stream.STATE, None
+            self._last_guide_s = time.monotonic()
+            payload, kind = self._state, "state"
         h = self.header()
         if kind == "state":
-            return Stream.STATE, state_message(payload, h, self.request_id)
+            self._state = payload
+            return Stream.STATE, state_message(payload, h, self.request_id, self.guide)
         if kind in ("image/star", "image/horizon"):
             k = pb.IMAGE_KIND_STAR if kind == "image/star" else pb.IMAGE_KIND_HORIZON
             stream = Stream.IMAGE_STAR if kind == "image/star" else Stream.IMAGE_HORIZON
@@ -120,7 +138,7 @@ class TelemetryPublisher:
                 state, header=h, fixes_accepted=self.accepted, fixes_rejected=self.rejected,
                 last=outcome, body=self.body,
             )  # fmt: skip
-        return Stream.LOG, None  # guidance lives in the state's message
+        return Stream.LOG, None
 
 
 def health_message(runner: CaptureRunner, pub: TelemetryPublisher, started: float,
@@ -157,8 +175,6 @@ def publish_config(telemetry: Telemetry, pub: TelemetryPublisher, config: Device
 def handle_command(runner: CaptureRunner, pub: TelemetryPublisher, stream: Stream,
                    msg: Any) -> None:  # fmt: skip
     """A validated command from Zenoh, as an event of the runner (or a new prior)."""
-    import math
-
     if stream is Stream.CMD_LOCATE:
         pub.request_id = msg.request_id
         hint = msg.azimuth_hint_deg if msg.HasField("azimuth_hint_deg") else None

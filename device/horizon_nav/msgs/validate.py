@@ -92,6 +92,13 @@ def _state(c: _Checker, m: pb.State) -> None:
         c.finite("exposure.gain", m.exposure.gain, low=0.0, low_open=True)
     if m.HasField("remaining_s"):
         c.finite("remaining_s", m.remaining_s, low=0.0)
+    if m.HasField("guidance"):
+        g = m.guidance
+        c.finite("guidance.delta_azimuth_deg", g.delta_azimuth_deg, low=-180.0)
+        c.require(g.delta_azimuth_deg <= 180.0, "guidance.delta_azimuth_deg above 180")
+        c.finite("guidance.delta_elevation_deg", g.delta_elevation_deg, low=-180.0)
+        c.finite("guidance.target_azimuth_deg", g.target_azimuth_deg, low=0.0)
+        c.require(g.target_azimuth_deg < 360.0, "guidance.target_azimuth_deg not in [0, 360)")
     if m.state == pb.CAPTURE_STATE_FAILED:
         c.require(m.failure != pb.FAILURE_KIND_NONE, "state FAILED without a failure kind")
     elif m.state in pb.CaptureState.values():

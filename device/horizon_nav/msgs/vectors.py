@@ -110,6 +110,13 @@ def build_vectors() -> dict[str, dict[str, Message]]:
             bundle_id="hn-0001-20260308T200001Z", failure=pb.FAILURE_KIND_HORIZON,
         ),
         "idle": pb.State(header=_header(0, 0), state=pb.CAPTURE_STATE_IDLE),
+        "slew_guidance": pb.State(
+            header=_header(25, T0 + 6 * SEC), state=pb.CAPTURE_STATE_SLEW,
+            message="slow down: turn left 30 deg, tilt down 40 deg", since_t_ns=T0 + 4 * SEC,
+            stars_matched=42, attempt=1, bundle_id="hn-0001-20260308T200001Z",
+            guidance=pb.Guidance(delta_azimuth_deg=-30.0, delta_elevation_deg=-40.0,
+                                 too_fast=True, target_azimuth_deg=350.0),
+        ),
     }  # fmt: skip
 
     v["ImuBatch"] = {

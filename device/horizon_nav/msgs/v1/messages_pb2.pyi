@@ -124,7 +124,7 @@ class Exposure(_message.Message):
     def __init__(self, exposure_s: _Optional[float] = ..., gain: _Optional[float] = ..., start_t_ns: _Optional[int] = ...) -> None: ...
 
 class State(_message.Message):
-    __slots__ = ("header", "state", "message", "since_t_ns", "exposure", "stars_matched", "remaining_s", "attempt", "bundle_id", "request_id", "failure")
+    __slots__ = ("header", "state", "message", "since_t_ns", "exposure", "stars_matched", "remaining_s", "attempt", "bundle_id", "request_id", "failure", "guidance")
     HEADER_FIELD_NUMBER: _ClassVar[int]
     STATE_FIELD_NUMBER: _ClassVar[int]
     MESSAGE_FIELD_NUMBER: _ClassVar[int]
@@ -136,6 +136,7 @@ class State(_message.Message):
     BUNDLE_ID_FIELD_NUMBER: _ClassVar[int]
     REQUEST_ID_FIELD_NUMBER: _ClassVar[int]
     FAILURE_FIELD_NUMBER: _ClassVar[int]
+    GUIDANCE_FIELD_NUMBER: _ClassVar[int]
     header: Header
     state: CaptureState
     message: str
@@ -147,7 +148,20 @@ class State(_message.Message):
     bundle_id: str
     request_id: str
     failure: FailureKind
-    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., state: _Optional[_Union[CaptureState, str]] = ..., message: _Optional[str] = ..., since_t_ns: _Optional[int] = ..., exposure: _Optional[_Union[Exposure, _Mapping]] = ..., stars_matched: _Optional[int] = ..., remaining_s: _Optional[float] = ..., attempt: _Optional[int] = ..., bundle_id: _Optional[str] = ..., request_id: _Optional[str] = ..., failure: _Optional[_Union[FailureKind, str]] = ...) -> None: ...
+    guidance: Guidance
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., state: _Optional[_Union[CaptureState, str]] = ..., message: _Optional[str] = ..., since_t_ns: _Optional[int] = ..., exposure: _Optional[_Union[Exposure, _Mapping]] = ..., stars_matched: _Optional[int] = ..., remaining_s: _Optional[float] = ..., attempt: _Optional[int] = ..., bundle_id: _Optional[str] = ..., request_id: _Optional[str] = ..., failure: _Optional[_Union[FailureKind, str]] = ..., guidance: _Optional[_Union[Guidance, _Mapping]] = ...) -> None: ...
+
+class Guidance(_message.Message):
+    __slots__ = ("delta_azimuth_deg", "delta_elevation_deg", "too_fast", "target_azimuth_deg")
+    DELTA_AZIMUTH_DEG_FIELD_NUMBER: _ClassVar[int]
+    DELTA_ELEVATION_DEG_FIELD_NUMBER: _ClassVar[int]
+    TOO_FAST_FIELD_NUMBER: _ClassVar[int]
+    TARGET_AZIMUTH_DEG_FIELD_NUMBER: _ClassVar[int]
+    delta_azimuth_deg: float
+    delta_elevation_deg: float
+    too_fast: bool
+    target_azimuth_deg: float
+    def __init__(self, delta_azimuth_deg: _Optional[float] = ..., delta_elevation_deg: _Optional[float] = ..., too_fast: _Optional[bool] = ..., target_azimuth_deg: _Optional[float] = ...) -> None: ...
 
 class ImuBatch(_message.Message):
     __slots__ = ("header", "sensor", "t_ns", "gyro_rad_s", "accel_m_s2")
