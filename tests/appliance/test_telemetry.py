@@ -105,7 +105,7 @@ def test_slew_guidance_rides_on_the_state_message() -> None:
     from horizon_nav.appliance.service import state_message
 
     s = CaptureState(phase=Phase.SLEW, since_ns=5, capture_id="cap-1", attempt=1,
-                     message="turn left 30 deg", target_azimuth_rad=math.radians(350.0))  # fmt: skip
+                     message="turn left", target_azimuth_rad=math.radians(350.0))  # fmt: skip
     g = Guide("cap-1", math.radians(-30.0), math.radians(-40.0), too_fast=True)
     msg = state_message(s, make_header(DEVICE, 1, 10), guide=g)
     payload, _enc = encode(msg)  # validates

@@ -34,5 +34,6 @@ def test_batch_section_rows(tmp_path: Path) -> None:
     p.write_text(json.dumps(result))
     text = batch_section([p], commit="abc", machine="m", commands=["make bench-batch"])
     row = next(line for line in text.splitlines() if line.startswith("| gld100.tif"))
-    assert "| tdlt | before 3520ad0 | 10 | 10.0 % | 1.23 m | 9 m | 1.3 m | 120 ms | 7 | 8 ms |" in row
+    expected = "| tdlt | before 3520ad0 | 10 | 10.0 % | 1.23 m | 9 m | 1.3 m | 120 ms | 7 | 8 ms |"
+    assert expected in row
     assert "make bench-batch" in text
