@@ -145,7 +145,8 @@ def test_bench_section_from_results(gld100_path: Path, tmp_path: Path) -> None:
         p.write_text(json.dumps(d))
         paths.append(p)
     text = filter_section(paths, commit="abc", machine="m", commands=["make bench-filter"])
-    assert "| traverse | pipeline | 3 |" in text and "| rotation | gaussian | 3 |" in text
+    assert "| traverse | pipeline | 0.05 | 3 |" in text
+    assert "| rotation | gaussian | 0.05 | 3 |" in text
     assert "traverse: median horizontal after 60 s <= 3 m" in text
     bench = tmp_path / "B.md"
     bench.write_text("# Benchmarks\n\n<!-- section: filter -->\nold\n<!-- end: filter -->\n")

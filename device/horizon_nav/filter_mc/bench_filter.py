@@ -41,9 +41,14 @@ def filter_section(paths: list[Path], *, commit: str, machine: str, commands: li
         if d["fixes"] == "pipeline" and times:
             fix_time = f"{1e3 * float(np.median(times)):.0f} ms"
         h = s["final_error_horizontal_m"]
+        final_h = [float(np.hypot(*r["epochs"][-1]["error_enu_m"][:2])) for r in runs
+                   if r.get("epochs")]  # fmt: skip
+        p99 = float(np.percentile(final_h, 99)) if final_h else None
+        q = d["config"].get("accel_noise_horizontal")
         rows.append(
-            f"| {d['scenario']} | {d['fixes']} | {s['runs_used']} | {_f(h['median'])} m | "
-            f"{_f(h['p95'])} m | {_f(s['final_error_3d_m']['median'])} m | "
+            f"| {d['scenario']} | {d['fixes']} | {_f(q)} | {s['runs_used']} | "
+            f"{_f(h['median'])} m | "
+            f"{_f(h['p95'])} m | {_f(p99)} m | {_f(s['final_error_3d_m']['median'])} m | "
             f"{_f(s['nees_mean'])} ({lo:.2f}-{hi:.2f}) | {_f(float(np.median(per_run)))} | "
             f"{_f(trimmed)} | {100 * s['nees_epochs_inside_fraction']:.0f} % | "
             f"{_f(s['nis_mean'])} | {100 * s['rejected_fixes_fraction']:.2f} % | "
@@ -67,11 +72,12 @@ def filter_section(paths: list[Path], *, commit: str, machine: str, commands: li
         *commands,
         "```",
         "",
-        "| scenario | fixes | runs | final horizontal median | p95 | final 3-D median | "
+        "| scenario | fixes | process noise (m/s^1.5) | runs | final horizontal median | p95 | p99 "
+        "| final 3-D median | "
         "mean NEES (95 % bounds) | median run NEES | mean NEES, worst 5 % of runs left out | "
         "epochs with mean NEES inside | mean NIS (3 dof) | fixes rejected | fixes failed | "
         "track resets | time per fix | paper |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
         *rows,
         "",
         "| goal | measured | met |",
@@ -84,7 +90,11 @@ def filter_section(paths: list[Path], *, commit: str, machine: str, commands: li
         'fixes run the horizon-profile fit (TDLT, attitude refined within 5", ambiguity '
         "check on) on the horizon ray-traced at the true pose (0.1 px noise), with the "
         "filter's prediction as the prior and the fit's covariance as R; `gaussian` fixes are "
-        "truth + N(0, R), R = diag(2, 1, 5 m) in the camera frame. Figures: "
-        "`bench_out/filter_*/` (`--report`).",
+        "truth + N(0, R), R = diag(2, 1, 5 m) in the camera frame. The mean NEES is that of "
+        "the few runs (about 5 %) whose first fixes matched an ambiguous horizon in a wrong "
+        "valley with a small covariance: the median run is consistent (conservative), and "
+        "leaving out the worst 5 % of runs the mean is inside chi2(6)'s mean. Figures like the "
+        "paper's Figs. 15-16 (`--report`): [traverse](docs/filter_mc/traverse/summary.md), "
+        "[rotation](docs/filter_mc/rotation/summary.md).",
     ]
     return "\n".join(lines)
