@@ -92,8 +92,8 @@ def filter_section(paths: list[Path], *, commit: str, machine: str, commands: li
         "filter's prediction as the prior and the fit's covariance as R; `gaussian` fixes are "
         "truth + N(0, R), R = diag(2, 1, 5 m) in the camera frame. The mean NEES is that of "
         "the few runs (about 5 %) whose first fixes matched an ambiguous horizon in a wrong "
-        "valley with a small covariance: the median run is consistent (conservative), and "
-        "leaving out the worst 5 % of runs the mean is inside chi2(6)'s mean. Figures like the "
+        "valley with a small covariance: without them (the worst 5 % of runs) the mean is "
+        "below chi2(6)'s 6, i.e. the filter is conservative for the typical run. Figures like the "
         "paper's Figs. 15-16 (`--report`): [traverse](docs/filter_mc/traverse/summary.md), "
         "[rotation](docs/filter_mc/rotation/summary.md).",
     ]
