@@ -20,7 +20,7 @@ setup: ## install uv (if missing) and the locked Python environment
 	  python3 -m pip install --user --quiet --break-system-packages uv; }
 	$(UV) sync --frozen
 
-demo: setup ## the main job: built-in terrain -> horizon prediction -> plots in demo_out/
+demo: setup ## the main job: press to locate on simulated hardware (built-in terrain) -> demo_out/
 	$(RUN) horizon-nav demo --out demo_out
 
 test: setup lint typecheck pytest ## everything CI checks
