@@ -71,6 +71,10 @@ def build_service(
             ),
         )
         devices = sim_device.devices
+        if config.button.backend == "keyboard":  # press Enter in the terminal to locate
+            from horizon_nav.appliance.hal.button_keyboard import KeyboardButton
+
+            devices.button = KeyboardButton()
         setup = replace(
             setup,
             device_id=config.device.id,
