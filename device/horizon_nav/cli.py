@@ -159,6 +159,32 @@ def _add_device(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> Non
     )
 
 
+def _add_ground(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser(
+        "ground",
+        help="ground station: capture bundles into a Rerun recording",
+        formatter_class=_Formatter,
+        description=(
+            "Turn capture bundles into a Rerun recording for ground teams: the DEM around the "
+            "site as a shaded mesh (with --dem), each fix with its 3-sigma ellipsoid, the truth "
+            "when simulated, the camera with its horizon image and the extracted horizon on it, "
+            "on a 'capture' timeline. Open the .rrd with the Rerun viewer (`rerun FILE.rrd`). "
+            "The live Zenoh bridge is a later step."
+        ),
+        epilog="example:\n  horizon-nav ground --from-bundles demo_out/captures --record g.rrd",
+    )
+    p.add_argument(
+        "--from-bundles",
+        nargs="+",
+        type=Path,
+        required=True,
+        metavar="DIR",
+        help="bundle directories, or folders holding them",
+    )
+    p.add_argument("--dem", action="append", metavar="PATH", help="DEM for the terrain mesh")
+    p.add_argument("--record", type=Path, required=True, metavar="FILE.rrd", help="output")
+
+
 def _add_bench(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser(
         "bench",
@@ -409,6 +435,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_horizon(sub)
     _add_demo(sub)
     _add_device(sub)
+    _add_ground(sub)
     _add_bench(sub)
     _add_batch(sub)
     from horizon_nav.commands import filter_mc
@@ -463,6 +490,37 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     else:
         print(report)
     return 0 if out["ok"] else 1
+
+
+def _cmd_ground(args: argparse.Namespace) -> int:
+    from horizon_nav.ground.recording import bundles_to_rrd
+
+    terrain = None
+    if args.dem:
+        from horizon_nav.core.bundle import read_bundle
+        from horizon_nav.core.dem.site import load_site_terrain
+
+        first = next(
+            (
+                d
+                for p in args.from_bundles
+                for d in ([p] if (p / "bundle.json").exists() else sorted(p.glob("*/bundle.json")))
+            ),
+            None,
+        )
+        if first is not None:
+            b = read_bundle(first if first.is_dir() else first.parent)
+            terrain = load_site_terrain(
+                [Path(x) for x in args.dem],
+                lat_deg=b.info.prior.lat_deg,
+                lon_deg=b.info.prior.lon_deg,
+                radius_m=25_000.0,
+            )
+    out = bundles_to_rrd(list(args.from_bundles), args.record, terrain=terrain)
+    for line in out["broken"]:
+        print(f"skipped {line}", file=sys.stderr)
+    print(json.dumps({k: out[k] for k in ("recording", "bundles", "broken", "terrain_triangles")}))
+    return 0
 
 
 def _cmd_device(args: argparse.Namespace) -> int:
@@ -620,6 +678,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "horizon": _cmd_horizon,
         "demo": _cmd_demo,
         "device": _cmd_device,
+        "ground": _cmd_ground,
         "bench": _cmd_bench,
         "batch": _cmd_batch,
         "filter-mc": _cmd_filter_mc,

@@ -1,0 +1,254 @@
+"""Capture bundles (and the terrain around them) into a Rerun recording, for ground teams.
+
+Everything is drawn in one local metric frame: east-north-up in metres at ``origin`` (the
+first bundle's fix or prior), so the DEM mesh, the fixes with their 3-sigma ellipsoids, the
+truth and the camera share an axis system Rerun can orbit. Per bundle, on the ``capture``
+timeline (UTC): the fix, the truth when simulated, the camera (a pinhole at the capture pose
+when the attitude is known) with its horizon image, and the horizon extracted from that
+image drawn on it. Devices are told apart by entity path (``devices/<device_id>/...``).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from horizon_nav.core.bundle import Bundle, BundleError, read_bundle
+from horizon_nav.core.dem.terrain import Terrain
+from horizon_nav.core.frames import R_enu_from_body_radial, geodetic_to_body
+from horizon_nav.core.raytrace import terrain_heights
+
+log = logging.getLogger(__name__)
+F64 = NDArray[np.float64]
+
+
+class Origin:
+    """The local ENU frame: ``enu(p_body)`` -> metres east, north, up of ``p0``."""
+
+    def __init__(self, p0_body: F64) -> None:
+        self.p0 = np.asarray(p0_body, dtype=np.float64)
+        self.R = R_enu_from_body_radial(self.p0)
+
+    def enu(self, p_body: Any) -> F64:
+        out: F64 = (np.asarray(p_body, dtype=np.float64) - self.p0) @ self.R.T
+        return out
+
+
+def log_terrain(
+    rec: Any,
+    terrain: Terrain,
+    origin: Origin,
+    *,
+    lat_deg: float,
+    lon_deg: float,
+    radius_m: float = 20_000.0,
+    cells: int = 160,
+) -> int:
+    """A decimated, hill-shaded mesh of the DEM around the site (static). Returns the number
+    of triangles."""
+    import rerun as rr
+
+    r = float(terrain.body.mean_radius_m)
+    d_lat = math.degrees(radius_m / r)
+    d_lon = d_lat / max(math.cos(math.radians(lat_deg)), 1e-6)
+    lat = np.radians(np.linspace(lat_deg - d_lat, lat_deg + d_lat, cells))
+    lon = np.radians(np.linspace(lon_deg - d_lon, lon_deg + d_lon, cells))
+    LAT, LON = np.meshgrid(lat, lon, indexing="ij")
+    h, covered = terrain_heights(terrain, LAT.ravel(), LON.ravel())
+    h = np.where(covered & np.isfinite(h), h, np.nan)
+    if not np.isfinite(h).any():
+        raise ValueError("the DEM has no heights around the bundles' site")
+    h = np.where(np.isfinite(h), h, np.nanmin(h))
+    p = np.stack(
+        [
+            geodetic_to_body(a, b, c, terrain.body)
+            for a, b, c in zip(LAT.ravel(), LON.ravel(), h, strict=True)
+        ]
+    )
+    v = origin.enu(p)
+    k = np.arange(cells * cells).reshape(cells, cells)
+    a, b, c, d = k[:-1, :-1].ravel(), k[:-1, 1:].ravel(), k[1:, :-1].ravel(), k[1:, 1:].ravel()
+    tri = np.concatenate([np.stack([a, c, b], 1), np.stack([b, c, d], 1)])
+    z = v[:, 2].reshape(cells, cells)
+    gy, gx = np.gradient(z, 2 * radius_m / cells)
+    shade = np.clip(0.5 + 0.5 * (-(gx - gy) / np.sqrt(1 + gx**2 + gy**2)), 0.0, 1.0).ravel()
+    colors = (np.stack([shade, shade, shade * 0.95], 1) * 255).astype(np.uint8)
+    rr.log(
+        "terrain",
+        rr.Mesh3D(
+            vertex_positions=v.astype(np.float32), triangle_indices=tri, vertex_colors=colors
+        ),
+        static=True,
+        recording=rec,
+    )
+    return int(tri.shape[0])
+
+
+def _ellipsoid(cov_enu: F64) -> tuple[F64, F64]:
+    """(half sizes at 3 sigma, xyzw quaternion of the principal axes)."""
+    from scipy.spatial.transform import Rotation
+
+    w, V = np.linalg.eigh(0.5 * (cov_enu + cov_enu.T))
+    if np.linalg.det(V) < 0:
+        V[:, 0] *= -1
+    q = Rotation.from_matrix(V).as_quat()
+    return 3.0 * np.sqrt(np.maximum(w, 0.0)), q
+
+
+def log_bundle(rec: Any, bundle: Bundle, origin: Origin) -> dict[str, Any]:
+    """One capture on the ``capture`` timeline; returns what was logged (for the caller)."""
+    import rerun as rr
+
+    from horizon_nav.core.horizon.extract import HorizonExtraction, extract_horizon
+
+    info = bundle.info
+    dev = f"devices/{info.device_id}"
+    rec.set_time("capture", timestamp=info.horizon.t_ns * 1e-9)
+    logged: dict[str, Any] = {"bundle": info.bundle_id}
+    res = bundle.result or {}
+    if res.get("ok"):
+        p = origin.enu(res["position_body_m"])
+        rr.log(
+            f"{dev}/fix",
+            rr.Points3D([p], radii=[2.0], colors=[[40, 200, 80]], labels=[info.bundle_id]),
+            recording=rec,
+        )
+        cov = res.get("covariance_enu_m2")
+        if cov is not None:
+            half, q = _ellipsoid(np.asarray(cov, dtype=np.float64))
+            rr.log(
+                f"{dev}/fix/ellipsoid",
+                rr.Ellipsoids3D(
+                    centers=[p], half_sizes=[half], quaternions=[q], colors=[[40, 200, 80]]
+                ),
+                recording=rec,
+            )
+            rr.log(
+                f"{dev}/sigma_horizontal_m",
+                rr.Scalars(math.sqrt(max(float(np.trace(np.asarray(cov)[:2, :2])), 0.0))),
+                recording=rec,
+            )
+        stars = (res.get("stages") or {}).get("stars") or {}
+        if "matched" in stars:
+            rr.log(f"{dev}/stars_matched", rr.Scalars(float(stars["matched"])), recording=rec)
+        logged["fix_enu_m"] = p
+    else:
+        rr.log(
+            f"{dev}/log",
+            rr.TextLog(f"{info.bundle_id}: no fix: {res.get('reason')}"),
+            recording=rec,
+        )
+    truth = bundle.truth or {}
+    cam_pos = None
+    if "p_body_m" in truth:
+        t = origin.enu(truth["p_body_m"])
+        rr.log(f"{dev}/truth", rr.Points3D([t], radii=[2.0], colors=[[230, 60, 60]]), recording=rec)
+        logged["truth_enu_m"] = t
+        cam_pos = t
+    elif "fix_enu_m" in logged:
+        cam_pos = logged["fix_enu_m"]
+    cam = info.camera
+    if cam_pos is not None:
+        R_cb = truth.get("R_cam_from_body_horizon")
+        if R_cb is not None:
+            R_enu_cam = origin.R @ np.asarray(R_cb, dtype=np.float64).T  # cam axes in ENU
+            rr.log(
+                f"{dev}/camera",
+                rr.Transform3D(translation=cam_pos, mat3x3=R_enu_cam),
+                recording=rec,
+            )
+        else:
+            rr.log(f"{dev}/camera", rr.Transform3D(translation=cam_pos), recording=rec)
+        rr.log(
+            f"{dev}/camera/image",
+            rr.Pinhole(
+                focal_length=[cam.fx_px, cam.fy_px],
+                principal_point=[cam.cx_px, cam.cy_px],
+                width=cam.width_px,
+                height=cam.height_px,
+            ),
+            recording=rec,
+        )
+    img = bundle.horizon
+    scale = float(np.percentile(img, 99.5)) or 1.0
+    rr.log(
+        f"{dev}/camera/image",
+        rr.Image((np.clip(img / scale, 0, 1) * 255).astype(np.uint8)),
+        recording=rec,
+    )
+    ext = extract_horizon(img, camera=cam)
+    if isinstance(ext, HorizonExtraction):
+        uv = np.asarray(ext.uv_px, dtype=np.float32)
+        rr.log(
+            f"{dev}/camera/image/observed",
+            rr.Points2D(uv, radii=[1.0], colors=[[255, 200, 0]]),
+            recording=rec,
+        )
+        logged["observed_points"] = int(uv.shape[0])
+    return logged
+
+
+def bundles_to_rrd(
+    paths: list[Path],
+    out: Path,
+    *,
+    terrain: Terrain | None = None,
+    application_id: str = "horizon-nav-ground",
+) -> dict[str, Any]:
+    """Read every bundle under ``paths`` (bundle directories or folders of them), write the
+    recording to ``out``. Unreadable bundles are listed in the result, not fatal."""
+    import rerun as rr
+
+    dirs: list[Path] = []
+    for p in paths:
+        p = Path(p)
+        if (p / "bundle.json").exists():
+            dirs.append(p)
+        elif p.is_dir():
+            dirs.extend(sorted(q for q in p.iterdir() if (q / "bundle.json").exists()))
+        else:
+            raise FileNotFoundError(f"{p}: not a bundle or a folder of bundles")
+    bundles, broken = [], []
+    for d in dirs:
+        try:
+            bundles.append(read_bundle(d))
+        except BundleError as exc:
+            broken.append(f"{d}: {exc}")
+    if not bundles:
+        raise BundleError(
+            f"no readable capture bundle in {', '.join(map(str, paths))}"
+            + (f" ({len(broken)} broken)" if broken else "")
+        )
+    bundles.sort(key=lambda b: b.info.horizon.t_ns)
+    first = bundles[0]
+    anchor = (first.result or {}).get("position_body_m") or (first.truth or {}).get("p_body_m")
+    if anchor is None:
+        pr = first.info.prior
+        body = terrain.body if terrain is not None else None
+        if body is None:
+            from horizon_nav.core.bodies import EARTH, MOON
+
+            body = MOON if first.info.body == "moon" else EARTH
+        anchor = geodetic_to_body(math.radians(pr.lat_deg), math.radians(pr.lon_deg), 0.0, body)
+    origin = Origin(np.asarray(anchor, dtype=np.float64))
+    rec = rr.RecordingStream(application_id)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    rec.save(str(out))
+    triangles = 0
+    if terrain is not None:
+        pr = first.info.prior
+        triangles = log_terrain(rec, terrain, origin, lat_deg=pr.lat_deg, lon_deg=pr.lon_deg)
+    logged = [log_bundle(rec, b, origin) for b in bundles]
+    rec.flush()
+    return {
+        "recording": str(out),
+        "bundles": len(logged),
+        "broken": broken,
+        "terrain_triangles": triangles,
+        "logged": logged,
+    }

@@ -1,0 +1,79 @@
+"""Capture bundles into a Rerun recording, read back with rerun's own reader."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from horizon_nav.cli import main
+from horizon_nav.core.bundle import read_bundle, write_result
+
+
+@pytest.fixture(scope="module")
+def solved_bundle(gld100_path: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("ground") / "capture"
+    assert main(["simulate", "--dem", str(gld100_path), "--lat", "25.5", "--lon", "30.5",
+                 "--azimuth-deg", "282", "--imu", "tactical", "--out", str(out)]) == 0  # fmt: skip
+    assert main(["locate", str(out), "--dem", str(gld100_path), "--json"]) in (0, 1)
+    return out
+
+
+def _entities(rrd: Path) -> dict[str, list[str]]:
+    import rerun.chunk as rc
+
+    seen: dict[str, list[str]] = {}
+    for chunk in rc.RrdReader(str(rrd)).stream():
+        batch = chunk.to_record_batch()
+        seen.setdefault(str(chunk.entity_path), []).extend(batch.schema.names)
+    return seen
+
+
+def test_from_bundles_writes_terrain_fix_truth_camera_and_points(
+    solved_bundle: Path, gld100_path: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rrd = tmp_path / "ground.rrd"
+    code = main(["ground", "--from-bundles", str(solved_bundle), "--dem", str(gld100_path),
+                 "--record", str(rrd)])  # fmt: skip
+    assert code == 0, capsys.readouterr().err
+    assert rrd.stat().st_size > 10_000
+    ents = _entities(rrd)
+    assert "Mesh3D:vertex_positions" in ents["/terrain"]
+    assert "Points3D:positions" in ents["/devices/sim/truth"]
+    assert "Image:buffer" in ents["/devices/sim/camera/image"]
+    assert "Pinhole:image_from_camera" in ents["/devices/sim/camera/image"]
+    assert "Points2D:positions" in ents["/devices/sim/camera/image/observed"]
+    if read_bundle(solved_bundle).result["ok"]:  # type: ignore[index]
+        assert "Ellipsoids3D:half_sizes" in ents["/devices/sim/fix/ellipsoid"]
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert out["bundles"] == 1 and out["broken"] == []
+
+
+def test_a_failed_fix_and_a_broken_bundle_are_reported_not_fatal(
+    solved_bundle: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import shutil
+
+    root = tmp_path / "captures"
+    root.mkdir()
+    good = root / "a"
+    shutil.copytree(solved_bundle, good)
+    write_result(good, {"ok": False, "reason": "solve: test"})
+    broken = root / "b"
+    shutil.copytree(solved_bundle, broken)
+    (broken / "star.png").write_bytes(b"not a png")
+    rrd = tmp_path / "g.rrd"
+    assert main(["ground", "--from-bundles", str(root), "--record", str(rrd)]) == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert out["bundles"] == 1 and len(out["broken"]) == 1 and "star.png" in out["broken"][0]
+    assert "TextLog:text" in _entities(rrd)["/devices/sim/log"]
+
+
+def test_nothing_readable_is_a_clear_error(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (tmp_path / "empty").mkdir()
+    assert main(["ground", "--from-bundles", str(tmp_path / "empty"), "--record",
+                 str(tmp_path / "x.rrd")]) == 2  # fmt: skip
+    assert "no readable capture bundle" in capsys.readouterr().err
