@@ -168,21 +168,42 @@ def _add_ground(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> Non
             "Turn capture bundles into a Rerun recording for ground teams: the DEM around the "
             "site as a shaded mesh (with --dem), each fix with its 3-sigma ellipsoid, the truth "
             "when simulated, the camera with its horizon image and the extracted horizon on it, "
-            "on a 'capture' timeline. Open the .rrd with the Rerun viewer (`rerun FILE.rrd`). "
-            "The live Zenoh bridge is a later step."
+            "on a 'capture' timeline; or, live (without --from-bundles), every device's Zenoh "
+            "streams as they arrive (state, fixes, EKF track and sigma, images, health). Open a "
+            ".rrd with the Rerun viewer (`rerun FILE.rrd`)."
         ),
-        epilog="example:\n  horizon-nav ground --from-bundles demo_out/captures --record g.rrd",
+        epilog=(
+            "examples:\n  horizon-nav ground --from-bundles demo_out/captures --record g.rrd\n"
+            "  horizon-nav ground --connect tcp/127.0.0.1:7447 --record live.rrd  "
+            "# while `horizon-nav demo` runs"
+        ),
     )
     p.add_argument(
         "--from-bundles",
         nargs="+",
         type=Path,
-        required=True,
         metavar="DIR",
-        help="bundle directories, or folders holding them",
+        help="offline: bundle directories, or folders holding them",
     )
     p.add_argument("--dem", action="append", metavar="PATH", help="DEM for the terrain mesh")
-    p.add_argument("--record", type=Path, required=True, metavar="FILE.rrd", help="output")
+    p.add_argument(
+        "--connect",
+        default="tcp/127.0.0.1:7447",
+        metavar="ENDPOINT",
+        help="live: the Zenoh endpoint of a device or router",
+    )
+    p.add_argument(
+        "--record",
+        type=Path,
+        metavar="FILE.rrd",
+        help="write the recording here (default: spawn the Rerun viewer)",
+    )
+    p.add_argument(
+        "--duration-s",
+        type=float,
+        metavar="S",
+        help="live: stop after this long (default: until Ctrl-C)",
+    )
 
 
 def _add_bench(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -493,8 +514,12 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _cmd_ground(args: argparse.Namespace) -> int:
+    if not args.from_bundles:
+        return _ground_live(args)
     from horizon_nav.ground.recording import bundles_to_rrd
 
+    if args.record is None:
+        raise ValueError("--from-bundles needs --record FILE.rrd")
     terrain = None
     if args.dem:
         from horizon_nav.core.bundle import read_bundle
@@ -520,6 +545,50 @@ def _cmd_ground(args: argparse.Namespace) -> int:
     for line in out["broken"]:
         print(f"skipped {line}", file=sys.stderr)
     print(json.dumps({k: out[k] for k in ("recording", "bundles", "broken", "terrain_triangles")}))
+    return 0
+
+
+def _ground_live(args: argparse.Namespace) -> int:
+    import signal
+    import threading
+
+    import rerun as rr
+    import zenoh
+
+    from horizon_nav.appliance.config import ZenohSection
+    from horizon_nav.appliance.telemetry import zenoh_config
+    from horizon_nav.ground.bridge import run_bridge
+
+    rec = rr.RecordingStream("horizon-nav-ground")
+    if args.record is not None:
+        args.record.parent.mkdir(parents=True, exist_ok=True)
+        rec.save(str(args.record))
+    else:
+        rec.spawn()
+    session = zenoh.open(zenoh_config(ZenohSection(listen=(), connect=(args.connect,))))
+    stop = threading.Event()
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, lambda *_: stop.set())
+    timer = None
+    if args.duration_s is not None:
+        timer = threading.Timer(args.duration_s, stop.set)
+        timer.start()
+    try:
+        bridge = run_bridge(session, rec, stop)
+    finally:
+        if timer is not None:
+            timer.cancel()
+        session.close()
+        rec.flush()
+    print(
+        json.dumps(
+            {
+                "recording": None if args.record is None else str(args.record),
+                "received": bridge.received,
+                "malformed": bridge.malformed,
+            }
+        )
+    )
     return 0
 
 

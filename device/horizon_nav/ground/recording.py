@@ -245,6 +245,7 @@ def bundles_to_rrd(
         triangles = log_terrain(rec, terrain, origin, lat_deg=pr.lat_deg, lon_deg=pr.lon_deg)
     logged = [log_bundle(rec, b, origin) for b in bundles]
     rec.flush()
+    rec.disconnect()  # finish the file
     return {
         "recording": str(out),
         "bundles": len(logged),
