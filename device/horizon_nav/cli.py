@@ -557,14 +557,15 @@ def _ground_live(args: argparse.Namespace) -> int:
 
     from horizon_nav.appliance.config import ZenohSection
     from horizon_nav.appliance.telemetry import zenoh_config
+    from horizon_nav.ground.blueprint import ground_blueprint
     from horizon_nav.ground.bridge import run_bridge
 
     rec = rr.RecordingStream("horizon-nav-ground")
     if args.record is not None:
         args.record.parent.mkdir(parents=True, exist_ok=True)
-        rec.save(str(args.record))
+        rec.save(str(args.record), default_blueprint=ground_blueprint())
     else:
-        rec.spawn()
+        rec.spawn(default_blueprint=ground_blueprint())
     session = zenoh.open(zenoh_config(ZenohSection(listen=(), connect=(args.connect,))))
     stop = threading.Event()
     if threading.current_thread() is threading.main_thread():

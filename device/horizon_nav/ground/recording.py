@@ -236,9 +236,11 @@ def bundles_to_rrd(
             body = MOON if first.info.body == "moon" else EARTH
         anchor = geodetic_to_body(math.radians(pr.lat_deg), math.radians(pr.lon_deg), 0.0, body)
     origin = Origin(np.asarray(anchor, dtype=np.float64))
+    from horizon_nav.ground.blueprint import ground_blueprint
+
     rec = rr.RecordingStream(application_id)
     out.parent.mkdir(parents=True, exist_ok=True)
-    rec.save(str(out))
+    rec.save(str(out), default_blueprint=ground_blueprint())
     triangles = 0
     if terrain is not None:
         pr = first.info.prior
