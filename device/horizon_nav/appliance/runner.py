@@ -276,7 +276,8 @@ class CaptureRunner:
         rate = float(np.linalg.norm(samples.gyro_rad_s[-1]))
         k = round(math.degrees(pointing.azimuth_rad)) % 360
         return SlewUpdate(cid, pointing.azimuth_rad, pointing.elevation_rad, rate,
-                          horizon_elevation_rad=float(self._horizon_el[k]))  # fmt: skip
+                          horizon_elevation_rad=float(self._horizon_el[k]),
+                          roll_rad=pointing.roll_rad)  # fmt: skip
 
     def _save(self, capture_id: str) -> None:
         star, horizon = self.frames["star"], self.frames["horizon"]

@@ -62,6 +62,9 @@ def state_message(s: CaptureState, header: pb.Header, request_id: str = "",
         msg.guidance.delta_elevation_deg = math.degrees(guide.delta_elevation_rad)
         msg.guidance.too_fast = guide.too_fast
         msg.guidance.target_azimuth_deg = math.degrees(s.target_azimuth_rad) % 360.0
+        msg.guidance.azimuth_deg = math.degrees(guide.azimuth_rad) % 360.0
+        msg.guidance.elevation_deg = math.degrees(guide.elevation_rad)
+        msg.guidance.roll_deg = math.degrees(guide.roll_rad)
     return msg
 
 

@@ -99,6 +99,12 @@ def _state(c: _Checker, m: pb.State) -> None:
         c.finite("guidance.delta_elevation_deg", g.delta_elevation_deg, low=-180.0)
         c.finite("guidance.target_azimuth_deg", g.target_azimuth_deg, low=0.0)
         c.require(g.target_azimuth_deg < 360.0, "guidance.target_azimuth_deg not in [0, 360)")
+        c.finite("guidance.azimuth_deg", g.azimuth_deg, low=0.0)
+        c.require(g.azimuth_deg < 360.0, "guidance.azimuth_deg not in [0, 360)")
+        c.finite("guidance.elevation_deg", g.elevation_deg, low=-90.0)
+        c.require(g.elevation_deg <= 90.0, "guidance.elevation_deg above 90")
+        c.finite("guidance.roll_deg", g.roll_deg, low=-180.0)
+        c.require(g.roll_deg <= 180.0, "guidance.roll_deg above 180")
     if m.state == pb.CAPTURE_STATE_FAILED:
         c.require(m.failure != pb.FAILURE_KIND_NONE, "state FAILED without a failure kind")
     elif m.state in pb.CaptureState.values():

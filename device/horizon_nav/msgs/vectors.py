@@ -115,7 +115,8 @@ def build_vectors() -> dict[str, dict[str, Message]]:
             message="slow down: turn left 30 deg, tilt down 40 deg", since_t_ns=T0 + 4 * SEC,
             stars_matched=42, attempt=1, bundle_id="hn-0001-20260308T200001Z",
             guidance=pb.Guidance(delta_azimuth_deg=-30.0, delta_elevation_deg=-40.0,
-                                 too_fast=True, target_azimuth_deg=350.0),
+                                 too_fast=True, target_azimuth_deg=350.0, azimuth_deg=20.0,
+                                 elevation_deg=45.5, roll_deg=-3.25),
         ),
     }  # fmt: skip
 

@@ -320,7 +320,7 @@ def _slew(
     too_fast = event.rate_rad_s > o.max_slew_rate_rad_s
     in_view = abs(d_el) <= o.view_tolerance_rad and abs(d_az) <= o.azimuth_tolerance_rad
     steady = event.rate_rad_s <= o.settle_rate_rad_s
-    guide = Guide(cid, d_az, d_el, too_fast)
+    guide = Guide(cid, d_az, d_el, too_fast, event.azimuth_rad, event.elevation_rad, event.roll_rad)
     if in_view and steady:
         since = state.settled_since_ns if state.settled_since_ns is not None else now_ns
         if now_ns - since >= o.settle_s * NS:

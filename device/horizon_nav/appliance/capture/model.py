@@ -133,6 +133,7 @@ class SlewUpdate:
     elevation_rad: float
     rate_rad_s: float
     horizon_elevation_rad: float | None = None
+    roll_rad: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -188,6 +189,9 @@ class Guide:
     delta_azimuth_rad: float  # turn right (positive) / left
     delta_elevation_rad: float  # tilt up (positive) / down
     too_fast: bool = False
+    azimuth_rad: float = 0.0  # where the boresight points now (the GUI's artificial horizon)
+    elevation_rad: float = 0.0
+    roll_rad: float = 0.0
 
 
 @dataclass(frozen=True)

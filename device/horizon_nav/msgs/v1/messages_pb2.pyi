@@ -152,16 +152,22 @@ class State(_message.Message):
     def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., state: _Optional[_Union[CaptureState, str]] = ..., message: _Optional[str] = ..., since_t_ns: _Optional[int] = ..., exposure: _Optional[_Union[Exposure, _Mapping]] = ..., stars_matched: _Optional[int] = ..., remaining_s: _Optional[float] = ..., attempt: _Optional[int] = ..., bundle_id: _Optional[str] = ..., request_id: _Optional[str] = ..., failure: _Optional[_Union[FailureKind, str]] = ..., guidance: _Optional[_Union[Guidance, _Mapping]] = ...) -> None: ...
 
 class Guidance(_message.Message):
-    __slots__ = ("delta_azimuth_deg", "delta_elevation_deg", "too_fast", "target_azimuth_deg")
+    __slots__ = ("delta_azimuth_deg", "delta_elevation_deg", "too_fast", "target_azimuth_deg", "azimuth_deg", "elevation_deg", "roll_deg")
     DELTA_AZIMUTH_DEG_FIELD_NUMBER: _ClassVar[int]
     DELTA_ELEVATION_DEG_FIELD_NUMBER: _ClassVar[int]
     TOO_FAST_FIELD_NUMBER: _ClassVar[int]
     TARGET_AZIMUTH_DEG_FIELD_NUMBER: _ClassVar[int]
+    AZIMUTH_DEG_FIELD_NUMBER: _ClassVar[int]
+    ELEVATION_DEG_FIELD_NUMBER: _ClassVar[int]
+    ROLL_DEG_FIELD_NUMBER: _ClassVar[int]
     delta_azimuth_deg: float
     delta_elevation_deg: float
     too_fast: bool
     target_azimuth_deg: float
-    def __init__(self, delta_azimuth_deg: _Optional[float] = ..., delta_elevation_deg: _Optional[float] = ..., too_fast: _Optional[bool] = ..., target_azimuth_deg: _Optional[float] = ...) -> None: ...
+    azimuth_deg: float
+    elevation_deg: float
+    roll_deg: float
+    def __init__(self, delta_azimuth_deg: _Optional[float] = ..., delta_elevation_deg: _Optional[float] = ..., too_fast: _Optional[bool] = ..., target_azimuth_deg: _Optional[float] = ..., azimuth_deg: _Optional[float] = ..., elevation_deg: _Optional[float] = ..., roll_deg: _Optional[float] = ...) -> None: ...
 
 class ImuBatch(_message.Message):
     __slots__ = ("header", "sensor", "t_ns", "gyro_rad_s", "accel_m_s2")
