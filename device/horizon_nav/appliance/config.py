@@ -62,7 +62,7 @@ class ImuSection:
     backend: str = "icm42688"  # icm42688 | serial | depthai | sim | replay
     i2c_bus: int = 1
     i2c_address: int = 0x68
-    serial_port: str = "/dev/ttyAMA0"
+    serial_port: str = "/dev/ttyUSB0"  # an external serial IMU (USB adapter)
     baud: int = 921600
     rate_hz: float = 200.0
     sim_profile: str = "mems"  # mems | tactical
@@ -90,9 +90,26 @@ class ButtonSection:
 
 
 @dataclass(frozen=True)
+class IndicatorSection:
+    """Status LEDs and buzzer on GPIO lines (BCM numbers of the carrier board's pin map)."""
+
+    backend: str = "gpio"  # gpio | sim
+    chip: str = "/dev/gpiochip0"
+    led_line: int = 27  # green status LED
+    led_error_line: int | None = 23  # red error LED (None: not fitted)
+    buzzer_line: int | None = 22  # active buzzer (None: not fitted)
+
+    def validate(self) -> None:
+        _choice("indicator.backend", self.backend, ("gpio", "sim"))
+        lines = [x for x in (self.led_line, self.led_error_line, self.buzzer_line) if x is not None]
+        if len(set(lines)) != len(lines) or any(not 0 <= x <= 53 for x in lines):
+            raise ValueError("indicator lines must be distinct BCM GPIO numbers within 0..53")
+
+
+@dataclass(frozen=True)
 class GnssSection:
     backend: str = "none"  # none | nmea
-    serial_port: str = "/dev/ttyUSB0"
+    serial_port: str = "/dev/ttyAMA0"  # the carrier board's GNSS connector (UART0)
     baud: int = 9600
 
     def validate(self) -> None:
@@ -156,6 +173,7 @@ class DeviceConfig:
     camera: CameraSection = field(default_factory=CameraSection)
     imu: ImuSection = field(default_factory=ImuSection)
     button: ButtonSection = field(default_factory=ButtonSection)
+    indicator: IndicatorSection = field(default_factory=IndicatorSection)
     gnss: GnssSection = field(default_factory=GnssSection)
     storage: StorageSection = field(default_factory=StorageSection)
     zenoh: ZenohSection = field(default_factory=ZenohSection)

@@ -83,6 +83,18 @@ def open_gnss(config: DeviceConfig) -> Gnss | None:
 
 
 def open_indicator(config: DeviceConfig) -> Indicator:
-    from horizon_nav.appliance.hal.indicator_gpio import GpioIndicator
+    i = config.indicator
+    if i.backend == "sim":
+        from horizon_nav.appliance.hal.indicator_sim import SimIndicator
 
-    return GpioIndicator()
+        return SimIndicator()
+    from horizon_nav.appliance.hal.indicator_gpio import GpioIndicator, GpioIndicatorOptions
+
+    return GpioIndicator(
+        GpioIndicatorOptions(
+            chip_path=i.chip,
+            led_line=i.led_line,
+            led_error_line=i.led_error_line,
+            buzzer_line=i.buzzer_line,
+        )
+    )
