@@ -433,3 +433,14 @@ def test_closed_loop_capture_from_the_sim_backends_locates(
     e = E @ (np.asarray(result["position_body_m"]) - p_body)
     print(f"closed loop: fix error east {e[0]:.1f} m, north {e[1]:.1f} m, up {e[2]:.1f} m")
     assert math.hypot(e[0], e[1]) < 20.0
+    # The overlay: observed points, and the prediction at the fix lying on them.
+    hp = result["horizon_points"]
+    obs = np.asarray(hp["observed_uv_px"])
+    pred = np.array(hp["predicted_uv_px"], dtype=float)  # None -> nan
+    resid = np.array(hp["residual_px"], dtype=float)
+    assert obs.shape == pred.shape and obs.shape[0] == len(hp["sigma_px"]) == resid.shape[0]
+    ok = np.isfinite(resid)
+    assert ok.mean() > 0.9
+    assert np.median(np.abs(resid[ok])) < 1.0  # px: the fit's residuals
+    assert np.abs(pred[ok, 0] - obs[ok, 0]).max() < 2.0  # in the pixel ray's vertical plane
+    assert np.median(np.abs(pred[ok, 1] - obs[ok, 1])) < 1.0

@@ -337,6 +337,9 @@ class CaptureRunner:
         if result.get("ok"):
             self._filter(bundle.info.horizon.t_ns, result)
         self.publish("fix", (bundle.info.bundle_id, result))
+        if result.get("horizon_points") is not None:
+            self.publish("horizon/points",
+                         (bundle.info.bundle_id, bundle.info.horizon.t_ns, result["horizon_points"]))  # fmt: skip
         self.events.append(Solved(capture_id, result))
 
     def _filter(self, t_ns: int, result: dict[str, Any]) -> None:
@@ -362,8 +365,10 @@ class CaptureRunner:
         self.publish("track", (s, outcome))
 
 
-def truth_error(truth: dict[str, Any], result: dict[str, Any]) -> dict[str, float]:
-    """Horizontal and vertical error of a fix against the simulated truth (ENU at the truth)."""
+def truth_error(truth: dict[str, Any], result: dict[str, Any]) -> dict[str, Any]:
+    """Horizontal and vertical error of a fix against the simulated truth (ENU at the truth),
+    and the true position (for the ground station's truth marker)."""
     p_true = np.asarray(truth["p_body_m"], dtype=np.float64)
     e = R_enu_from_body_radial(p_true) @ (np.asarray(result["position_body_m"]) - p_true)
-    return {"horizontal": float(math.hypot(e[0], e[1])), "vertical": float(e[2])}
+    return {"horizontal": float(math.hypot(e[0], e[1])), "vertical": float(e[2]),
+            "p_body_m": p_true.tolist()}  # fmt: skip

@@ -16,10 +16,13 @@ import threading
 import time
 from typing import Any
 
+import numpy as np
+
 from horizon_nav import __version__
 from horizon_nav.appliance.capture import CaptureState, Failure, Phase
 from horizon_nav.appliance.capture.model import Cancel, Guide, Press
 from horizon_nav.appliance.config import SCHEMA_VERSION, DeviceConfig
+from horizon_nav.appliance.forwarders import ImuForwarder, LogForwarder
 from horizon_nav.appliance.runner import CaptureRunner
 from horizon_nav.appliance.telemetry import Telemetry
 from horizon_nav.core.locate_bundle import BundlePrior
@@ -130,6 +133,13 @@ class TelemetryPublisher:
                 result, header=h, t_ns=self.clock.now_ns(), bundle_id=bundle_id,
                 request_id=self.request_id,
             )  # fmt: skip
+        if kind == "horizon/points":
+            bundle_id, t_ns, hp = payload
+            return Stream.HORIZON_POINTS, convert.horizon_points_from_arrays(
+                hp["observed_uv_px"], header=h, t_ns=t_ns, bundle_id=bundle_id,
+                sigma_px=hp.get("sigma_px"), uv_predicted_px=_nan_array(hp.get("predicted_uv_px")),
+                residual_px=_nan_array(hp.get("residual_px")),
+            )  # fmt: skip
         if kind == "track":
             state, outcome = payload
             if outcome is not None:
@@ -142,6 +152,11 @@ class TelemetryPublisher:
                 last=outcome, body=self.body,
             )  # fmt: skip
         return Stream.LOG, None
+
+
+def _nan_array(values: Any) -> Any:
+    """JSON lists with None for missing values as float arrays with NaN (None stays None)."""
+    return None if values is None else np.array(values, dtype=np.float64)
 
 
 def health_message(runner: CaptureRunner, pub: TelemetryPublisher, started: float,
@@ -206,16 +221,39 @@ def serve(
     if telemetry is not None:
         publish_config(telemetry, pub, config)
     pub("state", runner.state)
-    while not stop.is_set():
-        if telemetry is not None:
-            while not telemetry.commands.empty():
-                cmd = telemetry.commands.get_nowait()
-                handle_command(runner, pub, cmd.stream, cmd.message)
-        runner.poll()
-        if telemetry is not None and time.monotonic() - last_health >= health_every_s:
-            last_health = time.monotonic()
-            try:
-                telemetry.publish(Stream.HEALTH, health_message(runner, pub, started, telemetry))
-            except (MalformedMessage, OSError) as exc:
-                log.warning("health: %s", exc)
-        stop.wait(0.01)
+    imu_fwd = ImuForwarder(runner.recorder, runner.setup.imu_sensor)
+    logs = LogForwarder()
+    logs.install()
+    try:
+        while not stop.is_set():
+            if telemetry is not None:
+                while not telemetry.commands.empty():
+                    cmd = telemetry.commands.get_nowait()
+                    handle_command(runner, pub, cmd.stream, cmd.message)
+            runner.poll()
+            if telemetry is not None:
+                _forward(telemetry, pub, imu_fwd, logs)
+                if time.monotonic() - last_health >= health_every_s:
+                    last_health = time.monotonic()
+                    try:
+                        msg = health_message(runner, pub, started, telemetry)
+                        telemetry.publish(Stream.HEALTH, msg)
+                    except (MalformedMessage, OSError) as exc:
+                        log.warning("health: %s", exc)
+            stop.wait(0.01)
+    finally:
+        logs.uninstall()
+
+
+def _forward(telemetry: Telemetry, pub: TelemetryPublisher, imu_fwd: ImuForwarder,
+             logs: LogForwarder) -> None:  # fmt: skip
+    """The IMU batch when one is due, and the queued log records."""
+    try:
+        now = time.monotonic()
+        if imu_fwd.due(now) and (batch := imu_fwd.batch(now, pub.header)) is not None:
+            telemetry.publish(Stream.IMU, batch)
+        for rec in logs.drain(pub.header):
+            telemetry.publish(Stream.LOG, rec)
+    except (MalformedMessage, OSError) as exc:
+        pub.errors += 1
+        log.debug("forwarding: %s", exc)

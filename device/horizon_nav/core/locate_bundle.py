@@ -9,6 +9,11 @@
 
 A stage that fails stops the pipeline with its reason (``{"ok": false, "reason": ...}``); the
 stages that ran keep their diagnostics. core reads no clock: pass ``timer``.
+
+Once the horizon is extracted, ``horizon_points`` holds the observed pixels and their sigma;
+after a fix also the horizon predicted at the fix in each observed pixel's vertical plane and
+the signed residual across it (None where there is no prediction): what the GUI and the
+ground station overlay on the image.
 """
 
 from __future__ import annotations
@@ -36,6 +41,8 @@ from horizon_nav.core.imu import (
 from horizon_nav.core.locate import LocateFix
 from horizon_nav.core.locate_profile import ProfileLocateOptions, Solver, locate_profile
 from horizon_nav.core.profile_fit import ProfileFitOptions
+from horizon_nav.core.profile_fit.normals import curve_normals
+from horizon_nav.core.profile_fit.residuals import profile_residuals
 from horizon_nav.core.raytrace import terrain_heights
 from horizon_nav.core.stars import StarAttitude, load_star_database, solve_star_attitude
 from horizon_nav.core.stars.frames import R_body_from_icrs
@@ -77,12 +84,17 @@ def locate_bundle(
         if timer:
             elapsed[name] = timer() - t0
 
+    points: dict[str, Any] | None = None
+
     def failed(reason: str) -> dict[str, Any]:
         if timer:
             elapsed["total"] = timer() - t_all
-        return {"ok": False, "reason": reason, "lat_deg": None, "lon_deg": None,
-                "height_m": None, "position_body_m": None, "covariance_enu_m2": None,
-                "stages": stages, "elapsed_s": elapsed}  # fmt: skip
+        out = {"ok": False, "reason": reason, "lat_deg": None, "lon_deg": None,
+               "height_m": None, "position_body_m": None, "covariance_enu_m2": None,
+               "stages": stages, "elapsed_s": elapsed}  # fmt: skip
+        if points is not None:
+            out["horizon_points"] = points
+        return out
 
     # 1. stars
     t0 = timer() if timer else 0.0
@@ -136,6 +148,7 @@ def locate_bundle(
         "points": ext.n_points,
         "median_sigma_px": float(np.median(ext.sigma_px)),
     }
+    points = {"observed_uv_px": ext.uv_px.tolist(), "sigma_px": ext.sigma_px.tolist()}
 
     # 4. solve
     t0 = timer() if timer else 0.0
@@ -166,6 +179,7 @@ def locate_bundle(
         "track_body_m": [s.position_body_m.tolist() for s in fix.steps],
         "prior_body_m": p_prior.tolist(),
     }
+    points.update(_predicted_points(terrain, cam, fix, ext.uv_px, options))
     if timer:
         elapsed["total"] = timer() - t_all
     return {
@@ -180,4 +194,27 @@ def locate_bundle(
         else fix.covariance_enu_m2.tolist(),
         "stages": stages,
         "elapsed_s": elapsed,
+        "horizon_points": points,
+        "R_cam_from_body": np.asarray(fix.pose.R_cam_from_body).tolist(),
+        "camera": {"fx_px": cam.fx_px, "fy_px": cam.fy_px, "cx_px": cam.cx_px,
+                   "cy_px": cam.cy_px, "width_px": cam.width_px, "height_px": cam.height_px},
     }
+
+
+def _predicted_points(terrain: Terrain, cam: Any, fix: LocateFix, uv: F64,
+                      options: ProfileLocateOptions) -> dict[str, Any]:  # fmt: skip
+    """The horizon predicted at the fix along the observed pixels, and the residuals."""
+    R = np.asarray(fix.pose.R_cam_from_body)
+    p = np.asarray(fix.position_body_m)
+    res = profile_residuals(terrain, cam, R, p, uv, curve_normals(uv), options.fit.horizon)
+    pred = cam.project((res.points_body - p) @ R.T)
+    pred[~res.ok] = np.nan
+    r = np.where(res.ok, res.r_px, np.nan)
+    return {"predicted_uv_px": _json_floats(pred), "residual_px": _json_floats(r)}
+
+
+def _json_floats(a: F64) -> list[Any]:
+    """Nested lists with None for NaN (strict JSON has no NaN)."""
+    obj = np.asarray(a, dtype=object)
+    obj[~np.isfinite(np.asarray(a, dtype=np.float64))] = None
+    return obj.tolist()  # type: ignore[no-any-return]

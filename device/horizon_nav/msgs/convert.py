@@ -141,6 +141,17 @@ def fix_from_locate_result(
     if truth is not None:
         fix.truth_error.horizontal_m = float(truth["horizontal"])
         fix.truth_error.vertical_m = float(truth["vertical"])
+        if truth.get("p_body_m") is not None:
+            fix.truth_error.truth_position_body_m.extend(
+                _floats("truth_error_m.p_body_m", truth["p_body_m"], 3))
+    if ok and result.get("R_cam_from_body") is not None:
+        fix.r_cam_from_body.extend(_floats("R_cam_from_body", result["R_cam_from_body"], 9))
+    cam = result.get("camera")
+    if cam is not None:
+        fix.camera.CopyFrom(pb.PinholeIntrinsics(
+            fx_px=float(cam["fx_px"]), fy_px=float(cam["fy_px"]), cx_px=float(cam["cx_px"]),
+            cy_px=float(cam["cy_px"]), width_px=int(cam["width_px"]),
+            height_px=int(cam["height_px"])))  # fmt: skip
     return _checked(fix)
 
 

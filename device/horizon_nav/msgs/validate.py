@@ -195,12 +195,27 @@ def _fix(c: _Checker, m: pb.Fix) -> None:
         if m.covariance_enu_m2:
             _covariance(c, "covariance_enu_m2", m.covariance_enu_m2, 3)
         c.require(m.failure == pb.FAILURE_KIND_NONE, "ok with a failure kind")
+        c.length("r_cam_from_body", m.r_cam_from_body, [0, 9])
+        if m.r_cam_from_body:
+            c.values("r_cam_from_body", m.r_cam_from_body)
+            R = [m.r_cam_from_body[3 * i : 3 * i + 3] for i in range(3)]
+            worst = max(abs(sum(R[i][k] * R[j][k] for k in range(3)) - (i == j))
+                        for i in range(3) for j in range(3))  # fmt: skip
+            c.require(worst < 1e-6, f"r_cam_from_body is not a rotation (R R^T off by {worst:.1e})")
     else:
         c.require(m.reason != "", "not ok and no reason")
         c.require(m.failure != pb.FAILURE_KIND_NONE, "not ok without a failure kind")
         c.require(not any(geodetic), "not ok but has a position (lat_deg, lon_deg, height_m)")
         c.length("position_body_m", m.position_body_m, [0])
         c.length("covariance_enu_m2", m.covariance_enu_m2, [0])
+        c.length("r_cam_from_body", m.r_cam_from_body, [0])
+    if m.HasField("camera"):
+        k = m.camera
+        for name in ("fx_px", "fy_px"):
+            c.finite(f"camera.{name}", getattr(k, name), low=1e-9)
+        c.finite("camera.cx_px", k.cx_px)
+        c.finite("camera.cy_px", k.cy_px)
+        c.require(k.width_px > 0 and k.height_px > 0, "camera width_px / height_px is 0")
     for i, e in enumerate(m.elapsed):
         c.require(e.stage != "", f"elapsed[{i}].stage is empty")
         c.finite(f"elapsed[{i}].elapsed_s ({e.stage})", e.elapsed_s, low=0.0)
@@ -209,6 +224,8 @@ def _fix(c: _Checker, m: pb.Fix) -> None:
     if m.HasField("truth_error"):
         c.finite("truth_error.horizontal_m", m.truth_error.horizontal_m, low=0.0)
         c.finite("truth_error.vertical_m", m.truth_error.vertical_m)
+        c.length("truth_error.truth_position_body_m", m.truth_error.truth_position_body_m, [0, 3])
+        c.values("truth_error.truth_position_body_m", m.truth_error.truth_position_body_m)
 
 
 def _track(c: _Checker, m: pb.Track) -> None:

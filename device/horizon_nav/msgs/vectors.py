@@ -189,7 +189,11 @@ def build_vectors() -> dict[str, dict[str, Message]]:
                      pb.StageElapsed(stage="total", elapsed_s=3.033)],
             bundle_id="hn-0001-20260308T200001Z", request_id="gui-7", stars_matched=23,
             horizon_points=1456, rms_px=0.31, truth_error=pb.TruthError(horizontal_m=1.75,
-                                                                       vertical_m=-0.5),
+                                                                       vertical_m=-0.5,
+                truth_position_body_m=[1346320.0, 790511.0, 747006.25]),
+            r_cam_from_body=[0.0, 1.0, 0.0, 0.0, 0.0, -1.0, -1.0, 0.0, 0.0],
+            camera=pb.PinholeIntrinsics(fx_px=1910.5, fy_px=1911.25, cx_px=511.5, cy_px=383.5,
+                                        width_px=1024, height_px=768),
         ),
         "failed_horizon": pb.Fix(
             header=_header(9, T0 + 11 * SEC), ok=False,

@@ -252,15 +252,17 @@ class StageElapsed(_message.Message):
     def __init__(self, stage: _Optional[str] = ..., elapsed_s: _Optional[float] = ...) -> None: ...
 
 class TruthError(_message.Message):
-    __slots__ = ("horizontal_m", "vertical_m")
+    __slots__ = ("horizontal_m", "vertical_m", "truth_position_body_m")
     HORIZONTAL_M_FIELD_NUMBER: _ClassVar[int]
     VERTICAL_M_FIELD_NUMBER: _ClassVar[int]
+    TRUTH_POSITION_BODY_M_FIELD_NUMBER: _ClassVar[int]
     horizontal_m: float
     vertical_m: float
-    def __init__(self, horizontal_m: _Optional[float] = ..., vertical_m: _Optional[float] = ...) -> None: ...
+    truth_position_body_m: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, horizontal_m: _Optional[float] = ..., vertical_m: _Optional[float] = ..., truth_position_body_m: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class Fix(_message.Message):
-    __slots__ = ("header", "ok", "reason", "failure", "t_ns", "lat_deg", "lon_deg", "height_m", "position_body_m", "covariance_enu_m2", "method", "elapsed", "bundle_id", "request_id", "stars_matched", "horizon_points", "rms_px", "truth_error")
+    __slots__ = ("header", "ok", "reason", "failure", "t_ns", "lat_deg", "lon_deg", "height_m", "position_body_m", "covariance_enu_m2", "method", "elapsed", "bundle_id", "request_id", "stars_matched", "horizon_points", "rms_px", "truth_error", "r_cam_from_body", "camera")
     HEADER_FIELD_NUMBER: _ClassVar[int]
     OK_FIELD_NUMBER: _ClassVar[int]
     REASON_FIELD_NUMBER: _ClassVar[int]
@@ -279,6 +281,8 @@ class Fix(_message.Message):
     HORIZON_POINTS_FIELD_NUMBER: _ClassVar[int]
     RMS_PX_FIELD_NUMBER: _ClassVar[int]
     TRUTH_ERROR_FIELD_NUMBER: _ClassVar[int]
+    R_CAM_FROM_BODY_FIELD_NUMBER: _ClassVar[int]
+    CAMERA_FIELD_NUMBER: _ClassVar[int]
     header: Header
     ok: bool
     reason: str
@@ -297,7 +301,25 @@ class Fix(_message.Message):
     horizon_points: int
     rms_px: float
     truth_error: TruthError
-    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., ok: _Optional[bool] = ..., reason: _Optional[str] = ..., failure: _Optional[_Union[FailureKind, str]] = ..., t_ns: _Optional[int] = ..., lat_deg: _Optional[float] = ..., lon_deg: _Optional[float] = ..., height_m: _Optional[float] = ..., position_body_m: _Optional[_Iterable[float]] = ..., covariance_enu_m2: _Optional[_Iterable[float]] = ..., method: _Optional[str] = ..., elapsed: _Optional[_Iterable[_Union[StageElapsed, _Mapping]]] = ..., bundle_id: _Optional[str] = ..., request_id: _Optional[str] = ..., stars_matched: _Optional[int] = ..., horizon_points: _Optional[int] = ..., rms_px: _Optional[float] = ..., truth_error: _Optional[_Union[TruthError, _Mapping]] = ...) -> None: ...
+    r_cam_from_body: _containers.RepeatedScalarFieldContainer[float]
+    camera: PinholeIntrinsics
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., ok: _Optional[bool] = ..., reason: _Optional[str] = ..., failure: _Optional[_Union[FailureKind, str]] = ..., t_ns: _Optional[int] = ..., lat_deg: _Optional[float] = ..., lon_deg: _Optional[float] = ..., height_m: _Optional[float] = ..., position_body_m: _Optional[_Iterable[float]] = ..., covariance_enu_m2: _Optional[_Iterable[float]] = ..., method: _Optional[str] = ..., elapsed: _Optional[_Iterable[_Union[StageElapsed, _Mapping]]] = ..., bundle_id: _Optional[str] = ..., request_id: _Optional[str] = ..., stars_matched: _Optional[int] = ..., horizon_points: _Optional[int] = ..., rms_px: _Optional[float] = ..., truth_error: _Optional[_Union[TruthError, _Mapping]] = ..., r_cam_from_body: _Optional[_Iterable[float]] = ..., camera: _Optional[_Union[PinholeIntrinsics, _Mapping]] = ...) -> None: ...
+
+class PinholeIntrinsics(_message.Message):
+    __slots__ = ("fx_px", "fy_px", "cx_px", "cy_px", "width_px", "height_px")
+    FX_PX_FIELD_NUMBER: _ClassVar[int]
+    FY_PX_FIELD_NUMBER: _ClassVar[int]
+    CX_PX_FIELD_NUMBER: _ClassVar[int]
+    CY_PX_FIELD_NUMBER: _ClassVar[int]
+    WIDTH_PX_FIELD_NUMBER: _ClassVar[int]
+    HEIGHT_PX_FIELD_NUMBER: _ClassVar[int]
+    fx_px: float
+    fy_px: float
+    cx_px: float
+    cy_px: float
+    width_px: int
+    height_px: int
+    def __init__(self, fx_px: _Optional[float] = ..., fy_px: _Optional[float] = ..., cx_px: _Optional[float] = ..., cy_px: _Optional[float] = ..., width_px: _Optional[int] = ..., height_px: _Optional[int] = ...) -> None: ...
 
 class Track(_message.Message):
     __slots__ = ("header", "t_ns", "position_body_m", "velocity_body_m_s", "covariance_si", "lat_deg", "lon_deg", "height_m", "fixes_accepted", "fixes_rejected", "last_nis", "last_gate", "last_accepted", "last_reset", "last_reason")
