@@ -93,7 +93,8 @@ def _add_demo(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
             "examples:\n  horizon-nav demo\n  horizon-nav demo --json\n"
             "  horizon-nav demo --dem ../shared/data/moon/gld100_taurus_serenitatis_18N30N_24E36E"
             ".tif --lat 25.5 --lon 30.5\n"
-            "Watch it: subscribe to horizon_nav/demo/** on the --zenoh-listen endpoint."
+            "Watch it live: `horizon-nav ground --serve` (Rerun in the browser) or `horizon-gui`"
+            " in another terminal, started first or with --stay-s here."
         ),
     )
     p.add_argument("--out", type=Path, default=Path("demo_out"), help="output directory")
@@ -116,6 +117,18 @@ def _add_demo(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument(
         "--no-terrain-plots", action="store_true", help="only the press (skip the terrain plots)"
+    )
+    p.add_argument(
+        "--wait-for-press",
+        action="store_true",
+        help="wait for a press from the GUI (cmd/locate) instead of pressing at once",
+    )
+    p.add_argument(
+        "--stay-s",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="keep the device up this long after the fix (late viewers catch up)",
     )
     p.add_argument(
         "--json",
@@ -156,53 +169,6 @@ def _add_device(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> Non
         "--print-config",
         action="store_true",
         help="print the resolved configuration as TOML and exit",
-    )
-
-
-def _add_ground(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    p = sub.add_parser(
-        "ground",
-        help="ground station: capture bundles into a Rerun recording",
-        formatter_class=_Formatter,
-        description=(
-            "Turn capture bundles into a Rerun recording for ground teams: the DEM around the "
-            "site as a shaded mesh (with --dem), each fix with its 3-sigma ellipsoid, the truth "
-            "when simulated, the camera with its horizon image and the extracted horizon on it, "
-            "on a 'capture' timeline; or, live (without --from-bundles), every device's Zenoh "
-            "streams as they arrive (state, fixes, EKF track and sigma, images, health). Open a "
-            ".rrd with the Rerun viewer (`rerun FILE.rrd`)."
-        ),
-        epilog=(
-            "examples:\n  horizon-nav ground --from-bundles demo_out/captures --record g.rrd\n"
-            "  horizon-nav ground --connect tcp/127.0.0.1:7447 --record live.rrd  "
-            "# while `horizon-nav demo` runs"
-        ),
-    )
-    p.add_argument(
-        "--from-bundles",
-        nargs="+",
-        type=Path,
-        metavar="DIR",
-        help="offline: bundle directories, or folders holding them",
-    )
-    p.add_argument("--dem", action="append", metavar="PATH", help="DEM for the terrain mesh")
-    p.add_argument(
-        "--connect",
-        default="tcp/127.0.0.1:7447",
-        metavar="ENDPOINT",
-        help="live: the Zenoh endpoint of a device or router",
-    )
-    p.add_argument(
-        "--record",
-        type=Path,
-        metavar="FILE.rrd",
-        help="write the recording here (default: spawn the Rerun viewer)",
-    )
-    p.add_argument(
-        "--duration-s",
-        type=float,
-        metavar="S",
-        help="live: stop after this long (default: until Ctrl-C)",
     )
 
 
@@ -456,12 +422,19 @@ def build_parser() -> argparse.ArgumentParser:
     _add_horizon(sub)
     _add_demo(sub)
     _add_device(sub)
-    _add_ground(sub)
+    from horizon_nav.commands import ground
+
+    ground.add_parser(sub, _Formatter)
     _add_bench(sub)
     _add_batch(sub)
     from horizon_nav.commands import filter_mc
 
     filter_mc.add_parser(sub, _Formatter)
+    from horizon_nav.commands import calibrate as calibrate_cmd
+    from horizon_nav.commands import hw as hw_cmd
+
+    hw_cmd.add_parser(sub, _Formatter)
+    calibrate_cmd.add_parser(sub, _Formatter)
     _add_dem_resample(sub)
     _add_simulate(sub)
     _add_locate(sub)
@@ -505,6 +478,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         zenoh_listen=args.zenoh_listen,
         imu=args.imu,
         terrain_plots=not args.no_terrain_plots,
+        wait_for_press=args.wait_for_press,
+        stay_s=args.stay_s,
     )
     if args.json:
         print(json.dumps(out))
@@ -514,83 +489,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _cmd_ground(args: argparse.Namespace) -> int:
-    if not args.from_bundles:
-        return _ground_live(args)
-    from horizon_nav.ground.recording import bundles_to_rrd
+    from horizon_nav.commands import ground
 
-    if args.record is None:
-        raise ValueError("--from-bundles needs --record FILE.rrd")
-    terrain = None
-    if args.dem:
-        from horizon_nav.core.bundle import read_bundle
-        from horizon_nav.core.dem.site import load_site_terrain
-
-        first = next(
-            (
-                d
-                for p in args.from_bundles
-                for d in ([p] if (p / "bundle.json").exists() else sorted(p.glob("*/bundle.json")))
-            ),
-            None,
-        )
-        if first is not None:
-            b = read_bundle(first if first.is_dir() else first.parent)
-            terrain = load_site_terrain(
-                [Path(x) for x in args.dem],
-                lat_deg=b.info.prior.lat_deg,
-                lon_deg=b.info.prior.lon_deg,
-                radius_m=25_000.0,
-            )
-    out = bundles_to_rrd(list(args.from_bundles), args.record, terrain=terrain)
-    for line in out["broken"]:
-        print(f"skipped {line}", file=sys.stderr)
-    print(json.dumps({k: out[k] for k in ("recording", "bundles", "broken", "terrain_triangles")}))
-    return 0
-
-
-def _ground_live(args: argparse.Namespace) -> int:
-    import signal
-    import threading
-
-    import rerun as rr
-    import zenoh
-
-    from horizon_nav.appliance.config import ZenohSection
-    from horizon_nav.appliance.telemetry import zenoh_config
-    from horizon_nav.ground.blueprint import ground_blueprint
-    from horizon_nav.ground.bridge import run_bridge
-
-    rec = rr.RecordingStream("horizon-nav-ground")
-    if args.record is not None:
-        args.record.parent.mkdir(parents=True, exist_ok=True)
-        rec.save(str(args.record), default_blueprint=ground_blueprint())
-    else:
-        rec.spawn(default_blueprint=ground_blueprint())
-    session = zenoh.open(zenoh_config(ZenohSection(listen=(), connect=(args.connect,))))
-    stop = threading.Event()
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGINT, lambda *_: stop.set())
-    timer = None
-    if args.duration_s is not None:
-        timer = threading.Timer(args.duration_s, stop.set)
-        timer.start()
-    try:
-        bridge = run_bridge(session, rec, stop)
-    finally:
-        if timer is not None:
-            timer.cancel()
-        session.close()
-        rec.flush()
-    print(
-        json.dumps(
-            {
-                "recording": None if args.record is None else str(args.record),
-                "received": bridge.received,
-                "malformed": bridge.malformed,
-            }
-        )
-    )
-    return 0
+    return ground.run(args)
 
 
 def _cmd_device(args: argparse.Namespace) -> int:
@@ -743,6 +644,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     from horizon_nav.core.bundle import BundleError
     from horizon_nav.core.camera import CameraModelError
     from horizon_nav.core.dem.errors import DemError
+    from horizon_nav.commands import calibrate as calibrate_cmd
+    from horizon_nav.commands import hw as hw_cmd
+    from horizon_nav.ground.sinks import SinkError
 
     handlers = {
         "horizon": _cmd_horizon,
@@ -755,10 +659,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         "dem-resample": _cmd_dem_resample,
         "simulate": _cmd_simulate,
         "locate": _cmd_locate,
+        "hw": hw_cmd.run,
+        "calibrate": calibrate_cmd.run,
     }
     try:
         return handlers[args.command](args)
-    except (DemError, CameraModelError, BundleError, HalError, ValueError, OSError) as exc:
+    except (DemError, CameraModelError, BundleError, HalError, SinkError, ValueError,
+            OSError) as exc:  # fmt: skip
         print(f"horizon-nav {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

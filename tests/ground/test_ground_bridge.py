@@ -1,18 +1,25 @@
-"""The live bridge: the demo's device on loopback, the bridge recording it, read back."""
+"""The live bridge: the demo's device on loopback, the bridge recording it, read back; a link
+that drops and comes back; malformed samples."""
 
 from __future__ import annotations
 
+import json
 import socket
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pytest
 import zenoh
 
 from horizon_nav.appliance.config import ZenohSection
-from horizon_nav.appliance.telemetry import zenoh_config
+from horizon_nav.appliance.telemetry import Telemetry, zenoh_config
 from horizon_nav.cli import main
+from horizon_nav.msgs import convert
+from horizon_nav.msgs.keys import Stream
+from horizon_nav.msgs.v1 import messages_pb2 as pb
 
 
 def _free_port() -> int:
@@ -21,43 +28,115 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
-@pytest.mark.usefixtures("builtin_cache")
-def test_the_bridge_records_a_live_press_and_survives_garbage(tmp_path: Path) -> None:
-    import rerun as rr
+def _read(rrd: Path) -> dict[str, dict[str, list[Any]]]:
+    """entity -> column -> values (every row, in file order)."""
     import rerun.chunk as rc
+
+    out: dict[str, dict[str, list[Any]]] = {}
+    for chunk in rc.RrdReader(str(rrd)).stream():
+        batch = chunk.to_record_batch()
+        cols = out.setdefault(str(chunk.entity_path), {})
+        for name in batch.schema.names:
+            if ":" in name:
+                cols.setdefault(name, []).extend(batch.column(name).to_pylist())
+    return out
+
+
+def _texts(column: list[Any]) -> list[str]:
+    return [t for row in column for t in row]
+
+
+def _bridge_thread(endpoint: str, rrd: Path, **kw: Any) -> tuple[Any, ...]:
+    import rerun as rr
 
     from horizon_nav.ground.bridge import run_bridge
 
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
-    rrd = tmp_path / "live.rrd"
     rec = rr.RecordingStream("test-ground")
     rec.save(str(rrd))
     session = zenoh.open(zenoh_config(ZenohSection(listen=(), connect=(endpoint,))))
     stop = threading.Event()
-    result: dict[str, object] = {}
-
-    def bridge_thread() -> None:
-        result["bridge"] = run_bridge(session, rec, stop, catch_up=False)
-
-    t = threading.Thread(target=bridge_thread)
+    result: dict[str, Any] = {}
+    t = threading.Thread(target=lambda: result.update(bridge=run_bridge(session, rec, stop, **kw)))
     t.start()
-    try:
-        code = main(["demo", "--out", str(tmp_path / "demo"), "--zenoh-listen", endpoint,
-                     "--no-terrain-plots"])  # fmt: skip
-        assert code == 0
-        # Garbage on a device stream: counted and dropped.
-        session.put("horizon_nav/demo/fix", b"\x00\xffnot protobuf",
-                    encoding=zenoh.Encoding("application/protobuf;horizon_nav.v1.Fix"))  # fmt: skip
-        time.sleep(0.5)
-    finally:
+
+    def finish() -> Any:
         stop.set()
         t.join(timeout=10)
         session.close()
         rec.flush()
         rec.disconnect()  # finish the file (its footer)
-    bridge = result["bridge"]
-    assert bridge.malformed >= 1 and bridge.received > 5  # type: ignore[attr-defined]
-    seen = {str(ch.entity_path) for ch in rc.RrdReader(str(rrd)).stream()}
-    for entity in ("/devices/demo/state", "/devices/demo/fix", "/devices/demo/track",
-                   "/devices/demo/image/horizon", "/bridge/log"):  # fmt: skip
+        return result["bridge"]
+
+    return session, finish
+
+
+@pytest.mark.usefixtures("builtin_cache")
+def test_the_bridge_records_a_live_press_and_survives_garbage(tmp_path: Path) -> None:
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    rrd = tmp_path / "live.rrd"
+    session, finish = _bridge_thread(endpoint, rrd)
+    try:
+        code = main(["demo", "--out", str(tmp_path / "demo"), "--zenoh-listen", endpoint,
+                     "--no-terrain-plots"])  # fmt: skip
+        assert code == 0
+        # Garbage on a device stream, and a stream we do not know: counted and dropped.
+        session.put("horizon_nav/demo/fix", b"\x00\xffnot protobuf",
+                    encoding=zenoh.Encoding("application/protobuf;horizon_nav.v1.Fix"))  # fmt: skip
+        session.put("horizon_nav/demo/no_such_stream", b"")
+        time.sleep(0.5)
+    finally:
+        bridge = finish()
+    assert bridge.malformed >= 2 and bridge.received > 20
+    seen = _read(rrd)
+    for entity in ("/devices/demo/log", "/devices/demo/fix", "/devices/demo/fix/ellipsoid",
+                   "/devices/demo/track", "/devices/demo/truth", "/devices/demo/camera",
+                   "/devices/demo/image/star", "/devices/demo/imu/gyro_dps",
+                   "/devices/demo/config", "/devices/demo/health/disk_free_gb",
+                   "/bridge/log"):  # fmt: skip
         assert entity in seen, sorted(seen)
+    # Values: the fix near the truth (same local frame), the images, the horizon points.
+    summary = json.loads((tmp_path / "demo" / "summary.json").read_text())
+    fix = np.asarray(seen["/devices/demo/fix"]["Points3D:positions"][-1][0])
+    truth = np.asarray(seen["/devices/demo/truth"]["Points3D:positions"][-1][0])
+    assert abs(np.hypot(*(fix - truth)[:2]) - summary["error_horizontal_m"]) < 0.5
+    image = seen["/devices/demo/camera/image"]
+    assert image["Image:format"][-1][0]["width"] == 1024
+    assert image["Pinhole:resolution"][-1] == [[1024.0, 1024.0]]
+    result = json.loads((Path(summary["bundle"]) / "result.json").read_text())
+    observed = seen["/devices/demo/camera/image/observed"]["Points2D:positions"][-1]
+    assert len(observed) == len(result["horizon_points"]["observed_uv_px"])
+    assert np.allclose(observed[0], result["horizon_points"]["observed_uv_px"][0], atol=1e-3)
+    assert len(seen["/devices/demo/camera/image/predicted"]["Points2D:positions"][-1]) > 500
+    texts = " ".join(_texts(seen["/devices/demo/log"]["TextLog:text"]))
+    assert "star_exposure" in texts and "fix:" in texts
+    assert any("malformed" in t for t in _texts(seen["/bridge/log"]["TextLog:text"]))
+
+
+def test_a_dropped_link_comes_back_and_catches_up(tmp_path: Path) -> None:
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    rrd = tmp_path / "reconnect.rrd"
+    _session, finish = _bridge_thread(endpoint, rrd, poll_s=0.1)
+
+    def device_session(message: str) -> Telemetry:
+        tel = Telemetry(ZenohSection(listen=(endpoint,)), "dev-1")
+        header = convert.make_header("dev-1", 1, time.time_ns())
+        tel.publish(Stream.STATE, pb.State(header=header, state=pb.CAPTURE_STATE_IDLE,
+                                           message=message))  # fmt: skip
+        return tel
+
+    try:
+        tel = device_session("first life")  # published before the bridge connects: cached
+        time.sleep(2.0)
+        tel.close()
+        time.sleep(1.5)  # the bridge notices the link is down
+        tel = device_session("second life")
+        time.sleep(2.5)  # reconnect (retry <= 1 s) and the catch-up query
+        tel.close()
+    finally:
+        bridge = finish()
+    seen = _read(rrd)
+    notes = _texts(seen["/bridge/log"]["TextLog:text"])
+    assert sum("link up" in n for n in notes) == 2 and any("link down" in n for n in notes)
+    states = _texts(seen["/devices/dev-1/log"]["TextLog:text"])
+    assert any("first life" in s for s in states) and any("second life" in s for s in states)
+    assert bridge.malformed == 0

@@ -35,7 +35,7 @@ def test_from_bundles_writes_terrain_fix_truth_camera_and_points(
 ) -> None:
     rrd = tmp_path / "ground.rrd"
     code = main(["ground", "--from-bundles", str(solved_bundle), "--dem", str(gld100_path),
-                 "--record", str(rrd)])  # fmt: skip
+                 "--record", str(rrd), "--json"])  # fmt: skip
     assert code == 0, capsys.readouterr().err
     assert rrd.stat().st_size > 10_000
     ents = _entities(rrd)
@@ -46,6 +46,7 @@ def test_from_bundles_writes_terrain_fix_truth_camera_and_points(
     assert "Points2D:positions" in ents["/devices/sim/camera/image/observed"]
     if read_bundle(solved_bundle).result["ok"]:  # type: ignore[index]
         assert "Ellipsoids3D:half_sizes" in ents["/devices/sim/fix/ellipsoid"]
+        assert "Points2D:positions" in ents["/devices/sim/camera/image/predicted"]
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert out["bundles"] == 1 and out["broken"] == []
 
@@ -64,7 +65,7 @@ def test_a_failed_fix_and_a_broken_bundle_are_reported_not_fatal(
     shutil.copytree(solved_bundle, broken)
     (broken / "star.png").write_bytes(b"not a png")
     rrd = tmp_path / "g.rrd"
-    assert main(["ground", "--from-bundles", str(root), "--record", str(rrd)]) == 0
+    assert main(["ground", "--from-bundles", str(root), "--record", str(rrd), "--json"]) == 0
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert out["bundles"] == 1 and len(out["broken"]) == 1 and "star.png" in out["broken"][0]
     assert "TextLog:text" in _entities(rrd)["/devices/sim/log"]

@@ -338,8 +338,8 @@ class CaptureRunner:
             self._filter(bundle.info.horizon.t_ns, result)
         self.publish("fix", (bundle.info.bundle_id, result))
         if result.get("horizon_points") is not None:
-            self.publish("horizon/points",
-                         (bundle.info.bundle_id, bundle.info.horizon.t_ns, result["horizon_points"]))  # fmt: skip
+            points = (bundle.info.bundle_id, bundle.info.horizon.t_ns, result["horizon_points"])
+            self.publish("horizon/points", points)
         self.events.append(Solved(capture_id, result))
 
     def _filter(self, t_ns: int, result: dict[str, Any]) -> None:

@@ -52,6 +52,11 @@ def zenoh_config(section: ZenohSection) -> Any:
     if section.connect:
         conf.insert_json5("connect/endpoints", json.dumps(list(section.connect)))
     conf.insert_json5("scouting/multicast/enabled", json.dumps(section.multicast_scouting))
+    if section.connect:
+        # Retry a missing or lost peer every 0.2-1 s (Zenoh's default backs off to 4 s): a
+        # viewer started before the device sees the start of its first press.
+        retry = {"period_init_ms": 200, "period_max_ms": 1000, "period_increase_factor": 1.5}
+        conf.insert_json5("connect/retry", json.dumps(retry))
     return conf
 
 

@@ -7,17 +7,25 @@ multicast scouting): the button is pressed, the sim camera renders the star fiel
 simulated user slews to the horizon as the guidance says while the sim IMU records it, the
 horizon image is ray-traced, and the fix is solved from the images and compared with the truth.
 Then a look at the terrain (horizon all around, camera views, plots).
+
+The service runs its normal loop (`appliance.service.serve`) in a thread, as on the device:
+everything a GUI or ground station sees (states, images, horizon points, fix, track, IMU,
+health, logs) is published, and a ``cmd/locate`` from a GUI is taken like the button.
+``--wait-for-press`` waits for that press instead of pressing itself; ``--stay-s`` keeps the
+device up after the fix so late viewers can catch up from its cache.
 """
 
 from __future__ import annotations
 
 import json
+import threading
 import time
 from pathlib import Path
 from typing import Any
 
 from horizon_nav.appliance.capture import Phase
 from horizon_nav.appliance.config import DeviceConfig, load
+from horizon_nav.appliance.service import serve
 from horizon_nav.commands.demo_terrain import terrain_report
 from horizon_nav.commands.device import build_service
 
@@ -47,6 +55,16 @@ def _config(
             raise ValueError("--lat and --lon are required with --dem")
         sets += [f"sim.lat_deg={lat}", f"sim.lon_deg={lon}"]
     return load(None, sets)
+
+
+def _wait_for_end(runner: Any, deadline: float) -> None:
+    """Until the press ends in FIX or FAILED (or the deadline: the report says how far it got)."""
+    while time.perf_counter() < deadline:
+        states = runner.record.states
+        if states and states[-1].phase in (Phase.FIX, Phase.FAILED):
+            time.sleep(0.3)  # the fix and track go out just after the state
+            return
+        time.sleep(0.02)
 
 
 def _stage_lines(result: dict[str, Any]) -> list[str]:
@@ -104,18 +122,41 @@ def run(
     zenoh_listen: str = DEFAULT_LISTEN,
     imu: str = "tactical",
     terrain_plots: bool = True,
+    wait_for_press: bool = False,
+    stay_s: float = 0.0,
+    timeout_s: float = 120.0,
 ) -> tuple[str, dict[str, Any]]:
     """(report text, the --json dict)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     config = _config(out_dir, dem_paths, lat_deg, lon_deg, zenoh_listen, imu)
     service = build_service(config, sim=True)
+    stop = threading.Event()
+    loop = threading.Thread(target=serve, name="device-loop", daemon=True,
+                            args=(service.runner, service.publisher, service.telemetry, config,
+                                  stop), kwargs={"health_every_s": 1.0})  # fmt: skip
     try:
         service.runner.warm_up()
-        service.publisher("state", service.runner.state)
-        record = service.runner.capture(timeout_s=120.0)
+        loop.start()
+        if wait_for_press:
+            print(f"waiting for a press: horizon-gui --connect {zenoh_listen} (or Ctrl-C)",
+                  flush=True)  # fmt: skip
+            while service.runner.state.phase is Phase.IDLE:
+                time.sleep(0.05)
+            t0 = time.perf_counter()
+        else:
+            time.sleep(1.0)  # let viewers waiting on the endpoint connect before the press
+            service.sim.button.press()
+        _wait_for_end(service.runner, t0 + timeout_s)
+        if stay_s > 0:
+            print(f"fix published; the device stays up {stay_s:.0f} s (Ctrl-C to stop)",
+                  flush=True)  # fmt: skip
+            stop.wait(stay_s)
     finally:
+        stop.set()
+        loop.join(timeout=10.0)
         service.close()
+    record = service.runner.record
     elapsed = time.perf_counter() - t0
     result = record.result or {}
     final = record.states[-1] if record.states else service.runner.state

@@ -1,10 +1,20 @@
 """The live bridge: every device's Zenoh streams into Rerun, as they arrive.
 
 Subscribes to ``horizon_nav/*/**``; each sample is decoded by its key (`msgs.decode_sample`);
-a malformed one is counted, logged as text and dropped, never fatal. On start (and again
-whenever asked) it queries the devices' caches, so a bridge that starts late shows the
-current state, fix and track at once. Entities: ``devices/<id>/...``; the local ENU frame is
-anchored at the first fix seen (as in `recording`).
+a malformed one is counted, logged as text and dropped, never fatal. Whenever the link comes
+up (at start, and again after it dropped and Zenoh reconnected) it queries the devices'
+caches, so a bridge that starts late, or lost the link for a while, shows the current state,
+fix and track at once.
+
+Entities, per device (``devices/<id>/...``), in the local ENU frame anchored at the first
+position seen (as in `recording`):
+
+- ``fix`` (+ ``/ellipsoid``, 3 sigma), ``truth`` (simulated devices), ``track`` (the EKF);
+- ``camera`` at the capture pose, ``camera/image`` its pinhole and horizon image, with
+  ``camera/image/observed`` and ``camera/image/predicted`` horizon points; ``image/star``;
+- time series: ``sigma_horizontal_m``, ``ekf_sigma_m``, ``stars_matched``, ``residual_rms_px``,
+  ``imu/gyro_dps``, ``guidance/*``, ``health/*``; ``log`` (states, failures, log records) and
+  ``config`` as text. The bridge's own counters and link events are under ``bridge/``.
 """
 
 from __future__ import annotations
@@ -12,11 +22,14 @@ from __future__ import annotations
 import logging
 import math
 import threading
+import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
-from horizon_nav.ground.recording import Origin, _ellipsoid
+from horizon_nav.core.dem.terrain import Terrain
+from horizon_nav.ground.recording import Origin, _ellipsoid, log_terrain
 from horizon_nav.msgs import convert
 from horizon_nav.msgs.encoding import decode_sample
 from horizon_nav.msgs.errors import MalformedMessage
@@ -25,32 +38,43 @@ from horizon_nav.msgs.v1 import messages_pb2 as pb
 
 log = logging.getLogger(__name__)
 
+TerrainFor = Callable[[float, float], Terrain | None]
+"""(lat_deg, lon_deg) -> the terrain around that site, or None (no DEM covers it)."""
+
+LEVELS = {pb.LOG_LEVEL_DEBUG: "DEBUG", pb.LOG_LEVEL_INFO: "INFO", pb.LOG_LEVEL_WARNING: "WARN",
+          pb.LOG_LEVEL_ERROR: "ERROR", pb.LOG_LEVEL_CRITICAL: "CRITICAL"}  # fmt: skip
+FIX_GREEN, TRUTH_RED, OBSERVED, PREDICTED = (
+    [40, 200, 80],
+    [230, 60, 60],
+    [255, 200, 0],
+    [0, 190, 255],
+)
+
 
 class Bridge:
-    """Logs decoded messages to ``rec`` (a `rerun.RecordingStream`)."""
+    """Logs decoded messages to ``rec`` (a `rerun.RecordingStream`). ``terrain_for``: loads
+    the DEM around the first fix, drawn once as a static mesh."""
 
-    def __init__(self, rec: Any) -> None:
+    def __init__(self, rec: Any, *, terrain_for: TerrainFor | None = None) -> None:
         self.rec = rec
         self.origin: Origin | None = None
         self.malformed = 0
         self.received = 0
+        self.terrain_triangles = 0
+        self._terrain_for = terrain_for
         self._lock = threading.Lock()
         self._track: dict[str, list[Any]] = {}
+
+    # -- input ---------------------------------------------------------------------------
 
     def on_sample(self, sample: Any) -> None:
         key = str(sample.key_expr)
         try:
             got = decode_sample(key, sample.payload.to_bytes(), sample.encoding)
         except MalformedMessage as exc:
-            import rerun as rr
-
             with self._lock:
                 self.malformed += 1
-                rr.log(
-                    "bridge/log",
-                    rr.TextLog(f"dropped a malformed sample on {key}: {exc}", level="WARN"),
-                    recording=self.rec,
-                )
+                self.note(f"dropped a malformed sample on {key}: {exc}", "WARN")
             return
         with self._lock:
             self.received += 1
@@ -58,84 +82,221 @@ class Bridge:
                 self.log(got.device_id, got.stream, got.message)
             except (MalformedMessage, ValueError) as exc:  # a message we cannot draw
                 self.malformed += 1
-                log.warning("bridge: %s on %s: %s", type(exc).__name__, key, exc)
+                self.note(f"cannot draw {key}: {type(exc).__name__}: {exc}", "WARN")
 
-    def log(self, device: str, stream: Stream, msg: Any) -> None:
+    def note(self, text: str, level: str = "INFO") -> None:
         import rerun as rr
 
-        dev = f"devices/{device}"
+        rr.log("bridge/log", rr.TextLog(text, level=level), recording=self.rec)
+        (log.warning if level == "WARN" else log.info)("bridge: %s", text)
+
+    # -- output --------------------------------------------------------------------------
+
+    def log(self, device: str, stream: Stream, msg: Any) -> None:
         self.rec.set_time("device_time", timestamp=msg.header.t_ns * 1e-9)
-        if stream is Stream.STATE:
-            name = pb.CaptureState.Name(msg.state).removeprefix("CAPTURE_STATE_").lower()
-            rr.log(f"{dev}/state", rr.TextLog(f"{name}: {msg.message}"), recording=self.rec)
-            if msg.HasField("guidance"):
-                rr.log(
-                    f"{dev}/guidance/delta_azimuth_deg",
-                    rr.Scalars(msg.guidance.delta_azimuth_deg),
-                    recording=self.rec,
-                )
-        elif stream is Stream.FIX and msg.ok:
-            p_body = np.asarray(msg.position_body_m, dtype=np.float64)
-            if self.origin is None:
-                self.origin = Origin(p_body)
-            p = self.origin.enu(p_body)
-            rr.log(
-                f"{dev}/fix",
-                rr.Points3D([p], radii=[2.0], colors=[[40, 200, 80]], labels=[msg.bundle_id]),
-                recording=self.rec,
-            )
-            if len(msg.covariance_enu_m2) == 9:
-                half, q = _ellipsoid(np.asarray(msg.covariance_enu_m2).reshape(3, 3))
-                rr.log(
-                    f"{dev}/fix/ellipsoid",
-                    rr.Ellipsoids3D(centers=[p], half_sizes=[half], quaternions=[q]),
-                    recording=self.rec,
-                )
-        elif stream is Stream.FIX:
-            rr.log(
-                f"{dev}/state",
-                rr.TextLog(f"no fix: {msg.reason}", level="WARN"),
-                recording=self.rec,
-            )
-        elif stream is Stream.TRACK:
-            state = convert.filter_state_from_track(msg)
-            if self.origin is None:
-                self.origin = Origin(state.position_body_m)
-            p = self.origin.enu(state.position_body_m)
-            pts = self._track.setdefault(device, [])
-            pts.append(p)
-            rr.log(f"{dev}/track", rr.LineStrips3D([np.asarray(pts)]), recording=self.rec)
-            sigma = math.sqrt(max(float(np.trace(state.P[:2, :2])), 0.0))
-            rr.log(f"{dev}/ekf_sigma_m", rr.Scalars(sigma), recording=self.rec)
-        elif stream in (Stream.IMAGE_STAR, Stream.IMAGE_HORIZON):
-            img = convert.array_from_image(msg)
-            if img.dtype == np.uint16:
-                scale = float(np.percentile(img, 99.5)) or 1.0
-                img = (np.clip(img / scale, 0, 1) * 255).astype(np.uint8)
-            rr.log(f"{dev}/{stream.value}", rr.Image(img), recording=self.rec)
-        elif stream is Stream.HEALTH:
-            rr.log(
-                f"{dev}/health/disk_free_gb",
-                rr.Scalars(msg.disk_free_bytes / 1e9),
-                recording=self.rec,
-            )
-            rr.log(
-                f"{dev}/health/malformed_received",
-                rr.Scalars(float(msg.counters.malformed_received)),
-                recording=self.rec,
-            )
+        handler = _HANDLERS.get(stream)
+        if handler is not None:
+            handler(self, f"devices/{device}", msg)
+
+    def _rr(self, entity: str, archetype: Any, *, static: bool = False) -> None:
+        import rerun as rr
+
+        rr.log(entity, archetype, recording=self.rec, static=static)
+
+    def _scalar(self, entity: str, value: float) -> None:
+        import rerun as rr
+
+        if math.isfinite(value):
+            self._rr(entity, rr.Scalars(value))
+
+    def _enu(self, p_body: Any) -> Any:
+        if self.origin is None:
+            self.origin = Origin(np.asarray(p_body, dtype=np.float64))
+        return self.origin.enu(p_body)
+
+    def _state(self, dev: str, msg: pb.State) -> None:
+        import rerun as rr
+
+        name = pb.CaptureState.Name(msg.state).removeprefix("CAPTURE_STATE_").lower()
+        level = "WARN" if msg.state == pb.CAPTURE_STATE_FAILED else "INFO"
+        if not msg.HasField("guidance"):  # guidance repeats the state 5 times a second
+            self._rr(f"{dev}/log", rr.TextLog(f"{name}: {msg.message}", level=level))
+        if msg.HasField("stars_matched"):
+            self._scalar(f"{dev}/stars_matched", float(msg.stars_matched))
+        if msg.HasField("remaining_s"):
+            self._scalar(f"{dev}/remaining_s", msg.remaining_s)
+        if msg.HasField("guidance"):
+            g = msg.guidance
+            self._scalar(f"{dev}/guidance/delta_azimuth_deg", g.delta_azimuth_deg)
+            self._scalar(f"{dev}/guidance/delta_elevation_deg", g.delta_elevation_deg)
+
+    def _fix(self, dev: str, msg: pb.Fix) -> None:
+        import rerun as rr
+
+        if not msg.ok:
+            self._rr(f"{dev}/log", rr.TextLog(f"no fix ({msg.bundle_id}): {msg.reason}",
+                                              level="WARN"))  # fmt: skip
+            return
+        first = self.origin is None
+        p = self._enu(msg.position_body_m)
+        if first and self._terrain_for is not None:
+            self._draw_terrain(msg.lat_deg, msg.lon_deg)
+        self._rr(f"{dev}/fix", rr.Points3D([p], radii=[2.0], colors=[FIX_GREEN],
+                                           labels=[msg.bundle_id]))  # fmt: skip
+        if len(msg.covariance_enu_m2) == 9:
+            cov = np.asarray(msg.covariance_enu_m2, dtype=np.float64).reshape(3, 3)
+            half, q = _ellipsoid(cov)
+            self._rr(f"{dev}/fix/ellipsoid", rr.Ellipsoids3D(
+                centers=[p], half_sizes=[half], quaternions=[q], colors=[FIX_GREEN]))  # fmt: skip
+            self._scalar(f"{dev}/sigma_horizontal_m", math.sqrt(max(np.trace(cov[:2, :2]), 0.0)))
+        if msg.HasField("rms_px"):
+            self._scalar(f"{dev}/fix_rms_px", msg.rms_px)
+        if msg.HasField("truth_error"):
+            self._scalar(f"{dev}/truth_error_horizontal_m", msg.truth_error.horizontal_m)
+            if len(msg.truth_error.truth_position_body_m) == 3:
+                t = self._enu(msg.truth_error.truth_position_body_m)
+                self._rr(f"{dev}/truth", rr.Points3D([t], radii=[2.0], colors=[TRUTH_RED]))
+        if len(msg.r_cam_from_body) == 9 and self.origin is not None:
+            R_cb = np.asarray(msg.r_cam_from_body, dtype=np.float64).reshape(3, 3)
+            self._rr(f"{dev}/camera", rr.Transform3D(translation=p, mat3x3=self.origin.R @ R_cb.T))
+        if msg.HasField("camera"):
+            k = msg.camera
+            self._rr(f"{dev}/camera/image", rr.Pinhole(
+                focal_length=[k.fx_px, k.fy_px], principal_point=[k.cx_px, k.cy_px],
+                width=k.width_px, height=k.height_px, image_plane_distance=50.0))  # fmt: skip
+
+    def _draw_terrain(self, lat_deg: float, lon_deg: float) -> None:
+        assert self._terrain_for is not None and self.origin is not None
+        try:
+            terrain = self._terrain_for(lat_deg, lon_deg)
+            if terrain is None:
+                self.note(f"no DEM covers {lat_deg:.4f}, {lon_deg:.4f}: no terrain mesh", "WARN")
+                return
+            self.terrain_triangles = log_terrain(self.rec, terrain, self.origin,
+                                                 lat_deg=lat_deg, lon_deg=lon_deg)  # fmt: skip
+        except (OSError, ValueError) as exc:  # a DEM problem never stops the bridge
+            self.note(f"terrain mesh skipped: {exc}", "WARN")
+
+    def _track_msg(self, dev: str, msg: pb.Track) -> None:
+        import rerun as rr
+
+        state = convert.filter_state_from_track(msg)
+        p = self._enu(state.position_body_m)
+        pts = self._track.setdefault(dev, [])
+        pts.append(p)
+        self._rr(f"{dev}/track", rr.LineStrips3D([np.asarray(pts)], colors=[[255, 255, 255]]))
+        self._scalar(f"{dev}/ekf_sigma_m", math.sqrt(max(float(np.trace(state.P[:2, :2])), 0.0)))
+
+    def _image(self, dev: str, msg: pb.Image) -> None:
+        import rerun as rr
+
+        img = convert.array_from_image(msg)
+        if img.dtype == np.uint16:
+            scale = float(np.percentile(img, 99.5)) or 1.0
+            img = (np.clip(img / scale, 0, 1) * 255).astype(np.uint8)
+        where = "camera/image" if msg.kind == pb.IMAGE_KIND_HORIZON else "image/star"
+        self._rr(f"{dev}/{where}", rr.Image(img))
+
+    def _points(self, dev: str, msg: pb.HorizonPoints) -> None:
+        import rerun as rr
+
+        a = convert.arrays_from_horizon_points(msg)
+        obs = a.uv_observed_px.astype(np.float32)
+        self._rr(f"{dev}/camera/image/observed", rr.Points2D(obs, radii=[1.0], colors=[OBSERVED]))
+        if a.uv_predicted_px is not None:
+            pred = a.uv_predicted_px[np.isfinite(a.uv_predicted_px).all(axis=1)]
+            pts = rr.Points2D(pred.astype(np.float32), radii=[1.0], colors=[PREDICTED])
+            self._rr(f"{dev}/camera/image/predicted", pts)
+        if a.residual_px is not None and np.isfinite(a.residual_px).any():
+            r = a.residual_px[np.isfinite(a.residual_px)]
+            self._scalar(f"{dev}/residual_rms_px", float(np.sqrt(np.mean(r**2))))
+
+    def _imu(self, dev: str, msg: pb.ImuBatch) -> None:
+        import rerun as rr
+
+        s = convert.imu_samples_from_batch(msg)
+        if len(s) == 0:
+            return
+        rr.send_columns(
+            f"{dev}/imu/gyro_dps",
+            indexes=[rr.TimeColumn("device_time", timestamp=np.asarray(s.t_ns) * 1e-9)],
+            columns=rr.Scalars.columns(scalars=np.degrees(np.asarray(s.gyro_rad_s))),
+            recording=self.rec,
+        )
+
+    def _health(self, dev: str, msg: pb.Health) -> None:
+        import rerun as rr
+
+        self._scalar(f"{dev}/health/disk_free_gb", msg.disk_free_bytes / 1e9)
+        self._scalar(f"{dev}/health/malformed_received", float(msg.counters.malformed_received))
+        self._scalar(f"{dev}/health/imu_errors", float(msg.imu.errors))
+        bad = [(n, getattr(msg, n)) for n in ("camera", "imu", "link")
+               if getattr(msg, n).status not in (pb.DEVICE_STATUS_OK,
+                                                  pb.DEVICE_STATUS_UNSPECIFIED)]  # fmt: skip
+        for name, h in bad:
+            status = pb.DeviceStatus.Name(h.status).removeprefix("DEVICE_STATUS_").lower()
+            self._rr(f"{dev}/log", rr.TextLog(f"health: {name} {status} {h.detail}".rstrip(),
+                                              level="WARN"))  # fmt: skip
+
+    def _log_record(self, dev: str, msg: pb.Log) -> None:
+        import rerun as rr
+
+        text = f"{msg.logger}: {msg.message}" if msg.logger else msg.message
+        self._rr(f"{dev}/log", rr.TextLog(text, level=LEVELS.get(msg.level, "INFO")))
+
+    def _config(self, dev: str, msg: pb.Config) -> None:
+        import rerun as rr
+
+        self._rr(f"{dev}/config", rr.TextDocument(convert.toml_from_config(msg),
+                                                  media_type="text/plain"))  # fmt: skip
 
 
-def run_bridge(session: Any, rec: Any, stop: threading.Event, *, catch_up: bool = True) -> Bridge:
-    """Subscribe (and ask the devices' caches) until ``stop``; returns the bridge's counts."""
-    bridge = Bridge(rec)
-    sub = session.declare_subscriber("horizon_nav/*/**", bridge.on_sample)
+_HANDLERS: dict[Stream, Callable[[Bridge, str, Any], None]] = {
+    Stream.STATE: Bridge._state,
+    Stream.FIX: Bridge._fix,
+    Stream.TRACK: Bridge._track_msg,
+    Stream.IMAGE_STAR: Bridge._image,
+    Stream.IMAGE_HORIZON: Bridge._image,
+    Stream.HORIZON_POINTS: Bridge._points,
+    Stream.IMU: Bridge._imu,
+    Stream.HEALTH: Bridge._health,
+    Stream.LOG: Bridge._log_record,
+    Stream.CONFIG: Bridge._config,
+}
+
+
+def _peers(session: Any) -> int:
     try:
-        if catch_up:
-            for reply in session.get("horizon_nav/*/**", timeout=2.0):
-                if reply.ok is not None:
-                    bridge.on_sample(reply.ok)
-        stop.wait()
+        return len(list(session.info.peers_zid())) + len(list(session.info.routers_zid()))
+    except Exception:  # a closed session
+        return 0
+
+
+def run_bridge(session: Any, rec: Any, stop: threading.Event, *, catch_up: bool = True,
+               terrain_for: TerrainFor | None = None, poll_s: float = 0.5) -> Bridge:  # fmt: skip
+    """Subscribe until ``stop``; on every link-up ask the devices' caches (``catch_up``).
+    Returns the bridge (its counts)."""
+    import rerun as rr
+
+    bridge = Bridge(rec, terrain_for=terrain_for)
+    sub = session.declare_subscriber("horizon_nav/*/**", bridge.on_sample)
+    up = False
+    try:
+        while not stop.is_set():
+            n = _peers(session)
+            if n and not up:
+                bridge.note(f"link up ({n} peer{'s' if n > 1 else ''})")
+                if catch_up:
+                    for reply in session.get("horizon_nav/*/**", timeout=2.0):
+                        if reply.ok is not None:
+                            bridge.on_sample(reply.ok)
+            elif up and not n:
+                bridge.note("link down: waiting for the device (Zenoh reconnects)", "WARN")
+            up = bool(n)
+            with bridge._lock:
+                rec.set_time("device_time", timestamp=time.time())
+                rr.log("bridge/link_up", rr.Scalars(float(up)), recording=rec)
+            stop.wait(poll_s)
     finally:
         sub.undeclare()
     return bridge

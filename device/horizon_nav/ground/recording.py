@@ -4,8 +4,9 @@ Everything is drawn in one local metric frame: east-north-up in metres at ``orig
 first bundle's fix or prior), so the DEM mesh, the fixes with their 3-sigma ellipsoids, the
 truth and the camera share an axis system Rerun can orbit. Per bundle, on the ``capture``
 timeline (UTC): the fix, the truth when simulated, the camera (a pinhole at the capture pose
-when the attitude is known) with its horizon image, and the horizon extracted from that
-image drawn on it. Devices are told apart by entity path (``devices/<device_id>/...``).
+when the attitude is known) with its horizon image, and on it the observed horizon and the
+one predicted at the fix (from the bundle's result; extracted here when the bundle was never
+solved). Devices are told apart by entity path (``devices/<device_id>/...``).
 """
 
 from __future__ import annotations
@@ -154,7 +155,7 @@ def log_bundle(rec: Any, bundle: Bundle, origin: Origin) -> dict[str, Any]:
         cam_pos = logged["fix_enu_m"]
     cam = info.camera
     if cam_pos is not None:
-        R_cb = truth.get("R_cam_from_body_horizon")
+        R_cb = truth.get("R_cam_from_body_horizon") or res.get("R_cam_from_body")
         if R_cb is not None:
             R_enu_cam = origin.R @ np.asarray(R_cb, dtype=np.float64).T  # cam axes in ENU
             rr.log(
@@ -181,9 +182,21 @@ def log_bundle(rec: Any, bundle: Bundle, origin: Origin) -> dict[str, Any]:
         rr.Image((np.clip(img / scale, 0, 1) * 255).astype(np.uint8)),
         recording=rec,
     )
-    ext = extract_horizon(img, camera=cam)
-    if isinstance(ext, HorizonExtraction):
-        uv = np.asarray(ext.uv_px, dtype=np.float32)
+    hp = res.get("horizon_points")
+    if hp is not None:  # what the solve saw, and its prediction at the fix
+        uv = np.asarray(hp["observed_uv_px"], dtype=np.float32).reshape(-1, 2)
+        pred = np.array(hp.get("predicted_uv_px") or [], dtype=np.float64).reshape(-1, 2)
+        pred = pred[np.isfinite(pred).all(axis=1)]
+        if pred.size:
+            rr.log(f"{dev}/camera/image/predicted",
+                   rr.Points2D(pred.astype(np.float32), radii=[1.0], colors=[[0, 190, 255]]),
+                   recording=rec)  # fmt: skip
+            logged["predicted_points"] = int(pred.shape[0])
+    else:  # an unsolved bundle: extract here
+        ext = extract_horizon(img, camera=cam)
+        uv = (np.asarray(ext.uv_px, dtype=np.float32) if isinstance(ext, HorizonExtraction)
+              else np.zeros((0, 2), np.float32))  # fmt: skip
+    if uv.size:
         rr.log(
             f"{dev}/camera/image/observed",
             rr.Points2D(uv, radii=[1.0], colors=[[255, 200, 0]]),
