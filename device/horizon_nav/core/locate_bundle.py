@@ -196,8 +196,14 @@ def locate_bundle(
         "elapsed_s": elapsed,
         "horizon_points": points,
         "R_cam_from_body": np.asarray(fix.pose.R_cam_from_body).tolist(),
-        "camera": {"fx_px": cam.fx_px, "fy_px": cam.fy_px, "cx_px": cam.cx_px,
-                   "cy_px": cam.cy_px, "width_px": cam.width_px, "height_px": cam.height_px},
+        "camera": {
+            "fx_px": cam.fx_px,
+            "fy_px": cam.fy_px,
+            "cx_px": cam.cx_px,
+            "cy_px": cam.cy_px,
+            "width_px": cam.width_px,
+            "height_px": cam.height_px,
+        },
     }
 
 

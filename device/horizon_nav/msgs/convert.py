@@ -143,7 +143,8 @@ def fix_from_locate_result(
         fix.truth_error.vertical_m = float(truth["vertical"])
         if truth.get("p_body_m") is not None:
             fix.truth_error.truth_position_body_m.extend(
-                _floats("truth_error_m.p_body_m", truth["p_body_m"], 3))
+                _floats("truth_error_m.p_body_m", truth["p_body_m"], 3)
+            )
     if ok and result.get("R_cam_from_body") is not None:
         fix.r_cam_from_body.extend(_floats("R_cam_from_body", result["R_cam_from_body"], 9))
     cam = result.get("camera")
