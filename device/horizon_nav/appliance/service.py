@@ -24,6 +24,7 @@ from horizon_nav.appliance.capture.model import Cancel, Guide, Press
 from horizon_nav.appliance.config import SCHEMA_VERSION, DeviceConfig
 from horizon_nav.appliance.forwarders import ImuForwarder, LogForwarder
 from horizon_nav.appliance.runner import CaptureRunner
+from horizon_nav.appliance.sd_notify import Notifier
 from horizon_nav.appliance.telemetry import Telemetry
 from horizon_nav.core.locate_bundle import BundlePrior
 from horizon_nav.msgs import convert
@@ -224,8 +225,11 @@ def serve(
     imu_fwd = ImuForwarder(runner.recorder, runner.setup.imu_sensor)
     logs = LogForwarder()
     logs.install()
+    notifier = Notifier()  # systemd's READY / WATCHDOG; a no-op outside systemd
+    notifier.ready(f"serving {config.device.id}")
     try:
         while not stop.is_set():
+            notifier.watchdog()
             if telemetry is not None:
                 while not telemetry.commands.empty():
                     cmd = telemetry.commands.get_nowait()
@@ -242,6 +246,8 @@ def serve(
                         log.warning("health: %s", exc)
             stop.wait(0.01)
     finally:
+        notifier.stopping()
+        notifier.close()
         logs.uninstall()
 
 

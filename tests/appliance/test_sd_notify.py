@@ -1,0 +1,127 @@
+"""sd_notify: the datagrams systemd would read, on a socket of the test's own."""
+
+from __future__ import annotations
+
+import os
+import socket
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from horizon_nav.appliance.sd_notify import Notifier
+
+
+@pytest.fixture
+def listener(tmp_path: Path) -> Iterator[tuple[socket.socket, str]]:
+    path = str(tmp_path / "notify.sock")
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    sock.bind(path)
+    sock.settimeout(2.0)
+    yield sock, path
+    sock.close()
+
+
+def _read(sock: socket.socket) -> str:
+    return sock.recv(4096).decode()
+
+
+def test_without_notify_socket_everything_is_a_no_op() -> None:
+    n = Notifier({})
+    assert not n.enabled
+    assert not n.ready() and not n.watchdog() and not n.stopping() and not n.status("x")
+
+
+def test_ready_status_stopping_arrive_as_datagrams(listener: tuple[socket.socket, str]) -> None:
+    sock, path = listener
+    n = Notifier({"NOTIFY_SOCKET": path})
+    assert n.ready("serving hn-0001")
+    assert _read(sock) == "READY=1\nSTATUS=serving hn-0001"
+    assert n.status("capturing")
+    assert _read(sock) == "STATUS=capturing"
+    assert n.stopping()
+    assert _read(sock) == "STOPPING=1"
+    n.close()
+
+
+def test_abstract_socket_names(tmp_path: Path) -> None:
+    name = f"horizon-nav-test-{os.getpid()}-{tmp_path.name}"
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    sock.bind("\0" + name)
+    sock.settimeout(2.0)
+    try:
+        assert Notifier({"NOTIFY_SOCKET": "@" + name}).ready()
+        assert _read(sock) == "READY=1"
+    finally:
+        sock.close()
+
+
+def test_watchdog_pings_at_half_the_timeout(listener: tuple[socket.socket, str]) -> None:
+    sock, path = listener
+    n = Notifier({"NOTIFY_SOCKET": path, "WATCHDOG_USEC": "30000000"})
+    assert n.watchdog_s == 15.0
+    assert n.watchdog(now=100.0)
+    assert _read(sock) == "WATCHDOG=1"
+    assert not n.watchdog(now=114.9)  # too soon: nothing sent
+    assert n.watchdog(now=115.0)
+    assert _read(sock) == "WATCHDOG=1"
+    sock.settimeout(0.05)
+    with pytest.raises(TimeoutError):
+        sock.recv(4096)
+
+
+@pytest.mark.parametrize(
+    ("env", "expected"),
+    [
+        ({"WATCHDOG_USEC": "0"}, None),
+        ({"WATCHDOG_USEC": "junk"}, None),
+        ({"WATCHDOG_USEC": "2000000", "WATCHDOG_PID": "1"}, None),  # meant for another process
+        ({"WATCHDOG_USEC": "2000000", "WATCHDOG_PID": str(os.getpid())}, 1.0),
+    ],
+)
+def test_watchdog_interval_from_the_environment(env: dict[str, str],
+                                                expected: float | None) -> None:  # fmt: skip
+    assert Notifier({"NOTIFY_SOCKET": "/nonexistent", **env}).watchdog_s == expected
+
+
+def test_a_vanished_socket_is_logged_not_raised(tmp_path: Path) -> None:
+    n = Notifier({"NOTIFY_SOCKET": str(tmp_path / "gone.sock")})
+    assert n.enabled and not n.ready()
+
+
+def test_serve_says_ready_pings_the_watchdog_and_says_stopping(
+    listener: tuple[socket.socket, str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The service loop under a Type=notify unit with WatchdogSec= (a stub runner, no Zenoh)."""
+    import threading
+    from types import SimpleNamespace
+
+    from horizon_nav.appliance.config import DeviceConfig
+    from horizon_nav.appliance.service import TelemetryPublisher, serve
+
+    sock, path = listener
+    monkeypatch.setenv("NOTIFY_SOCKET", path)
+    monkeypatch.setenv("WATCHDOG_USEC", "100000")  # a ping every 50 ms
+    monkeypatch.delenv("WATCHDOG_PID", raising=False)
+    stop = threading.Event()
+    polls = []
+
+    def poll(events: object = None) -> None:
+        polls.append(1)
+        if len(polls) >= 30:  # about 0.3 s of loop
+            stop.set()
+
+    runner = SimpleNamespace(state=None, poll=poll, recorder=None,
+                             setup=SimpleNamespace(imu_sensor="sim"))  # fmt: skip
+    pub = TelemetryPublisher(None, "hn-0001", SimpleNamespace(now_ns=lambda: 0), "moon")
+    serve(runner, pub, None, DeviceConfig(), stop)  # type: ignore[arg-type]
+    sock.setblocking(False)
+    got = []
+    while True:
+        try:
+            got.append(_read(sock))
+        except BlockingIOError:
+            break
+    assert got[0] == "READY=1\nSTATUS=serving hn-0001"
+    assert got[-1] == "STOPPING=1"
+    assert got[1] == "WATCHDOG=1" and got.count("WATCHDOG=1") >= 3
