@@ -5,7 +5,7 @@ UV ?= $(shell command -v uv 2>/dev/null || echo $(HOME)/.local/bin/uv)
 RUN := $(UV) run --frozen
 export HORIZON_NAV_DATA ?= $(abspath ../shared/data)
 
-.PHONY: help setup demo test lint typecheck pytest bench bench-batch bench-filter bench-images proto clean
+.PHONY: help setup tools firmware-check demo test lint typecheck pytest bench bench-batch bench-filter bench-images proto clean
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
@@ -23,7 +23,17 @@ setup: ## install uv (if missing) and the locked Python environment
 demo: setup ## the main job: press to locate on simulated hardware (built-in terrain) -> demo_out/
 	$(RUN) horizon-nav demo --out demo_out
 
-test: setup lint typecheck pytest ## everything CI checks
+test: setup tools lint typecheck pytest ## everything CI checks
+
+APT_TOOLS := device-tree-compiler shellcheck openssl
+tools: ## the Debian tools the firmware checks need (dtc, fdtget, shellcheck, openssl)
+	@command -v dtc >/dev/null && command -v fdtget >/dev/null && command -v shellcheck >/dev/null \
+	  && command -v openssl >/dev/null || { echo "installing $(APT_TOOLS)"; \
+	  if [ "$$(id -u)" = 0 ]; then apt-get update -qq && apt-get install -y -qq $(APT_TOOLS); \
+	  else sudo apt-get install -y -qq $(APT_TOOLS); fi; }
+
+firmware-check: setup tools ## overlay, config.txt, units, udev, Zenoh TLS/ACL, install.sh
+	$(RUN) pytest -q -p no:xdist tests/firmware tests/appliance/test_sd_notify.py
 
 lint: setup ## ruff (style, imports, the core layer's banned imports)
 	$(RUN) ruff check device tests
