@@ -140,3 +140,37 @@ def test_a_dropped_link_comes_back_and_catches_up(tmp_path: Path) -> None:
     states = _texts(seen["/devices/dev-1/log"]["TextLog:text"])
     assert any("first life" in s for s in states) and any("second life" in s for s in states)
     assert bridge.malformed == 0
+
+
+def test_the_first_fix_draws_the_terrain_around_it(gld100_path: Path, tmp_path: Path) -> None:
+    import rerun as rr
+
+    from horizon_nav.core.bodies import MOON
+    from horizon_nav.core.dem.site import load_site_terrain
+    from horizon_nav.core.frames import geodetic_to_body
+    from horizon_nav.ground.bridge import Bridge
+
+    asked: list[tuple[float, float]] = []
+
+    def terrain_for(lat: float, lon: float) -> Any:
+        asked.append((lat, lon))
+        return load_site_terrain([gld100_path], lat_deg=lat, lon_deg=lon, radius_m=25_000.0)
+
+    rrd = tmp_path / "t.rrd"
+    rec = rr.RecordingStream("test-terrain")
+    rec.save(str(rrd))
+    bridge = Bridge(rec, terrain_for=terrain_for)
+    p = geodetic_to_body(np.radians(25.5), np.radians(30.5), -2000.0, MOON)
+    for seq in (1, 2):
+        fix = pb.Fix(header=convert.make_header("dev-1", seq, time.time_ns()), ok=True,
+                     t_ns=time.time_ns(), lat_deg=25.5, lon_deg=30.5, height_m=-2000.0,
+                     position_body_m=list(p))  # fmt: skip
+        bridge.log("dev-1", Stream.FIX, fix)
+    rec.flush()
+    rec.disconnect()
+    assert asked == [(25.5, 30.5)]  # once, at the first fix
+    assert bridge.terrain_triangles > 10_000
+    seen = _read(rrd)
+    verts = np.asarray(seen["/terrain"]["Mesh3D:vertex_positions"][0])
+    assert np.abs(verts[:, :2]).max() > 15_000  # tens of km around the site, in metres ENU
+    assert np.allclose(seen["/devices/dev-1/fix"]["Points3D:positions"][0][0], 0.0, atol=1e-6)
