@@ -641,11 +641,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     level = logging.WARNING - 10 * min(args.verbose, 2)
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     from horizon_nav.appliance.hal.base import HalError
+    from horizon_nav.commands import calibrate as calibrate_cmd
+    from horizon_nav.commands import hw as hw_cmd
     from horizon_nav.core.bundle import BundleError
     from horizon_nav.core.camera import CameraModelError
     from horizon_nav.core.dem.errors import DemError
-    from horizon_nav.commands import calibrate as calibrate_cmd
-    from horizon_nav.commands import hw as hw_cmd
     from horizon_nav.ground.sinks import SinkError
 
     handlers = {
