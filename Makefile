@@ -5,7 +5,7 @@ UV ?= $(shell command -v uv 2>/dev/null || echo $(HOME)/.local/bin/uv)
 RUN := $(UV) run --frozen
 export HORIZON_NAV_DATA ?= $(abspath ../shared/data)
 
-.PHONY: help setup tools firmware-check demo test lint typecheck pytest bench bench-batch bench-filter bench-images proto clean
+.PHONY: help setup tools kicad board-check board firmware-check demo test lint typecheck pytest bench bench-batch bench-filter bench-images proto clean
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
@@ -23,7 +23,7 @@ setup: ## install uv (if missing) and the locked Python environment
 demo: setup ## the main job: press to locate on simulated hardware (built-in terrain) -> demo_out/
 	$(RUN) horizon-nav demo --out demo_out
 
-test: setup tools lint typecheck pytest ## everything CI checks
+test: setup tools kicad lint typecheck pytest board ## everything CI checks
 
 APT_TOOLS := device-tree-compiler shellcheck openssl
 tools: ## the Debian tools the firmware checks need (dtc, fdtget, shellcheck, openssl)
@@ -31,6 +31,22 @@ tools: ## the Debian tools the firmware checks need (dtc, fdtget, shellcheck, op
 	  && command -v openssl >/dev/null || { echo "installing $(APT_TOOLS)"; \
 	  if [ "$$(id -u)" = 0 ]; then apt-get update -qq && apt-get install -y -qq $(APT_TOOLS); \
 	  else sudo apt-get install -y -qq $(APT_TOOLS); fi; }
+
+KICAD_APT := kicad kicad-symbols kicad-footprints
+kicad: ## KiCad 9 (kicad-cli, pcbnew) from Debian bookworm-backports, for the carrier board
+	@command -v kicad-cli >/dev/null && kicad-cli --version | grep -q '^9\.' || { \
+	  echo "installing KiCad 9 from bookworm-backports (about a minute)"; \
+	  SUDO=$$([ "$$(id -u)" = 0 ] || echo sudo); \
+	  echo 'deb http://deb.debian.org/debian bookworm-backports main' | \
+	    $$SUDO tee /etc/apt/sources.list.d/bookworm-backports.list >/dev/null; \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq \
+	    -t bookworm-backports --no-install-recommends $(KICAD_APT); }
+
+board-check: setup kicad ## carrier board: ERC, DRC + schematic parity, pin map vs config and overlay
+	$(RUN) pytest -q -p no:xdist tests/carrier_board
+
+board: kicad ## carrier board fabrication outputs (Gerbers, drill, BOM, pick-and-place, PDFs) -> carrier_board/out/
+	carrier_board/tools/make_board.sh
 
 firmware-check: setup tools ## overlay, config.txt, units, udev, Zenoh TLS/ACL, install.sh
 	$(RUN) pytest -q -p no:xdist tests/firmware tests/appliance/test_sd_notify.py
