@@ -358,11 +358,17 @@ def _add_simulate(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
             "Simulate one button press at a known truth: the star image (Hipparcos stars at "
             "the true attitude), the slew to the horizon with simulated IMU samples, and the "
             "horizon image ray-traced from the DEM lit by the Sun at that UTC. Writes a capture "
-            "bundle (bundle.json, star.png, horizon.png, imu.csv, truth.json)."
+            "bundle (bundle.json, star.png, horizon.png, imu.csv, truth.json). On Earth: "
+            "WGS84, refraction (k = 0.13 for the terrain, Saemundsson for stars and Sun), a "
+            "bright hazy sky by day with the Sun's disc as the first image, stars and an unlit "
+            "landscape against the skyglow by night."
         ),
-        epilog="example:\n  horizon-nav simulate --dem "
+        epilog="examples:\n  horizon-nav simulate --dem "
         "../shared/data/moon/gld100_taurus_serenitatis_18N30N_24E36E.tif \\\n"
         "      --lat 25.5 --lon 30.5 --azimuth-deg 200 --out capture1\n"
+        "  horizon-nav simulate --dem ../shared/data/earth/srtm_bigtujunga30m_utm11.tif \\\n"
+        "      --lat 34.32 --lon -118.15 --azimuth-deg 0 --utc 2027-01-01T20:00Z "
+        "--imu tactical --gnss-sigma-m 1.5 --out day1\n"
         "Without --utc the first 2027 time with the Sun 20-45 deg up at the site is used.",
     )
     p.add_argument("--dem", required=True, type=Path, metavar="PATH", help="DEM of the site")
@@ -378,7 +384,22 @@ def _add_simulate(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
     p.add_argument("--utc", metavar="ISO", help="time of the star image, e.g. 2027-01-05T12:00Z")
     p.add_argument("--seed", type=int, default=0, help="noise seed")
     p.add_argument("--imu", choices=["mems", "tactical"], default="mems", help="IMU model")
+    p.add_argument(
+        "--body",
+        choices=["moon", "earth"],
+        help="the body (default: the one the DEM's CRS names); checked against it",
+    )
+    p.add_argument(
+        "--attitude",
+        choices=["auto", "stars", "sun"],
+        default="auto",
+        help="what the first image is: auto = stars on the Moon; on Earth the Sun "
+        "(with gravity) by day, the stars by night (Sun below -12 deg)",
+    )
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="new bundle directory")
+    p.add_argument("--gnss-sigma-m", type=float, metavar="M",
+                   help="also write gnss.json: 1 Hz GNSS fixes at the truth with this 1-sigma "
+                   "per horizontal axis (twice it vertically): truth for field-report")  # fmt: skip
 
 
 def _add_locate(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -400,6 +421,11 @@ def _add_locate(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> Non
     p.add_argument("--prior-lon", type=float, metavar="DEG", help="prior longitude")
     p.add_argument("--prior-sigma-m", type=float, default=100.0, help="prior 1-sigma (m)")
     p.add_argument("--solver", choices=["tdlt", "epnp", "sqpnp"], default="tdlt")
+    p.add_argument(
+        "--body",
+        choices=["moon", "earth"],
+        help="the body (default: the one the DEM's CRS names); checked against it",
+    )
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
 
 
@@ -430,6 +456,12 @@ def build_parser() -> argparse.ArgumentParser:
     from horizon_nav.commands import filter_mc
 
     filter_mc.add_parser(sub, _Formatter)
+    from horizon_nav.commands import plan
+
+    plan.add_parser(sub, _Formatter)
+    from horizon_nav.commands import field_report
+
+    field_report.add_parser(sub, _Formatter)
     from horizon_nav.commands import calibrate as calibrate_cmd
     from horizon_nav.commands import hw as hw_cmd
 
@@ -573,6 +605,12 @@ def _cmd_filter_mc(args: argparse.Namespace) -> int:
     return filter_mc.run(args)
 
 
+def _cmd_field_report(args: argparse.Namespace) -> int:
+    from horizon_nav.commands import field_report
+
+    return field_report.run(args)
+
+
 def _cmd_dem_resample(args: argparse.Namespace) -> int:
     from horizon_nav.commands import dem_resample
 
@@ -594,12 +632,15 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         seed=args.seed,
         imu=args.imu,
         out=args.out,
+        body=args.body,
+        attitude=None if args.attitude == "auto" else args.attitude,
+        gnss_sigma_m=args.gnss_sigma_m,
     )
     print(f"bundle   {info['bundle']}\nutc      {info['utc']}\nrendered {info['elapsed_s']:.1f} s")
     sun_az, sun_el = info["sun_azimuth_deg"], info["sun_elevation_deg"]
     print(f"sun      azimuth {sun_az:.1f} deg, {sun_el:.1f} deg up")
     sys.stdout.flush()
-    if info["view_to_sun_deg"] < 90.0:
+    if info["view_to_sun_deg"] < 90.0 and sun_el > 0.0:
         back = (info["sun_azimuth_deg"] + 180.0) % 360.0
         print(
             f"warning: the view is {info['view_to_sun_deg']:.0f} deg from the Sun: the terrain "
@@ -620,6 +661,7 @@ def _cmd_locate(args: argparse.Namespace) -> int:
         prior_lon_deg=args.prior_lon,
         prior_sigma_m=args.prior_sigma_m,
         solver=args.solver,
+        body=args.body,
     )
     if args.json:
         print(json.dumps(res))
@@ -643,6 +685,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from horizon_nav.appliance.hal.base import HalError
     from horizon_nav.commands import calibrate as calibrate_cmd
     from horizon_nav.commands import hw as hw_cmd
+    from horizon_nav.commands import plan as plan_cmd
     from horizon_nav.core.bundle import BundleError
     from horizon_nav.core.camera import CameraModelError
     from horizon_nav.core.dem.errors import DemError
@@ -656,6 +699,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         "bench": _cmd_bench,
         "batch": _cmd_batch,
         "filter-mc": _cmd_filter_mc,
+        "plan": plan_cmd.run,
+        "field-report": _cmd_field_report,
         "dem-resample": _cmd_dem_resample,
         "simulate": _cmd_simulate,
         "locate": _cmd_locate,

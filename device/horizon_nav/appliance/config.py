@@ -108,12 +108,16 @@ class IndicatorSection:
 
 @dataclass(frozen=True)
 class GnssSection:
-    backend: str = "none"  # none | nmea
+    backend: str = "none"  # none | nmea | sim (truth + noise, with --sim)
     serial_port: str = "/dev/ttyAMA0"  # the carrier board's GNSS connector (UART0)
     baud: int = 9600
+    sim_sigma_horizontal_m: float = 1.5  # sim: 1-sigma per horizontal axis
+    sim_sigma_vertical_m: float = 3.0
 
     def validate(self) -> None:
-        _choice("gnss.backend", self.backend, ("none", "nmea"))
+        _choice("gnss.backend", self.backend, ("none", "nmea", "sim"))
+        if not (self.sim_sigma_horizontal_m >= 0.0 and self.sim_sigma_vertical_m >= 0.0):
+            raise ValueError("gnss.sim_sigma_horizontal_m and sim_sigma_vertical_m must be >= 0")
 
 
 @dataclass(frozen=True)

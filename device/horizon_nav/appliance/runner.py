@@ -4,12 +4,15 @@ happened back as events.
 One loop (`poll`) takes button presses, Zenoh commands and, while slewing, the live attitude
 from the gyro; `capture` runs one press to its end (the demo and the tests). Effects run in
 the loop's thread: an exposure or a solve blocks it, while the `ImuRecorder` thread keeps
-draining the IMU. Every press is stored as a capture bundle before it is solved, so a solve
-that fails (or a process that dies) loses nothing: ``horizon-nav locate`` can redo it.
+draining the IMU. A GNSS receiver (Earth field tests), when there is one, is read in the loop;
+the fixes around each press go into the bundle's gnss.json (the truth for `field-report`).
+Every press is stored as a capture bundle before it is solved, so a solve that fails (or a
+process that dies) loses nothing: ``horizon-nav locate`` can redo it.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import time
@@ -48,7 +51,17 @@ from horizon_nav.appliance.capture.model import (
     StorageError,
     Tick,
 )
-from horizon_nav.appliance.hal.base import Button, Camera, Clock, Frame, HalError, Imu, Indicator
+from horizon_nav.appliance.hal.base import (
+    Button,
+    Camera,
+    Clock,
+    Frame,
+    Gnss,
+    GnssFix,
+    HalError,
+    Imu,
+    Indicator,
+)
 from horizon_nav.appliance.imu_recorder import ImuRecorder
 from horizon_nav.appliance.storage import BundleStore
 from horizon_nav.core.bundle import BundleError, BundleInfo, Exposure, Prior, read_bundle
@@ -69,6 +82,10 @@ log = logging.getLogger(__name__)
 F64 = NDArray[np.float64]
 S = 1_000_000_000
 STILL_WINDOW_S = 2.0  # IMU kept before the star exposure (gyro bias)
+GNSS_BEFORE_S = 3.0  # GNSS fixes kept from this long before the star exposure
+GNSS_AFTER_S = 1.5  # and waited for after the horizon image (a 1 Hz fix, its latency)
+GNSS_POLL_S = 0.2  # the receiver buffers; no need to read it every loop turn
+GNSS_KEEP = 600  # fixes kept between presses (10 min at 1 Hz)
 
 
 @dataclass
@@ -78,6 +95,21 @@ class Devices:
     clock: Clock
     button: Button | None = None
     indicator: Indicator | None = None
+    gnss: Gnss | None = None  # truth for Earth field tests ([gnss] backend)
+
+
+@dataclass
+class GnssStatus:
+    """The receiver as the runner sees it: ``backend`` (None: no receiver), ``fixes``
+    received, ``errors`` (reads that raised), ``last_error``, ``last_fix`` and the device
+    clock when it arrived (``last_fix_received_ns``)."""
+
+    backend: str | None = None
+    fixes: int = 0
+    errors: int = 0
+    last_error: str | None = None
+    last_fix: GnssFix | None = None
+    last_fix_received_ns: int | None = None
 
 
 @dataclass(frozen=True)
@@ -134,6 +166,14 @@ class CaptureRunner:
         self._last_tick = 0
         self._db: Any = None
         self._horizon_el = self._horizon_table()
+        # (device clock when read, fix): the window is chosen on the device's clock, so a
+        # device clock that disagrees with GNSS time (no RTC, no network) still finds the fixes.
+        self._gnss_fixes: deque[tuple[int, GnssFix]] = deque(maxlen=GNSS_KEEP)
+        self._gnss_next_poll = 0
+        self.gnss_status = GnssStatus(
+            backend=None if devices.gnss is None
+            else str(getattr(devices.gnss, "name", type(devices.gnss).__name__))
+        )  # fmt: skip
 
     # -- set-up ------------------------------------------------------------------------------
 
@@ -161,6 +201,11 @@ class CaptureRunner:
 
     def close(self) -> None:
         self.recorder.stop()
+        if self.dev.gnss is not None:
+            try:
+                self.dev.gnss.close()
+            except Exception as exc:  # closing must not hide the caller's error
+                log.warning("gnss: close: %s", exc)
 
     # -- the loop ----------------------------------------------------------------------------
 
@@ -182,6 +227,7 @@ class CaptureRunner:
                                        Cancel() if b.kind == "long_press" else Tick())  # fmt: skip
             except HalError as exc:
                 log.warning("button: %s", exc)
+        self._poll_gnss()
         if self.state.phase is Phase.SLEW:
             ev = self._slew_update()
             if ev is not None:
@@ -203,6 +249,51 @@ class CaptureRunner:
             time.sleep(0.01)
             self.poll()
         return self.record
+
+    # -- GNSS --------------------------------------------------------------------------------
+
+    def _poll_gnss(self, *, force: bool = False) -> None:
+        """Take the fixes the receiver decoded since the last read (it never blocks). Any error
+        is logged and counted: GNSS is truth for the field test, never a reason to fail."""
+        gnss = self.dev.gnss
+        if gnss is None:
+            return
+        now_mono = self.dev.clock.monotonic_ns()
+        if not force and now_mono < self._gnss_next_poll:
+            return
+        self._gnss_next_poll = now_mono + int(GNSS_POLL_S * S)
+        st = self.gnss_status
+        try:
+            fixes = list(gnss.read())
+        except Exception as exc:  # any backend failure: the capture goes on without truth
+            st.errors += 1
+            message = f"{type(exc).__name__}: {exc}"
+            if message != st.last_error:  # once per distinct error, not every poll
+                log.warning("gnss %s: %s (captures continue without GNSS truth)",
+                            st.backend, message)  # fmt: skip
+            st.last_error = message
+            return
+        if not fixes:
+            return
+        received = self.dev.clock.now_ns()
+        for fix in fixes:
+            self._gnss_fixes.append((received, fix))
+        st.fixes += len(fixes)
+        st.last_fix, st.last_fix_received_ns = fixes[-1], received
+        if st.last_error is not None:
+            log.info("gnss %s: receiving again", st.backend)
+            st.last_error = None
+
+    def _gnss_json(self, t_from_ns: int, t_to_ns: int) -> dict[str, Any] | None:
+        """gnss.json for the fixes that arrived within [t_from_ns, t_to_ns] (device clock)."""
+        if self.dev.gnss is None:
+            return None
+        fixes = [{**dataclasses.asdict(f), "received_t_ns": r}
+                 for r, f in self._gnss_fixes if t_from_ns <= r <= t_to_ns]  # fmt: skip
+        for f in fixes:
+            if not math.isfinite(f["hdop"]):
+                f["hdop"] = None  # the receiver left it empty
+        return {"receiver": self.gnss_status.backend or "gnss", "fixes": fixes}
 
     # -- effects -----------------------------------------------------------------------------
 
@@ -288,6 +379,8 @@ class CaptureRunner:
             if h.latest_t_ns is not None and h.latest_t_ns > horizon.t_ns + S // 10:
                 break
             time.sleep(0.02)
+        if self.dev.gnss is not None:
+            self._wait_gnss_after(horizon.t_ns)
         imu = self.recorder.window(star.t_ns - int(STILL_WINDOW_S * S), horizon.t_ns + S // 5)
         if imu is None:
             self.events.append(StorageError(capture_id, "no IMU samples were recorded"))
@@ -303,11 +396,28 @@ class CaptureRunner:
             config=self.setup.config_snapshot,
         )  # fmt: skip
         truth = self.setup.truth(star.t_ns, horizon.t_ns) if self.setup.truth else None
+        gnss = self._gnss_json(star.t_ns - int(GNSS_BEFORE_S * S), self.dev.clock.now_ns())
         try:
             self.record.bundle = self.store.save(info, star=star.image, horizon=horizon.image,
-                                                 imu=imu, truth=truth)  # fmt: skip
+                                                 imu=imu, truth=truth, gnss=gnss)  # fmt: skip
         except BundleError as exc:
             self.events.append(StorageError(capture_id, str(exc)))
+
+    def _wait_gnss_after(self, horizon_t_ns: int) -> None:
+        """Read the receiver until a fix arrives after the horizon image, for at most
+        ``GNSS_AFTER_S`` of device time (a silent receiver costs that once per press)."""
+        clock = self.dev.clock
+        end = clock.monotonic_ns() + int(GNSS_AFTER_S * S)
+        wall_end = time.monotonic() + 2.0 * GNSS_AFTER_S  # a manual sim clock may not move
+        while True:
+            self._poll_gnss(force=True)
+            if self._gnss_fixes:
+                received, last = self._gnss_fixes[-1]
+                if received > horizon_t_ns and last.t_ns >= horizon_t_ns:
+                    return
+            if clock.monotonic_ns() >= end or time.monotonic() >= wall_end:
+                return
+            clock.sleep(0.05)
 
     def _solve(self, capture_id: str) -> None:
         if self.record.bundle is None:

@@ -17,6 +17,7 @@ import numpy as np
 from horizon_nav.appliance.hal.button_sim import SimButton
 from horizon_nav.appliance.hal.camera_sim import SimCamera, SimCameraOptions
 from horizon_nav.appliance.hal.clock_sim import SimClock
+from horizon_nav.appliance.hal.gnss_sim import SimGnss, SimGnssOptions
 from horizon_nav.appliance.hal.imu_sim import SimImu, SimImuOptions
 from horizon_nav.appliance.hal.indicator_sim import SimIndicator
 from horizon_nav.appliance.hal.sim_world import SimWorld, SimWorldOptions
@@ -33,7 +34,8 @@ DEFAULT_SEARCH_START_NS = 1_798_761_600_000_000_000  # 2027-01-01T00:00Z
 class SimDeviceOptions:
     """``imu_profile`` (mems | tactical); ``slew_s``: how long the user takes to turn to the
     horizon; ``speed``: sim seconds per wall second (1: real time); ``prior_offset_m``: how
-    far off the prior the device is told is (random bearing); ``seed``."""
+    far off the prior the device is told is (random bearing); ``seed``; ``gnss``: a simulated
+    GNSS receiver at the truth (None: no receiver)."""
 
     imu_profile: str = "tactical"
     slew_s: float = 3.0
@@ -42,6 +44,7 @@ class SimDeviceOptions:
     prior_sigma_m: float = 500.0
     star_elevation_deg: float = 60.0
     seed: int = 0
+    gnss: SimGnssOptions | None = None
 
 
 @dataclass
@@ -51,6 +54,7 @@ class SimDevice:
     button: SimButton
     indicator: SimIndicator
     imu: SimImu
+    gnss: SimGnss | None = None
 
 
 def build_sim_device(
@@ -82,7 +86,9 @@ def build_sim_device(
     imu = SimImu(world, options=SimImuOptions(profile=options.imu_profile, seed=options.seed))
     button = SimButton(clock=clock)
     indicator = SimIndicator(clock=clock)
-    devices = Devices(camera=camera_dev, imu=imu, clock=clock, button=button, indicator=indicator)
+    gnss = None if options.gnss is None else SimGnss(world, options.gnss)
+    devices = Devices(camera=camera_dev, imu=imu, clock=clock, button=button, indicator=indicator,
+                      gnss=gnss)  # fmt: skip
     rng = np.random.default_rng(options.seed)
     bearing = float(rng.uniform(0.0, 2.0 * math.pi))
     r = float(terrain.body.mean_radius_m)
@@ -100,4 +106,4 @@ def build_sim_device(
         imu_sensor=f"sim {options.imu_profile}", sim_user=user_slews,
         truth=lambda t0, t1: world.truth_json(star_t_ns=t0, horizon_t_ns=t1),
     )  # fmt: skip
-    return SimDevice(devices, world, button, indicator, imu), setup
+    return SimDevice(devices, world, button, indicator, imu, gnss), setup

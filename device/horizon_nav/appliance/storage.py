@@ -80,14 +80,17 @@ class BundleStore:
         horizon: NDArray[np.uint16],
         imu: ImuSamples,
         truth: dict[str, Any] | None = None,
+        gnss: dict[str, Any] | None = None,
     ) -> Path:
-        """Write one bundle (after making room); `StorageFull` when there is none."""
+        """Write one bundle (after making room); `StorageFull` when there is none. ``gnss``:
+        the bundle's gnss.json (`core.bundle.format`), None without a receiver."""
         need = int(self.retention.safety_factor * (star.nbytes + horizon.nbytes
                                                    + 100 * len(imu.t_ns) + 64 * 1024))  # fmt: skip
         self._make_room(need)
         path = self.path_for(info)
         try:
-            return write_bundle(path, info, star=star, horizon=horizon, imu=imu, truth=truth)
+            return write_bundle(path, info, star=star, horizon=horizon, imu=imu, truth=truth,
+                                gnss=gnss)  # fmt: skip
         except BundleError as exc:
             cause = exc.__cause__
             if isinstance(cause, OSError) and cause.errno in (errno.ENOSPC, errno.EDQUOT):

@@ -38,6 +38,9 @@ def simulate(
     seed: int,
     imu: str,
     out: Path,
+    body: str | None = None,
+    attitude: str | None = None,
+    gnss_sigma_m: float | None = None,
 ) -> dict[str, Any]:
     from horizon_nav.sim.scenario import ScenarioOptions, simulate_capture, sunlit_time_ns
 
@@ -46,6 +49,7 @@ def simulate(
     if out.exists():
         raise FileExistsError(f"{out} exists: a bundle is never overwritten; choose a new --out")
     terrain = load_site_terrain([dem], lat_deg=lat_deg, lon_deg=lon_deg, radius_m=TERRAIN_RADIUS_M)
+    check_body(body, terrain.body.name, dem)
     if utc is None:
         t_ns = sunlit_time_ns(terrain, lat_deg, lon_deg, start_ns=DEFAULT_SEARCH_START_NS)
     else:
@@ -53,7 +57,8 @@ def simulate(
     t0 = time.perf_counter()
     path = simulate_capture(
         terrain, lat_deg=lat_deg, lon_deg=lon_deg, out_dir=out,
-        options=ScenarioOptions(azimuth_deg=azimuth_deg, t_ns=t_ns, seed=seed, imu_profile=imu),
+        options=ScenarioOptions(azimuth_deg=azimuth_deg, t_ns=t_ns, seed=seed, imu_profile=imu,
+                                attitude=attitude, gnss_sigma_m=gnss_sigma_m),
         cache_dir=cache_dir(),
     )  # fmt: skip
     utc_text = datetime.fromtimestamp(t_ns / 1e9, tz=UTC).isoformat()
@@ -64,8 +69,19 @@ def simulate(
     return {
         "bundle": str(path), "utc": utc_text, "elapsed_s": time.perf_counter() - t0,
         "sun_azimuth_deg": sun_az, "sun_elevation_deg": float(truth["sun_elevation_deg"]),
-        "view_to_sun_deg": off_sun,
+        "view_to_sun_deg": off_sun, "body": terrain.body.name,
+        "attitude_source": truth.get("attitude_source", "stars"),
     }  # fmt: skip
+
+
+def check_body(asked: str | None, dem_body: str, dem: Path) -> None:
+    """``--body`` must agree with the body the DEM's CRS names (it cannot turn a lunar map
+    into an Earth one)."""
+    if asked is not None and asked != dem_body:
+        raise ValueError(
+            f"--body {asked}, but {dem} is a {dem_body} DEM (its CRS says so): use a DEM of "
+            f"the {asked}, or drop --body"
+        )
 
 
 def locate(
@@ -77,6 +93,7 @@ def locate(
     prior_sigma_m: float,
     solver: str,
     write_result: bool = True,
+    body: str | None = None,
 ) -> dict[str, Any]:
     from horizon_nav.core.bundle import read_bundle
     from horizon_nav.core.bundle import write_result as save
@@ -97,6 +114,10 @@ def locate(
                                   bundle.info.prior.sigma_horizontal_m)  # fmt: skip
     terrain = load_site_terrain([dem], lat_deg=centre.lat_deg, lon_deg=centre.lon_deg,
                                 radius_m=TERRAIN_RADIUS_M)  # fmt: skip
+    check_body(body, terrain.body.name, dem)
+    if bundle.info.body != terrain.body.name:
+        raise ValueError(f"{bundle_dir} was taken on the {bundle.info.body} but {dem} maps the "
+                         f"{terrain.body.name}: give the {bundle.info.body}'s DEM")  # fmt: skip
     t_load = time.perf_counter() - t0
     result = locate_bundle(
         bundle, terrain, star_cache_dir=cache_dir(), prior=prior,
@@ -114,8 +135,9 @@ def locate(
 def _truth_error(truth: dict[str, Any], result: dict[str, Any], terrain: Any) -> dict[str, float]:
     import numpy as np
 
-    from horizon_nav.core.frames import R_enu_from_body_radial
+    from horizon_nav.core.frames import R_enu_from_body
 
     p_true = np.asarray(truth["p_body_m"], dtype=float)
-    e = R_enu_from_body_radial(p_true) @ (np.asarray(result["position_body_m"]) - p_true)
+    lat, lon = math.radians(truth["lat_deg"]), math.radians(truth["lon_deg"])
+    e = R_enu_from_body(lat, lon) @ (np.asarray(result["position_body_m"]) - p_true)
     return {"horizontal": float(math.hypot(e[0], e[1])), "vertical": float(e[2])}

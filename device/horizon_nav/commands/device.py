@@ -51,6 +51,7 @@ def build_service(
     cam = paper_camera()
     sim_device = None
     if sim:
+        from horizon_nav.appliance.hal.gnss_sim import SimGnssOptions
         from horizon_nav.appliance.sim_device import SimDeviceOptions, build_sim_device
 
         choice = choose_terrain(list(config.solver.dem))
@@ -67,10 +68,23 @@ def build_service(
             cache_dir=cache_dir(),
             camera=cam,
             options=SimDeviceOptions(
-                imu_profile=config.imu.sim_profile, seed=config.sim.seed, speed=sim_speed
+                imu_profile=config.imu.sim_profile,
+                seed=config.sim.seed,
+                speed=sim_speed,
+                gnss=SimGnssOptions(
+                    sigma_horizontal_m=config.gnss.sim_sigma_horizontal_m,
+                    sigma_vertical_m=config.gnss.sim_sigma_vertical_m,
+                    seed=config.sim.seed,
+                )
+                if config.gnss.backend == "sim"
+                else None,
             ),
         )
         devices = sim_device.devices
+        if config.gnss.backend == "nmea":  # a real receiver on the bench with simulated optics
+            from horizon_nav.appliance.hal import factory
+
+            devices.gnss = factory.open_gnss(config)
         if config.button.backend == "keyboard":  # press Enter in the terminal to locate
             from horizon_nav.appliance.hal.button_keyboard import KeyboardButton
 
@@ -107,6 +121,7 @@ def build_service(
             clock=SystemClock(),
             button=factory.open_button(config),
             indicator=factory.open_indicator(config),
+            gnss=factory.open_gnss(config),
         )
         setup = RunnerSetup(
             terrain=terrain,

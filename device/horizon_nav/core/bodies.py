@@ -16,6 +16,9 @@ class Body:
     name: str
     equatorial_radius_m: float
     flattening: float
+    # Terrestrial refraction: a grazing ray curves with 1/R_ray = k / R_body (standard
+    # atmosphere near the ground ~0.13); 0 without an atmosphere.
+    refraction_coefficient: float = 0.0
 
     @property
     def polar_radius_m(self) -> float:
@@ -38,7 +41,12 @@ class Body:
 MOON = Body(name="moon", equatorial_radius_m=1_737_400.0, flattening=0.0)
 """IAU 2015 mean sphere; body frame = mean-Earth/polar-axis (the LOLA / GLD100 frame)."""
 
-EARTH = Body(name="earth", equatorial_radius_m=6_378_137.0, flattening=1.0 / 298.257223563)
+EARTH = Body(
+    name="earth",
+    equatorial_radius_m=6_378_137.0,
+    flattening=1.0 / 298.257223563,
+    refraction_coefficient=0.13,
+)
 """WGS84; body frame = ECEF (ITRF)."""
 
 BODIES: dict[str, Body] = {MOON.name: MOON, EARTH.name: EARTH}

@@ -27,10 +27,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from horizon_nav.core.bodies import body_by_name
 from horizon_nav.core.bundle import Bundle
 from horizon_nav.core.dem.terrain import Terrain
-from horizon_nav.core.frames import geodetic_to_body
-from horizon_nav.core.horizon.extract import HorizonExtraction, extract_horizon
+from horizon_nav.core.frames import R_enu_from_body, geodetic_to_body
+from horizon_nav.core.horizon.extract import (
+    HorizonExtraction,
+    HorizonExtractOptions,
+    extract_horizon,
+)
 from horizon_nav.core.imu import (
     SlewFailed,
     SlewOptions,
@@ -45,10 +50,20 @@ from horizon_nav.core.profile_fit.normals import curve_normals
 from horizon_nav.core.profile_fit.residuals import profile_residuals
 from horizon_nav.core.raytrace import terrain_heights
 from horizon_nav.core.stars import StarAttitude, load_star_database, solve_star_attitude
-from horizon_nav.core.stars.frames import R_body_from_icrs
+from horizon_nav.core.stars.frames import R_body_from_icrs, refraction_lift_rad, sun_direction_body
+from horizon_nav.core.stars.refraction import refraction_corrected_attitude
+from horizon_nav.core.sun import (
+    SunDiscFailed,
+    SunGravityFailed,
+    find_sun_disc,
+    gravity_up_cam,
+    sun_gravity_attitude,
+)
+from horizon_nav.core.sun.disc import SUN_RADIUS_RAD
 
 F64 = NDArray[np.float64]
 ARCSEC = math.pi / (180.0 * 3600.0)
+EARTH_RATE_RAD_S = 7.2921159e-5  # sidereal, about the ITRS z axis
 
 
 @dataclass(frozen=True)
@@ -70,6 +85,7 @@ def locate_bundle(
 ) -> dict[str, Any]:
     """The JSON of `horizon-nav locate` (see its --help): ok, reason, position, covariance,
     per-stage diagnostics and per-stage elapsed seconds."""
+    options_given = options
     if options is None:
         # The horizon image's attitude comes from the stars through the gyro: the paper's
         # 20-30" (1 sigma). The fit refines it within that prior.
@@ -96,32 +112,60 @@ def locate_bundle(
             out["horizon_points"] = points
         return out
 
-    # 1. stars
+    # 1. attitude: the stars (or, on Earth by day, the Sun and gravity)
     t0 = timer() if timer else 0.0
-    db = load_star_database(cam, star_cache_dir)
-    att = solve_star_attitude(bundle.star, cam, db)
-    lap("stars", t0)
-    if not isinstance(att, StarAttitude):
-        stages["stars"] = {"ok": False, "reason": att.reason}
-        return failed(f"stars: {att.reason}")
-    R_body_icrs = R_body_from_icrs(info.star.t_ns, info.body)
-    R_cam0 = att.R_cam_from_icrs @ R_body_icrs.T
-    stages["stars"] = {
-        "ok": True,
-        "centroids": att.n_centroids,
-        "matched": att.n_matched,
-        "used": att.n_used,
-        "residual_rms_arcsec": att.residual_rms_arcsec,
-        "sigma_arcsec": (np.sqrt(np.diag(att.covariance_rad2)) / ARCSEC).tolist(),
-    }
+    up_prior = R_enu_from_body(math.radians(info.prior.lat_deg),
+                               math.radians(info.prior.lon_deg))[2]  # fmt: skip
+    if info.attitude_source == "sun":
+        sun = _sun_attitude(bundle, up_prior)
+        lap("stars", t0)
+        if isinstance(sun, str):
+            stages["sun"] = {"ok": False, "reason": sun}
+            return failed(f"sun: {sun}")
+        R_cam0, stages["sun"] = sun
+        if options_given is None:
+            # The fit refines the attitude within what the Sun and gravity know.
+            sigma = max(30.0 * ARCSEC, float(np.sqrt(np.max(np.linalg.eigvalsh(
+                np.asarray(stages["sun"]["covariance_rad2"]))))))  # fmt: skip
+            options = ProfileLocateOptions(fit=ProfileFitOptions(attitude_sigma_rad=sigma))
+    else:
+        db = load_star_database(cam, star_cache_dir)
+        att = solve_star_attitude(bundle.star, cam, db)
+        lap("stars", t0)
+        if not isinstance(att, StarAttitude):
+            stages["stars"] = {"ok": False, "reason": att.reason}
+            return failed(f"stars: {att.reason}")
+        R_body_icrs = R_body_from_icrs(info.star.t_ns, info.body)
+        if info.body == "earth":  # the atmosphere lifts every star: solve against that
+            R_cam0 = refraction_corrected_attitude(att, cam, R_body_icrs, up_prior)
+        else:
+            R_cam0 = att.R_cam_from_icrs @ R_body_icrs.T
+        stages["stars"] = {
+            "ok": True,
+            "centroids": att.n_centroids,
+            "matched": att.n_matched,
+            "used": att.n_used,
+            "residual_rms_arcsec": att.residual_rms_arcsec,
+            "sigma_arcsec": (np.sqrt(np.diag(att.covariance_rad2)) / ARCSEC).tolist(),
+            "refraction_corrected": info.body == "earth",
+        }
 
     # 2. imu
     t0 = timer() if timer else 0.0
     imu = bundle.imu
     still = estimate_gyro_bias(imu, int(imu.t_ns[0]), info.star.t_ns)
     b = still.bias_rad_s if still.still else np.zeros(3)
+    spin = np.zeros(3)
+    if info.body == "earth":
+        # The gyro also reads the Earth's 15 deg/h: part of the still window's mean (not a
+        # bias), and turning with the device during the slew: remove it as a body rate.
+        spin = info.R_imu_from_cam @ R_cam0 @ np.array([0.0, 0.0, EARTH_RATE_RAD_S])
+        if still.still:
+            b = b - spin
     bias = (float(b[0]), float(b[1]), float(b[2]))
-    slew = integrate_gyro(imu, info.star.t_ns, info.horizon.t_ns, SlewOptions(bias_rad_s=bias))
+    body_rate = (float(spin[0]), float(spin[1]), float(spin[2]))
+    slew = integrate_gyro(imu, info.star.t_ns, info.horizon.t_ns,
+                          SlewOptions(bias_rad_s=bias, body_rate_rad_s=body_rate))  # fmt: skip
     lap("imu", t0)
     if isinstance(slew, SlewFailed):
         stages["imu"] = {"ok": False, "reason": slew.reason}
@@ -138,7 +182,7 @@ def locate_bundle(
 
     # 3. horizon
     t0 = timer() if timer else 0.0
-    ext = extract_horizon(bundle.horizon, camera=cam)
+    ext = extract_for_body(bundle.horizon, cam, info.body)
     lap("horizon", t0)
     if not isinstance(ext, HorizonExtraction):
         stages["horizon"] = {"ok": False, "reason": ext.reason}
@@ -205,6 +249,71 @@ def locate_bundle(
             "height_px": cam.height_px,
         },
     }
+
+
+def _sun_attitude(bundle: Bundle, up_body: F64) -> tuple[F64, dict[str, Any]] | str:
+    """The Sun image's attitude from the Sun's disc and the still window's gravity, or why
+    not."""
+    info, cam = bundle.info, bundle.info.camera
+    disc = find_sun_disc(bundle.star, expected_radius_px=SUN_RADIUS_RAD * cam.fx_px)
+    if isinstance(disc, SunDiscFailed):
+        return disc.reason
+    imu = bundle.imu
+    still = (imu.t_ns >= imu.t_ns[0]) & (imu.t_ns <= info.star.t_ns)
+    if np.count_nonzero(still) < 20:
+        return "fewer than 20 IMU samples before the Sun image: hold still for 2 s first"
+    accel = np.asarray(imu.accel_m_s2)[still]
+    try:
+        up_cam = gravity_up_cam(accel, info.R_imu_from_cam)
+    except ValueError as exc:
+        return str(exc)
+    # The gravity's sigma: the still window's scatter of the mean, and the accelerometer's
+    # bias (the sensor's class, configured; 300 ug for a tactical unit by default).
+    g = float(np.linalg.norm(accel.mean(axis=0)))
+    scatter = float(np.linalg.norm(accel.std(axis=0))) / math.sqrt(len(accel)) / g
+    bias_g = float(info.config.get("imu", {}).get("accel_bias_g", 300e-6))
+    sigma_g = math.hypot(scatter, bias_g * 9.80665 / g)
+    p_obs = geodetic_to_body(math.radians(info.prior.lat_deg), math.radians(info.prior.lon_deg),
+                             0.0, body_by_name(info.body))  # fmt: skip
+    sun_body = sun_direction_body(info.star.t_ns, info.body, p_obs)
+    el = math.asin(float(np.clip(sun_body @ up_body, -1.0, 1.0)))
+    lift = float(refraction_lift_rad(el)) if info.body == "earth" else 0.0
+    att = sun_gravity_attitude(disc.uv_px, sun_sigma_px=disc.sigma_px, camera=cam, up_cam=up_cam,
+                               gravity_sigma_rad=sigma_g, sun_dir_body=sun_body, up_body=up_body,
+                               refraction_lift_rad=lift)  # fmt: skip
+    if isinstance(att, SunGravityFailed):
+        return att.reason
+    return att.R_cam_from_body, {
+        "ok": True,
+        "disc_uv_px": disc.uv_px.tolist(),
+        "disc_radius_px": disc.radius_px,
+        "disc_sigma_px": disc.sigma_px,
+        "sun_elevation_deg": math.degrees(att.sun_elevation_rad),
+        "gravity_sigma_arcsec": sigma_g / ARCSEC,
+        "mismatch_arcsec": att.residual_rad / ARCSEC,
+        "sigma_arcsec": (np.sqrt(np.diag(att.covariance_rad2)) / ARCSEC).tolist(),
+        "covariance_rad2": att.covariance_rad2.tolist(),
+    }
+
+
+def extract_for_body(image: Any, cam: Any, body: str) -> Any:
+    """The horizon of an image taken on ``body``: a black sky over lit terrain on the Moon; on
+    the Earth a sky brighter than the terrain (day, and the night's skyglow over unlit
+    ground), else (snow, a sunlit cliff) the other polarity, whichever holds more lines."""
+    if body != "earth":
+        return extract_horizon(image, camera=cam)
+    best: Any = None
+    for polarity in ("light_to_dark", "dark_to_light"):
+        ext = extract_horizon(image, camera=cam,
+                              options=HorizonExtractOptions(polarity=polarity))  # fmt: skip
+        if isinstance(ext, HorizonExtraction) and ext.n_points >= 0.6 * image.shape[1]:
+            return ext
+        better = isinstance(ext, HorizonExtraction) and (
+            not isinstance(best, HorizonExtraction) or ext.n_points > best.n_points
+        )
+        if best is None or better:
+            best = ext
+    return best
 
 
 def _predicted_points(terrain: Terrain, cam: Any, fix: LocateFix, uv: F64,

@@ -25,12 +25,13 @@ class RayMarchOptions:
 
     step_fraction: march step as a fraction of the finest DEM pixel (0.5 samples every cell
     twice, so no cell is stepped over). max_range_m: rays stop here (the paper's far field).
-    refraction_coefficient: 0 on the Moon; about 0.13 on Earth (a later issue's default).
+    refraction_coefficient: None (default) takes the body's (`Body.refraction_coefficient`:
+    0 on the Moon, 0.13 on Earth); a number overrides it (a measured k on the day).
     """
 
     step_fraction: float = 0.5
     max_range_m: float = 150_000.0
-    refraction_coefficient: float = 0.0
+    refraction_coefficient: float | None = None
     substeps: int = 8  # ray samples between two steps where the ray grazes the terrain
 
     def __post_init__(self) -> None:
@@ -40,13 +41,19 @@ class RayMarchOptions:
             raise ValueError(f"substeps must be >= 1, got {self.substeps}")
         if not self.max_range_m > 0.0:
             raise ValueError(f"max_range_m must be positive, got {self.max_range_m}")
-        if not 0.0 <= self.refraction_coefficient < 1.0:
+        if self.refraction_coefficient is not None and not 0.0 <= self.refraction_coefficient < 1.0:
             raise ValueError(
                 f"refraction_coefficient must be in [0, 1), got {self.refraction_coefficient}"
             )
 
     def step_m(self, terrain: Terrain) -> float:
         return self.step_fraction * terrain.pixel_size_m
+
+    def refraction_k(self, terrain: Terrain) -> float:
+        """The refraction coefficient to march with: the explicit one, else the body's."""
+        if self.refraction_coefficient is not None:
+            return self.refraction_coefficient
+        return terrain.body.refraction_coefficient
 
 
 class RayStatus(Enum):
@@ -80,7 +87,7 @@ def cast_ray(
         d,
         options.step_m(terrain),
         options.max_range_m,
-        options.refraction_coefficient,
+        options.refraction_k(terrain),
         options.substeps,
         terrain.packed,
     )

@@ -158,18 +158,24 @@ def simulate_imu(
     gravity_m_s2: float,
     rng: np.random.Generator,
     ideal: bool = False,
+    body_rate_imu0_rad_s: F64 | None = None,
 ) -> ImuSamples:
     """Gyro and accelerometer samples from ``t0_ns`` for ``duration_s`` at ``rate_hz``.
 
     ``up_imu0`` (3,): the local vertical in the IMU frame at the start (the accelerometer reads
     ``+g up`` at rest: hand accelerations are neglected). ``ideal`` leaves out every error.
+    ``body_rate_imu0_rad_s``: the body's own rotation relative to inertial space, IMU axes at
+    the start (the Earth's 15 deg/h, which a gyro senses on top of the slew); None: none.
     """
     n = math.floor(duration_s * rate_hz) + 1
     t_s = np.arange(n) / rate_hz
     w = trajectory.omega_imu(t_s)
     up = np.asarray(up_imu0, dtype=np.float64)
     up = up / np.linalg.norm(up)
-    f = np.einsum("nji,j->ni", trajectory.R_imu0_from_imu_many(t_s), up) * gravity_m_s2
+    R_many = trajectory.R_imu0_from_imu_many(t_s)
+    f = np.einsum("nji,j->ni", R_many, up) * gravity_m_s2
+    if body_rate_imu0_rad_s is not None:
+        w = w + np.einsum("nji,j->ni", R_many, np.asarray(body_rate_imu0_rad_s, np.float64))
     if not ideal:
         dt = 1.0 / rate_hz
         sf = 1.0 + rng.normal(0.0, model.gyro_scale_factor, 3)

@@ -20,7 +20,9 @@ Pipeline (`render_horizon`):
    pixel). Attached shadow where mu0 <= 0; cast shadow where a ray from the hit point (lifted
    ``shadow_lift_m``) towards the Sun hits the terrain, marched coarser
    (``shadow_step_fraction`` DEM pixels per step, no sub-step search).
-4. **Sky.** Black on the Moon; ``sky="bright"`` gives a uniform sky of ``sky_radiance`` (Earth).
+4. **Sky.** Black on the Moon; ``sky="bright"`` gives a uniform sky of ``sky_radiance`` (Earth),
+   and ``haze_visibility_m`` > 0 veils the terrain with it by distance (Koschmieder's aerial
+   perspective: the contrast falls to 2 % at the visibility), as distant ridges look on Earth.
 5. **Optics.** The scene is taken as constant over each pixel cell (the radiance at its
    centre) except where the skyline splits a cell: its two pieces are sky and the terrain of
    the neighbouring pixel. A Gaussian PSF (``psf_sigma_px``) blurs that scene exactly and each
@@ -68,7 +70,8 @@ class HorizonRenderOptions:
     reflectance: "lunar_lambert" (McEwen, default) or "lommel_seeliger". albedo: multiplies
     the law (1.0: the law's own reflectance factor). ambient: radiance added to every terrain
     pixel (earthshine / multiple scattering; 0 on the Moon by default).
-    sky: "black" (Moon) or "bright" (Earth: uniform ``sky_radiance``).
+    sky: "black" (Moon) or "bright" (Earth: uniform ``sky_radiance``). haze_visibility_m:
+    meteorological visibility of the aerial-perspective veil (0: none, the Moon).
     shadows: cast shadows by a second ray to the Sun, ``shadow_step_fraction`` DEM pixels per
     step, out to ``shadow_max_range_m``, from ``shadow_lift_m`` above the hit point; one test per
     1 / ``shadow_memo_per_dem_px`` of a DEM pixel is reused by every hit in it (0: one per
@@ -88,6 +91,7 @@ class HorizonRenderOptions:
     ambient: float = 0.0
     sky: Sky = "black"
     sky_radiance: float = 1.2
+    haze_visibility_m: float = 0.0
     shadows: bool = True
     shadow_step_fraction: float = 2.0
     shadow_max_range_m: float = 60_000.0
@@ -113,7 +117,8 @@ class HorizonRenderOptions:
             )
         if self.sky not in ("black", "bright"):
             raise ValueError(f"sky must be 'black' or 'bright', got {self.sky!r}")
-        for name in ("albedo", "ambient", "sky_radiance", "psf_sigma_px", "read_noise_e"):
+        for name in ("albedo", "ambient", "sky_radiance", "psf_sigma_px", "read_noise_e",
+                     "haze_visibility_m"):  # fmt: skip
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"{name} must be finite and >= 0, got {value!r}")
@@ -297,7 +302,7 @@ def render_horizon(
     hit_t = np.empty((h, w))
     status = np.empty((h, w), dtype=np.int8)
     step = m.step_m(terrain)
-    k = m.refraction_coefficient
+    k = m.refraction_k(terrain)
     hmax = max(float(np.nanmax(layer.heights_m)) for layer in terrain.layers) + 1.0
     E, az0, az_step, table, margin = _horizon_table(terrain, camera, O, R, rays, o)
     _rk.trace_pixels(
@@ -368,6 +373,10 @@ def render_horizon(
     )
     if o.ambient > 0.0:
         radiance[status == 1] += o.ambient
+    if o.haze_visibility_m > 0.0:
+        hit = status == 1
+        tau = np.exp(-3.912 * hit_t[hit] / o.haze_visibility_m)
+        radiance[hit] = radiance[hit] * tau + sky_level * (1.0 - tau)
     sky = np.full((h, w), sky_level)
     if not o.antialias:
         edges[:] = np.nan
@@ -399,37 +408,12 @@ def render_horizon(
     )
 
 
-def sun_direction_body(t_ns: int) -> F64:
-    """Unit vector (3,) from the Moon's centre towards the Sun in the Moon's body frame
-    (MOON_ME, the frame of GLD100 and LOLA) at UTC ``t_ns`` (ns since the Unix epoch).
+def sun_direction_body(t_ns: int, body: str = "moon", observer_body_m: F64 | None = None) -> F64:
+    """The Sun's direction (from the body's centre, or the observer), body frame
+    (`core.stars.frames`)."""
+    from horizon_nav.core.stars.frames import sun_direction_body as _sun
 
-    The Sun and the Moon come from astropy's built-in ephemeris (``get_body``, geocentric,
-    offline); their difference is rotated from J2000 into MOON_ME with lunarsky's bundled
-    lunar orientation (the DE421 PA kernel and its PA -> ME rotation). Offline throughout:
-    lunarsky's own ICRS -> MCMF transform of positions would download a 115 MB planetary
-    kernel, which this avoids. Accuracy: arc-minute level (aberration and the built-in
-    ephemeris), plenty for lighting. Imported here, so the renderer does not need them.
-    """
-    from astropy import units as u
-    from astropy.coordinates import get_body
-    from astropy.time import Time
-    from astropy.utils import iers
-    from lunarsky.spice_utils import j2000_to_moon_me
-
-    with iers.conf.set_temp("auto_download", False):
-        t = Time(
-            int(t_ns) // 1_000_000_000,
-            (int(t_ns) % 1_000_000_000) * 1e-9,
-            format="unix",
-            scale="utc",
-        )
-        sun = np.asarray(get_body("sun", t).cartesian.xyz.to_value(u.m), dtype=np.float64)
-        moon = np.asarray(get_body("moon", t).cartesian.xyz.to_value(u.m), dtype=np.float64)
-        et = float((t.tdb - Time("J2000", scale="tt")).sec)
-    R_me_from_j2000 = np.asarray(j2000_to_moon_me(et), dtype=np.float64).reshape(3, 3)
-    v = R_me_from_j2000 @ (sun.reshape(3) - moon.reshape(3))
-    out: F64 = v / np.linalg.norm(v)
-    return out
+    return _sun(int(t_ns), body, observer_body_m)
 
 
 def sun_direction_from_enu(

@@ -11,6 +11,7 @@ every star in the image) comes back with the image.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -61,10 +62,16 @@ def render_star_field(
     t_ns: int,
     rng: np.random.Generator,
     options: StarFieldOptions = StarFieldOptions(),
+    apparent: Callable[[F64], F64] | None = None,
 ) -> StarField:
+    """``apparent``: maps catalogue unit vectors (N, 3, ICRS axes) to where the camera sees
+    them (the atmosphere's refraction on Earth); None: as catalogued."""
     o = options
     cat = catalog.brighter_than(o.limit_mag)
-    v_cam = cat.unit_vectors_icrs(t_ns) @ np.asarray(R_cam_from_icrs).T
+    v = cat.unit_vectors_icrs(t_ns)
+    if apparent is not None:
+        v = apparent(v)
+    v_cam = v @ np.asarray(R_cam_from_icrs).T
     front = v_cam[:, 2] > 0.05
     uv, seen = camera.project_with_mask(v_cam[front])
     h, w = camera.height_px, camera.width_px

@@ -24,7 +24,12 @@ from horizon_nav import __version__
 from horizon_nav.core.bundle import BundleInfo, Exposure, Prior, write_bundle
 from horizon_nav.core.camera import CameraModel, paper_camera
 from horizon_nav.core.dem.terrain import Terrain
-from horizon_nav.core.frames import R_cam_from_enu, body_to_geodetic
+from horizon_nav.core.frames import (
+    R_cam_from_enu,
+    R_enu_from_body,
+    azimuth_elevation_enu,
+    body_to_geodetic,
+)
 from horizon_nav.core.horizon.predict import HorizonOptions, horizon_profile, observer_above_ground
 from horizon_nav.core.stars.frames import R_body_from_icrs
 from horizon_nav.sim.imu import PROFILES, SlewTrajectory, simulate_imu
@@ -34,6 +39,7 @@ from horizon_nav.sim.star_catalog import load_hipparcos
 
 F64 = NDArray[np.float64]
 GRAVITY_M_S2 = {"moon": 1.62, "earth": 9.80665}
+EARTH_RATE_RAD_S = 7.2921159e-5  # sidereal rotation, about the ITRS z axis
 
 
 class ScenarioError(ValueError):
@@ -53,6 +59,10 @@ class ScenarioOptions:
     prior_sigma_m: float = 300.0
     min_sun_elevation_deg: float = 3.0
     height_above_ground_m: float = 1.7
+    gnss_sigma_m: float | None = None  # gnss.json: horizontal per axis; vertical twice it
+    # "stars" or "sun" (Earth by day: a Sun image through the ND filter, then gravity);
+    # None: stars on the Moon; on the Earth the Sun by day, the stars by night.
+    attitude: str | None = None
 
 
 def _so3_log(R: F64) -> F64:
@@ -92,16 +102,43 @@ def simulate_capture(
 
     t_star = int(o.t_ns)
     t_horizon = t_star + int((o.slew_s + 3.0) * 1e9)
-    sun = sun_direction_body(t_horizon)
+    sun = sun_direction_body(t_horizon, body, obs.p_body)
+    # The vertical gravity defines: the ellipsoid normal (radial on the Moon's sphere).
+    up_true = R_enu_from_body(math.radians(lat_deg), math.radians(lon_deg))[2]
     sun_enu = obs.R_enu_from_body @ sun
     sun_el = math.degrees(math.asin(float(np.clip(sun_enu[2], -1, 1))))
     sun_az = math.degrees(math.atan2(float(sun_enu[0]), float(sun_enu[1]))) % 360.0
-    if sun_el < o.min_sun_elevation_deg:
+    attitude = o.attitude or ("stars" if body == "moon" or sun_el < -12.0 else "sun")
+    if attitude not in ("stars", "sun"):
+        raise ScenarioError(f"attitude must be 'stars' or 'sun', got {attitude!r}")
+    if body == "moon" and sun_el < o.min_sun_elevation_deg:
         raise ScenarioError(
             f"the Sun is {sun_el:.1f} deg above the horizon at {lat_deg:.4f}, {lon_deg:.4f} at "
             f"that time (need >= {o.min_sun_elevation_deg:g} deg to light the terrain): choose "
             "another --utc (a lunar day lasts 29.5 Earth days)"
         )
+    if attitude == "stars" and body == "earth" and sun_el > -12.0:
+        raise ScenarioError(
+            f"the Sun is {sun_el:.1f} deg up: stars need a dark sky (Sun below -12 deg); "
+            "choose a night --utc, or let the Sun give the attitude"
+        )
+    if attitude == "sun" and sun_el < o.min_sun_elevation_deg:
+        raise ScenarioError(
+            f"the Sun is {sun_el:.1f} deg above the horizon: the day attitude needs it at least "
+            f"{o.min_sun_elevation_deg:g} deg up; choose another --utc (or a night one)"
+        )
+    if attitude == "sun":
+        # The user points the camera at the Sun (within a few degrees), ND filter on; it
+        # moves 15"/s across the sky, so at the Sun image's own time.
+        sun_app = sun_direction_body(t_star, body, obs.p_body)
+        if body == "earth":
+            from horizon_nav.core.stars.refraction import refracted_directions
+
+            sun_app = refracted_directions(sun_app, up_true)[0]
+        s_az, s_el = azimuth_elevation_enu(obs.R_enu_from_body @ sun_app)
+        R_cam0 = R_cam_from_enu(float(s_az) + rng.normal(0, math.radians(2.0)),
+                                float(s_el) + rng.normal(0, math.radians(2.0)),
+                                rng.normal(0, math.radians(3.0))) @ obs.R_enu_from_body  # fmt: skip
 
     # The slew: one smooth rotation from the star pointing to the horizon pointing.
     R_imu_from_cam = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
@@ -113,21 +150,41 @@ def simulate_capture(
         duration_s=o.slew_s, start_s=3.0,
     )  # fmt: skip
     t_imu0 = t_star - 2_000_000_000
-    up_imu0 = R_imu_from_cam @ R_cam0 @ obs.R_enu_from_body[2]
+    up_imu0 = R_imu_from_cam @ R_cam0 @ up_true
+    # The Earth's rotation is in every gyro reading (15 deg/h: 0.04 deg over a slew); the
+    # Moon's 0.55 deg/h is neglected, as the pipeline does.
+    spin = None
+    if body == "earth":
+        spin = R_imu_from_cam @ R_cam0 @ np.array([0.0, 0.0, EARTH_RATE_RAD_S])
     imu = simulate_imu(
         trajectory, t0_ns=t_imu0, duration_s=o.slew_s + 3.0 + 2.0 + 1.0, rate_hz=o.imu_rate_hz,
         model=PROFILES[o.imu_profile], up_imu0=up_imu0, gravity_m_s2=GRAVITY_M_S2.get(body, 1.62),
-        rng=rng,
+        rng=rng, body_rate_imu0_rad_s=spin,
     )  # fmt: skip
 
     catalog = load_hipparcos(cache_dir)
-    R_cam0_from_icrs = R_cam0 @ R_body_from_icrs(t_star, body)
-    stars = render_star_field(catalog, cam, R_cam0_from_icrs, t_ns=t_star, rng=rng,
-                              options=StarFieldOptions())  # fmt: skip
+    R_body_icrs = R_body_from_icrs(t_star, body)
+    R_cam0_from_icrs = R_cam0 @ R_body_icrs
+    if attitude == "sun":
+        from horizon_nav.sim.render_sun import render_sun
+
+        star_image = render_sun(cam, R_cam0 @ sun_app, rng)
+        n_stars = 0
+    else:
+        apparent = None
+        if body == "earth":
+            from horizon_nav.core.stars.refraction import refracted_directions
+
+            def apparent(v: F64) -> F64:
+                return refracted_directions(v @ R_body_icrs.T, up_true) @ R_body_icrs
+
+        stars = render_star_field(catalog, cam, R_cam0_from_icrs, t_ns=t_star, rng=rng,
+                                  options=StarFieldOptions(), apparent=apparent)  # fmt: skip
+        star_image, n_stars = stars.image, len(stars.hip)
     sky_stars = _stars_above_horizon(terrain, catalog, cam, obs.p_body, R_cam1, t_horizon, body)
     horizon = render_horizon(
         terrain, camera=cam, p_cam_body=obs.p_body, R_cam_from_body=R_cam1, sun_dir_body=sun,
-        rng=rng, options=HorizonRenderOptions(sky="black" if body == "moon" else "bright"),
+        rng=rng, options=render_options_for(body, sun_el),
         stars_px_e=sky_stars if body == "moon" else None,
     )  # fmt: skip
 
@@ -143,12 +200,16 @@ def simulate_capture(
         body=body,
         camera=cam,
         R_imu_from_cam=R_imu_from_cam,
-        star=Exposure("star.png", t_star, 0.2),
+        star=Exposure("star.png", t_star, 0.2 if attitude == "stars" else 0.001),
         horizon=Exposure("horizon.png", t_horizon, 0.01),
         imu_file="imu.csv",
         imu_sensor=f"sim {PROFILES[o.imu_profile].name}",
         prior=Prior(math.degrees(float(lat_p)), math.degrees(float(lon_p)), None, o.prior_sigma_m),
-        config={"scenario": {k: getattr(o, k) for k in o.__dataclass_fields__}},
+        config={
+            "scenario": {k: getattr(o, k) for k in o.__dataclass_fields__},
+            "imu": {"accel_bias_g": PROFILES[o.imu_profile].accel_bias / 9.80665},
+        },
+        attitude_source=attitude,
     )
     truth: dict[str, Any] = {
         "lat_deg": lat_deg,
@@ -160,12 +221,42 @@ def simulate_capture(
         "sun_dir_body": sun.tolist(),
         "sun_elevation_deg": sun_el,
         "sun_azimuth_deg": sun_az,
-        "stars_in_image": len(stars.hip),
+        "stars_in_image": n_stars,
+        "attitude_source": attitude,
         "stars_in_horizon_sky": len(sky_stars),
         "skyline_v_px": [None if not math.isfinite(v) else float(v) for v in horizon.skyline_v_px],
     }
-    return write_bundle(out_dir, info, star=stars.image, horizon=horizon.image_dn, imu=imu,
-                        truth=truth)  # fmt: skip
+    gnss = None
+    if o.gnss_sigma_m is not None:
+        from horizon_nav.sim.gnss import simulated_gnss_fixes
+
+        # Own generator: asking for GNSS leaves the rendered images as they were.
+        fixes = simulated_gnss_fixes(
+            lat_deg, lon_deg, obs.height_m, t0_ns=t_star - 3_000_000_000,
+            t1_ns=t_horizon + 2_000_000_000, sigma_horizontal_m=o.gnss_sigma_m,
+            sigma_vertical_m=2.0 * o.gnss_sigma_m, rng=np.random.default_rng([o.seed, 0x6E55]),
+            body=terrain.body,
+        )  # fmt: skip
+        gnss = {"receiver": "sim", "fixes": fixes}
+    return write_bundle(out_dir, info, star=star_image, horizon=horizon.image_dn, imu=imu,
+                        truth=truth, gnss=gnss)  # fmt: skip
+
+
+def render_options_for(body: str, sun_elevation_deg: float) -> HorizonRenderOptions:
+    """The horizon camera's scene on ``body`` with the Sun this high: the Moon's black sky;
+    the Earth's bright day sky (skylight filling the shadows, haze on distant ridges,
+    vegetated ground of albedo ~0.3), or by night an unlit landscape against the skyglow,
+    exposed about 60 times longer (twilight in between)."""
+    if body != "earth":
+        return HorizonRenderOptions(sky="black")
+    if sun_elevation_deg > 0.0:
+        return HorizonRenderOptions(sky="bright", sky_radiance=1.2, albedo=0.3, ambient=0.08,
+                                    haze_visibility_m=60_000.0)  # fmt: skip
+    night = sun_elevation_deg < -12.0
+    sky = 0.02 if night else 0.3
+    return HorizonRenderOptions(sky="bright", sky_radiance=sky, albedo=0.3, ambient=0.1 * sky,
+                                haze_visibility_m=60_000.0, exposure_e=8000.0 * 1.2 / sky,
+                                shadows=False)  # fmt: skip
 
 
 def _stars_above_horizon(
@@ -223,7 +314,8 @@ def sunlit_time_ns(
     up = obs.R_enu_from_body[2]
     t = int(start_ns)
     for _ in range(int(max_days * 86400 / step_s)):
-        el = math.degrees(math.asin(float(np.clip(up @ sun_direction_body(t), -1, 1))))
+        sun = sun_direction_body(t, terrain.body.name)
+        el = math.degrees(math.asin(float(np.clip(up @ sun, -1, 1))))
         if elevation_deg[0] <= el <= elevation_deg[1]:
             return t
         t += int(step_s * 1e9)

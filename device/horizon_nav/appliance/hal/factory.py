@@ -77,6 +77,11 @@ def open_gnss(config: DeviceConfig) -> Gnss | None:
     g = config.gnss
     if g.backend == "none":
         return None
+    if g.backend == "sim":
+        raise ValueError(
+            'gnss.backend "sim" needs the simulated world: run `horizon-nav device --sim` (or '
+            'set gnss.backend = "nmea" for a receiver)'
+        )
     from horizon_nav.appliance.hal.gnss_nmea import NmeaGnss, NmeaGnssOptions
 
     return NmeaGnss(NmeaGnssOptions(port=g.serial_port, baudrate=g.baud))

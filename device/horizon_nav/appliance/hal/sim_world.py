@@ -230,7 +230,7 @@ class SimWorld:
             cached = self._sun
         if cached is not None and abs(t_ns - cached[0]) <= self.options.sun_update_s * 1e9:
             return cached[1].copy()
-        sun = sun_direction_body(int(t_ns))
+        sun = sun_direction_body(int(t_ns), self.body)
         with self._lock:
             self._sun = (int(t_ns), sun)
         return sun.copy()

@@ -7,6 +7,7 @@ from horizon_nav.core.bundle.format import (
     BundleInfo,
     Exposure,
     Prior,
+    check_gnss,
 )
 from horizon_nav.core.bundle.io import (
     Bundle,
@@ -24,6 +25,7 @@ __all__ = [
     "BundleInfo",
     "Exposure",
     "Prior",
+    "check_gnss",
     "read_bundle",
     "remove_partial",
     "write_bundle",

@@ -9,6 +9,7 @@ The same format for the simulator, the device and replay::
       imu.csv       t_ns + gyro (rad/s) + accelerometer (m/s^2) in the IMU frame, SI units in
                     the column names (`horizon_nav.core.imu.io`)
       truth.json    simulated bundles only: the true pose at both images
+      gnss.json     optional (Earth field tests): GNSS fixes around the capture (below)
       result.json   once solved: the fix, or why it failed
 
 ``bundle.json`` (all times UTC ns; angles in degrees only where named ``_deg``)::
@@ -22,12 +23,26 @@ The same format for the simulator, the device and replay::
      "prior": {"lat_deg", "lon_deg", "height_m" | null, "sigma_horizontal_m"},
      "config": {...}}
 
+``gnss.json`` (optional; absent in older bundles and without a receiver): every fix received
+from shortly before the star image until after the horizon image, oldest first::
+
+    {"receiver": "nmea:/dev/ttyAMA0" | "sim" | ...,
+     "fixes": [{"t_ns", "lat_deg", "lon_deg", "height_m", "quality", "hdop", "satellites"}]}
+
+``t_ns`` is the fix's own UTC (from the receiver), ``height_m`` is above the WGS84 ellipsoid,
+``quality`` the NMEA GGA fix quality (0 none, 1 GPS, 2 DGPS, 4 RTK fixed, 5 RTK float),
+``hdop`` null when the receiver did not report it. Optional per fix: ``received_t_ns``, the
+device clock when the device read the fix (minus ``t_ns``, at its smallest: the receiver's
+latency plus the device clock's error, which on the Earth moves a fix 0.4 m per ms). The
+writer and the reader check every fix (`check_gnss`).
+
 A reader refuses a bundle of another format or a newer version with a message that says so;
 missing or malformed files are `BundleError` naming the file and what is wrong.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -78,6 +93,9 @@ class BundleInfo:
     imu_sensor: str
     prior: Prior
     config: dict[str, Any] = field(default_factory=dict)
+    # What the first image gives the attitude from: "stars" (the star image), or "sun" (Earth
+    # by day: the first image is the Sun's disc through the ND filter, with gravity).
+    attitude_source: str = "stars"
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -100,6 +118,7 @@ class BundleInfo:
                 "sigma_horizontal_m": self.prior.sigma_horizontal_m,
             },
             "config": self.config,
+            "attitude": {"source": self.attitude_source},
         }
 
     @classmethod
@@ -138,11 +157,19 @@ class BundleInfo:
                     sigma_horizontal_m=float(p["sigma_horizontal_m"]),
                 ),
                 config=dict(d.get("config", {})),
+                attitude_source=_attitude_source(d.get("attitude", {}), source),
             )
         except (KeyError, TypeError, ValueError) as exc:
             if isinstance(exc, BundleError):
                 raise
             raise BundleError(f"{source}: missing or malformed field: {exc!r}") from exc
+
+
+def _attitude_source(d: Any, source: str) -> str:
+    v = d.get("source", "stars") if isinstance(d, dict) else None
+    if v not in ("stars", "sun"):
+        raise BundleError(f"{source}: attitude.source must be 'stars' or 'sun', got {v!r}")
+    return str(v)
 
 
 def _body(v: Any, source: str) -> str:
@@ -160,3 +187,60 @@ def _exposure(d: Any, name: str, source: str) -> Exposure:
     if not e.exposure_s > 0:
         raise BundleError(f"{source}: {name}.exposure_s must be > 0, got {e.exposure_s}")
     return e
+
+
+GNSS_FIX_FIELDS = ("t_ns", "lat_deg", "lon_deg", "height_m", "quality", "hdop", "satellites")
+
+
+def check_gnss(d: Any, *, source: str) -> dict[str, Any]:
+    """``gnss.json`` checked and normalised (ints as ints, floats as floats, hdop None when
+    unknown); a `BundleError` naming ``source``, the fix and the field when it is malformed."""
+    if not isinstance(d, dict):
+        raise BundleError(f"{source}: not a JSON object")
+    receiver = d.get("receiver")
+    if not isinstance(receiver, str) or not receiver:
+        raise BundleError(f"{source}: 'receiver' must be a non-empty string, got {receiver!r}")
+    fixes = d.get("fixes")
+    if not isinstance(fixes, list):
+        raise BundleError(f"{source}: 'fixes' must be a list, got {type(fixes).__name__}")
+    out = []
+    for i, f in enumerate(fixes):
+        where = f"{source}: fixes[{i}]"
+        if not isinstance(f, dict):
+            raise BundleError(f"{where}: not a JSON object")
+        missing = [k for k in GNSS_FIX_FIELDS if k not in f]
+        if missing:
+            raise BundleError(f"{where}: missing {', '.join(missing)}")
+        out.append({
+            "t_ns": _int_field(f["t_ns"], where, "t_ns"),
+            "lat_deg": _float_field(f["lat_deg"], where, "lat_deg", -90.0, 90.0),
+            "lon_deg": _float_field(f["lon_deg"], where, "lon_deg", -180.0, 360.0),
+            "height_m": _float_field(f["height_m"], where, "height_m", -1e5, 1e5),
+            "quality": _int_field(f["quality"], where, "quality"),
+            "hdop": _hdop(f["hdop"], where),
+            "satellites": _int_field(f["satellites"], where, "satellites"),
+        })  # fmt: skip
+        if f.get("received_t_ns") is not None:
+            out[-1]["received_t_ns"] = _int_field(f["received_t_ns"], where, "received_t_ns")
+    return {"receiver": receiver, "fixes": out}
+
+
+def _int_field(v: Any, where: str, name: str) -> int:
+    # JSON has one number type: an integral float (1.0) is accepted, a bool or 1.5 is not.
+    if (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)
+            or v != int(v)):  # fmt: skip
+        raise BundleError(f"{where}: {name} must be an integer, got {v!r}")
+    return int(v)
+
+
+def _float_field(v: Any, where: str, name: str, lo: float, hi: float) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not lo <= float(v) <= hi:
+        raise BundleError(f"{where}: {name} must be a number within {lo:g}..{hi:g}, got {v!r}")
+    return float(v)
+
+
+def _hdop(v: Any, where: str) -> float | None:
+    # A receiver that leaves the HDOP field empty gives NaN (`NmeaGnss`): unknown, as null.
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return None
+    return _float_field(v, where, "hdop", 0.0, 1e4)

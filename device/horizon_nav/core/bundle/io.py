@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from horizon_nav.core.bundle.format import BundleError, BundleInfo
+from horizon_nav.core.bundle.format import BundleError, BundleInfo, check_gnss
 from horizon_nav.core.imu import ImuSamples
 from horizon_nav.core.imu.io import read_imu_csv, write_imu_csv
 
@@ -31,6 +31,7 @@ class Bundle:
     imu: ImuSamples
     truth: dict[str, Any] | None
     result: dict[str, Any] | None
+    gnss: dict[str, Any] | None = None  # gnss.json (`format.check_gnss`), None when absent
 
 
 def _write_durable(path: Path, data: bytes) -> None:
@@ -83,9 +84,13 @@ def write_bundle(
     horizon: U16,
     imu: ImuSamples,
     truth: dict[str, Any] | None = None,
+    gnss: dict[str, Any] | None = None,
 ) -> Path:
-    """Write a new bundle directory at ``path`` (it must not exist)."""
+    """Write a new bundle directory at ``path`` (it must not exist); ``gnss``: the optional
+    gnss.json (``{"receiver", "fixes": [...]}``, checked before anything is written)."""
     path = Path(path)
+    if gnss is not None:
+        gnss = check_gnss(gnss, source=f"{path / 'gnss.json'} (to write)")
     if path.exists():
         raise BundleError(f"{path} exists: a bundle is never overwritten; choose a new --out")
     tmp = path.with_name(f".{path.name}.partial")
@@ -100,6 +105,8 @@ def write_bundle(
             os.fsync(f.fileno())
         if truth is not None:
             _write_json(tmp / "truth.json", truth)
+        if gnss is not None:
+            _write_json(tmp / "gnss.json", gnss)
         _write_json(tmp / "bundle.json", info.to_json())
         _fsync_dir(tmp)
         os.replace(tmp, path)
@@ -169,4 +176,6 @@ def read_bundle(path: Path) -> Bundle:
         raise BundleError(f"{path / info.imu_file}: {exc}") from exc
     truth = _read_json(path / "truth.json") if (path / "truth.json").exists() else None
     result = _read_json(path / "result.json") if (path / "result.json").exists() else None
-    return Bundle(path, info, star, horizon, imu, truth, result)
+    gnss_path = path / "gnss.json"
+    gnss = check_gnss(_read_json(gnss_path), source=str(gnss_path)) if gnss_path.exists() else None
+    return Bundle(path, info, star, horizon, imu, truth, result, gnss)

@@ -187,7 +187,7 @@ def horizon_profile(
     U = np.ascontiguousarray(observer.R_enu_from_body[2])
     O = np.ascontiguousarray(observer.p_body)
     step = options.march.step_m(terrain)
-    k = options.march.refraction_coefficient
+    k = options.march.refraction_k(terrain)
     n = az.size
     if options.method == "sweep":
         raw = _kernels.sweep_kernel(
