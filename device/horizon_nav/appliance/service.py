@@ -174,6 +174,16 @@ def health_message(runner: CaptureRunner, pub: TelemetryPublisher, started: floa
     msg.imu.errors = rec.read_errors
     msg.imu.detail = rec.last_error or ""
     msg.link.status = pb.DEVICE_STATUS_OK if telemetry is not None else pb.DEVICE_STATUS_ABSENT
+    g = runner.gnss_status
+    if g.backend is not None:
+        fresh = (g.last_fix_received_ns is not None
+                 and runner.dev.clock.now_ns() - g.last_fix_received_ns < 5_000_000_000)  # fmt: skip
+        msg.gnss.backend = g.backend
+        msg.gnss.errors = g.errors
+        msg.gnss.status = pb.DEVICE_STATUS_OK if fresh else pb.DEVICE_STATUS_DEGRADED
+        if not fresh:
+            msg.gnss.detail = (g.last_error or "no fix for 5 s: check the antenna's sky view"
+                               " and the serial port")  # fmt: skip
     c = msg.counters
     c.malformed_received = telemetry.malformed if telemetry else 0
     c.messages_published = telemetry.published if telemetry else 0

@@ -230,7 +230,7 @@ class Bridge:
         self._scalar(f"{dev}/health/disk_free_gb", msg.disk_free_bytes / 1e9)
         self._scalar(f"{dev}/health/malformed_received", float(msg.counters.malformed_received))
         self._scalar(f"{dev}/health/imu_errors", float(msg.imu.errors))
-        bad = [(n, getattr(msg, n)) for n in ("camera", "imu", "link")
+        bad = [(n, getattr(msg, n)) for n in ("camera", "imu", "link", "gnss")
                if getattr(msg, n).status not in (pb.DEVICE_STATUS_OK,
                                                   pb.DEVICE_STATUS_UNSPECIFIED)]  # fmt: skip
         for name, h in bad:

@@ -244,6 +244,7 @@ def build_vectors() -> dict[str, dict[str, Message]]:
                                  messages_published=123456, publish_errors=0,
                                  imu_samples_dropped=12, captures=4, fixes_ok=3,
                                  fixes_failed=1),
+            gnss=pb.DeviceHealth(status=pb.DEVICE_STATUS_OK, backend="nmea:/dev/ttyAMA0"),
         ),
         "no_battery_camera_failed": pb.Health(
             header=_header(1, T0 + 5 * SEC),

@@ -408,7 +408,7 @@ class Counters(_message.Message):
     def __init__(self, malformed_received: _Optional[int] = ..., commands_received: _Optional[int] = ..., messages_published: _Optional[int] = ..., publish_errors: _Optional[int] = ..., imu_samples_dropped: _Optional[int] = ..., captures: _Optional[int] = ..., fixes_ok: _Optional[int] = ..., fixes_failed: _Optional[int] = ...) -> None: ...
 
 class Health(_message.Message):
-    __slots__ = ("header", "camera", "imu", "disk_free_bytes", "disk_total_bytes", "link", "battery", "cpu_temperature_c", "uptime_s", "counters")
+    __slots__ = ("header", "camera", "imu", "disk_free_bytes", "disk_total_bytes", "link", "battery", "cpu_temperature_c", "uptime_s", "counters", "gnss")
     HEADER_FIELD_NUMBER: _ClassVar[int]
     CAMERA_FIELD_NUMBER: _ClassVar[int]
     IMU_FIELD_NUMBER: _ClassVar[int]
@@ -419,6 +419,7 @@ class Health(_message.Message):
     CPU_TEMPERATURE_C_FIELD_NUMBER: _ClassVar[int]
     UPTIME_S_FIELD_NUMBER: _ClassVar[int]
     COUNTERS_FIELD_NUMBER: _ClassVar[int]
+    GNSS_FIELD_NUMBER: _ClassVar[int]
     header: Header
     camera: DeviceHealth
     imu: DeviceHealth
@@ -429,7 +430,8 @@ class Health(_message.Message):
     cpu_temperature_c: float
     uptime_s: float
     counters: Counters
-    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., camera: _Optional[_Union[DeviceHealth, _Mapping]] = ..., imu: _Optional[_Union[DeviceHealth, _Mapping]] = ..., disk_free_bytes: _Optional[int] = ..., disk_total_bytes: _Optional[int] = ..., link: _Optional[_Union[LinkHealth, _Mapping]] = ..., battery: _Optional[_Union[Battery, _Mapping]] = ..., cpu_temperature_c: _Optional[float] = ..., uptime_s: _Optional[float] = ..., counters: _Optional[_Union[Counters, _Mapping]] = ...) -> None: ...
+    gnss: DeviceHealth
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., camera: _Optional[_Union[DeviceHealth, _Mapping]] = ..., imu: _Optional[_Union[DeviceHealth, _Mapping]] = ..., disk_free_bytes: _Optional[int] = ..., disk_total_bytes: _Optional[int] = ..., link: _Optional[_Union[LinkHealth, _Mapping]] = ..., battery: _Optional[_Union[Battery, _Mapping]] = ..., cpu_temperature_c: _Optional[float] = ..., uptime_s: _Optional[float] = ..., counters: _Optional[_Union[Counters, _Mapping]] = ..., gnss: _Optional[_Union[DeviceHealth, _Mapping]] = ...) -> None: ...
 
 class Config(_message.Message):
     __slots__ = ("header", "toml", "sha256", "schema_version", "software_version")
