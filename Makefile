@@ -5,7 +5,7 @@ UV ?= $(shell command -v uv 2>/dev/null || echo $(HOME)/.local/bin/uv)
 RUN := $(UV) run --frozen
 export HORIZON_NAV_DATA ?= $(abspath ../shared/data)
 
-.PHONY: help setup tools kicad board-check board firmware-check demo test lint typecheck pytest bench bench-batch bench-filter bench-images proto clean
+.PHONY: help setup tools kicad gui-tools gui-test gui-check-aarch64 board-check board firmware-check demo test lint typecheck pytest bench bench-batch bench-filter bench-images proto clean
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
@@ -23,7 +23,7 @@ setup: ## install uv (if missing) and the locked Python environment
 demo: setup ## the main job: press to locate on simulated hardware (built-in terrain) -> demo_out/
 	$(RUN) horizon-nav demo --out demo_out
 
-test: setup tools kicad lint typecheck pytest board ## everything CI checks
+test: setup tools kicad lint typecheck pytest board gui-test gui-check-aarch64 ## everything CI checks
 
 APT_TOOLS := device-tree-compiler shellcheck openssl
 tools: ## the Debian tools the firmware checks need (dtc, fdtget, shellcheck, openssl)
@@ -47,6 +47,25 @@ board-check: setup kicad ## carrier board: ERC, DRC + schematic parity, pin map 
 
 board: kicad ## carrier board fabrication outputs (Gerbers, drill, BOM, pick-and-place, PDFs) -> carrier_board/out/
 	carrier_board/tools/make_board.sh
+
+CARGO ?= $(shell command -v cargo 2>/dev/null || echo $(HOME)/.cargo/bin/cargo)
+GUI_TARGET ?= $(or $(XDG_CACHE_HOME),$(HOME)/.cache)/horizon-nav/cargo-target
+GUI_APT := mesa-vulkan-drivers libvulkan1 libegl-mesa0 libgl1-mesa-dri gcc-aarch64-linux-gnu
+
+gui-tools: ## Debian packages the GUI's snapshot tests render with (software Vulkan, GL) and the aarch64 linker
+	@missing=$$(for p in $(GUI_APT); do dpkg -s $$p >/dev/null 2>&1 || echo $$p; done); \
+	if [ -n "$$missing" ]; then echo "installing $$missing"; \
+	  if [ "$$(id -u)" = 0 ]; then apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing; \
+	  else sudo apt-get install -y -qq $$missing; fi; fi
+
+gui-test: setup gui-tools ## the on-device GUI: one debug build, cargo test (screens, snapshots, vectors, Zenoh loopback)
+	cd gui && CARGO_TARGET_DIR=$(GUI_TARGET) $(CARGO) test -j 2 --locked
+
+gui-check-aarch64: gui-tools ## cargo check for the CM4 (aarch64), when rustup can add the target
+	@if rustup target add aarch64-unknown-linux-gnu >/dev/null 2>&1 && command -v aarch64-linux-gnu-gcc >/dev/null; then \
+	  cd gui && CC_aarch64_unknown_linux_gnu=aarch64-linux-gnu-gcc CARGO_TARGET_AARCH64_UNKNOWN_LINUX_GNU_LINKER=aarch64-linux-gnu-gcc \
+	    CARGO_TARGET_DIR=$(GUI_TARGET) $(CARGO) check -j 2 --locked --target aarch64-unknown-linux-gnu --lib --bins; \
+	else echo "skipping the aarch64 check: needs rustup's aarch64-unknown-linux-gnu target and Debian's gcc-aarch64-linux-gnu"; fi
 
 firmware-check: setup tools ## overlay, config.txt, units, udev, Zenoh TLS/ACL, install.sh
 	$(RUN) pytest -q -p no:xdist tests/firmware tests/appliance/test_sd_notify.py

@@ -73,9 +73,10 @@ from horizon_nav.core.frames import R_enu_from_body_radial, body_to_geodetic, ge
 from horizon_nav.core.horizon.predict import HorizonOptions, horizon_profile, observer_at
 from horizon_nav.core.imu import SlewFailed, integrate_gyro
 from horizon_nav.core.locate_bundle import BundlePrior, locate_bundle
+from horizon_nav.core.planning.advise import advise_heading
 from horizon_nav.core.raytrace import terrain_heights
 from horizon_nav.core.stars import StarAttitude, load_star_database, solve_star_attitude
-from horizon_nav.core.stars.frames import R_body_from_icrs
+from horizon_nav.core.stars.frames import R_body_from_icrs, sun_direction_body
 from horizon_nav.core.stars.solve import StarFailure
 
 log = logging.getLogger(__name__)
@@ -132,6 +133,7 @@ class RunnerSetup:
     sim_user: Callable[[float], None] | None = None
     truth: Callable[[int, int], dict[str, Any]] | None = None
     options: CaptureOptions = CaptureOptions()
+    advise_heading: bool = False  # suggest the best heading from the prior (core.planning)
 
 
 @dataclass
@@ -166,6 +168,7 @@ class CaptureRunner:
         self._last_tick = 0
         self._db: Any = None
         self._horizon_el = self._horizon_table()
+        self._advice_cache: dict[tuple[float, float, int], tuple[float, float] | None] = {}
         # (device clock when read, fix): the window is chosen on the device's clock, so a
         # device clock that disagrees with GNSS time (no RTC, no network) still finds the fixes.
         self._gnss_fixes: deque[tuple[int, GnssFix]] = deque(maxlen=GNSS_KEEP)
@@ -345,8 +348,41 @@ class CaptureRunner:
         body = self.setup.terrain.body.name.lower()
         self._R_cam0 = att.R_cam_from_icrs @ R_body_from_icrs(frame.t_ns, body).T
         pointing = boresight_pointing(self._R_cam0, R_enu_from_body_radial(self._prior_position()))
-        self.events.append(StarsSolved(capture_id, True, n_matched=att.n_matched,
-                                       pointing_azimuth_rad=pointing.azimuth_rad))  # fmt: skip
+        best = self._advice(frame.t_ns)
+        self.events.append(StarsSolved(
+            capture_id, True, n_matched=att.n_matched, pointing_azimuth_rad=pointing.azimuth_rad,
+            suggested_azimuth_rad=None if best is None else math.radians(best[0]),
+            suggested_sigma_m=None if best is None else best[1]))  # fmt: skip
+
+    def _advice(self, t_ns: int) -> tuple[float, float] | None:
+        """(azimuth deg, sigma m) of the heading with the best predicted fix at the prior,
+        among those not facing the Sun (a sunward view shows the slopes' shadowed sides);
+        cached per prior and hour. None when the advisor cannot say (logged)."""
+        if not self.setup.advise_heading:
+            return None
+        key = (round(self.prior.lat_deg, 4), round(self.prior.lon_deg, 4), t_ns // (3600 * S))
+        if key in self._advice_cache:
+            return self._advice_cache[key]
+        out = None
+        try:
+            body = self.setup.terrain.body
+            p = self._prior_position()
+            E = R_enu_from_body_radial(p)
+            sun = E @ sun_direction_body(t_ns, body, p)
+            candidates = np.arange(36) * 10.0
+            if sun[2] > 0.0:  # the Sun is up: keep it behind the camera
+                sun_az = math.degrees(math.atan2(float(sun[0]), float(sun[1])))
+                off = np.abs((candidates - sun_az + 180.0) % 360.0 - 180.0)
+                candidates = candidates[off >= 100.0]
+            advice = advise_heading(self.setup.terrain, lat_deg=self.prior.lat_deg,
+                                    lon_deg=self.prior.lon_deg, camera=self.setup.camera_model,
+                                    azimuths_deg=candidates)  # fmt: skip
+            if advice.best_azimuth_deg is not None:
+                out = (advice.best_azimuth_deg, advice.best_sigma_horizontal_m)
+        except (ValueError, BundleError) as exc:  # DEM coverage, a degenerate site
+            log.warning("heading advisor: %s (the guidance keeps the stars' azimuth)", exc)
+        self._advice_cache[key] = out
+        return out
 
     def _slew_update(self) -> Event | None:
         cid = self.state.capture_id
@@ -446,7 +482,7 @@ class CaptureRunner:
         self.record.result = result
         if result.get("ok"):
             self._filter(bundle.info.horizon.t_ns, result)
-        self.publish("fix", (bundle.info.bundle_id, result))
+        self.publish("fix", (bundle.info.bundle_id, result, bundle.info.horizon.t_ns))
         if result.get("horizon_points") is not None:
             points = (bundle.info.bundle_id, bundle.info.horizon.t_ns, result["horizon_points"])
             self.publish("horizon/points", points)

@@ -122,17 +122,17 @@ class TelemetryPublisher:
         if kind in ("image/star", "image/horizon"):
             k = pb.IMAGE_KIND_STAR if kind == "image/star" else pb.IMAGE_KIND_HORIZON
             stream = Stream.IMAGE_STAR if kind == "image/star" else Stream.IMAGE_HORIZON
-            return stream, convert.image_from_frame(payload, header=h, kind=k,
+            capture = (self._state.capture_id or "") if self._state is not None else ""
+            return stream, convert.image_from_frame(payload, header=h, kind=k, bundle_id=capture,
                                                     thumbnail_max_px=256)  # fmt: skip
         if kind == "fix":
-            bundle_id, result = payload
+            bundle_id, result, t_ns = payload
             if result.get("ok"):
                 self.fixes_ok += 1
             else:
                 self.fixes_failed += 1
             return Stream.FIX, convert.fix_from_locate_result(
-                result, header=h, t_ns=self.clock.now_ns(), bundle_id=bundle_id,
-                request_id=self.request_id,
+                result, header=h, t_ns=t_ns, bundle_id=bundle_id, request_id=self.request_id,
             )  # fmt: skip
         if kind == "horizon/points":
             bundle_id, t_ns, hp = payload
@@ -176,8 +176,8 @@ def health_message(runner: CaptureRunner, pub: TelemetryPublisher, started: floa
     msg.link.status = pb.DEVICE_STATUS_OK if telemetry is not None else pb.DEVICE_STATUS_ABSENT
     g = runner.gnss_status
     if g.backend is not None:
-        fresh = (g.last_fix_received_ns is not None
-                 and runner.dev.clock.now_ns() - g.last_fix_received_ns < 5_000_000_000)  # fmt: skip
+        age_ns = runner.dev.clock.now_ns() - (g.last_fix_received_ns or 0)
+        fresh = g.last_fix_received_ns is not None and age_ns < 5_000_000_000
         msg.gnss.backend = g.backend
         msg.gnss.errors = g.errors
         msg.gnss.status = pb.DEVICE_STATUS_OK if fresh else pb.DEVICE_STATUS_DEGRADED
@@ -186,6 +186,10 @@ def health_message(runner: CaptureRunner, pub: TelemetryPublisher, started: floa
                                " and the serial port")  # fmt: skip
     c = msg.counters
     c.malformed_received = telemetry.malformed if telemetry else 0
+    c.commands_received = telemetry.commands_received if telemetry else 0
+    if telemetry is not None:
+        msg.link.peers = telemetry.peers()
+        msg.link.detail = "no GUI or ground station connected" if not msg.link.peers else ""
     c.messages_published = telemetry.published if telemetry else 0
     c.publish_errors = pub.errors
     c.fixes_ok, c.fixes_failed = pub.fixes_ok, pub.fixes_failed

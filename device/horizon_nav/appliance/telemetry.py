@@ -38,7 +38,10 @@ from horizon_nav.msgs.keys import (
 
 log = logging.getLogger(__name__)
 
-CACHED = (Stream.STATE, Stream.FIX, Stream.TRACK, Stream.HEALTH, Stream.CONFIG)
+# What a late joiner gets at once: the last of each (the horizon image and its points too,
+# so a GUI that (re)connects after a capture still shows it).
+CACHED = (Stream.STATE, Stream.FIX, Stream.TRACK, Stream.HEALTH, Stream.CONFIG,
+          Stream.IMAGE_HORIZON, Stream.HORIZON_POINTS)  # fmt: skip
 
 
 def zenoh_config(section: ZenohSection) -> Any:
@@ -84,6 +87,7 @@ class Telemetry:
         self.commands: queue.Queue[Command] = queue.Queue(maxsize=256)
         self.malformed = 0
         self.published = 0
+        self.commands_received = 0
         self._latest: dict[Stream, tuple[bytes, str]] = {}
         self._lock = threading.Lock()
         self._publishers: dict[Stream, Any] = {}
@@ -112,6 +116,14 @@ class Telemetry:
             with self._lock:
                 self._latest[stream] = (payload, encoding)
 
+    def peers(self) -> int:
+        """Zenoh peers and routers connected now (0 when the session is closed)."""
+        try:
+            info = self.session.info
+            return len(list(info.peers_zid())) + len(list(info.routers_zid()))
+        except Exception:  # a closed session
+            return 0
+
     def _on_command(self, sample: Any) -> None:
         k = str(sample.key_expr)
         try:
@@ -128,6 +140,8 @@ class Telemetry:
             return
         try:
             self.commands.put_nowait(Command(stream, message))
+            with self._lock:
+                self.commands_received += 1
         except queue.Full:
             log.warning("command queue full: dropped %s", k)
 

@@ -274,7 +274,14 @@ def _stars(
             f"star identification failed: {event.reason}; point at a clear patch of "
             "sky (away from the Sun, the Earth and the horizon) and press again",
         )
+    # Where to turn: the user's (or the GUI's) hint, else the heading the advisor predicts
+    # the best fix for, else straight down from where the stars were.
     target = state.target_azimuth_rad
+    why = ""
+    if target is None and event.suggested_azimuth_rad is not None:
+        target = event.suggested_azimuth_rad
+        if event.suggested_sigma_m is not None:
+            why = f" (best view here: about {event.suggested_sigma_m:.0f} m expected)"
     if target is None:
         target = event.pointing_azimuth_rad if event.pointing_azimuth_rad is not None else 0.0
     return _enter(
@@ -282,7 +289,7 @@ def _stars(
         now_ns,
         Phase.SLEW,
         f"{event.n_matched} stars matched: now slew down to the horizon toward "
-        f"{math.degrees(target):.0f} deg and hold still",
+        f"{math.degrees(target):.0f} deg{why} and hold still",
         BeginSlew(state.capture_id, target, None),
         stars_matched=event.n_matched,
         target_azimuth_rad=target,

@@ -121,6 +121,9 @@ class StarsSolved:
     reason: str | None = None
     too_few_stars: bool = False  # the solver saw too few stars (longer exposure may help)
     pointing_azimuth_rad: float | None = None  # of the boresight at the star image
+    # The heading advisor's best direction from the prior (core.planning), and its sigma.
+    suggested_azimuth_rad: float | None = None
+    suggested_sigma_m: float | None = None
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,231 @@
+//! The screens, clicked through by role and label with a fake link and a manual clock:
+//! what a user sees and what the GUI sends. Each test ends with a snapshot image
+//! (tests/snapshots/<name>.png, compared with the threshold in kittest.toml).
+//! `UPDATE_SNAPSHOTS=true cargo test` rewrites the images that differ.
+
+mod common;
+
+use common::*;
+use egui::accesskit::Role;
+use egui_kittest::kittest::{NodeT, Queryable};
+use horizon_gui::keys::Stream;
+use horizon_gui::link::Command;
+use horizon_gui::model::{Event, Sample};
+use horizon_gui::proto::{self, CaptureState};
+use horizon_gui::ui::Screen;
+
+#[test]
+fn waiting_for_device_with_nothing_connected() {
+    let mut rig = Rig::new();
+    rig.events([Event::Connecting {
+        endpoint: "tcp/127.0.0.1:7447".into(),
+        attempt: 3,
+        last_error: Some("connection refused".into()),
+    }]);
+    assert!(rig.has_label("Waiting for device"));
+    assert!(rig.has_label("Connecting to tcp/127.0.0.1:7447 (attempt 3)"));
+    let locate = rig.harness.get_by_role_and_label(Role::Button, "LOCATE");
+    assert!(locate.accesskit_node().is_disabled(), "no device: LOCATE must be disabled");
+    locate.click();
+    rig.harness.run();
+    assert!(rig.commands().is_empty());
+    rig.harness.snapshot("waiting_for_device");
+}
+
+#[test]
+fn press_to_locate_through_to_the_fix() {
+    let mut rig = Rig::new();
+    rig.connect();
+    rig.state(CaptureState::Idle, |s| s.message = "ready: press to locate".into());
+    let h = rig.header();
+    rig.publish(Stream::Health, &health(h));
+    assert!(rig.has_label("hn-0001 connected"));
+    rig.harness.snapshot("ready");
+
+    // Press: a Locate to this device's cmd/locate, with a request id.
+    rig.harness.get_by_role_and_label(Role::Button, "LOCATE").click();
+    rig.harness.run();
+    let cmds = rig.commands();
+    let [Command::Locate { device, request_id, azimuth_hint_deg: None }] = cmds.as_slice() else {
+        panic!("expected one Locate, got {cmds:?}");
+    };
+    assert_eq!(device, DEV);
+    assert!(request_id.starts_with("gui-"), "{request_id}");
+    assert!(rig.has_label("Asking the device..."));
+    let rid = request_id.clone();
+
+    // The device starts: progress with exposure and time left, counting down on the clock.
+    rig.advance(0.5);
+    rig.state(CaptureState::StarExposure, |s| {
+        s.message = "Hold still: exposing the stars".into();
+        s.exposure = Some(proto::Exposure { exposure_s: 0.8, gain: 4.0, start_t_ns: T0 });
+        s.remaining_s = Some(9.5);
+        s.attempt = 1;
+        s.request_id = rid.clone();
+    });
+    assert!(rig.has_label("Exposing the stars"));
+    assert!(rig.has_label("0.80 s at gain 4.0"));
+    assert!(rig.has_label("about 10 s"));
+    rig.advance(4.0);
+    assert!(rig.has_label("about 6 s"), "time left counts down with the (mocked) clock");
+    rig.harness.snapshot("star_exposure");
+
+    rig.state(CaptureState::StarSolve, |s| {
+        s.stars_matched = Some(42);
+        s.remaining_s = Some(7.0);
+        s.request_id = rid.clone();
+    });
+    assert!(rig.has_label("42"));
+
+    // Slew: the app follows to the Guide screen.
+    rig.state(CaptureState::Slew, |s| {
+        s.message = "slow down: turn left 30 deg, tilt down 40 deg".into();
+        s.stars_matched = Some(42);
+        s.request_id = rid.clone();
+        s.guidance = Some(proto::Guidance {
+            delta_azimuth_deg: -30.0,
+            delta_elevation_deg: -40.0,
+            too_fast: true,
+            target_azimuth_deg: 350.0,
+            azimuth_deg: 20.0,
+            elevation_deg: 45.5,
+            roll_deg: -3.25,
+        });
+    });
+    assert_eq!(rig.harness.state().screen, Screen::Guide);
+    assert!(rig.has_label("Turn left 30\u{b0}"));
+    assert!(rig.has_label("Tilt down 40\u{b0}"));
+    assert!(rig.has_label("SLOW DOWN"));
+    rig.harness.snapshot("slew_guidance");
+
+    // The fix: shown by itself, with its age on the mocked clock.
+    rig.state(CaptureState::Solve, |s| s.request_id = rid.clone());
+    let h = rig.header();
+    rig.publish(Stream::Fix, &fix_ok(h, &rid));
+    rig.state(CaptureState::Fix, |s| s.request_id = rid.clone());
+    assert_eq!(rig.harness.state().screen, Screen::Fix);
+    assert!(rig.has_label("25.51235\u{b0} N"));
+    assert!(rig.has_label("30.48765\u{b0} E"));
+    assert!(rig.has_label("Height -1843 m"));
+    assert!(rig.has_label_containing("Error (1 sigma): 2.5 m x 2.0 m, up 1.0 m"));
+    assert!(rig.has_label_containing("solver tdlt, 23 stars, 1456 horizon points"));
+    rig.clock.set_ns(T0 + 20 * S);
+    rig.harness.run();
+    assert!(rig.has_label("12 s ago"));
+    rig.harness.snapshot("fix");
+}
+
+#[test]
+fn cancel_sends_cancel() {
+    let mut rig = Rig::new();
+    rig.connect();
+    rig.state(CaptureState::HorizonExposure, |s| s.message = "Hold still: exposing the horizon".into());
+    rig.harness.get_by_role_and_label(Role::Button, "Cancel").click();
+    rig.harness.run();
+    assert_eq!(rig.commands(), vec![Command::Cancel { device: DEV.into(), request_id: String::new() }]);
+    rig.state(CaptureState::Failed, |s| {
+        s.failure = proto::FailureKind::Cancelled as i32;
+        s.message = "Cancelled".into();
+    });
+    assert!(rig.has_label("Last capture failed"));
+    assert!(rig.has_label("Cause: cancelled"));
+}
+
+#[test]
+fn tabs_reach_every_screen() {
+    let mut rig = Rig::new();
+    rig.connect();
+    rig.state(CaptureState::Idle, |_| {});
+    for (tab, expect) in [
+        ("Guide", "No slew in progress"),
+        ("Fix", "No fix yet"),
+        ("Horizon", "No horizon image yet"),
+        ("Health", "no Health message yet"),
+        ("Capture", "LOCATE"),
+    ] {
+        rig.harness.get_by_role_and_label(Role::Button, tab).click();
+        rig.harness.run();
+        assert!(rig.has_label(expect), "{tab}: no {expect:?}");
+    }
+    // Keys: 3 is the Fix screen, Space presses LOCATE.
+    rig.harness.key_press(egui::Key::Num3);
+    rig.harness.run();
+    assert_eq!(rig.harness.state().screen, Screen::Fix);
+    rig.harness.key_press(egui::Key::Space);
+    rig.harness.run();
+    assert!(matches!(rig.commands().as_slice(), [Command::Locate { .. }]));
+}
+
+#[test]
+fn horizon_thumbnail_with_points() {
+    let mut rig = Rig::new();
+    rig.connect();
+    rig.state(CaptureState::Idle, |_| {});
+    let h = rig.header();
+    let (img, observed) = horizon_image(h, 160, 100);
+    rig.publish(Stream::ImageHorizon, &img);
+    let predicted: Vec<f64> = observed
+        .chunks(2)
+        .enumerate()
+        .flat_map(|(i, c)| if (60..75).contains(&i) { [f64::NAN, f64::NAN] } else { [c[0], c[1] + 3.0] })
+        .collect();
+    let h = rig.header();
+    let points = proto::HorizonPoints {
+        header: h,
+        bundle_id: img.bundle_id.clone(),
+        t_ns: img.t_ns,
+        observed_uv_px: observed,
+        predicted_uv_px: predicted,
+        ..Default::default()
+    };
+    rig.publish(Stream::HorizonPoints, &points);
+    rig.harness.get_by_role_and_label(Role::Button, "Horizon").click();
+    rig.harness.run();
+    assert!(rig.has_label("Observed: 160"));
+    assert!(rig.has_label("Predicted: 145"));
+    assert!(rig.has_label("640 x 400 px"));
+    rig.harness.snapshot("horizon");
+}
+
+#[test]
+fn health_counts_malformed_and_unknown() {
+    let mut rig = Rig::new();
+    rig.connect();
+    rig.state(CaptureState::Idle, |_| {});
+    let h = rig.header();
+    rig.publish(Stream::Health, &health(h));
+    let enc = Stream::State.encoding();
+    rig.events([
+        Event::Sample(Sample::new("horizon_nav/hn-0001/state", enc.clone(), vec![0xff, 0x01, 0x02])),
+        Event::Sample(Sample::new("horizon_nav/hn-0001/fix", "text/plain", b"hello".to_vec())),
+        Event::Sample(Sample::new("horizon_nav/hn-0001/some/new/stream", enc, vec![])),
+    ]);
+    rig.harness.get_by_role_and_label(Role::Button, "Health").click();
+    rig.harness.run();
+    assert!(rig.has_label("5 messages, 2 malformed, 1 unknown, 0 dropped"));
+    assert!(rig.has_label("OK (picamera2)"));
+    assert!(rig.has_label("DEGRADED (icm42688): 3 FIFO overflows in the last minute, 3 errors"));
+    assert!(rig.has_label("48.3 GB free of 62.3 GB (78 %)"));
+    assert!(rig.has_label("82 %, 7.90 V, on battery"));
+    assert!(rig.harness.state().model.state.is_some(), "still running, the state kept");
+    rig.harness.snapshot("health");
+
+    // Silence: the device is reported silent after a while, and LOCATE is refused.
+    rig.advance(30.0);
+    assert!(rig.has_label("hn-0001 silent for 30 s"));
+}
+
+#[test]
+fn reconnect_asks_again_and_recovers() {
+    let mut rig = Rig::new();
+    rig.connect();
+    rig.state(CaptureState::Idle, |_| {});
+    rig.events([Event::Disconnected { reason: "lost tcp/127.0.0.1:7447".into() }]);
+    assert!(rig.has_label("Waiting for device hn-0001"));
+    assert!(rig.harness.get_by_role_and_label(Role::Button, "LOCATE").accesskit_node().is_disabled());
+    rig.connect();
+    rig.advance(1.0);
+    rig.state(CaptureState::Idle, |_| {});
+    assert!(rig.has_label("hn-0001 connected"));
+    assert!(!rig.harness.get_by_role_and_label(Role::Button, "LOCATE").accesskit_node().is_disabled());
+}
