@@ -78,3 +78,27 @@ def test_nothing_readable_is_a_clear_error(
     assert main(["ground", "--from-bundles", str(tmp_path / "empty"), "--record",
                  str(tmp_path / "x.rrd")]) == 2  # fmt: skip
     assert "no readable capture bundle" in capsys.readouterr().err
+
+
+def test_the_planner_map_is_a_layer_of_the_scene(
+    solved_bundle: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    plan = tmp_path / "plan.json"
+    sites = [
+        {"lat_deg": 25.5, "lon_deg": 30.5, "best_azimuth_deg": 90.0,
+         "best_sigma_horizontal_m": 3.0, "sigma_by_azimuth_m": [3.0]},
+        {"lat_deg": 25.51, "lon_deg": 30.5, "best_azimuth_deg": None,
+         "best_sigma_horizontal_m": None, "sigma_by_azimuth_m": [None]},
+    ]  # fmt: skip
+    plan.write_text(json.dumps({"sites": sites}))
+    rrd = tmp_path / "p.rrd"
+    assert main(["ground", "--from-bundles", str(solved_bundle), "--plan", str(plan),
+                 "--record", str(rrd), "--json"]) == 0  # fmt: skip
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["plan_sites"] == 2
+    ents = _entities(rrd)
+    assert "Points3D:positions" in ents["/plan/sites"]
+    assert "Arrows3D:vectors" in ents["/plan/best_heading"]
+    (tmp_path / "bad.json").write_text("{}")
+    assert main(["ground", "--from-bundles", str(solved_bundle), "--plan",
+                 str(tmp_path / "bad.json"), "--record", str(rrd)]) == 2  # fmt: skip
+    assert "not a `horizon-nav plan` JSON" in capsys.readouterr().err

@@ -59,6 +59,13 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser], formatt
                    help="offline: bundle directories, or folders holding them")  # fmt: skip
     p.add_argument("--dem", action="append", metavar="PATH",
                    help="DEM for the terrain mesh (repeat to stack, finest first)")  # fmt: skip
+    p.add_argument(
+        "--plan",
+        type=Path,
+        metavar="PLAN.json",
+        help="the planner's map (`horizon-nav plan --json`) as a layer: sites "
+        "coloured by the best predicted sigma, arrows along the best heading",
+    )
     p.add_argument("--connect", default="tcp/127.0.0.1:7447", metavar="ENDPOINT",
                    help="live: the Zenoh endpoint of a device or router")  # fmt: skip
     p.add_argument("--record", type=Path, metavar="FILE.rrd", help="write the recording here")
@@ -119,6 +126,7 @@ def _summary(out: dict[str, Any]) -> str:
 
 
 def _offline(args: argparse.Namespace) -> dict[str, Any]:
+    from horizon_nav.ground.plan_layer import read_plan
     from horizon_nav.ground.recording import bundles_to_rrd
 
     if args.record is None:
@@ -134,10 +142,12 @@ def _offline(args: argparse.Namespace) -> dict[str, Any]:
             pr = b.info.prior
             terrain = load_site_terrain([Path(x) for x in args.dem], lat_deg=pr.lat_deg,
                                         lon_deg=pr.lon_deg, radius_m=25_000.0)  # fmt: skip
-    out = bundles_to_rrd(list(args.from_bundles), args.record, terrain=terrain)
+    plan = None if args.plan is None else read_plan(args.plan)
+    out = bundles_to_rrd(list(args.from_bundles), args.record, terrain=terrain, plan=plan)
     for line in out["broken"]:
         print(f"skipped {line}", file=sys.stderr)
-    result = {k: out[k] for k in ("recording", "bundles", "broken", "terrain_triangles")}
+    result = {k: out[k] for k in ("recording", "bundles", "broken", "terrain_triangles",
+                                  "plan_sites")}  # fmt: skip
     viewers = _viewers(args, files=(args.record,))
     web = [v for v in viewers if v.web_url]
     result["url"] = web[0].web_url if web else None
@@ -182,8 +192,10 @@ def _live(args: argparse.Namespace) -> dict[str, Any]:
     from horizon_nav.appliance.telemetry import zenoh_config
     from horizon_nav.ground.blueprint import ground_blueprint
     from horizon_nav.ground.bridge import run_bridge
+    from horizon_nav.ground.plan_layer import read_plan
     from horizon_nav.ground.sinks import attach
 
+    plan = None if args.plan is None else read_plan(args.plan)
     viewers = _viewers(args)
     try:
         rec = rr.RecordingStream("horizon-nav-ground")
@@ -191,7 +203,8 @@ def _live(args: argparse.Namespace) -> dict[str, Any]:
         session = zenoh.open(zenoh_config(ZenohSection(listen=(), connect=(args.connect,))))
         stop, timer = _stop_event(args.duration_s)
         try:
-            bridge = run_bridge(session, rec, stop, terrain_for=_terrain_loader(args.dem))
+            bridge = run_bridge(session, rec, stop, terrain_for=_terrain_loader(args.dem),
+                                plan=plan)  # fmt: skip
         finally:
             if timer is not None:
                 timer.cancel()

@@ -55,8 +55,10 @@ class Bridge:
     """Logs decoded messages to ``rec`` (a `rerun.RecordingStream`). ``terrain_for``: loads
     the DEM around the first fix, drawn once as a static mesh."""
 
-    def __init__(self, rec: Any, *, terrain_for: TerrainFor | None = None) -> None:
+    def __init__(self, rec: Any, *, terrain_for: TerrainFor | None = None,
+                 plan: list[dict[str, Any]] | None = None) -> None:  # fmt: skip
         self.rec = rec
+        self._plan = plan
         self.origin: Origin | None = None
         self.malformed = 0
         self.received = 0
@@ -112,6 +114,10 @@ class Bridge:
     def _enu(self, p_body: Any) -> Any:
         if self.origin is None:
             self.origin = Origin(np.asarray(p_body, dtype=np.float64))
+            if self._plan:  # the planner's map, once the scene has its frame
+                from horizon_nav.ground.plan_layer import body_of_position, log_plan
+
+                log_plan(self.rec, self._plan, self.origin, body_of_position(p_body))
         return self.origin.enu(p_body)
 
     def _state(self, dev: str, msg: pb.State) -> None:
@@ -273,12 +279,13 @@ def _peers(session: Any) -> int:
 
 
 def run_bridge(session: Any, rec: Any, stop: threading.Event, *, catch_up: bool = True,
-               terrain_for: TerrainFor | None = None, poll_s: float = 0.5) -> Bridge:  # fmt: skip
+               terrain_for: TerrainFor | None = None, poll_s: float = 0.5,
+               plan: list[dict[str, Any]] | None = None) -> Bridge:  # fmt: skip
     """Subscribe until ``stop``; on every link-up ask the devices' caches (``catch_up``).
     Returns the bridge (its counts)."""
     import rerun as rr
 
-    bridge = Bridge(rec, terrain_for=terrain_for)
+    bridge = Bridge(rec, terrain_for=terrain_for, plan=plan)
     sub = session.declare_subscriber("horizon_nav/*/**", bridge.on_sample)
     up = False
     try:

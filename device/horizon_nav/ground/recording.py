@@ -212,6 +212,7 @@ def bundles_to_rrd(
     *,
     terrain: Terrain | None = None,
     application_id: str = "horizon-nav-ground",
+    plan: list[dict[str, Any]] | None = None,
 ) -> dict[str, Any]:
     """Read every bundle under ``paths`` (bundle directories or folders of them), write the
     recording to ``out``. Unreadable bundles are listed in the result, not fatal."""
@@ -258,6 +259,11 @@ def bundles_to_rrd(
     if terrain is not None:
         pr = first.info.prior
         triangles = log_terrain(rec, terrain, origin, lat_deg=pr.lat_deg, lon_deg=pr.lon_deg)
+    plan_sites = 0
+    if plan:
+        from horizon_nav.ground.plan_layer import body_of_position, log_plan
+
+        plan_sites = log_plan(rec, plan, origin, body_of_position(origin.p0), terrain)
     logged = [log_bundle(rec, b, origin) for b in bundles]
     rec.flush()
     rec.disconnect()  # finish the file
@@ -266,5 +272,6 @@ def bundles_to_rrd(
         "bundles": len(logged),
         "broken": broken,
         "terrain_triangles": triangles,
+        "plan_sites": plan_sites,
         "logged": logged,
     }
