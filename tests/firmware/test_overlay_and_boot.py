@@ -22,8 +22,10 @@ OV = "/fragment@0/__overlay__"
 
 
 def _pins() -> dict[str, int]:
+    """The pin map's GPIO rows (power, lanes and the module's own pins have no BCM number)."""
     with PINMAP.open(newline="") as f:
-        return {row["signal"]: int(row["bcm_gpio"]) for row in csv.DictReader(f)}
+        return {row["signal"]: int(row["bcm_gpio"]) for row in csv.DictReader(f)
+                if row["bcm_gpio"].strip()}  # fmt: skip
 
 
 @pytest.fixture(scope="module")

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from horizon_nav.appliance.capture import CaptureOptions
 from horizon_nav.appliance.hal.button_sim import SimButton
 from horizon_nav.appliance.hal.camera_sim import SimCamera, SimCameraOptions
 from horizon_nav.appliance.hal.clock_sim import SimClock
@@ -55,6 +56,13 @@ class SimDevice:
     indicator: SimIndicator
     imu: SimImu
     gnss: SimGnss | None = None
+
+
+# The sim camera ray-traces every frame (2-15 s on a loaded 2-core machine): the hardware's
+# exposure and solve timeouts would fail presses that are only slow, so they are 4x longer.
+SIM_CAPTURE_OPTIONS = CaptureOptions(
+    timeouts_s=tuple((phase, 4.0 * s) for phase, s in CaptureOptions().timeouts_s)
+)
 
 
 def build_sim_device(
@@ -105,5 +113,6 @@ def build_sim_device(
         device_id="sim", prior=prior, star_cache_dir=cache_dir,
         imu_sensor=f"sim {options.imu_profile}", sim_user=user_slews,
         truth=lambda t0, t1: world.truth_json(star_t_ns=t0, horizon_t_ns=t1),
+        options=SIM_CAPTURE_OPTIONS,
     )  # fmt: skip
     return SimDevice(devices, world, button, indicator, imu, gnss), setup
