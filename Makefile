@@ -5,7 +5,7 @@ UV ?= $(shell command -v uv 2>/dev/null || echo $(HOME)/.local/bin/uv)
 RUN := $(UV) run --frozen
 export HORIZON_NAV_DATA ?= $(abspath ../shared/data)
 
-.PHONY: help setup tools kicad gui-tools gui-test gui-check-aarch64 board-check board firmware-check demo test lint typecheck pytest bench bench-batch bench-filter bench-images proto clean
+.PHONY: bench-plan help setup tools kicad gui-tools gui-test gui-check-aarch64 board-check board firmware-check demo test lint typecheck pytest bench bench-batch bench-filter bench-images proto clean
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
@@ -89,6 +89,7 @@ bench-images: setup ## image pipeline: rendered captures located, star ID, extra
 
 GLD100 := $(HORIZON_NAV_DATA)/moon/gld100_taurus_serenitatis_18N30N_24E36E.tif
 KEPLER := $(HORIZON_NAV_DATA)/moon/kepler_lola_47m_ortho.tif
+TUJUNGA := $(HORIZON_NAV_DATA)/earth/srtm_bigtujunga30m_utm11.tif
 BATCH := $(RUN) horizon-nav batch --no-progress --workers 2
 B := bench_out
 BATCH_CMDS := \
@@ -97,7 +98,8 @@ BATCH_CMDS := \
   $(RUN) horizon-nav dem-resample --dem $(KEPLER) --pixel-m 118 --out $(B)/kepler_118m.tif; \
   $(BATCH) --dem $(KEPLER) --map-dem $(B)/kepler_118m.tif --region 7.95 8.30 -38.18 -37.84 --runs 500 --attitude-noise-arcsec 25 --json $(B)/kepler_realistic_tdlt.json; \
   $(BATCH) --dem $(KEPLER) --map-dem $(B)/kepler_118m.tif --region 7.95 8.30 -38.18 -37.84 --runs 500 --attitude-noise-arcsec 25 --refine-attitude --json $(B)/kepler_realistic_tdlt_refine.json; \
-  $(BATCH) --dem $(GLD100) --region 25 26 30 31 --runs 50 --method paper --json $(B)/gld100_paper_tdlt.json
+  $(BATCH) --dem $(GLD100) --region 25 26 30 31 --runs 50 --method paper --json $(B)/gld100_paper_tdlt.json; \
+  $(BATCH) --dem $(TUJUNGA) --region 34.27 34.37 -118.28 -118.02 --runs 200 --json $(B)/tujunga_tdlt.json
 
 bench-batch: setup ## the batch analysis (about an hour on 2 cores) -> BENCHMARKS.md
 	mkdir -p $(B)
@@ -105,7 +107,17 @@ bench-batch: setup ## the batch analysis (about an hour on 2 cores) -> BENCHMARK
 	$(RUN) horizon-nav bench --out BENCHMARKS.md --batch $(B)/gld100_tdlt.json $(B)/gld100_epnp.json \
 	  $(B)/gld100_sqpnp.json $(B)/gld100_tdlt_prior1km.json $(B)/kepler_realistic_tdlt.json \
 	  $(B)/kepler_realistic_tdlt_refine.json \
-	  $(B)/gld100_paper_tdlt.json --batch-command "make bench-batch  # see the Makefile: BATCH_CMDS"
+	  $(B)/gld100_paper_tdlt.json $(B)/tujunga_tdlt.json \
+	  --batch-command "make bench-batch  # see the Makefile: BATCH_CMDS"
+
+PLAN_VAL := $(RUN) python -m horizon_nav.planner.bench_plan --no-progress --workers 2 --validate-only --quantiles 0 0.5
+bench-plan: setup ## heading advisor: predicted sigma vs Monte Carlo, advisor and 20 x 20 km map times (about 25 min on 2 cores) -> BENCHMARKS.md
+	mkdir -p $(B)
+	$(RUN) horizon-nav plan --no-progress --workers 2 --dem $(GLD100) --region 25.1702 25.8298 30.1346 30.8654 --step-m 500 --json $(B)/plan_map.json --report $(B)/plan_report
+	set -e; for s in exact refined epnp; do $(PLAN_VAL) --set $$s --validation-json $(B)/plan_validation_$$s.json; done
+	$(RUN) python -m horizon_nav.planner.bench_plan --out BENCHMARKS.md --map $(B)/plan_map.json \
+	  --from-json $(B)/plan_validation_exact.json $(B)/plan_validation_refined.json $(B)/plan_validation_epnp.json \
+	  --command "make bench-plan  # see the Makefile: bench-plan"
 
 bench-device: setup ## presses on the sim device: per-stage compute, idle CPU/memory -> BENCHMARKS.md
 	$(RUN) horizon-nav bench --device --out BENCHMARKS.md

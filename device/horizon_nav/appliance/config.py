@@ -152,6 +152,11 @@ class SolverSection:
     prior_lat_deg: float | None = None
     prior_lon_deg: float | None = None
     prior_sigma_m: float = 500.0
+    # After the star image, guide the slew to the heading with the best predicted fix
+    # (core.planning; the Sun kept behind). Off by default: on the built-in terrain its pick
+    # gave 29.5 m where it predicted 11 m (a biased valley it cannot see); False: toward the
+    # stars' azimuth.
+    advise_heading: bool = False
 
     def validate(self) -> None:
         _choice("solver.solver", self.solver, ("tdlt", "epnp", "sqpnp"))

@@ -94,6 +94,7 @@ def build_service(
             device_id=config.device.id,
             solver=config.solver.solver,
             config_snapshot=config.to_dict(),
+            advise_heading=config.solver.advise_heading,
         )
     else:
         from horizon_nav.appliance.hal import factory
@@ -133,6 +134,7 @@ def build_service(
             solver=s.solver,
             config_snapshot=config.to_dict(),
             imu_sensor=config.imu.backend,
+            advise_heading=s.advise_heading,
         )
     tel = Telemetry(config.zenoh, config.device.id) if telemetry else None
     pub = TelemetryPublisher(tel, config.device.id, devices.clock, terrain.body)

@@ -28,14 +28,24 @@ KEPLER_REGION = (7.95, 8.30, -38.18, -37.84)
 ADVISOR_GOAL_S = 0.300
 
 
-def validation_sets(sites: int, runs: int) -> list[dict[str, Any]]:
-    """The cases of the validation: (name, DEM, map, solver, noise, DEM term)."""
+def validation_sets(
+    sites: int, runs: int, quantiles: tuple[float, ...] = (0.0, 0.5, 0.8)
+) -> list[dict[str, Any]]:
+    """The cases of the validation: (key, name, DEM, map, solver, noise, DEM term)."""
     base = dict(dem=GLD100, map_dem=None, region=GLD100_REGION, sites=sites, runs=runs,
-                pixel=0.1, quantiles=(0.0, 0.5, 0.8), dem_error=False)  # fmt: skip
+                pixel=0.1, quantiles=quantiles, dem_error=False)  # fmt: skip
     return [
-        {**base, "name": "tdlt, attitude exact", "solver": "tdlt", "att": 0.0, "refine": False},
         {
             **base,
+            "key": "exact",
+            "name": "tdlt, attitude exact",
+            "solver": "tdlt",
+            "att": 0.0,
+            "refine": False,
+        },
+        {
+            **base,
+            "key": "refined",
             "name": 'tdlt, 30" attitude refined (device)',
             "solver": "tdlt",
             "att": 30.0,
@@ -43,6 +53,7 @@ def validation_sets(sites: int, runs: int) -> list[dict[str, Any]]:
         },
         {
             **base,
+            "key": "held",
             "name": 'tdlt, 25" attitude held',
             "solver": "tdlt",
             "att": 25.0,
@@ -50,6 +61,7 @@ def validation_sets(sites: int, runs: int) -> list[dict[str, Any]]:
         },
         {
             **base,
+            "key": "epnp",
             "name": "epnp (6-DOF), attitude exact",
             "solver": "epnp",
             "att": 0.0,
@@ -57,6 +69,7 @@ def validation_sets(sites: int, runs: int) -> list[dict[str, Any]]:
         },
         {
             **base,
+            "key": "dem",
             "name": "tdlt, map 118 m over 47 m truth (DEM term)",
             "dem": KEPLER,
             "map_dem": "KEPLER_MAP",
@@ -82,12 +95,16 @@ def run_validation(
     scheduler: str | None,
     progress: bool,
     seed: int = 12,
+    keys: list[str] | None = None,
+    quantiles: tuple[float, ...] = (0.0, 0.5, 0.8),
 ) -> dict[str, Any]:
     from horizon_nav.core.planning import ErrorModel
     from horizon_nav.planner.validate import case_config, choose_cases, validate
 
     out: list[dict[str, Any]] = []
-    for spec in validation_sets(sites, runs):
+    for spec in validation_sets(sites, runs, quantiles):
+        if keys and spec["key"] not in keys:
+            continue
         dem = str(data / spec["dem"])
         map_dem = None
         if spec["map_dem"] == "KEPLER_MAP":
@@ -122,7 +139,7 @@ def run_validation(
             if bar is not None:
                 bar.close()
         res.pop("runs")
-        out.append({"name": spec["name"], **res})
+        out.append({"name": spec["name"], "quantiles": list(spec["quantiles"]), **res})
     return {"sets": out, "workers": workers}
 
 
@@ -174,7 +191,8 @@ def plan_section(
         runs = sum(c["runs"] for c in cases)
         failed = sum(c["failed"] for c in cases)
         outl = sum(c["outliers"] for c in cases)
-        all_r += [c["ratio"] for c in cases if c["ratio"] is not None]
+        if s["name"].startswith("tdlt"):  # the product's fix; 6-DOF is a bound (below)
+            all_r += [c["ratio"] for c in cases if c["ratio"] is not None]
         if r.get("cases"):
             rows.append(
                 f"| {s['name']} | {r['cases']} | {runs // max(len(cases), 1)} | "
@@ -193,6 +211,8 @@ def plan_section(
     from horizon_nav.planner.validate import ratio_summary
 
     tot = ratio_summary(all_r)  # type: ignore[arg-type]
+    q = sorted({tuple(s.get("quantiles", ())) for s in validation["sets"]})
+    quantiles = ", ".join("/".join(f"{v:g}" for v in t) for t in q) or "n/a"
     lines = [
         "## Heading advisor: predicted fix quality (issue 12)",
         "",
@@ -214,7 +234,8 @@ def plan_section(
     if tot.get("cases"):
         lines += [
             "",
-            f"All {tot['cases']} cases: predicted / Monte Carlo sigma median {tot['median']:.2f}, "
+            f"All {tot['cases']} TDLT cases: predicted / Monte Carlo sigma median "
+            f"{tot['median']:.2f}, "
             f"within 1.5x in {tot['within_1_5x']} of {tot['cases']}, within 2x in "
             f"{tot['within_2x']} of {tot['cases']}, within 3x in {tot['within_3x']} of "
             f"{tot['cases']}.",
@@ -225,11 +246,14 @@ def plan_section(
         "sigma (RMS horizontal error about the truth of the runs that gave a fix, leaving out "
         "gross outliers: error > 5x the case's median, a wrong valley). Each run is the batch "
         "analysis' run (`horizon-nav batch`'s scenario and `locate_profile`, prior ±500 m) "
-        "at the case's site and heading; sites uniform in the region (fixed seed), headings the "
-        "advisor's best, median and 80th-percentile ones at each site. The DEM-term set traces "
-        "the truth on the 47 m Kepler DEM and predicts and locates on its 118 m resampling: "
-        "the error there is a bias per case, so its Monte Carlo sigma is the RMS about the "
-        "truth over the runs.",
+        "at the case's site and heading; sites uniform in 25-26 N 30-31 E (fixed seed), at each "
+        f"the headings at quantiles {quantiles} of the advisor's sigma (0: the best, 0.5: the "
+        "median). A DEM-term set (`--set dem`), when present, traces the truth on the 47 m "
+        "Kepler DEM and predicts and locates on its 118 m resampling: the error there is a bias "
+        "per case, so its Monte Carlo sigma is the RMS about the truth over the runs. The "
+        "6-DOF prediction is the information of a free 6-DOF solve; the product's EPnP runs "
+        "on the pairs of the attitude-aware fit and keeps part of the star attitude's "
+        "information, so read that prediction as a conservative bound.",
         "",
         "<details><summary>every case</summary>",
         "",
@@ -287,27 +311,54 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--map", type=Path, help="a `horizon-nav plan` result: its time is reported")
     p.add_argument("--kepler-map", type=Path, help="the 118 m Kepler map (dem-resample)")
     p.add_argument("--validation-json", type=Path, help="write the validation here")
-    p.add_argument("--from-json", type=Path, help="reuse this validation instead of running")
+    p.add_argument(
+        "--from-json",
+        type=Path,
+        nargs="+",
+        help="reuse these validations (their sets in order) instead of running",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        choices=["exact", "refined", "held", "epnp", "dem"],
+        help="run only these validation sets (default: all)",
+    )
+    p.add_argument(
+        "--quantiles",
+        type=float,
+        nargs="+",
+        default=[0.0, 0.5, 0.8],
+        help="headings per site: these quantiles of the advisor's sigma",
+    )
     p.add_argument("--sites", type=int, default=5)
     p.add_argument("--runs", type=int, default=100)
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--scheduler", metavar="ADDR")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--command", action="append", default=[], help="command shown in the section")
+    p.add_argument(
+        "--validate-only",
+        action="store_true",
+        help="only run the validation into --validation-json (no section)",
+    )
     args = p.parse_args(argv)
     data = _data_dir(args.data)
     if not (data / GLD100).is_file():
         raise SystemExit(f"benchmark DEM {data / GLD100} missing; pass --data")
     if args.from_json:
-        validation = json.loads(args.from_json.read_text())
+        parts = [json.loads(f.read_text()) for f in args.from_json]
+        validation = {"sets": [s for d in parts for s in d["sets"]],
+                      "workers": parts[0]["workers"]}  # fmt: skip
     else:
         validation = run_validation(data, kepler_map=args.kepler_map, sites=args.sites,
                                     runs=args.runs, workers=args.workers,
-                                    scheduler=args.scheduler,
-                                    progress=not args.no_progress)  # fmt: skip
+                                    scheduler=args.scheduler, progress=not args.no_progress,
+                                    keys=args.set, quantiles=tuple(args.quantiles))  # fmt: skip
         if args.validation_json:
             args.validation_json.parent.mkdir(parents=True, exist_ok=True)
             args.validation_json.write_text(json.dumps(validation, indent=1))
+        if args.validate_only:
+            return 0
     advisor = time_advisor(data)
     plan_map = json.loads(args.map.read_text()) if args.map else None
     text = plan_section(validation, advisor, plan_map, commit=_commit(), machine=_machine(),

@@ -1,0 +1,71 @@
+"""The heading advisor on the device: after the star image the slew is guided toward the
+heading with the best predicted fix (when enabled), the Sun kept behind the camera."""
+
+from __future__ import annotations
+
+import math
+
+from horizon_nav.appliance.capture import CaptureOptions, CaptureState, Phase, step
+from horizon_nav.appliance.capture.model import BeginSlew, StarsSolved
+
+
+def _star_solve_state() -> CaptureState:
+    return CaptureState(phase=Phase.STAR_SOLVE, since_ns=0, capture_id="c1", exposure_s=0.2,
+                        gain=1.0)  # fmt: skip
+
+
+def test_the_slew_goes_to_the_suggested_heading_and_says_why() -> None:
+    ev = StarsSolved("c1", True, n_matched=40, pointing_azimuth_rad=math.radians(300.0),
+                     suggested_azimuth_rad=math.radians(120.0), suggested_sigma_m=4.2)  # fmt: skip
+    state, effects = step(_star_solve_state(), ev, 1, CaptureOptions())
+    slew = next(e for e in effects if isinstance(e, BeginSlew))
+    assert math.degrees(slew.azimuth_rad) == math.degrees(state.target_azimuth_rad or 0.0)
+    assert round(math.degrees(slew.azimuth_rad)) == 120
+    assert "120 deg (best view here: about 4 m expected)" in state.message
+
+
+def test_without_advice_the_slew_follows_the_stars_azimuth() -> None:
+    ev = StarsSolved("c1", True, n_matched=40, pointing_azimuth_rad=math.radians(300.0))
+    state, _ = step(_star_solve_state(), ev, 1, CaptureOptions())
+    assert round(math.degrees(state.target_azimuth_rad or 0.0)) == 300
+    assert "best view" not in state.message
+
+
+def test_the_runner_asks_the_advisor_and_keeps_the_sun_behind(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    import numpy as np
+
+    from horizon_nav.appliance import runner as runner_mod
+
+    seen: dict[str, object] = {}
+
+    class Advice:
+        best_azimuth_deg = 40.0
+        best_sigma_horizontal_m = 3.0
+
+    def fake_advise(terrain, *, lat_deg, lon_deg, camera, azimuths_deg):  # type: ignore[no-untyped-def]
+        seen["azimuths"] = np.asarray(azimuths_deg)
+        return Advice()
+
+    monkeypatch.setattr(runner_mod, "advise_heading", fake_advise)
+    sun_enu_az = 200.0  # the Sun in the south-south-west, 30 deg up
+
+    class R:  # the runner's attributes _advice needs
+        setup = type("S", (), {"advise_heading": True, "terrain": type("T", (), {"body": "moon"})(),
+                                "camera_model": None})()  # fmt: skip
+        prior = type("P", (), {"lat_deg": 25.5, "lon_deg": 30.5})()
+
+        def __init__(self) -> None:
+            self._advice_cache: dict = {}  # type: ignore[type-arg]
+
+        def _prior_position(self):  # type: ignore[no-untyped-def]
+            return np.array([0.0, 0.0, 1_737_400.0])  # the north pole: ENU easy to read
+
+    az = math.radians(sun_enu_az)
+    monkeypatch.setattr(runner_mod, "sun_direction_body", lambda t, b, p: np.array(
+        [math.sin(az) * math.cos(0.5), math.cos(az) * math.cos(0.5), math.sin(0.5)]))  # fmt: skip
+    monkeypatch.setattr(runner_mod, "R_enu_from_body_radial", lambda p: np.eye(3))
+    best = runner_mod.CaptureRunner._advice(R(), 0)  # type: ignore[arg-type]
+    assert best == (40.0, 3.0)
+    cands = seen["azimuths"]
+    off = np.abs((cands - sun_enu_az + 180.0) % 360.0 - 180.0)  # type: ignore[operator]
+    assert off.min() >= 100.0 and 20.0 in cands and 200.0 not in cands  # type: ignore[operator]
