@@ -58,11 +58,12 @@ class SimDevice:
     gnss: SimGnss | None = None
 
 
-# The sim camera ray-traces every frame (2-15 s on a loaded 2-core machine): the hardware's
-# exposure and solve timeouts would fail presses that are only slow, so they are 4x longer.
-SIM_CAPTURE_OPTIONS = CaptureOptions(
-    timeouts_s=tuple((phase, 4.0 * s) for phase, s in CaptureOptions().timeouts_s)
-)
+def sim_capture_options(speed: float | None) -> CaptureOptions:
+    """The hardware's timeouts, 4x longer in wall time: the sim camera ray-traces every frame
+    (2-15 s on a loaded 2-core machine), which is slow, not a fault; a sim clock running
+    ``speed`` times real time needs them ``speed`` times longer again in its own seconds."""
+    k = 4.0 * max(1.0, speed or 1.0)
+    return CaptureOptions(timeouts_s=tuple((p, k * s) for p, s in CaptureOptions().timeouts_s))
 
 
 def build_sim_device(
@@ -113,6 +114,6 @@ def build_sim_device(
         device_id="sim", prior=prior, star_cache_dir=cache_dir,
         imu_sensor=f"sim {options.imu_profile}", sim_user=user_slews,
         truth=lambda t0, t1: world.truth_json(star_t_ns=t0, horizon_t_ns=t1),
-        options=SIM_CAPTURE_OPTIONS,
+        options=sim_capture_options(options.speed),
     )  # fmt: skip
     return SimDevice(devices, world, button, indicator, imu, gnss), setup
