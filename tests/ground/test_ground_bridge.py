@@ -90,7 +90,7 @@ def test_the_bridge_records_a_live_press_and_survives_garbage(tmp_path: Path) ->
     seen = _read(rrd)
     for entity in ("/devices/demo/log", "/devices/demo/fix", "/devices/demo/fix/ellipsoid",
                    "/devices/demo/track", "/devices/demo/truth", "/devices/demo/camera",
-                   "/devices/demo/image/star", "/devices/demo/imu/gyro_dps",
+                   "/star_images/demo", "/devices/demo/imu/gyro_dps",
                    "/devices/demo/config", "/devices/demo/health/disk_free_gb",
                    "/bridge/log"):  # fmt: skip
         assert entity in seen, sorted(seen)
@@ -142,7 +142,7 @@ def test_a_dropped_link_comes_back_and_catches_up(tmp_path: Path) -> None:
     assert bridge.malformed == 0
 
 
-def test_the_first_fix_draws_the_terrain_around_it(gld100_path: Path, tmp_path: Path) -> None:
+def test_the_first_position_draws_the_terrain_around_it(gld100_path: Path, tmp_path: Path) -> None:
     import rerun as rr
 
     from horizon_nav.core.bodies import MOON
@@ -168,7 +168,7 @@ def test_the_first_fix_draws_the_terrain_around_it(gld100_path: Path, tmp_path: 
         bridge.log("dev-1", Stream.FIX, fix)
     rec.flush()
     rec.disconnect()
-    assert asked == [(25.5, 30.5)]  # once, at the first fix
+    assert len(asked) == 1 and np.allclose(asked[0], (25.5, 30.5))  # once, at the first fix
     assert bridge.terrain_triangles > 10_000
     seen = _read(rrd)
     verts = np.asarray(seen["/terrain"]["Mesh3D:vertex_positions"][0])

@@ -11,7 +11,8 @@ position seen (as in `recording`):
 
 - ``fix`` (+ ``/ellipsoid``, 3 sigma), ``truth`` (simulated devices), ``track`` (the EKF);
 - ``camera`` at the capture pose, ``camera/image`` its pinhole and horizon image, with
-  ``camera/image/observed`` and ``camera/image/predicted`` horizon points; ``image/star``;
+  ``camera/image/observed`` and ``camera/image/predicted`` horizon points; the star image
+  under ``star_images/<id>``;
 - time series: ``sigma_horizontal_m``, ``ekf_sigma_m``, ``stars_matched``, ``residual_rms_px``,
   ``imu/gyro_dps``, ``guidance/*``, ``health/*``; ``log`` (states, failures, log records) and
   ``config`` as text. The bridge's own counters and link events are under ``bridge/``.
@@ -66,6 +67,8 @@ class Bridge:
         self._terrain_for = terrain_for
         self._lock = threading.Lock()
         self._track: dict[str, list[Any]] = {}
+        self._t = 0.0  # the message being drawn: its header time, s
+        self.devices: list[str] = []
 
     # -- input ---------------------------------------------------------------------------
 
@@ -87,15 +90,24 @@ class Bridge:
                 self.note(f"cannot draw {key}: {type(exc).__name__}: {exc}", "WARN")
 
     def note(self, text: str, level: str = "INFO") -> None:
+        """The bridge's own events, on the ground station's clock ("bridge_time"): the
+        devices' clocks ("device_time") may be anywhere (a simulated device runs in 2027)."""
         import rerun as rr
 
+        self.rec.reset_time()
+        self.rec.set_time("bridge_time", timestamp=time.time())
         rr.log("bridge/log", rr.TextLog(text, level=level), recording=self.rec)
         (log.warning if level == "WARN" else log.info)("bridge: %s", text)
 
     # -- output --------------------------------------------------------------------------
 
     def log(self, device: str, stream: Stream, msg: Any) -> None:
-        self.rec.set_time("device_time", timestamp=msg.header.t_ns * 1e-9)
+        self._t = msg.header.t_ns * 1e-9
+        if device not in self.devices:  # a new device: the layout gets its image views
+            from horizon_nav.ground.blueprint import ground_blueprint
+
+            self.devices.append(device)
+            self.rec.send_blueprint(ground_blueprint(self.devices))
         handler = _HANDLERS.get(stream)
         if handler is not None:
             handler(self, f"devices/{device}", msg)
@@ -103,6 +115,9 @@ class Bridge:
     def _rr(self, entity: str, archetype: Any, *, static: bool = False) -> None:
         import rerun as rr
 
+        # On the device's clock only (a note in between may have set the bridge's).
+        self.rec.reset_time()
+        self.rec.set_time("device_time", timestamp=self._t)
         rr.log(entity, archetype, recording=self.rec, static=static)
 
     def _scalar(self, entity: str, value: float) -> None:
@@ -113,11 +128,19 @@ class Bridge:
 
     def _enu(self, p_body: Any) -> Any:
         if self.origin is None:
-            self.origin = Origin(np.asarray(p_body, dtype=np.float64))
-            if self._plan:  # the planner's map, once the scene has its frame
-                from horizon_nav.ground.plan_layer import body_of_position, log_plan
+            # The scene's frame, at the first position any device reports (a fix or a track):
+            # the terrain and the planner's map are drawn around it, once.
+            from horizon_nav.core.frames import body_to_geodetic
+            from horizon_nav.ground.plan_layer import body_of_position, log_plan
 
-                log_plan(self.rec, self._plan, self.origin, body_of_position(p_body))
+            p0 = np.asarray(p_body, dtype=np.float64)
+            self.origin = Origin(p0)
+            body = body_of_position(p0)
+            if self._terrain_for is not None:
+                lat, lon, _h = body_to_geodetic(p0, body)
+                self._draw_terrain(math.degrees(float(lat)), math.degrees(float(lon)))
+            if self._plan:
+                log_plan(self.rec, self._plan, self.origin, body)
         return self.origin.enu(p_body)
 
     def _state(self, dev: str, msg: pb.State) -> None:
@@ -143,10 +166,7 @@ class Bridge:
             self._rr(f"{dev}/log", rr.TextLog(f"no fix ({msg.bundle_id}): {msg.reason}",
                                               level="WARN"))  # fmt: skip
             return
-        first = self.origin is None
         p = self._enu(msg.position_body_m)
-        if first and self._terrain_for is not None:
-            self._draw_terrain(msg.lat_deg, msg.lon_deg)
         self._rr(f"{dev}/fix", rr.Points3D([p], radii=[2.0], colors=[FIX_GREEN],
                                            labels=[msg.bundle_id]))  # fmt: skip
         if len(msg.covariance_enu_m2) == 9:
@@ -200,8 +220,10 @@ class Bridge:
         if img.dtype == np.uint16:
             scale = float(np.percentile(img, 99.5)) or 1.0
             img = (np.clip(img / scale, 0, 1) * 255).astype(np.uint8)
-        where = "camera/image" if msg.kind == pb.IMAGE_KIND_HORIZON else "image/star"
-        self._rr(f"{dev}/{where}", rr.Image(img))
+        if msg.kind == pb.IMAGE_KIND_HORIZON:
+            self._rr(f"{dev}/camera/image", rr.Image(img))
+        else:  # its own tree, so the camera view shows the horizon image alone
+            self._rr(f"star_images/{dev.removeprefix('devices/')}", rr.Image(img))
 
     def _points(self, dev: str, msg: pb.HorizonPoints) -> None:
         import rerun as rr
@@ -301,7 +323,8 @@ def run_bridge(session: Any, rec: Any, stop: threading.Event, *, catch_up: bool 
                 bridge.note("link down: waiting for the device (Zenoh reconnects)", "WARN")
             up = bool(n)
             with bridge._lock:
-                rec.set_time("device_time", timestamp=time.time())
+                rec.reset_time()
+                rec.set_time("bridge_time", timestamp=time.time())
                 rr.log("bridge/link_up", rr.Scalars(float(up)), recording=rec)
             stop.wait(poll_s)
     finally:

@@ -175,6 +175,10 @@ def log_bundle(rec: Any, bundle: Bundle, origin: Origin) -> dict[str, Any]:
             ),
             recording=rec,
         )
+    star = bundle.star
+    s_scale = float(np.percentile(star, 99.9)) or 1.0
+    star8 = (np.clip(star / s_scale, 0, 1) * 255).astype(np.uint8)
+    rr.log(f"star_images/{info.device_id}", rr.Image(star8), recording=rec)
     img = bundle.horizon
     scale = float(np.percentile(img, 99.5)) or 1.0
     rr.log(
@@ -254,7 +258,8 @@ def bundles_to_rrd(
 
     rec = rr.RecordingStream(application_id)
     out.parent.mkdir(parents=True, exist_ok=True)
-    rec.save(str(out), default_blueprint=ground_blueprint())
+    devices = list(dict.fromkeys(b.info.device_id for b in bundles))
+    rec.save(str(out), default_blueprint=ground_blueprint(devices, timeline="capture"))
     triangles = 0
     if terrain is not None:
         pr = first.info.prior
