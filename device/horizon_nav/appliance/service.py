@@ -50,6 +50,27 @@ FAILURE = {
 }  # fmt: skip
 
 
+# Typical seconds each phase still takes after it starts (the press-to-fix budget on the
+# device: star ID 0.1 s, a slew of 5-10 s, the solve 0.3 s on a Cortex-A72): "time left".
+_TYPICAL_S = {Phase.STAR_EXPOSURE: 0.0, Phase.STAR_SOLVE: 0.3, Phase.SLEW: 8.0,
+              Phase.HORIZON_EXPOSURE: 0.0, Phase.SOLVE: 1.0}  # fmt: skip
+_ORDER = (Phase.STAR_EXPOSURE, Phase.STAR_SOLVE, Phase.SLEW, Phase.HORIZON_EXPOSURE, Phase.SOLVE)
+
+
+def remaining_s(s: CaptureState, now_ns: int) -> float | None:
+    """Seconds until the fix, estimated from the phase (None outside a capture)."""
+    if s.phase not in _ORDER:
+        return None
+    i = _ORDER.index(s.phase)
+    left = sum(_TYPICAL_S[p] for p in _ORDER[i:])
+    if s.exposure_s is not None and s.phase is Phase.STAR_EXPOSURE:
+        left += s.exposure_s + 0.02  # and the horizon's, short
+    elif s.exposure_s is not None and s.phase is Phase.HORIZON_EXPOSURE:
+        left += s.exposure_s
+    elapsed = max(0.0, (now_ns - s.since_ns) * 1e-9)
+    return max(left - min(elapsed, _TYPICAL_S[s.phase]), 0.1)
+
+
 def state_message(s: CaptureState, header: pb.Header, request_id: str = "",
                   guide: Guide | None = None) -> pb.State:  # fmt: skip
     msg = pb.State(header=header, state=PHASE[s.phase], message=s.message, since_t_ns=s.since_ns,
@@ -61,6 +82,9 @@ def state_message(s: CaptureState, header: pb.Header, request_id: str = "",
         msg.exposure.start_t_ns = s.since_ns
     if s.stars_matched is not None:
         msg.stars_matched = s.stars_matched
+    left = remaining_s(s, header.t_ns)
+    if left is not None:
+        msg.remaining_s = left
     if s.phase is Phase.SLEW and guide is not None and s.target_azimuth_rad is not None:
         msg.guidance.delta_azimuth_deg = math.degrees(guide.delta_azimuth_rad)
         msg.guidance.delta_elevation_deg = math.degrees(guide.delta_elevation_rad)
