@@ -6,17 +6,27 @@ goes into `trk`; a track centre may not sit next to (4-neighbourhood) another ne
 two nets' track centres are >= 0.28 mm apart: with 0.127 mm tracks that leaves >= 0.15 mm
 clearance. Vias (0.45/0.2 mm) take a 3x3 block on both layers and need 0.4 mm free around.
 
-Nets on a plane (GND on In1.Cu, +5V on In2.Cu) get one via per SMD pad (a short stub);
-every other net is routed pad to pad (nearest pad next, A* from all copper already on the
-net). Nets are routed shortest first; there is no rip-up: what fails stays unrouted and DRC
-reports it. Differential pairs are routed as two independent nets (no length/impedance
-control).
+Nets on a plane (GND on In1.Cu, +5V on In2.Cu) get one via per SMD pad (a short stub; behind
+long connector pads rather than in front of their tips); every other net is routed pad to pad.
+
+Order: differential pairs first (NAME_P/NAME_N with two pads each, from the DF40 escape
+stubs): a coupled A* on F.Cu for the pair's centre line, the two tracks one cell either side
+(0.4 mm centre to centre = 0.127 mm tracks with a 0.273 mm gap: side by side, NOT the
+net class's impedance-controlled gap), ending head-on in front of the far connector's pads,
+then a short single leg to each pad. A pair that does not fit falls back to two independent
+nets. Then the other nets, shortest first (A* on F.Cu/B.Cu with vias, nearest pad next);
+a second pass retries what failed with a 4x search budget (and, when the first pad is
+walled in, joins the other pads among themselves); finally a net that still fails next to
+its routed pair partner is retried with the partner ripped up (kept only if better).
+What fails stays unrouted and DRC reports it; no length matching or impedance control.
 """
 
 from __future__ import annotations
 
 import heapq
 import math
+import os
+import sys
 
 import pcbnew
 
@@ -50,6 +60,7 @@ class Grid:
                     if x < e or y < e or x >= self.nx - e or y >= self.ny - e:
                         po[y * self.nx + x] = -2
         self.vias = set()
+        self.items = {}  # net -> board items emitted by the router (for rip-up)
         for fp in board.GetFootprints():
             for pad in fp.Pads():
                 self._add_pad(pad)
@@ -88,12 +99,23 @@ class Grid:
         for y in range(cy0, cy1 + 1):
             for x in range(cx0, cx1 + 1):
                 px, py = self.ox + x * G, self.oy + y * G
-                if x0 + 0.05 <= px <= x1 - 0.05 and y0 + 0.05 <= py <= y1 - 0.05:
+                if x0 + 0.05 <= px <= x1 - 0.05 and y0 + 0.05 <= py <= y1 - 0.05 and self._inside(pad, px, py):
                     core.append(y * self.nx + x)
         if not core:
             cx, cy = self.cell(pcbnew.ToMM(pad.GetPosition().x), pcbnew.ToMM(pad.GetPosition().y))
             core = [cy * self.nx + cx]
         self.pads.append((pad, net, layers, core))
+
+    @staticmethod
+    def _inside(pad, px, py):
+        """The cell centre and a track half-width around it are on the pad's copper (round and
+        oval pads do not fill their bounding box)."""
+        r = TRACK / 2
+        for dx, dy in ((0, 0), (r, 0), (-r, 0), (0, r), (0, -r)):
+            pt = pcbnew.VECTOR2I(pcbnew.FromMM(px + dx), pcbnew.FromMM(py + dy))
+            if not pad.HitTest(pt, 0):
+                return False
+        return True
 
     def _mark(self, net, layers, x0, y0, x1, y1, grow):
         cx0, cy0 = self.cell(x0 - grow, y0 - grow)
@@ -168,6 +190,21 @@ class Grid:
                                 return False
         return True
 
+    def rip(self, board, net, keep):
+        """Remove the router's copper of `net` (board and grid); `keep` = its fixed cells."""
+        for it in self.items.pop(net, []):
+            if it.Type() == pcbnew.PCB_VIA_T:
+                x, y = self.cell(pcbnew.ToMM(it.GetPosition().x), pcbnew.ToMM(it.GetPosition().y))
+                self.vias.discard(y * self.nx + x)
+            board.Remove(it)
+        for L in (0, 1):
+            t = self.trk[L]
+            for i in range(self.N):
+                if t[i] == net:
+                    t[i] = -1
+        for L, i in keep:
+            self.trk[L][i] = net
+
     def occupy(self, L, i, net, wide=False):
         nx = self.nx
         cells = (i,) if not wide else (i, i - 1, i + 1, i - nx, i + nx, i - nx - 1, i - nx + 1, i + nx - 1, i + nx + 1)
@@ -183,7 +220,7 @@ class Grid:
                     self.trk[L][i + dy * nx + dx] = net
 
 
-def _astar(grid, net, sources, targets, wide):
+def _astar(grid, net, sources, targets, wide, max_expand=MAX_EXPAND):
     nx, N = grid.nx, grid.N
     free = grid.free_wide if wide else grid.free
     tx = sum(i % nx for _, i in targets) / len(targets)
@@ -213,7 +250,7 @@ def _astar(grid, net, sources, targets, wide):
                 s = came[s]
             return path[::-1]
         expanded += 1
-        if expanded > MAX_EXPAND:
+        if expanded > max_expand:
             return None
         L, i = divmod(s, N)
         for j in (i - 1, i + 1, i - nx, i + nx):
@@ -230,6 +267,257 @@ def _astar(grid, net, sources, targets, wide):
             came[sj] = s
             heapq.heappush(heap, (ng + h(i), ng, sj))
     return None
+
+
+PAIR_EXPAND = 400_000
+PAIR_TURN = 3
+PAIR_REACH = 10  # cells (2 mm): the coupled part ends this close to the far pads' midpoint
+
+
+def _pair_astar(grid, nets, start, sdir, tgt, reach=PAIR_REACH, edir=None):
+    """A* for the centre line of a coupled pair on F.Cu: the two tracks run one grid cell
+    either side of it (0.4 mm centre to centre, like the DF40 pin pitch). State = (cell, dir)."""
+    nx = grid.nx
+    po, t = grid.pad_owner[0], grid.trk[0]
+    deltas = ((1, 0), (-1, 0), (0, 1), (0, -1))
+    steps = [dx + dy * nx for dx, dy in deltas]
+    ok_cache = {}
+    allowed = (-1,) + tuple(nets)
+
+    def ok(i):
+        v = ok_cache.get(i)
+        if v is None:
+            x, y = i % nx, i // nx
+            v = 3 <= x < nx - 3 and 3 <= y < grid.ny - 3
+            if v:
+                for dy in (-1, 0, 1):
+                    for dx in (-1, 0, 1):
+                        if po[i + dy * nx + dx] != -1:
+                            v = False
+                            break
+                    if not v:
+                        break
+            if v:
+                for dy in range(-2, 3):
+                    for dx in range(-2, 3):
+                        if abs(dx) == 2 and abs(dy) == 2:
+                            continue
+                        if t[i + dy * nx + dx] not in allowed:
+                            v = False
+                            break
+                    if not v:
+                        break
+            ok_cache[i] = v
+        return v
+
+    tx, ty = tgt
+
+    def h(i):
+        d = abs(i % nx - tx) + abs(i // nx - ty)
+        return 1.2 * max(0, d - reach)
+
+    def goal(i, d):
+        return (i % nx - tx) ** 2 + (i // nx - ty) ** 2 <= reach ** 2 and (edir is None or d == edir)
+
+    s0 = start * 4 + sdir
+    g = {s0: 0}
+    came = {s0: -1}
+    heap = [(h(start), 0, s0)]
+    expanded = 0
+    while heap:
+        f, gc, s = heapq.heappop(heap)
+        if gc > g.get(s, 1e18):
+            continue
+        i, d = divmod(s, 4)
+        if goal(i, d) and gc > 0:
+            path = []
+            while s != -1:
+                path.append(divmod(s, 4))
+                s = came[s]
+            return path[::-1]
+        expanded += 1
+        if expanded > PAIR_EXPAND:
+            return None
+        for nd in range(4):
+            if nd == d ^ 1:
+                continue
+            j = i + steps[nd]
+            if not ok(j):
+                continue
+            ng = gc + 1 + (PAIR_TURN if nd != d else 0)
+            # no turn in the first 3 steps: leave the DF40 stubs straight
+            if nd != d and gc < 3:
+                continue
+            sj = j * 4 + nd
+            if ng < g.get(sj, 1e18):
+                g[sj] = ng
+                came[sj] = s
+                heapq.heappush(heap, (ng + h(j), ng, sj))
+    return None
+
+
+def _offset_tracks(grid, cpath):
+    """The two tracks of a coupled centre line: lists of cells (left, right) in order."""
+    nx = grid.nx
+    deltas = ((1, 0), (-1, 0), (0, 1), (0, -1))
+    pts = [(i % nx, i // nx, d) for i, d in cpath]
+    out = []
+    for sign in (1, -1):
+        corners = []
+        for k, (x, y, d) in enumerate(pts):
+            dx, dy = deltas[d]
+            n1 = (dy * sign, -dx * sign)
+            if k == len(pts) - 1:
+                corners.append((x + n1[0], y + n1[1]))
+                continue
+            nd = pts[k + 1][2]
+            if k == 0:
+                corners.append((x + n1[0], y + n1[1]))
+            if nd != d:
+                ex, ey = deltas[nd]
+                n2 = (ey * sign, -ex * sign)
+                corners.append((x + n1[0] + n2[0], y + n1[1] + n2[1]))
+        cells = [corners[0]]
+        for (ax, ay), (bx, by) in zip(corners, corners[1:]):
+            if ax != bx and ay != by:
+                return None
+            n = max(abs(bx - ax), abs(by - ay))
+            sx = (bx > ax) - (bx < ax)
+            sy = (by > ay) - (by < ay)
+            for s in range(1, n + 1):
+                cells.append((ax + sx * s, ay + sy * s))
+        if len(set(cells)) != len(cells):
+            return None  # folded back on itself
+        out.append([y * nx + x for x, y in cells])
+    return out
+
+
+def _dbg(*a):
+    """Router diagnostics on stderr with ROUTER_DEBUG=1."""
+    if os.environ.get("ROUTER_DEBUG"):
+        print(*a, file=sys.stderr)
+
+
+def _fail(pair, why):
+    _dbg("coupled pair failed:", pair[1][0][0].GetNetname(), {
+        1: "no DF40 stub / far pad", 2: "stubs not adjacent", 3: "no centre line found",
+        4: "offset tracks fold", 5: "stub/track mismatch", 6: "tracks touch", 7: "track not free",
+        8: "a leg to the far pads failed"}.get(why, why))
+    return False
+
+
+def _approach(pad):
+    """For an SMD pad longer than wide: (outward unit axis, half length) - outward = away from
+    its footprint's centre along the pad's long axis; None for other pads."""
+    if pad.HasHole():
+        return None
+    bb = pad.GetBoundingBox()
+    w, h = pcbnew.ToMM(bb.GetWidth()), pcbnew.ToMM(bb.GetHeight())
+    if max(w, h) < 1.5 * min(w, h):
+        return None
+    c = pad.GetParentFootprint().GetPosition()
+    p = pad.GetPosition()
+    if w > h:
+        return ((1 if p.x > c.x else -1), 0), w / 2
+    return (0, (1 if p.y > c.y else -1)), h / 2
+
+
+def _route_pair(board, grid, pa, pb):
+    """Route two 2-pad nets as a coupled pair from their DF40 stub ends; True when done."""
+    nx = grid.nx
+    (ca, pads_a), (cb, pads_b) = pa, pb
+    st = {}
+    far = {}
+    for code, pads in ((ca, pads_a), (cb, pads_b)):
+        for pad, layers, core in pads:
+            if layers == [0] and len(core) == 1 and pad.GetParentFootprint().GetReference() in ("J1", "J2"):
+                st[code] = core[0]
+            else:
+                far[code] = (pad, layers, core)
+    if len(st) != 2 or len(far) != 2:
+        return _fail(pa, 1)
+    a, b = st[ca], st[cb]
+    if a // nx != b // nx or abs(a - b) != 2:
+        return _fail(pa, 2)
+    mid = (a + b) // 2
+    # outward direction: away from the footprint (the stub runs from the pad to here)
+    fp = pads_a[0][0].GetParentFootprint() if pads_a[0][0].GetParentFootprint().GetReference() in ("J1", "J2") \
+        else pads_a[1][0].GetParentFootprint()
+    cy = grid.cell(pcbnew.ToMM(fp.GetPosition().x), pcbnew.ToMM(fp.GetPosition().y))[1]
+    sdir = 2 if mid // nx > cy else 3
+    fa, fb = far[ca][0].GetPosition(), far[cb][0].GetPosition()
+    mx, my = pcbnew.ToMM(fa.x + fb.x) / 2, pcbnew.ToMM(fa.y + fb.y) / 2
+    tgt = grid.cell(mx, my)
+    cpath = None
+    approach = _approach(far[ca][0])
+    if approach is not None:  # SMD connector pads: arrive head-on, just in front of the pads
+        (ux, uy), half = approach
+        d = half + 1.1
+        edir = {(1, 0): 1, (-1, 0): 0, (0, 1): 3, (0, -1): 2}[(ux, uy)]  # travel towards the pads
+        cpath = _pair_astar(grid, (ca, cb), mid, sdir, grid.cell(mx + ux * d, my + uy * d), 3, edir)
+    if cpath is None:
+        cpath = _pair_astar(grid, (ca, cb), mid, sdir, tgt)
+    if cpath is None:
+        return _fail(pa, 3)
+    tracks = _offset_tracks(grid, cpath)
+    if tracks is None:
+        return _fail(pa, 4)
+    left, right = tracks
+    if left[0] == a and right[0] == b:
+        own = {ca: left, cb: right}
+    elif left[0] == b and right[0] == a:
+        own = {cb: left, ca: right}
+    else:
+        return _fail(pa, 5)
+    la, lb = set(own[ca]), set(own[cb])
+    for i in la:
+        if i in lb or i - 1 in lb or i + 1 in lb or i - nx in lb or i + nx in lb:
+            return _fail(pa, 6)
+    for code, cells in own.items():
+        if not all(grid.free(0, i, code) for i in cells):
+            return _fail(pa, 7)
+    # tentatively occupy, finish both legs to the far pads, keep only if both succeed
+    changed = []
+
+    changed_set = {}
+
+    def mark(L, i, code):
+        if grid.trk[L][i] != code:
+            changed.append((L, i, grid.trk[L][i]))
+            changed_set.setdefault((L, i), grid.trk[L][i])
+            grid.trk[L][i] = code
+
+    for code, cells in own.items():
+        for i in cells:
+            mark(0, i, code)
+    legs = {}
+    okay = True
+    for code, cells in own.items():
+        pad, layers, core = far[code]
+        targets = [(L, i) for L in layers for i in core]
+        path = _astar(grid, code, [(0, i) for i in cells], targets, False)
+        if path is None:
+            okay = False
+            break
+        legs[code] = path
+        if path[0][0] == 0 and path[0][1] in cells:  # drop the coupled tail past the branch
+            k = cells.index(path[0][1])
+            for i in cells[k + 1:]:
+                if (0, i) in changed_set:
+                    grid.trk[0][i] = changed_set[(0, i)]
+            own[code] = cells = cells[:k + 1]
+        for L, i in path:  # reserve the leg while the other one is routed
+            mark(L, i, code)
+    for L, i, old in reversed(changed):
+        grid.trk[L][i] = old
+    if not okay:
+        return _fail(pa, 8)
+    for code, cells in own.items():
+        name = (pads_a if code == ca else pads_b)[0][0].GetNetname()
+        ni = board.FindNet(name)
+        _emit(board, grid, ni, [(0, i) for i in cells], False)
+        _emit(board, grid, ni, legs[code], False)
+    return True
 
 
 def _emit(board, grid, netinfo, path, wide):
@@ -255,6 +543,7 @@ def _emit(board, grid, netinfo, path, wide):
             v.SetLayerPair(pcbnew.F_Cu, pcbnew.B_Cu)
             v.SetNet(netinfo)
             board.Add(v)
+            grid.items.setdefault(net, []).append(v)
             grid.occupy_via(cur[1], net)
             run = [cur]
         else:
@@ -274,6 +563,7 @@ def _emit(board, grid, netinfo, path, wide):
             t.SetLayer(layer_ids[run[0][0]])
             t.SetNet(netinfo)
             board.Add(t)
+            grid.items.setdefault(net, []).append(t)
 
 
 def _stitch(board, grid, pad, net, layers, core, netinfo):
@@ -283,8 +573,20 @@ def _stitch(board, grid, pad, net, layers, core, netinfo):
     start = core[len(core) // 2]
     seen = {start: -1}
     frontier = [start]
+    ap = _approach(pad)
+    px, py = grid.cell(pcbnew.ToMM(pad.GetPosition().x), pcbnew.ToMM(pad.GetPosition().y))
+
+    def behind(i):  # long pads (connectors): put the via behind the pad, not in front of its tip
+        if ap is None:
+            return 0
+        (ux, uy), _half = ap
+        return ux * (i % nx - px) + uy * (i // nx - py)
+
     for _depth in range(16):
         nxt = []
+        cands = [i for i in frontier if grid.pad_owner[L][i] != net and grid.via_ok(i, net)]
+        if cands:
+            frontier = [min(cands, key=behind)]
         for i in frontier:
             if grid.pad_owner[L][i] != net and grid.via_ok(i, net):
                 path = []
@@ -387,6 +689,27 @@ def _remove_dangling(board, planes):
             board.Remove(t)
 
 
+def _connect(board, grid, name, code, tree, remaining, budget):
+    """Join each pad in `remaining` to the net's copper `tree` (extended in place); returns the
+    pads that could not be reached."""
+    netinfo = board.FindNet(name)
+    wide = name in WIDE_NETS
+    failed = []
+    for pad, layers, core in remaining:
+        targets = [(L, i) for L in layers for i in core]
+        if set(targets) & set(tree):
+            continue
+        path = _astar(grid, code, tree, targets, wide, budget)
+        if path is None:
+            failed.append((pad, layers, core))
+            _dbg('net fail', name, pad.GetParentFootprint().GetReference(), pad.GetNumber(), budget)
+            continue
+        _emit(board, grid, netinfo, path, wide)
+        tree.extend(path)
+        tree.extend(targets)
+    return failed
+
+
 def route_board(board, frame, planes):
     """Route what we can; returns {'routed': [...], 'unrouted': [...], 'stitch_failed': [...]}"""
     ox, oy, w, h = frame
@@ -419,28 +742,77 @@ def route_board(board, frame, planes):
         jobs.append((max(xs) - min(xs) + max(ys) - min(ys), name, code, pads))
     jobs.sort(key=lambda j: (j[0], j[1]))
     routed, unrouted = [], []
+    fixed = {}  # cells each signal net owns before routing (DF40 escape stubs)
+    for L in (0, 1):
+        for i, v in enumerate(grid.trk[L]):
+            if v >= 0:
+                fixed.setdefault(v, []).append((L, i))
+    # differential pairs first (NAME_P / NAME_N, two pads each), as coupled pairs on F.Cu
+    by_name = {name: (code, pads) for _l, name, code, pads in jobs}
+    pair_jobs = sorted((length, name) for length, name, _c, _p in jobs
+                       if name.endswith("_P") and name[:-2] + "_N" in by_name)
+    paired = set()
+    for _length, pname in pair_jobs:
+        nname = pname[:-2] + "_N"
+        _dbg('pair', pname)
+        if _route_pair(board, grid, by_name[pname], by_name[nname]):
+            paired.update((pname, nname))
+            routed.extend((pname, nname))
+    state = {}
     for _length, name, code, pads in jobs:
-        netinfo = board.FindNet(name)
-        wide = name in WIDE_NETS
-        # group pads already joined by copper inside a footprint (same number) as one
+        if name in paired:
+            continue
         tree = [(L, i) for L in pads[0][1] for i in pads[0][2]]
         remaining = pads[1:]
-        ok = True
-        while remaining:
-            # nearest remaining pad to the first pad of the tree
-            fx, fy = pcbnew.ToMM(pads[0][0].GetPosition().x), pcbnew.ToMM(pads[0][0].GetPosition().y)
-            remaining.sort(key=lambda p: abs(pcbnew.ToMM(p[0].GetPosition().x) - fx) + abs(pcbnew.ToMM(p[0].GetPosition().y) - fy))
-            pad, layers, core = remaining.pop(0)
-            targets = [(L, i) for L in layers for i in core]
-            if set(targets) & set(tree):
-                continue
-            path = _astar(grid, code, tree, targets, wide)
-            if path is None:
-                ok = False
-                continue
-            _emit(board, grid, netinfo, path, wide)
-            tree.extend(path)
-            tree.extend(targets)
-        (routed if ok else unrouted).append(name)
+        # nearest remaining pad to the first pad of the tree first
+        fx, fy = pcbnew.ToMM(pads[0][0].GetPosition().x), pcbnew.ToMM(pads[0][0].GetPosition().y)
+        remaining.sort(key=lambda p: abs(pcbnew.ToMM(p[0].GetPosition().x) - fx) + abs(pcbnew.ToMM(p[0].GetPosition().y) - fy))
+        state[name] = (code, tree, _connect(board, grid, name, code, tree, remaining, MAX_EXPAND))
+    # second pass: what failed gets a bigger search budget (other nets are in place by now)
+    for _length, name, code, pads in jobs:
+        if name in state and state[name][2]:
+            code, tree, failed = state[name]
+            failed = _connect(board, grid, name, code, tree, failed, 4 * MAX_EXPAND)
+            if len(failed) >= 2:  # the first pad may be walled in: join the others among themselves
+                p0 = failed[0]
+                tree2 = [(L, i) for L in p0[1] for i in p0[2]]
+                failed = [p0] + _connect(board, grid, name, code, tree2, failed[1:], 4 * MAX_EXPAND)
+            state[name] = (code, tree, failed)
+    # rip-up and retry: a net that still fails next to its (routed) pair partner gets the
+    # board first, then the partner is routed again; kept only if fewer pads stay unconnected
+    jobs_by = {name: (code, pads) for _l, name, code, pads in jobs}
+
+    def fresh(name, budget):
+        code, pads = jobs_by[name]
+        tree = [(L, i) for L in pads[0][1] for i in pads[0][2]]
+        rest = sorted(pads[1:], key=lambda p: abs(p[0].GetPosition().x - pads[0][0].GetPosition().x)
+                      + abs(p[0].GetPosition().y - pads[0][0].GetPosition().y))
+        failed = _connect(board, grid, name, code, tree, rest, budget)
+        if len(failed) >= 2:
+            p0 = failed[0]
+            tree2 = [(L, i) for L in p0[1] for i in p0[2]]
+            failed = [p0] + _connect(board, grid, name, code, tree2, failed[1:], budget)
+        return (code, tree, failed)
+
+    for _length, name, code, pads in jobs:
+        if name not in state or not state[name][2]:
+            continue
+        mate = name[:-2] + {"_P": "_N", "_N": "_P"}.get(name[-2:], "")
+        if mate == name or mate not in state or state[mate][2]:
+            continue
+        before = len(state[name][2])
+        for n in (name, mate):
+            grid.rip(board, jobs_by[n][0], fixed.get(jobs_by[n][0], []))
+        a, b = fresh(name, 4 * MAX_EXPAND), fresh(mate, 4 * MAX_EXPAND)
+        if len(a[2]) + len(b[2]) < before:
+            state[name], state[mate] = a, b
+            continue
+        for n in (name, mate):
+            grid.rip(board, jobs_by[n][0], fixed.get(jobs_by[n][0], []))
+        state[mate] = fresh(mate, 4 * MAX_EXPAND)
+        state[name] = fresh(name, 4 * MAX_EXPAND)
+    for _length, name, code, pads in jobs:
+        if name in state:
+            (unrouted if state[name][2] else routed).append(name)
     _remove_dangling(board, planes)
     return {"routed": routed, "unrouted": unrouted, "stitch_failed": stitch_failed}
