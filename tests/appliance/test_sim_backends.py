@@ -444,3 +444,19 @@ def test_closed_loop_capture_from_the_sim_backends_locates(
     assert np.median(np.abs(resid[ok])) < 1.0  # px: the fit's residuals
     assert np.abs(pred[ok, 0] - obs[ok, 0]).max() < 2.0  # in the pixel ray's vertical plane
     assert np.median(np.abs(pred[ok, 1] - obs[ok, 1])) < 1.0
+
+
+def test_a_paused_fast_clock_stands_still_and_resumes_where_it_stopped() -> None:
+    import time as _time
+
+    from horizon_nav.appliance.hal.clock_sim import SimClock
+
+    clock = SimClock(0, speed=50.0)
+    with clock.paused():
+        t0 = clock.now_ns()
+        _time.sleep(0.05)  # 2.5 s of simulated time, had it flowed
+        assert clock.now_ns() == t0
+    t1 = clock.now_ns()
+    assert 0 <= t1 - t0 < 1e9  # resumed from where it stopped, not 2.5 s later
+    _time.sleep(0.02)
+    assert clock.now_ns() - t1 >= 0.9e9  # and flows again, at 50x

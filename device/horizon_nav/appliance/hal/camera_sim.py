@@ -29,6 +29,7 @@ small camera model with the same FOV (``CameraModel.from_fov(width_px=256, ...)`
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 from dataclasses import dataclass, field, replace
@@ -171,11 +172,14 @@ class SimCamera:
         t_start = clock.now_ns()
         t_mid = t_start + round(0.5 * exp_s * 1e9)
         R = self.world.R_cam_from_body(t_mid)
-        if self._sky_only(R):
-            view, signal, n_stars = "stars", *self._star_scene(R, t_mid, exp_s)
-        else:
-            view, signal, n_stars = "horizon", *self._horizon_scene(R, t_mid, exp_s)
-        image = self._sensor(signal, g, poisson_done=view == "stars")
+        # Rendering takes real seconds no camera spends: the sim's time waits for it.
+        pause = getattr(clock, "paused", None)
+        with pause() if pause is not None else contextlib.nullcontext():
+            if self._sky_only(R):
+                view, signal, n_stars = "stars", *self._star_scene(R, t_mid, exp_s)
+            else:
+                view, signal, n_stars = "horizon", *self._horizon_scene(R, t_mid, exp_s)
+            image = self._sensor(signal, g, poisson_done=view == "stars")
         t_end = t_start + round((exp_s + o.readout_s) * 1e9)
         wait_s = (t_end - clock.now_ns()) * 1e-9
         if wait_s > 0:

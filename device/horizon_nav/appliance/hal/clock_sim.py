@@ -9,14 +9,18 @@ slew, exposures, IMU FIFO reads) runs as fast as the computer can render it:
   blocks for ``s / k`` real seconds. ``advance`` still jumps ahead.
 
 ``now_ns`` is UTC ns from ``start_ns``; ``monotonic_ns`` counts simulated time since the clock
-was made (it never steps back, also across `set_ns`). Thread-safe.
+was made (it never steps back, also across `set_ns`). Thread-safe. ``with clock.paused():``
+stops the flow while the simulator itself works (ray tracing a frame takes real seconds that
+no camera would spend), so a fast clock's captures do not depend on the computer's load.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 import threading
 import time
+from collections.abc import Iterator
 
 
 class SimClock:
@@ -36,13 +40,31 @@ class SimClock:
         self._wall_origin_ns = int(start_ns)
         self._advanced_ns = 0
         self._real0_ns = time.monotonic_ns()
+        self._pauses = 0  # nested paused() blocks
+        self._paused_real_ns = 0  # real time the flow stopped at
 
     def _elapsed_ns(self) -> int:
         """Simulated ns since creation (caller holds the lock)."""
         flowed = 0
         if self.speed is not None:
-            flowed = round((time.monotonic_ns() - self._real0_ns) * self.speed)
+            real = self._paused_real_ns if self._pauses else time.monotonic_ns()
+            flowed = round((real - self._real0_ns) * self.speed)
         return self._advanced_ns + flowed
+
+    @contextlib.contextmanager
+    def paused(self) -> Iterator[None]:
+        """Simulated time stands still inside the block (fast mode; manual time is still)."""
+        with self._lock:
+            if self._pauses == 0:
+                self._paused_real_ns = time.monotonic_ns()
+            self._pauses += 1
+        try:
+            yield
+        finally:
+            with self._lock:
+                self._pauses -= 1
+                if self._pauses == 0:  # the flow resumes where it stopped
+                    self._real0_ns += time.monotonic_ns() - self._paused_real_ns
 
     def now_ns(self) -> int:
         with self._lock:
