@@ -4,10 +4,11 @@ scenarios, as JSON + report. The parser lives here too, to keep cli.py a table o
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 from typing import Any
+
+from horizon_nav.commands.run_args import add_run_options
 
 EPILOG = """\
 examples:
@@ -74,15 +75,7 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser], formatt
                    help="gaussian fixes: sigma in the camera frame")  # fmt: skip
     p.add_argument("--observed-points", type=int, default=512,
                    help="pipeline fixes: observed horizon points across the image")  # fmt: skip
-    p.add_argument("--max-range-m", type=float, default=150_000.0,
-                   help="horizon search range (smaller loads less terrain)")  # fmt: skip
-    p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
-                   help="local worker processes (1 = in this process)")  # fmt: skip
-    p.add_argument("--scheduler", metavar="ADDR",
-                   help="Dask scheduler (tcp://host:port) instead of local workers")  # fmt: skip
-    p.add_argument("--json", required=True, type=Path, metavar="OUT", help="result file")
-    p.add_argument("--report", type=Path, metavar="DIR", help="write figures + summary.md here")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_run_options(p)
 
 
 def default_region(dem: Path) -> tuple[float, float, float, float]:

@@ -5,10 +5,11 @@ contents."""
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 from typing import Any
+
+from horizon_nav.commands.run_args import add_run_options
 
 EPILOG = """\
 examples:
@@ -65,15 +66,7 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser], formatt
                    "its sigma, as the device)")  # fmt: skip
     p.add_argument("--no-dem-error", action="store_true",
                    help="leave out the DEM-resolution term (a perfect map)")  # fmt: skip
-    p.add_argument("--max-range-m", type=float, default=150_000.0,
-                   help="horizon search range (smaller loads less terrain)")  # fmt: skip
-    p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
-                   help="local worker processes (1 = in this process)")  # fmt: skip
-    p.add_argument("--scheduler", metavar="ADDR",
-                   help="Dask scheduler (tcp://host:port) instead of local workers")  # fmt: skip
-    p.add_argument("--json", required=True, type=Path, metavar="OUT", help="result file")
-    p.add_argument("--report", type=Path, metavar="DIR", help="write figures + summary.md here")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_run_options(p)
 
 
 def run(args: argparse.Namespace) -> int:
