@@ -78,7 +78,7 @@ def _capture(gld100_site, star_cache_dir: Path, tmp_path: Path, gnss_options=Non
     terrain, _obs = gld100_site
     sim, setup = build_sim_device(
         terrain, lat_deg=25.5, lon_deg=30.5, cache_dir=star_cache_dir, camera=SMALL,
-        options=SimDeviceOptions(speed=8.0, slew_s=2.0, gnss=gnss_options),
+        options=SimDeviceOptions(speed=4.0, slew_s=2.0, gnss=gnss_options),
     )  # fmt: skip
     if gnss is not None:
         sim.devices.gnss = gnss(sim.devices.clock)

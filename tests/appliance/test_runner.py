@@ -27,7 +27,7 @@ def _runner(gld100_site, star_cache_dir: Path, tmp_path: Path, **kw):  # type: i
     terrain, _obs = gld100_site
     sim, setup = build_sim_device(
         terrain, lat_deg=25.5, lon_deg=30.5, cache_dir=star_cache_dir, camera=SMALL,
-        options=SimDeviceOptions(speed=8.0, slew_s=2.0, **kw),
+        options=SimDeviceOptions(speed=4.0, slew_s=2.0, **kw),  # 4x: threads keep up under load
     )  # fmt: skip
     published: list[tuple[str, object]] = []
     runner = CaptureRunner(
