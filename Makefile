@@ -10,7 +10,7 @@ export HORIZON_NAV_DATA ?= $(abspath ../shared/data)
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
 
-setup: ## install uv (if missing) and the locked Python environment
+setup: ## install uv (if missing), the locked Python environment, and compile the kernels
 	@command -v uv >/dev/null 2>&1 || [ -x "$(HOME)/.local/bin/uv" ] || { \
 	  python3 -m pip --version >/dev/null 2>&1 || { \
 	    echo "installing pip (Debian: python3-pip) to get uv"; \
@@ -19,6 +19,7 @@ setup: ## install uv (if missing) and the locked Python environment
 	  python3 -m pip install --user --quiet uv 2>/dev/null || \
 	  python3 -m pip install --user --quiet --break-system-packages uv; }
 	$(UV) sync --frozen
+	$(RUN) horizon-nav warm-up --sim  # compile once here, never inside a press (seconds when cached)
 
 demo: setup ## the main job: press to locate on simulated hardware (built-in terrain) -> demo_out/
 	$(RUN) horizon-nav demo --out demo_out
@@ -78,7 +79,6 @@ typecheck: setup ## mypy --strict on horizon_nav.core
 	$(RUN) mypy
 
 pytest: setup ## the test suite (real data from $$HORIZON_NAV_DATA)
-	$(RUN) python -m horizon_nav.core.kernels.warmup  # compile once, before parallel workers
 	$(RUN) pytest -n 2 --durations=10
 
 bench: setup ## kernel benchmarks -> BENCHMARKS.md

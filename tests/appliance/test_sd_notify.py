@@ -114,7 +114,7 @@ def test_serve_says_ready_pings_the_watchdog_and_says_stopping(
     runner = SimpleNamespace(state=None, poll=poll, recorder=None,
                              setup=SimpleNamespace(imu_sensor="sim"))  # fmt: skip
     pub = TelemetryPublisher(None, "hn-0001", SimpleNamespace(now_ns=lambda: 0), "moon")
-    serve(runner, pub, None, DeviceConfig(), stop)  # type: ignore[arg-type]
+    serve(runner, pub, None, DeviceConfig(), stop, warm_up=False)  # type: ignore[arg-type]
     sock.setblocking(False)
     got = []
     while True:

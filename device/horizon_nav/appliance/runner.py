@@ -29,7 +29,9 @@ from horizon_nav import __version__
 from horizon_nav.appliance.capture import CaptureOptions, CaptureState, Phase, step
 from horizon_nav.appliance.capture.exposure import frame_stats
 from horizon_nav.appliance.capture.guidance import boresight_pointing
+from horizon_nav.appliance.capture.machine import warming_state
 from horizon_nav.appliance.capture.model import (
+    ACTIVE,
     Announce,
     BeginSlew,
     Cancel,
@@ -40,7 +42,9 @@ from horizon_nav.appliance.capture.model import (
     FrameCaptured,
     Guide,
     ImuDropout,
+    ImuFault,
     Indicate,
+    InternalError,
     Press,
     SaveBundle,
     SlewUpdate,
@@ -62,8 +66,11 @@ from horizon_nav.appliance.hal.base import (
     Imu,
     Indicator,
 )
+from horizon_nav.appliance.health import CameraHealth
 from horizon_nav.appliance.imu_recorder import ImuRecorder
 from horizon_nav.appliance.storage import BundleStore
+from horizon_nav.appliance.warmup import Progress, WarmUpOptions, WarmUpReport
+from horizon_nav.appliance.warmup import warm_up as warm_up_kernels
 from horizon_nav.core.bundle import BundleError, BundleInfo, Exposure, Prior, read_bundle
 from horizon_nav.core.bundle import write_result as save_result
 from horizon_nav.core.camera import CameraModel
@@ -87,6 +94,11 @@ GNSS_BEFORE_S = 3.0  # GNSS fixes kept from this long before the star exposure
 GNSS_AFTER_S = 1.5  # and waited for after the horizon image (a 1 Hz fix, its latency)
 GNSS_POLL_S = 0.2  # the receiver buffers; no need to read it every loop turn
 GNSS_KEEP = 600  # fixes kept between presses (10 min at 1 Hz)
+# The press stage each effect belongs to (what an INTERNAL_ERROR message names).
+_STAGE = {"Expose": "the exposure", "SolveStars": "the star solve", "BeginSlew": "the slew",
+          "Guide": "the slew guidance", "SaveBundle": "storing the capture",
+          "Solve": "the position solve", "Announce": "the state report",
+          "Indicate": "the indicator"}  # fmt: skip
 
 
 @dataclass
@@ -163,11 +175,13 @@ class CaptureRunner:
         self.record = CaptureRecord()
         self.prior = setup.prior
         self.ekf = NavigationEkf()
-        self.recorder = ImuRecorder(devices.imu).start()
+        self.recorder = ImuRecorder(devices.imu, now_ns=devices.clock.monotonic_ns).start()
         self._R_cam0: F64 | None = None
         self._last_tick = 0
         self._db: Any = None
-        self._horizon_el = self._horizon_table()
+        self._horizon_el: F64 | None = None  # the slew guidance's horizon (warm_up)
+        self.camera_health = CameraHealth()
+        self.internal_errors = 0  # exceptions caught at the supervision boundary
         self._advice_cache: dict[tuple[float, float, int], tuple[float, float] | None] = {}
         # (device clock when read, fix): the window is chosen on the device's clock, so a
         # device clock that disagrees with GNSS time (no RTC, no network) still finds the fixes.
@@ -198,9 +212,41 @@ class CaptureRunner:
         out: F64 = geodetic_to_body(lat, lon, float(g[0]) + 1.7, self.setup.terrain.body)
         return out
 
-    def warm_up(self) -> None:
-        """Load the star database now rather than at the first press."""
+    def warm_up(self, progress: Progress | None = None,
+                options: WarmUpOptions | None = None) -> WarmUpReport:  # fmt: skip
+        """Everything a press needs, now rather than in the first press: every compiled
+        kernel (the sim renderer too in sim mode), the star database, the slew guidance's
+        horizon at the prior. ``progress(step, steps, what)`` follows it."""
+        report = progress or (lambda k, n, what: None)
+        opts = options or WarmUpOptions(sim=self.setup.sim_user is not None)
+        kernels = warm_up_kernels(opts, progress=lambda k, n, what: report(k, n + 2, what))
+        n = len(kernels.steps) + (len(kernels.steps) if kernels.compiled else 0)
+        report(n, n + 2, "loading the star database")
+        self.load_star_database()
+        report(n + 1, n + 2, "predicting the horizon around the prior (slew guidance)")
+        self._horizon_el = self._horizon_table()
+        report(n + 2, n + 2, "ready")
+        return kernels
+
+    def load_star_database(self) -> None:
         self._db = load_star_database(self.setup.camera_model, self.setup.star_cache_dir)
+
+    def begin_warming(self) -> None:
+        """Enter WARMING (the service does, until its start-up thread reports done)."""
+        self.state = warming_state(self.dev.clock.now_ns())
+        self._run(Announce(self.state))
+
+    def fail_internal(self, stage: str, exc: BaseException) -> None:
+        """An exception outside any effect (the loop's boundary): the press in progress
+        fails with INTERNAL_ERROR; the events it left queued are dropped with it."""
+        self.internal_errors += 1
+        self.events.clear()
+        if self.state.phase in ACTIVE and self.state.capture_id is not None:
+            ev = InternalError(self.state.capture_id, stage, f"{type(exc).__name__}: {exc}")
+            self.state, effects = step(self.state, ev, self.dev.clock.now_ns(),
+                                       self.setup.options)  # fmt: skip
+            for eff in effects:
+                self._run(eff)
 
     def close(self) -> None:
         self.recorder.stop()
@@ -231,6 +277,7 @@ class CaptureRunner:
             except HalError as exc:
                 log.warning("button: %s", exc)
         self._poll_gnss()
+        self._check_imu()
         if self.state.phase is Phase.SLEW:
             ev = self._slew_update()
             if ev is not None:
@@ -252,6 +299,17 @@ class CaptureRunner:
             time.sleep(0.01)
             self.poll()
         return self.record
+
+    def _check_imu(self) -> None:
+        """A press in progress fails with IMU_FAULT when the recorder reports a fault, and as
+        an IMU dropout when the samples stopped coming."""
+        if self.state.phase not in ACTIVE or self.state.capture_id is None:
+            return
+        fault = self.recorder.fault()
+        if fault is not None:
+            self.events.append(ImuFault(self.state.capture_id, fault))
+        elif (stall := self.recorder.stall()) is not None:
+            self.events.append(ImuDropout(self.state.capture_id, stall))
 
     # -- GNSS --------------------------------------------------------------------------------
 
@@ -301,6 +359,22 @@ class CaptureRunner:
     # -- effects -----------------------------------------------------------------------------
 
     def _run(self, eff: Effect) -> None:
+        """Run one effect behind the supervision boundary: an exception no stage expected
+        fails the press with INTERNAL_ERROR (traceback in the log; what was stored stays
+        stored), and the device goes on serving."""
+        try:
+            self._run_effect(eff)
+        except Exception as exc:  # the boundary: anything a stage did not handle
+            stage = type(eff).__name__
+            log.exception("internal error in %s of %s", stage, self.state.capture_id or "-")
+            self.internal_errors += 1
+            cid = getattr(eff, "capture_id", None) or self.state.capture_id
+            if cid is not None and not isinstance(eff, Announce | Indicate | Guide):
+                # Reporting (state, indicator, guidance) failing never fails a capture.
+                self.events.append(InternalError(cid, _STAGE.get(stage, stage),
+                                                 f"{type(exc).__name__}: {exc}"))  # fmt: skip
+
+    def _run_effect(self, eff: Effect) -> None:
         if isinstance(eff, Announce):
             self.record.states.append(eff.state)
             self.publish("state", eff.state)
@@ -329,8 +403,10 @@ class CaptureRunner:
             frame = self.dev.camera.capture(exposure_s=eff.exposure_s, gain=eff.gain)
             stats = frame_stats(frame.image, saturated_dn=frame.saturated_dn)
         except (HalError, ValueError) as exc:
+            self.camera_health.failed(str(exc), self.dev.clock.now_ns())
             self.events.append(CaptureError(eff.capture_id, str(exc)))
             return
+        self.camera_health.ok(self.dev.clock.now_ns())
         self.frames[eff.kind] = frame
         self.publish(f"image/{eff.kind}", frame)
         self.events.append(FrameCaptured(eff.capture_id, eff.kind, stats))
@@ -338,7 +414,7 @@ class CaptureRunner:
     def _solve_stars(self, capture_id: str) -> None:
         frame = self.frames["star"]
         if self._db is None:
-            self.warm_up()
+            self.load_star_database()
         att = solve_star_attitude(frame.image, self.setup.camera_model, self._db)
         if not isinstance(att, StarAttitude):
             too_few = att.failure in (StarFailure.NO_STARS, StarFailure.TOO_FEW_STARS)
@@ -402,6 +478,8 @@ class CaptureRunner:
         pointing = boresight_pointing(R_now, R_enu_from_body_radial(self._prior_position()))
         rate = float(np.linalg.norm(samples.gyro_rad_s[-1]))
         k = round(math.degrees(pointing.azimuth_rad)) % 360
+        if self._horizon_el is None:  # not warmed up (a test, a library user)
+            self._horizon_el = self._horizon_table()
         return SlewUpdate(cid, pointing.azimuth_rad, pointing.elevation_rad, rate,
                           horizon_elevation_rad=float(self._horizon_el[k]),
                           roll_rad=pointing.roll_rad)  # fmt: skip

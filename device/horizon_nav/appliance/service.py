@@ -25,6 +25,7 @@ from horizon_nav.appliance.config import SCHEMA_VERSION, DeviceConfig
 from horizon_nav.appliance.forwarders import ImuForwarder, LogForwarder
 from horizon_nav.appliance.runner import CaptureRunner
 from horizon_nav.appliance.sd_notify import Notifier
+from horizon_nav.appliance.startup import StartUp
 from horizon_nav.appliance.telemetry import Telemetry
 from horizon_nav.core.locate_bundle import BundlePrior
 from horizon_nav.msgs import convert
@@ -35,7 +36,8 @@ from horizon_nav.msgs.v1 import messages_pb2 as pb
 log = logging.getLogger(__name__)
 
 PHASE = {
-    Phase.IDLE: pb.CAPTURE_STATE_IDLE, Phase.STAR_EXPOSURE: pb.CAPTURE_STATE_STAR_EXPOSURE,
+    Phase.WARMING: pb.CAPTURE_STATE_WARMING, Phase.IDLE: pb.CAPTURE_STATE_IDLE,
+    Phase.STAR_EXPOSURE: pb.CAPTURE_STATE_STAR_EXPOSURE,
     Phase.STAR_SOLVE: pb.CAPTURE_STATE_STAR_SOLVE, Phase.SLEW: pb.CAPTURE_STATE_SLEW,
     Phase.HORIZON_EXPOSURE: pb.CAPTURE_STATE_HORIZON_EXPOSURE, Phase.SOLVE: pb.CAPTURE_STATE_SOLVE,
     Phase.FIX: pb.CAPTURE_STATE_FIX, Phase.FAILED: pb.CAPTURE_STATE_FAILED,
@@ -46,7 +48,8 @@ FAILURE = {
     Failure.SLEW_TOO_FAST: pb.FAILURE_KIND_SLEW, Failure.NO_HORIZON: pb.FAILURE_KIND_HORIZON,
     Failure.SOLVER_REJECTED: pb.FAILURE_KIND_SOLVE, Failure.TIMEOUT: pb.FAILURE_KIND_TIMEOUT,
     Failure.CANCELLED: pb.FAILURE_KIND_CANCELLED, Failure.CAMERA_ERROR: pb.FAILURE_KIND_CAMERA,
-    Failure.STORAGE_ERROR: pb.FAILURE_KIND_STORAGE,
+    Failure.STORAGE_ERROR: pb.FAILURE_KIND_STORAGE, Failure.IMU_FAULT: pb.FAILURE_KIND_IMU,
+    Failure.INTERNAL_ERROR: pb.FAILURE_KIND_INTERNAL,
 }  # fmt: skip
 
 
@@ -82,6 +85,11 @@ def state_message(s: CaptureState, header: pb.Header, request_id: str = "",
         msg.exposure.start_t_ns = s.since_ns
     if s.stars_matched is not None:
         msg.stars_matched = s.stars_matched
+    if s.phase is Phase.WARMING:
+        w = s.warm_up
+        msg.warm_up.step, msg.warm_up.steps = (0, 1) if w is None else (w.step, w.steps)
+        msg.warm_up.what = "starting" if w is None else w.what
+        msg.warm_up.press_queued = s.queued_press is not None
     left = remaining_s(s, header.t_ns)
     if left is not None:
         msg.remaining_s = left
@@ -128,8 +136,13 @@ class TelemetryPublisher:
             self.errors += 1
             log.warning("telemetry: cannot publish %s: %s", kind, exc)
             return
-        if msg is not None:
+        if msg is None:
+            return
+        try:
             self.telemetry.publish(stream, msg)
+        except Exception as exc:  # the link (router gone, session closing): captures go on
+            self.errors += 1
+            log.warning("telemetry: publishing %s failed: %s", kind, exc)
 
     def _message(self, kind: str, payload: Any) -> tuple[Stream, Any]:
         if kind == "guide":
@@ -191,12 +204,14 @@ def health_message(runner: CaptureRunner, pub: TelemetryPublisher, started: floa
     du = shutil.disk_usage(runner.store.root)
     msg = pb.Health(header=h, disk_free_bytes=du.free, disk_total_bytes=du.total,
                     uptime_s=time.monotonic() - started)  # fmt: skip
-    msg.camera.status = pb.DEVICE_STATUS_OK
+    cam_status, cam_detail = runner.camera_health.status()
+    msg.camera.status = _STATUS[cam_status]
+    msg.camera.detail = cam_detail
+    msg.camera.errors = runner.camera_health.errors
     msg.camera.backend = type(runner.dev.camera).__name__
-    msg.imu.status = pb.DEVICE_STATUS_OK if rec.read_errors == 0 else pb.DEVICE_STATUS_DEGRADED
+    msg.imu.status, msg.imu.detail = _imu_status(runner)
     msg.imu.backend = getattr(runner.dev.imu, "name", type(runner.dev.imu).__name__)
     msg.imu.errors = rec.read_errors
-    msg.imu.detail = rec.last_error or ""
     msg.link.status = pb.DEVICE_STATUS_OK if telemetry is not None else pb.DEVICE_STATUS_ABSENT
     g = runner.gnss_status
     if g.backend is not None:
@@ -219,6 +234,29 @@ def health_message(runner: CaptureRunner, pub: TelemetryPublisher, started: floa
     c.fixes_ok, c.fixes_failed = pub.fixes_ok, pub.fixes_failed
     c.captures = pub.fixes_ok + pub.fixes_failed
     return msg
+
+
+_STATUS = {"ok": pb.DEVICE_STATUS_OK, "degraded": pb.DEVICE_STATUS_DEGRADED,
+           "fault": pb.DEVICE_STATUS_FAILED, "unknown": pb.DEVICE_STATUS_OK}  # fmt: skip
+IMU_STALE_S = 1.0  # the newest sample older than this (device clock): the IMU is not live
+
+
+def _imu_status(runner: CaptureRunner) -> tuple[int, str]:
+    """FAULT (recorder fault, or no sample for IMU_STALE_S), DEGRADED (reads failed since
+    start), OK; and the detail for the screen."""
+    rec = runner.recorder.health()
+    fault = runner.recorder.fault() or runner.recorder.stall()
+    if fault is not None:
+        return pb.DEVICE_STATUS_FAILED, f"{fault}: check the IMU (horizon-nav device --self-test)"
+    if rec.latest_t_ns is None:
+        return pb.DEVICE_STATUS_DEGRADED, "no IMU sample yet"
+    age_s = (runner.dev.clock.now_ns() - rec.latest_t_ns) * 1e-9
+    if age_s > IMU_STALE_S:
+        return pb.DEVICE_STATUS_FAILED, f"the last IMU sample is {age_s:.1f} s old"
+    if rec.read_errors:
+        return pb.DEVICE_STATUS_DEGRADED, (f"{rec.read_errors} reads failed since start "
+                                           f"(last: {rec.last_error})")  # fmt: skip
+    return pb.DEVICE_STATUS_OK, ""
 
 
 def publish_config(telemetry: Telemetry, pub: TelemetryPublisher, config: DeviceConfig) -> None:
@@ -253,40 +291,77 @@ def serve(
     stop: threading.Event,
     *,
     health_every_s: float = 5.0,
+    warm_up: bool = True,
 ) -> None:
-    """The loop: until ``stop`` is set."""
+    """The loop, until ``stop`` is set. With ``warm_up`` the device first warms up in a
+    thread (state WARMING, presses queued; systemd hears READY=1 when it is done)."""
     started = time.monotonic()
     last_health = 0.0
     if telemetry is not None:
         publish_config(telemetry, pub, config)
+    notifier = Notifier()  # systemd's READY / WATCHDOG / STATUS; a no-op outside systemd
+    startup = StartUp(runner).start() if warm_up else None
+    if startup is None:
+        notifier.ready(f"serving {config.device.id}")
     pub("state", runner.state)
     imu_fwd = ImuForwarder(runner.recorder, runner.setup.imu_sensor)
     logs = LogForwarder()
     logs.install()
-    notifier = Notifier()  # systemd's READY / WATCHDOG; a no-op outside systemd
-    notifier.ready(f"serving {config.device.id}")
     try:
         while not stop.is_set():
             notifier.watchdog()
-            if telemetry is not None:
-                while not telemetry.commands.empty():
-                    cmd = telemetry.commands.get_nowait()
-                    handle_command(runner, pub, cmd.stream, cmd.message)
-            runner.poll()
+            events = []
+            if startup is not None:
+                events = startup.drain()
+                _report_start_up(notifier, startup, runner, config.device.id)
+                if startup.done:
+                    startup = None
+            _serve_once(runner, pub, telemetry, events)
             if telemetry is not None:
                 _forward(telemetry, pub, imu_fwd, logs)
                 if time.monotonic() - last_health >= health_every_s:
                     last_health = time.monotonic()
-                    try:
-                        msg = health_message(runner, pub, started, telemetry)
-                        telemetry.publish(Stream.HEALTH, msg)
-                    except (MalformedMessage, OSError) as exc:
-                        log.warning("health: %s", exc)
+                    _publish_health(runner, pub, started, telemetry)
             stop.wait(0.01)
     finally:
         notifier.stopping()
         notifier.close()
         logs.uninstall()
+
+
+def _report_start_up(notifier: Notifier, startup: StartUp, runner: CaptureRunner,
+                     device_id: str) -> None:  # fmt: skip
+    """systemd's STATUS while warming, READY=1 when done."""
+    if startup.done:
+        notifier.ready(f"serving {device_id}" + (f" (warm-up failed: {startup.error})"
+                                                 if startup.error else ""))  # fmt: skip
+    elif runner.state.warm_up is not None:
+        w = runner.state.warm_up
+        notifier.status(f"warming up {w.step}/{w.steps}: {w.what}")
+
+
+def _serve_once(runner: CaptureRunner, pub: TelemetryPublisher, telemetry: Telemetry | None,
+                events: list[Any]) -> None:  # fmt: skip
+    """Commands, then one runner turn, behind the loop's supervision boundary: whatever
+    escapes fails the press in progress (INTERNAL_ERROR) and the loop goes on."""
+    try:
+        if telemetry is not None:
+            while not telemetry.commands.empty():
+                cmd = telemetry.commands.get_nowait()
+                handle_command(runner, pub, cmd.stream, cmd.message)
+        runner.poll(events)
+    except Exception as exc:  # the boundary: the service outlives any one press
+        log.exception("internal error in the device loop")
+        runner.fail_internal("the device loop", exc)
+
+
+def _publish_health(runner: CaptureRunner, pub: TelemetryPublisher, started: float,
+                    telemetry: Telemetry) -> None:  # fmt: skip
+    try:
+        telemetry.publish(Stream.HEALTH, health_message(runner, pub, started, telemetry))
+    except Exception as exc:  # a health report never stops the loop
+        pub.errors += 1
+        log.warning("health: %s", exc)
 
 
 def _forward(telemetry: Telemetry, pub: TelemetryPublisher, imu_fwd: ImuForwarder,

@@ -57,6 +57,30 @@ def _config(
     return load(None, sets)
 
 
+def _wait_for_warm_up(runner: Any, *, progress: bool, limit_s: float = 3600.0) -> None:
+    """Until the device leaves WARMING (kernels compiled or loaded), with a progress bar."""
+    if runner.state.phase is not Phase.WARMING and runner.state.since_ns:
+        return
+    deadline = time.perf_counter() + limit_s
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=1, desc="starting up", unit="step", leave=False, disable=None)
+    try:
+        while time.perf_counter() < deadline:
+            state = runner.state
+            if state.phase is not Phase.WARMING and state.since_ns:
+                return
+            if bar is not None and state.warm_up is not None:
+                bar.total, bar.n = state.warm_up.steps, state.warm_up.step
+                bar.set_postfix_str(state.warm_up.what)
+            time.sleep(0.1)
+    finally:
+        if bar is not None:
+            bar.close()
+
+
 def _wait_for_end(runner: Any, deadline: float) -> None:
     """Until the press ends in FIX or FAILED (or the deadline: the report says how far it got)."""
     while time.perf_counter() < deadline:
@@ -125,10 +149,12 @@ def run(
     wait_for_press: bool = False,
     stay_s: float = 0.0,
     timeout_s: float = 120.0,
+    progress: bool = True,
 ) -> tuple[str, dict[str, Any]]:
     """(report text, the --json dict)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
+    startup_s = float("nan")
     config = _config(out_dir, dem_paths, lat_deg, lon_deg, zenoh_listen, imu)
     service = build_service(config, sim=True)
     stop = threading.Event()
@@ -136,17 +162,19 @@ def run(
                             args=(service.runner, service.publisher, service.telemetry, config,
                                   stop), kwargs={"health_every_s": 1.0})  # fmt: skip
     try:
-        service.runner.warm_up()
         loop.start()
         if wait_for_press:
+            _wait_for_warm_up(service.runner, progress=progress)
             print(f"waiting for a press: horizon-gui --connect {zenoh_listen} (or Ctrl-C)",
                   flush=True)  # fmt: skip
             while service.runner.state.phase is Phase.IDLE:
                 time.sleep(0.05)
-            t0 = time.perf_counter()
         else:
             time.sleep(1.0)  # let viewers waiting on the endpoint connect before the press
-            service.sim.button.press()
+            service.sim.button.press()  # queued while the device warms up
+            _wait_for_warm_up(service.runner, progress=progress)
+        startup_s = time.perf_counter() - t0
+        t0 = time.perf_counter()  # the press-to-fix time starts when the device is ready
         _wait_for_end(service.runner, t0 + timeout_s)
         if stay_s > 0:
             print(f"fix published; the device stays up {stay_s:.0f} s (Ctrl-C to stop)",
@@ -173,6 +201,7 @@ def run(
         "bundle": None if record.bundle is None else str(record.bundle),
         "reason": None if final.phase is Phase.FIX else final.message,
         "elapsed_s": elapsed,
+        "startup_s": startup_s,
     }
     world = service.sim.world if service.sim is not None else None
     lines = [f"device        sim, Zenoh on {zenoh_listen} (key horizon_nav/demo/**)"]
@@ -195,6 +224,8 @@ def run(
     else:
         lines.append(f"no fix        {final.message}")
     lines.append(f"bundle        {out['bundle']}")
+    lines.append(f"start-up      {startup_s:.1f} s (kernels compiled or loaded, star database, "
+                 "horizon at the prior)")  # fmt: skip
     lines.append(f"press to fix  {elapsed:.1f} s wall (including rendering the images)")
     if terrain_plots and world is not None:
         text = terrain_report(

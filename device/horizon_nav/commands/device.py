@@ -148,7 +148,6 @@ def run(config: DeviceConfig, *, sim: bool) -> int:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    service.runner.warm_up()
     log.info(
         "device %s serving (%s); Zenoh on %s",
         config.device.id,

@@ -92,6 +92,10 @@ def _state(c: _Checker, m: pb.State) -> None:
         c.finite("exposure.gain", m.exposure.gain, low=0.0, low_open=True)
     if m.HasField("remaining_s"):
         c.finite("remaining_s", m.remaining_s, low=0.0)
+    if m.HasField("warm_up"):
+        c.require(m.state == pb.CAPTURE_STATE_WARMING, "warm_up outside state WARMING")
+        c.require(m.warm_up.step <= m.warm_up.steps,
+                  f"warm_up.step {m.warm_up.step} above steps {m.warm_up.steps}")  # fmt: skip
     if m.HasField("guidance"):
         g = m.guidance
         c.finite("guidance.delta_azimuth_deg", g.delta_azimuth_deg, low=-180.0)

@@ -1,7 +1,8 @@
 """`step(state, event, now_ns) -> (state, effects)`: the capture of one button press.
 
-idle -> star exposure (auto-exposure) -> star solve -> slew (live attitude, guidance, a
-warning when too fast) -> horizon exposure (auto-exposure) -> solve -> fix. Every failure
+warming (start-up: a press is queued) -> idle -> star exposure (auto-exposure) -> star
+solve -> slew (live attitude, guidance, a warning when too fast) -> horizon exposure
+(auto-exposure) -> solve -> fix. Every failure
 lands in ``FAILED`` with a `Failure` kind and a message saying what to do; a press from
 ``FAILED`` (or ``FIX``) starts the next attempt. Events of another capture, or that make no
 sense in the current phase, change nothing. The function is pure: no clock, no I/O.
@@ -33,7 +34,9 @@ from horizon_nav.appliance.capture.model import (
     FrameCaptured,
     Guide,
     ImuDropout,
+    ImuFault,
     Indicate,
+    InternalError,
     Phase,
     Press,
     SaveBundle,
@@ -44,6 +47,8 @@ from horizon_nav.appliance.capture.model import (
     StarsSolved,
     StorageError,
     Tick,
+    WarmUpDone,
+    WarmUpProgress,
 )
 
 NS = 1_000_000_000
@@ -105,6 +110,8 @@ def step(
     state: CaptureState, event: Event, now_ns: int, options: CaptureOptions = CaptureOptions()
 ) -> tuple[CaptureState, list[Effect]]:
     """The next state and the effects to run (see the module docstring)."""
+    if state.phase is Phase.WARMING or isinstance(event, WarmUpDone | WarmUpProgress):
+        return _warming(state, event, now_ns, options)
     if isinstance(event, Press):
         return _press(state, event, now_ns, options)
     if isinstance(event, Cancel):
@@ -144,6 +151,14 @@ def step(
             f"IMU dropout: {event.reason}; the attitude cannot be carried to the "
             "horizon: press again (and check the IMU if it repeats)",
         )
+    if isinstance(event, ImuFault) and state.phase in ACTIVE:
+        return _fail(state, now_ns, Failure.IMU_FAULT,
+                     f"IMU fault: {event.reason}; press again (and check the IMU's cable and "
+                     "the device health if it repeats)")  # fmt: skip
+    if isinstance(event, InternalError) and state.phase in ACTIVE:
+        return _fail(state, now_ns, Failure.INTERNAL_ERROR,
+                     f"software error in {event.stage}: {event.reason}; the capture is kept "
+                     "where it got: press again (the log has the details)")  # fmt: skip
     if isinstance(event, StorageError) and state.phase in ACTIVE:
         return _fail(
             state,
@@ -155,6 +170,51 @@ def step(
     if isinstance(event, Solved) and state.phase is Phase.SOLVE:
         return _solved(state, event, now_ns)
     return _same(state)
+
+
+def warming_state(now_ns: int) -> CaptureState:
+    """The state a device starts in while its kernels compile or load."""
+    return CaptureState(phase=Phase.WARMING, since_ns=now_ns,
+                        message="starting up: preparing the solver")  # fmt: skip
+
+
+def _warming(
+    state: CaptureState, event: Event, now_ns: int, o: CaptureOptions
+) -> tuple[CaptureState, list[Effect]]:
+    """Start-up: progress is announced, a press is queued (and a cancel drops it); when it
+    is done the device is ready and a queued press starts at once."""
+    if isinstance(event, WarmUpDone):
+        if state.phase is not Phase.WARMING:
+            return _same(state)
+        message = ("ready: press to locate" if event.error is None else
+                   f"ready, but the start-up failed ({event.error}): the first press will be "
+                   "slow; report this")  # fmt: skip
+        ready, effects = _enter(state, now_ns, Phase.IDLE, message, warm_up=None,
+                                queued_press=None)  # fmt: skip
+        if state.queued_press is None:
+            return ready, effects
+        started, more = _press(ready, state.queued_press, now_ns, o)
+        return started, effects + more
+    if isinstance(event, WarmUpProgress):
+        if state.phase is not Phase.WARMING:
+            return _same(state)
+        new = replace(state, warm_up=event, message=_warming_message(event, state.queued_press))
+        return new, [Announce(new)]
+    if isinstance(event, Press):
+        new = replace(state, queued_press=event,
+                      message=_warming_message(state.warm_up, event))  # fmt: skip
+        return new, [Announce(new)]
+    if isinstance(event, Cancel) and state.queued_press is not None:
+        new = replace(state, queued_press=None, message=_warming_message(state.warm_up, None))
+        return new, [Announce(new)]
+    return _same(state)
+
+
+def _warming_message(progress: WarmUpProgress | None, queued: Press | None) -> str:
+    where = ("preparing the solver" if progress is None else
+             f"{progress.what} ({progress.step}/{progress.steps})")  # fmt: skip
+    tail = "; your press is queued and starts when ready" if queued is not None else ""
+    return f"starting up: {where}{tail}"
 
 
 def _press(

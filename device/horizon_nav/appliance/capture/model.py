@@ -15,6 +15,7 @@ FrameKind = Literal["star", "horizon"]
 
 
 class Phase(StrEnum):
+    WARMING = "warming"  # starting up: kernels compiling or loading; a press is queued
     IDLE = "idle"
     STAR_EXPOSURE = "star_exposure"
     STAR_SOLVE = "star_solve"
@@ -39,6 +40,8 @@ class Failure(StrEnum):
     CANCELLED = "cancelled"
     CAMERA_ERROR = "camera_error"
     STORAGE_ERROR = "storage_error"
+    IMU_FAULT = "imu_fault"  # the IMU stopped delivering (or its recorder failed) mid-press
+    INTERNAL_ERROR = "internal_error"  # a software error; the log has the traceback
 
 
 @dataclass(frozen=True)
@@ -61,6 +64,8 @@ class CaptureState:
     settled_since_ns: int | None = None
     too_fast_since_ns: int | None = None
     fix: dict[str, Any] | None = None  # the last locate result (the locate_bundle dict)
+    warm_up: WarmUpProgress | None = None  # WARMING: how far the start-up is
+    queued_press: Press | None = None  # WARMING: a press taken before the device was ready
 
 
 # -- events ----------------------------------------------------------------------------------
@@ -88,6 +93,39 @@ class Press:
 
     request_id: str | None = None
     azimuth_hint_rad: float | None = None
+
+
+@dataclass(frozen=True)
+class WarmUpProgress:
+    """Start-up progress: ``step`` of ``steps`` done, ``what`` is happening now."""
+
+    step: int
+    steps: int
+    what: str
+
+
+@dataclass(frozen=True)
+class WarmUpDone:
+    """Start-up finished; ``error`` says what failed (the device serves on, presses slower)."""
+
+    error: str | None = None
+
+
+@dataclass(frozen=True)
+class InternalError:
+    """An effect of this capture raised something no stage expected (a software error)."""
+
+    capture_id: str
+    stage: str
+    reason: str
+
+
+@dataclass(frozen=True)
+class ImuFault:
+    """The IMU recorder reports a fault (stalled, failing reads, crashed) during the press."""
+
+    capture_id: str
+    reason: str
 
 
 @dataclass(frozen=True)
@@ -158,7 +196,8 @@ class StorageError:
 
 
 Event = (Press | Cancel | Tick | FrameCaptured | CaptureError | StarsSolved | SlewUpdate
-         | ImuDropout | Solved | StorageError)  # fmt: skip
+         | ImuDropout | ImuFault | Solved | StorageError | InternalError | WarmUpProgress
+         | WarmUpDone)  # fmt: skip
 
 
 # -- effects ---------------------------------------------------------------------------------

@@ -33,6 +33,7 @@ class CaptureState(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     CAPTURE_STATE_SOLVE: _ClassVar[CaptureState]
     CAPTURE_STATE_FIX: _ClassVar[CaptureState]
     CAPTURE_STATE_FAILED: _ClassVar[CaptureState]
+    CAPTURE_STATE_WARMING: _ClassVar[CaptureState]
 
 class ImageKind(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     __slots__ = ()
@@ -84,6 +85,7 @@ CAPTURE_STATE_HORIZON_EXPOSURE: CaptureState
 CAPTURE_STATE_SOLVE: CaptureState
 CAPTURE_STATE_FIX: CaptureState
 CAPTURE_STATE_FAILED: CaptureState
+CAPTURE_STATE_WARMING: CaptureState
 IMAGE_KIND_UNSPECIFIED: ImageKind
 IMAGE_KIND_STAR: ImageKind
 IMAGE_KIND_HORIZON: ImageKind
@@ -113,6 +115,18 @@ class Header(_message.Message):
     t_ns: int
     def __init__(self, device_id: _Optional[str] = ..., seq: _Optional[int] = ..., t_ns: _Optional[int] = ...) -> None: ...
 
+class WarmUp(_message.Message):
+    __slots__ = ("step", "steps", "what", "press_queued")
+    STEP_FIELD_NUMBER: _ClassVar[int]
+    STEPS_FIELD_NUMBER: _ClassVar[int]
+    WHAT_FIELD_NUMBER: _ClassVar[int]
+    PRESS_QUEUED_FIELD_NUMBER: _ClassVar[int]
+    step: int
+    steps: int
+    what: str
+    press_queued: bool
+    def __init__(self, step: _Optional[int] = ..., steps: _Optional[int] = ..., what: _Optional[str] = ..., press_queued: _Optional[bool] = ...) -> None: ...
+
 class Exposure(_message.Message):
     __slots__ = ("exposure_s", "gain", "start_t_ns")
     EXPOSURE_S_FIELD_NUMBER: _ClassVar[int]
@@ -124,7 +138,7 @@ class Exposure(_message.Message):
     def __init__(self, exposure_s: _Optional[float] = ..., gain: _Optional[float] = ..., start_t_ns: _Optional[int] = ...) -> None: ...
 
 class State(_message.Message):
-    __slots__ = ("header", "state", "message", "since_t_ns", "exposure", "stars_matched", "remaining_s", "attempt", "bundle_id", "request_id", "failure", "guidance")
+    __slots__ = ("header", "state", "message", "since_t_ns", "exposure", "stars_matched", "remaining_s", "attempt", "bundle_id", "request_id", "failure", "guidance", "warm_up")
     HEADER_FIELD_NUMBER: _ClassVar[int]
     STATE_FIELD_NUMBER: _ClassVar[int]
     MESSAGE_FIELD_NUMBER: _ClassVar[int]
@@ -137,6 +151,7 @@ class State(_message.Message):
     REQUEST_ID_FIELD_NUMBER: _ClassVar[int]
     FAILURE_FIELD_NUMBER: _ClassVar[int]
     GUIDANCE_FIELD_NUMBER: _ClassVar[int]
+    WARM_UP_FIELD_NUMBER: _ClassVar[int]
     header: Header
     state: CaptureState
     message: str
@@ -149,7 +164,8 @@ class State(_message.Message):
     request_id: str
     failure: FailureKind
     guidance: Guidance
-    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., state: _Optional[_Union[CaptureState, str]] = ..., message: _Optional[str] = ..., since_t_ns: _Optional[int] = ..., exposure: _Optional[_Union[Exposure, _Mapping]] = ..., stars_matched: _Optional[int] = ..., remaining_s: _Optional[float] = ..., attempt: _Optional[int] = ..., bundle_id: _Optional[str] = ..., request_id: _Optional[str] = ..., failure: _Optional[_Union[FailureKind, str]] = ..., guidance: _Optional[_Union[Guidance, _Mapping]] = ...) -> None: ...
+    warm_up: WarmUp
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., state: _Optional[_Union[CaptureState, str]] = ..., message: _Optional[str] = ..., since_t_ns: _Optional[int] = ..., exposure: _Optional[_Union[Exposure, _Mapping]] = ..., stars_matched: _Optional[int] = ..., remaining_s: _Optional[float] = ..., attempt: _Optional[int] = ..., bundle_id: _Optional[str] = ..., request_id: _Optional[str] = ..., failure: _Optional[_Union[FailureKind, str]] = ..., guidance: _Optional[_Union[Guidance, _Mapping]] = ..., warm_up: _Optional[_Union[WarmUp, _Mapping]] = ...) -> None: ...
 
 class Guidance(_message.Message):
     __slots__ = ("delta_azimuth_deg", "delta_elevation_deg", "too_fast", "target_azimuth_deg", "azimuth_deg", "elevation_deg", "roll_deg")
