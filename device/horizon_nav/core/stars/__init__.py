@@ -6,7 +6,11 @@
   view and cached under the caller's cache directory.
 * `attitude`: weighted Wahba (SVD) attitude, QUEST covariance, outlier rejection, boresight
   RA/Dec and roll.
-* `solve`: the pipeline, `solve_star_attitude` -> `StarAttitude` | `StarAttitudeFailed`.
+* `camera_fit`: attitude and focal-length scale fitted to the matched stars in pixels through
+  the camera model (distortion included), marginal covariance.
+* `solve`: the pipeline, `solve_star_attitude` -> `StarAttitude` | `StarAttitudeFailed`, with
+  the integrity tests (match fraction, residual chi-square, focal length against the
+  calibration).
 * `frames`: `R_body_from_icrs(t_ns, body)` (Moon mean-Earth via lunarsky's DE421 libration,
   Earth ITRS via astropy), observer velocity and aberration.
 
@@ -20,6 +24,12 @@ from horizon_nav.core.stars.attitude import (
     boresight_radec,
     roll_rad,
     solve_wahba,
+)
+from horizon_nav.core.stars.camera_fit import (
+    FocalFit,
+    FocalFitOptions,
+    fit_attitude_and_focal,
+    with_focal_scale,
 )
 from horizon_nav.core.stars.centroids import CentroidOptions, Centroids, find_centroids
 from horizon_nav.core.stars.frames import (
@@ -42,6 +52,7 @@ from horizon_nav.core.stars.identify import (
 )
 from horizon_nav.core.stars.solve import (
     StarAttitude,
+    StarAttitudeDiagnostics,
     StarAttitudeFailed,
     StarAttitudeOptions,
     StarFailure,
@@ -55,12 +66,15 @@ __all__ = [
     "CelestialFrameError",
     "CentroidOptions",
     "Centroids",
+    "FocalFit",
+    "FocalFitOptions",
     "IdentifyFailed",
     "IdentifyOptions",
     "R_body_from_icrs",
     "R_itrs_from_icrs",
     "R_moon_me_from_icrs",
     "StarAttitude",
+    "StarAttitudeDiagnostics",
     "StarAttitudeFailed",
     "StarAttitudeOptions",
     "StarDatabase",
@@ -73,10 +87,12 @@ __all__ = [
     "angle_between_rad",
     "boresight_radec",
     "find_centroids",
+    "fit_attitude_and_focal",
     "identify_stars",
     "load_star_database",
     "observer_velocity_icrs_m_s",
     "roll_rad",
     "solve_star_attitude",
     "solve_wahba",
+    "with_focal_scale",
 ]
