@@ -464,9 +464,11 @@ def build_parser() -> argparse.ArgumentParser:
     field_report.add_parser(sub, _Formatter)
     from horizon_nav.commands import calibrate as calibrate_cmd
     from horizon_nav.commands import hw as hw_cmd
+    from horizon_nav.commands import stars as stars_cmd
 
     hw_cmd.add_parser(sub, _Formatter)
     calibrate_cmd.add_parser(sub, _Formatter)
+    stars_cmd.add_parser(sub, _Formatter)
     _add_dem_resample(sub)
     _add_simulate(sub)
     _add_locate(sub)
@@ -686,6 +688,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from horizon_nav.commands import calibrate as calibrate_cmd
     from horizon_nav.commands import hw as hw_cmd
     from horizon_nav.commands import plan as plan_cmd
+    from horizon_nav.commands import stars as stars_cmd
     from horizon_nav.core.bundle import BundleError
     from horizon_nav.core.camera import CameraModelError
     from horizon_nav.core.dem.errors import DemError
@@ -706,6 +709,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "locate": _cmd_locate,
         "hw": hw_cmd.run,
         "calibrate": calibrate_cmd.run,
+        "stars": stars_cmd.run,
     }
     try:
         return handlers[args.command](args)
