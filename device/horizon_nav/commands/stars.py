@@ -9,19 +9,13 @@ import math
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from horizon_nav.core.camera import CameraModel, CameraModelError
-from horizon_nav.core.stars import (
-    ARCSEC_PER_RAD,
-    StarAttitude,
-    StarAttitudeFailed,
-    StarDatabaseError,
-    load_star_database,
-    solve_star_attitude,
-)
+if TYPE_CHECKING:  # the core is imported when the command runs, not for --help
+    from horizon_nav.core.camera import CameraModel
+    from horizon_nav.core.stars import StarAttitude, StarAttitudeFailed
 
 DESCRIPTION = """\
 Identify the stars in one sky image (lost in space: no prior pointing) and fit the camera's
@@ -98,6 +92,8 @@ def read_grey_image(path: Path) -> np.ndarray:
 
 def camera_for(image: np.ndarray, camera_file: Path | None, fov_deg: float | None) -> CameraModel:
     """The camera model from the file, or a centred pinhole of ``fov_deg`` at the image size."""
+    from horizon_nav.core.camera import CameraModel, CameraModelError
+
     h, w = image.shape
     if camera_file is not None:
         cam = CameraModel.load(camera_file)
@@ -116,6 +112,8 @@ def to_json(
     out: StarAttitude | StarAttitudeFailed, camera: CameraModel, elapsed_s: float
 ) -> dict[str, Any]:
     """The command's JSON object (see the --help text)."""
+    from horizon_nav.core.stars import ARCSEC_PER_RAD, StarAttitude, StarAttitudeFailed
+
     res: dict[str, Any] = {
         "ok": isinstance(out, StarAttitude),
         "reason": None,
@@ -174,6 +172,7 @@ def solve_image(
 ) -> dict[str, Any]:
     """Read, solve, and return the JSON object."""
     from horizon_nav.commands.terrain_source import cache_dir
+    from horizon_nav.core.stars import load_star_database, solve_star_attitude
 
     image = read_grey_image(image_path)
     camera = camera_for(image, camera_file, fov_deg)
@@ -184,6 +183,8 @@ def solve_image(
 
 
 def run(args: argparse.Namespace) -> int:
+    from horizon_nav.core.stars import StarDatabaseError
+
     try:
         res = solve_image(args.image, camera_file=args.camera, fov_deg=args.fov_deg)
     except StarDatabaseError as exc:

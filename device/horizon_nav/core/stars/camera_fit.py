@@ -33,8 +33,6 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import least_squares
-from scipy.spatial.transform import Rotation
 
 from horizon_nav.core.camera import CameraModel, CameraModelError
 from horizon_nav.core.stars.attitude import (
@@ -146,6 +144,9 @@ def _solve(
     prob: _Problem, idx: NDArray[np.int64], R0: F64, scale0: float, free: bool
 ) -> tuple[F64, float, F64]:
     """Least squares on the stars ``idx``: (R, scale, covariance of (theta[, log s]))."""
+    from scipy.optimize import least_squares  # local: a second to import, only fits need it
+    from scipy.spatial.transform import Rotation
+
     cam0 = with_focal_scale(prob.camera, scale0)
     sigma = angular_sigma_rad(cam0, prob.uv_px[idx], prob.sigma_px[idx])
     p0 = prob.v_ref[idx] @ R0.T
@@ -177,7 +178,6 @@ def _fit_loop(
     sigma = angular_sigma_rad(with_focal_scale(prob.camera, scale), prob.uv_px, prob.sigma_px)
     b = with_focal_scale(prob.camera, scale).unproject(prob.uv_px)
     R = wahba_svd(b, prob.v_ref, 1.0 / sigma**2)
-    cov = np.zeros((3, 3))
     for _ in range(attitude.max_iterations):
         idx = np.flatnonzero(inlier)
         R, scale, cov = _solve(prob, idx, R, scale, free)

@@ -8,8 +8,9 @@ under a temporary name and renamed (a crash never leaves half a database).
 Centroids go to the solver undistorted (through our `CameraModel`), as ideal pinhole
 coordinates relative to the principal point in units of ``fx_px``; the solver is told the
 same pinhole (focal length ``fx_px``, no distortion, principal point at the centre), so its
-geometry is ours. The identification (which centroid is which catalogue star) is what we
-take from it; the attitude is solved again from the matched vectors (`attitude`).
+geometry is ours. The identification (which centroid is which catalogue star) and its
+refined field of view (the start of the focal-length fit) are what we take from it; the
+attitude is solved again from the matched pixels through the camera model (`camera_fit`).
 
 ``tetra3rs`` is imported only inside the functions that use it.
 """

@@ -298,9 +298,10 @@ def solver_focal_scale(camera: CameraModel, fov_rad: float) -> float:
 
 
 def _diagnostics(camera: CameraModel, match: StarMatch, fit: FocalFit) -> StarAttitudeDiagnostics:
-    from scipy.stats import chi2 as chi2_dist
+    from scipy.special import gammaincc
 
-    p = float(chi2_dist.sf(fit.chi2, fit.dof)) if fit.dof > 0 else math.nan
+    # P(chi2_dof >= chi2) = Q(dof / 2, chi2 / 2), the regularised upper incomplete gamma.
+    p = float(gammaincc(0.5 * fit.dof, 0.5 * fit.chi2)) if fit.dof > 0 else math.nan
     return StarAttitudeDiagnostics(
         fov_rad=fit.camera.hfov_rad,
         fov_calibrated_rad=camera.hfov_rad,
