@@ -33,6 +33,26 @@ fn waiting_for_device_with_nothing_connected() {
 }
 
 #[test]
+fn starting_up_shows_progress_and_takes_a_queued_press() {
+    let mut rig = Rig::new();
+    rig.connect();
+    rig.state(CaptureState::Warming, |s| {
+        s.message = "starting up: compiled horizon sweep (62 s) (1/7)".into();
+        s.warm_up = Some(proto::WarmUp { step: 1, steps: 7, what: "compiled horizon sweep (62 s)".into(), press_queued: false });
+    });
+    assert!(rig.has_label("Starting up"));
+    assert!(rig.has_label("compiled horizon sweep (62 s)"));
+    // A press while starting up is sent: the device queues it.
+    rig.harness.get_by_role_and_label(Role::Button, "LOCATE").click();
+    rig.harness.run();
+    assert!(matches!(rig.commands().as_slice(), [Command::Locate { .. }]));
+    rig.state(CaptureState::Warming, |s| {
+        s.warm_up = Some(proto::WarmUp { step: 3, steps: 7, what: "loading horizon sweep".into(), press_queued: true });
+    });
+    assert!(rig.has_label("Your press is queued: it starts when ready"));
+}
+
+#[test]
 fn press_to_locate_through_to_the_fix() {
     let mut rig = Rig::new();
     rig.connect();

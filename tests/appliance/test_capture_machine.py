@@ -277,3 +277,60 @@ def test_frame_stats_of_a_star_field_and_a_glare_frame() -> None:
     assert g.saturated_fraction == 1.0 and g.star_candidates == 0
     with pytest.raises(ValueError, match="2-D"):
         frame_stats(np.zeros((0,), np.uint16))
+
+
+# -- start-up and supervision ------------------------------------------------------------------
+
+
+def _warming_driver() -> Driver:
+    from horizon_nav.appliance.capture.machine import warming_state
+
+    d = Driver()
+    d.state = warming_state(d.t)
+    return d
+
+
+def test_a_press_while_warming_is_queued_and_starts_when_ready() -> None:
+    from horizon_nav.appliance.capture.model import WarmUpDone, WarmUpProgress
+
+    d = _warming_driver()
+    d.send(WarmUpProgress(1, 5, "compiled horizon sweep (60 s)"))
+    assert d.state.phase is Phase.WARMING and "compiled horizon sweep" in d.state.message
+    eff = d.send(Press("req-1"))
+    assert d.state.phase is Phase.WARMING and d.state.queued_press == Press("req-1")
+    assert "queued" in d.state.message and kinds(eff) == []  # nothing exposed yet
+    d.send(Tick(), dt_s=600.0)  # no timeout while warming, however long it takes
+    assert d.state.phase is Phase.WARMING
+    eff = d.send(WarmUpDone())
+    assert d.state.phase is Phase.STAR_EXPOSURE and d.state.queued_press is None
+    assert kinds(eff) == [Expose]
+    phases = [e.state.phase for e in eff if isinstance(e, Announce)]
+    assert phases == [Phase.IDLE, Phase.STAR_EXPOSURE]  # ready, then the queued press
+
+
+def test_cancel_while_warming_drops_the_queued_press_and_a_failed_warm_up_still_serves() -> None:
+    from horizon_nav.appliance.capture.model import WarmUpDone
+
+    d = _warming_driver()
+    d.send(Press())
+    d.send(Cancel())
+    assert d.state.queued_press is None and "queued" not in d.state.message
+    d.send(WarmUpDone(error="RuntimeError: LLVM out of memory"))
+    assert d.state.phase is Phase.IDLE and "LLVM out of memory" in d.state.message
+    d.send(Press())
+    assert d.state.phase is Phase.STAR_EXPOSURE  # the device serves on (presses compile)
+
+
+def test_an_internal_error_or_imu_fault_fails_the_press_with_its_kind() -> None:
+    from horizon_nav.appliance.capture.model import ImuFault, InternalError
+
+    d = Driver()
+    d.to_slew()
+    d.send(InternalError(d.cid, "the slew guidance", "ZeroDivisionError: float division"))
+    assert d.state.phase is Phase.FAILED and d.state.failure is Failure.INTERNAL_ERROR
+    assert "ZeroDivisionError" in d.state.message and "press again" in d.state.message
+    d.send(Press())
+    d.send(ImuFault(d.cid, "3 IMU reads failed in a row (bus NACK)"))
+    assert d.state.failure is Failure.IMU_FAULT and "bus NACK" in d.state.message
+    d.send(InternalError("cap-old", "the solve", "late"))  # another capture's: ignored
+    assert d.state.failure is Failure.IMU_FAULT

@@ -62,3 +62,40 @@ def test_the_thread_drains_the_imu() -> None:
     rec.stop()
     w = rec.window(0, 10**12)
     assert w is not None and len(w) == 10
+
+
+def test_any_exception_is_counted_the_thread_survives_and_a_fault_is_reported() -> None:
+    """A bug or garbage from a backend (not a HalError) must not end the recorder thread."""
+    import time
+
+    bad = ImuSamples(np.array([0, 5 * MS]), np.full((2, 3), np.nan), np.zeros((2, 3)))
+    script: list[object] = [ValueError("unpack: buffer too short"), bad,
+                            RuntimeError("driver bug"), chunk(0, 5), chunk(25, 5)]  # fmt: skip
+    rec = ImuRecorder(ScriptedImu(script), poll_s=0.002).start()
+    try:
+        deadline = time.monotonic() + 5.0
+        while rec.health().samples < 10 and time.monotonic() < deadline:
+            time.sleep(0.005)
+    finally:
+        rec.stop()
+    h = rec.health()
+    assert h.samples == 10, "the recorder went on reading after three failed reads"
+    assert h.read_errors == 3 and h.crashes == 3 and h.consecutive_errors == 0
+    assert rec.fault() is None  # recovered
+
+
+def test_three_failed_reads_in_a_row_are_a_fault_and_a_stall_is_a_dropout() -> None:
+    rec = ImuRecorder(ScriptedImu([HalError("bus NACK")] * 3))
+    for _ in range(3):
+        rec.poll_once()
+    fault = rec.fault()
+    assert fault is not None and "3 IMU reads failed in a row" in fault and "NACK" in fault
+    # Reads that go on bringing nothing, on the device's clock: a stall after stale_s.
+    now = [0]
+    rec = ImuRecorder(ScriptedImu([chunk(0, 5)]), now_ns=lambda: now[0])
+    rec.poll_once()
+    for t_ms in (500, 900, 1200):
+        now[0] = t_ms * MS
+        rec.poll_once()
+    stall = rec.stall()
+    assert stall is not None and "1.2 s" in stall and rec.fault() is None

@@ -96,3 +96,36 @@ def test_a_stored_bundle_replays_to_the_same_fix(gld100_site, star_cache_dir, tm
     assert again.result["ok"]
     assert again.result["lat_deg"] == pytest.approx(first.result["lat_deg"], abs=1e-7)
     assert again.result["lon_deg"] == pytest.approx(first.result["lon_deg"], abs=1e-7)
+
+
+def test_an_unexpected_exception_fails_that_press_and_the_next_press_works(
+    gld100_site, star_cache_dir, tmp_path, caplog
+) -> None:  # type: ignore[no-untyped-def]
+    """The supervision boundary: a camera backend bug (not a HalError) fails the press with
+    INTERNAL_ERROR and a traceback in the log; the runner serves the next press."""
+    runner, sim, _setup, _pub = _runner(gld100_site, star_cache_dir, tmp_path)
+    real = sim.devices.camera
+
+    class BuggyOnce:
+        calls = 0
+
+        def __getattr__(self, name):  # type: ignore[no-untyped-def]
+            return getattr(real, name)
+
+        def capture(self, **kw):  # type: ignore[no-untyped-def]
+            BuggyOnce.calls += 1
+            if BuggyOnce.calls == 1:
+                raise RuntimeError("driver bug: buffer index out of range")
+            return real.capture(**kw)
+
+    runner.dev.camera = BuggyOnce()  # type: ignore[assignment]
+    try:
+        first = runner.capture(timeout_s=60)
+        assert first.states[-1].failure is Failure.INTERNAL_ERROR, first.states[-1].message
+        assert "driver bug" in first.states[-1].message
+        assert any(r.exc_info and "driver bug" in str(r.exc_info[1]) for r in caplog.records)
+        assert runner.internal_errors == 1
+        second = runner.capture(timeout_s=120)
+    finally:
+        runner.close()
+    assert second.states[-1].phase is Phase.FIX, second.states[-1].message

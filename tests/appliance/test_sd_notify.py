@@ -125,3 +125,61 @@ def test_serve_says_ready_pings_the_watchdog_and_says_stopping(
     assert got[0] == "READY=1\nSTATUS=serving hn-0001"
     assert got[-1] == "STOPPING=1"
     assert got[1] == "WATCHDOG=1" and got.count("WATCHDOG=1") >= 3
+
+
+def test_the_loop_survives_an_exception_and_says_ready_only_after_the_warm_up(
+    listener: tuple[socket.socket, str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """READY=1 comes after the warm-up's STATUS lines; a poll that raises is handed to
+    `fail_internal` and the loop goes on."""
+    import threading
+    import time
+    from types import SimpleNamespace
+
+    from horizon_nav.appliance.capture.machine import warming_state
+    from horizon_nav.appliance.config import DeviceConfig
+    from horizon_nav.appliance.service import TelemetryPublisher, serve
+
+    sock, path = listener
+    monkeypatch.setenv("NOTIFY_SOCKET", path)
+    stop = threading.Event()
+    polls: list[object] = []
+    failed: list[str] = []
+
+    class Runner:
+        state = warming_state(0)
+        recorder = None
+        setup = SimpleNamespace(imu_sensor="sim")
+
+        def begin_warming(self) -> None:
+            pass
+
+        def warm_up(self, progress):  # type: ignore[no-untyped-def]
+            progress(1, 2, "compiling horizon sweep")
+            time.sleep(0.1)
+
+        def poll(self, events=None):  # type: ignore[no-untyped-def]
+            polls.append(events)
+            for ev in events or []:
+                if getattr(ev, "what", None):
+                    self.state = SimpleNamespace(warm_up=ev)
+            if len(polls) == 3:
+                raise RuntimeError("a bug in the loop")
+            if len(polls) >= 40:
+                stop.set()
+
+        def fail_internal(self, stage: str, exc: BaseException) -> None:
+            failed.append(f"{stage}: {exc}")
+
+    pub = TelemetryPublisher(None, "hn-0001", SimpleNamespace(now_ns=lambda: 0), "moon")
+    serve(Runner(), pub, None, DeviceConfig(), stop)  # type: ignore[arg-type]
+    sock.setblocking(False)
+    got = []
+    while True:
+        try:
+            got.append(_read(sock))
+        except BlockingIOError:
+            break
+    assert failed == ["the device loop: a bug in the loop"] and len(polls) >= 40
+    ready = next(i for i, g in enumerate(got) if g.startswith("READY=1"))
+    assert any(g.startswith("STATUS=warming up 1/2") for g in got[:ready]), got

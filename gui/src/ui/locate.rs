@@ -37,8 +37,11 @@ pub fn show(ui: &mut Ui, m: &Model, now_ns: i64) -> Option<Action> {
                 action = Some(Action::Locate);
             }
             ui.add_space(8.0);
+            let warming = m.capture_state() == CaptureState::Warming;
             let hint = if !online {
                 "Takes a press once the device answers"
+            } else if warming {
+                "Starting up: a press now waits until the device is ready"
             } else if m.pending.is_some() && !enabled {
                 "Asking the device..."
             } else {
@@ -50,6 +53,8 @@ pub fn show(ui: &mut Ui, m: &Model, now_ns: i64) -> Option<Action> {
         ui.add_space(12.0);
         if !online {
             waiting(ui, m, now_ns);
+        } else if m.capture_state() == CaptureState::Warming {
+            warming(ui, m);
         } else {
             last_result(ui, m, now_ns);
         }
@@ -79,6 +84,25 @@ fn waiting(ui: &mut Ui, m: &Model, now_ns: i64) {
     ui.add_space(8.0);
     ui.label(
         RichText::new("Is the device service running and the cable in?").size(theme::SMALL).color(theme::DIM),
+    );
+}
+
+/// Start-up: the solver's kernels compile (first start after an update: minutes) or load.
+fn warming(ui: &mut Ui, m: &Model) {
+    ui.label(RichText::new("Starting up").size(theme::HEADING).color(theme::ACCENT));
+    let Some(s) = &m.state else { return };
+    if let Some(w) = &s.msg.warm_up {
+        let done = if w.steps > 0 { w.step as f32 / w.steps as f32 } else { 0.0 };
+        ui.add(egui::ProgressBar::new(done).text(format!("{} of {}", w.step, w.steps)));
+        ui.label(RichText::new(&w.what).size(theme::BODY));
+        if w.press_queued {
+            ui.label(RichText::new("Your press is queued: it starts when ready").color(theme::OK));
+        }
+    }
+    ui.label(
+        RichText::new("The first start after an update prepares the solver (minutes); later starts take seconds.")
+            .size(theme::SMALL)
+            .color(theme::DIM),
     );
 }
 

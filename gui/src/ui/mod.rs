@@ -74,6 +74,7 @@ pub fn big_button(
 pub fn state_title(s: CaptureState) -> &'static str {
     match s {
         CaptureState::Unspecified => "Unknown state",
+        CaptureState::Warming => "Starting up",
         CaptureState::Idle => "Ready",
         CaptureState::StarExposure => "Exposing the stars",
         CaptureState::StarSolve => "Identifying the stars",
