@@ -471,6 +471,9 @@ def build_parser() -> argparse.ArgumentParser:
     from horizon_nav.commands import warm_up as warm_up_cmd
 
     warm_up_cmd.add_parser(sub, _Formatter)
+    from horizon_nav.commands import soak as soak_cmd
+
+    soak_cmd.add_parser(sub, _Formatter)
     stars_cmd.add_parser(sub, _Formatter)
     _add_dem_resample(sub)
     _add_simulate(sub)
@@ -691,6 +694,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from horizon_nav.commands import calibrate as calibrate_cmd
     from horizon_nav.commands import hw as hw_cmd
     from horizon_nav.commands import plan as plan_cmd
+    from horizon_nav.commands import soak as soak_cmd
     from horizon_nav.commands import stars as stars_cmd
     from horizon_nav.commands import warm_up as warm_up_cmd
     from horizon_nav.core.bundle import BundleError
@@ -714,6 +718,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "hw": hw_cmd.run,
         "calibrate": calibrate_cmd.run,
         "warm-up": warm_up_cmd.run,
+        "soak": soak_cmd.run,
         "stars": stars_cmd.run,
     }
     try:

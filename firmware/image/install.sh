@@ -261,6 +261,12 @@ if [[ -n $WHEEL || -n $WHEELHOUSE ]]; then
         [[ -n $WHEELHOUSE ]] && index=(--no-index --find-links /opt/horizon-nav/wheels)
         "$VENV/bin/pip" install --quiet "${index[@]}" --upgrade "/opt/horizon-nav/wheels/$(basename "$main")"
         echo "$want" >"$VENV/.horizon-nav-wheel"
+        # Compile the kernels now, as the service's user into the service's cache, so that
+        # the first start after an install or an upgrade does not spend minutes on it (the
+        # service warms up too, from this cache; a stale one is discarded there).
+        install -d -o horizon-nav -g horizon-nav -m 0750 /var/cache/horizon-nav
+        runuser -u horizon-nav -- env NUMBA_CACHE_DIR=/var/cache/horizon-nav/numba \
+          HORIZON_NAV_CACHE=/var/cache/horizon-nav "$VENV/bin/horizon-nav" warm-up --no-progress
       fi
     fi
   else

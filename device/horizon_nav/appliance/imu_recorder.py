@@ -25,6 +25,7 @@ from horizon_nav.core.imu.samples import ImuDataError, ImuSamples
 
 log = logging.getLogger(__name__)
 S = 1_000_000_000
+STEP_BACK_NS = S // 2  # samples this much older than the buffer: the clock was set back
 
 
 @dataclass(frozen=True)
@@ -87,6 +88,7 @@ class ImuRecorder:
         self._last_error: str | None = None
         self._last_poll_ns: int | None = None  # device time of the last read attempt
         self._last_data_ns: int | None = None  # ... and of the last read that brought samples
+        self.clock_steps = 0  # times the sample clock stepped back (the buffer restarted)
 
     def start(self) -> ImuRecorder:
         self._thread = threading.Thread(target=self._run, name="imu-recorder", daemon=True)
@@ -114,6 +116,13 @@ class ImuRecorder:
             self._consecutive = 0
             if got is None or len(got) == 0:
                 return 0
+            if self._chunks and got.t_ns[0] < self._chunks[-1].t_ns[-1] - STEP_BACK_NS:
+                back_s = (int(self._chunks[-1].t_ns[-1]) - int(got.t_ns[0])) / S
+                log.warning("IMU time stepped back by %.1f s (the clock was set): the "
+                            "buffer starts again; a press across the step fails",
+                            back_s)  # fmt: skip
+                self._chunks.clear()
+                self.clock_steps += 1
             if self._chunks and got.t_ns[0] <= self._chunks[-1].t_ns[-1]:
                 keep = got.t_ns > self._chunks[-1].t_ns[-1]  # overlap: drop repeats
                 got = ImuSamples(got.t_ns[keep], got.gyro_rad_s[keep], got.accel_m_s2[keep])

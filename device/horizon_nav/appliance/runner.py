@@ -164,7 +164,9 @@ Publisher = Callable[
 
 class CaptureRunner:
     def __init__(self, devices: Devices, setup: RunnerSetup, store: BundleStore,
-                 *, publish: Publisher | None = None) -> None:  # fmt: skip
+                 *, publish: Publisher | None = None, imu_thread: bool = True) -> None:  # fmt: skip
+        """``imu_thread``: drain the IMU in a thread (the device); False: in `poll` and
+        while waiting, on the device clock (a manual sim clock: the same press at any load)."""
         self.dev = devices
         self.setup = setup
         self.store = store
@@ -175,7 +177,10 @@ class CaptureRunner:
         self.record = CaptureRecord()
         self.prior = setup.prior
         self.ekf = NavigationEkf()
-        self.recorder = ImuRecorder(devices.imu, now_ns=devices.clock.monotonic_ns).start()
+        self.recorder = ImuRecorder(devices.imu, now_ns=devices.clock.monotonic_ns)
+        self._imu_inline = not imu_thread
+        if imu_thread:
+            self.recorder.start()
         self._R_cam0: F64 | None = None
         self._last_tick = 0
         self._db: Any = None
@@ -267,6 +272,8 @@ class CaptureRunner:
 
     def poll(self, extra: list[Event] | None = None) -> None:
         """One loop turn: queued events, the button, the slew, the timeouts."""
+        if self._imu_inline:
+            self.recorder.poll_once()
         for ev in extra or []:
             self.events.append(ev)
         if self.dev.button is not None:
@@ -489,10 +496,12 @@ class CaptureRunner:
         # The IMU until a little after the horizon image (the recorder lags by one poll).
         deadline = time.monotonic() + 1.0
         while time.monotonic() < deadline:
+            if self._imu_inline:
+                self.recorder.poll_once()
             h = self.recorder.health()
             if h.latest_t_ns is not None and h.latest_t_ns > horizon.t_ns + S // 10:
                 break
-            time.sleep(0.02)
+            self.dev.clock.sleep(0.02)  # device time: a manual sim clock moves on
         if self.dev.gnss is not None:
             self._wait_gnss_after(horizon.t_ns)
         imu = self.recorder.window(star.t_ns - int(STILL_WINDOW_S * S), horizon.t_ns + S // 5)
