@@ -5,7 +5,7 @@ UV ?= $(shell command -v uv 2>/dev/null || echo $(HOME)/.local/bin/uv)
 RUN := $(UV) run --frozen
 export HORIZON_NAV_DATA ?= $(abspath ../shared/data)
 
-.PHONY: soak warm-up bench-plan help setup tools kicad gui-tools gui-test gui-check-aarch64 board-check board firmware-check demo test lint typecheck pytest bench bench-batch bench-filter bench-images proto clean
+.PHONY: bench-cold-start soak bench-plan help setup tools kicad gui-tools gui-test gui-check-aarch64 board-check board firmware-check demo test lint typecheck pytest bench bench-batch bench-filter bench-images proto clean
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
@@ -118,6 +118,9 @@ bench-plan: setup ## heading advisor: predicted sigma vs Monte Carlo, advisor an
 	$(RUN) python -m horizon_nav.planner.bench_plan --out BENCHMARKS.md --map $(B)/plan_map.json \
 	  --from-json $(B)/plan_validation_exact.json $(B)/plan_validation_refined.json $(B)/plan_validation_epnp.json \
 	  --command "make bench-plan  # see the Makefile: bench-plan"
+
+bench-cold-start: setup ## cold compile, start from the cache, a fresh clone's first make demo -> BENCHMARKS.md
+	$(RUN) horizon-nav bench --cold-start --out BENCHMARKS.md
 
 soak: setup ## 1000 presses in one device process (replayed hardware): leaks, lost captures (about 15 min)
 	$(RUN) horizon-nav soak --presses 1000 --out bench_out/soak --json bench_out/soak.json

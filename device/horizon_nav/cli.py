@@ -210,6 +210,12 @@ def _add_bench(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         "idle CPU and memory of the service)",
     )
     p.add_argument(
+        "--cold-start",
+        action="store_true",
+        help="instead of timing the kernels, time a cold compile, a start from the cache and a "
+        "fresh clone's first `make demo` (about 5 minutes; needs the package index for uv)",
+    )
+    p.add_argument(
         "--images",
         action="store_true",
         help="instead of timing the kernels, run the image-pipeline benchmark (rendered "
@@ -564,6 +570,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         from horizon_nav.batch.bench_device import run_device_section
 
         text = run_device_section(out=args.out)
+    elif args.cold_start:
+        from horizon_nav.batch.bench_cold_start import run_cold_start_section
+
+        text = run_cold_start_section(out=args.out)
     elif args.filter:
         text = bench.run_filter_section(args.filter, out=args.out, commands=args.batch_command)
     else:

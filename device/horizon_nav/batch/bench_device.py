@@ -91,6 +91,17 @@ def run_device_section(*, out: Path, presses: int = 5, idle_s: float = 20.0) -> 
     return _format(rows, idle_cpu, rss, idle_s, out)
 
 
+def _first_press_line(rows: list[dict[str, Any]]) -> str:
+    """The first press after the service's warm-up against the later (warm) presses."""
+    totals = [r["total"] for r in rows if r["ok"] and r.get("total") is not None]
+    if len(totals) < 2 or not rows[0]["ok"]:
+        return "First press after start: not measured (needs two fixes, the first among them)."
+    first, warm = totals[0], statistics.median(totals[1:])
+    return (f"First press after start (the service warmed up: kernels loaded from the cache): "
+            f"{first * 1e3:.0f} ms compute against {warm * 1e3:.0f} ms for the later presses "
+            f"({100 * (first / warm - 1):+.0f} %; goal within 20 %).")  # fmt: skip
+
+
 def _format(
     rows: list[dict[str, Any]], idle_cpu: float, rss_mb: float, idle_s: float, out: Path
 ) -> str:
@@ -117,6 +128,8 @@ def _format(
         "|---|---|---|---|---|---|",
         f"| {med('stars')} ms | {med('imu')} ms | {med('horizon')} ms | {med('solve')} ms | "
         f"{med('total')} ms | {med('wall_s', 1.0)} s |",
+        "",
+        _first_press_line(rows),
         "",
         f"Idle service loop ({idle_s:g} s, sim hardware, no telemetry): "
         f"{100 * idle_cpu:.1f} % of one core; resident memory {rss_mb:.0f} MB after the presses.",
