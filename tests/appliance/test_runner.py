@@ -23,16 +23,19 @@ F = 128.0 / math.tan(math.radians(15.0))
 SMALL = CameraModel(width_px=256, height_px=256, fx_px=F, fy_px=F, cx_px=127.5, cy_px=127.5)
 
 
-def _runner(gld100_site, star_cache_dir: Path, tmp_path: Path, **kw):  # type: ignore[no-untyped-def]
+def _runner(gld100_site, star_cache_dir: Path, tmp_path: Path, *, imu_thread: bool = True,
+            **kw):  # type: ignore[no-untyped-def]  # fmt: skip
+    """The sim device at 8x (wall-clock threads), or with ``speed=None`` on a manual clock
+    stepped by the runner (``imu_thread=False``: the IMU drained inline)."""
     terrain, _obs = gld100_site
     sim, setup = build_sim_device(
         terrain, lat_deg=25.5, lon_deg=30.5, cache_dir=star_cache_dir, camera=SMALL,
-        options=SimDeviceOptions(speed=4.0, slew_s=2.0, **kw),  # 4x: threads keep up under load
+        options=SimDeviceOptions(**{"speed": 8.0, "slew_s": 2.0, **kw}),
     )  # fmt: skip
     published: list[tuple[str, object]] = []
     runner = CaptureRunner(
         sim.devices, setup, BundleStore(tmp_path / "captures"),
-        publish=lambda kind, payload: published.append((kind, payload)),
+        publish=lambda kind, payload: published.append((kind, payload)), imu_thread=imu_thread,
     )  # fmt: skip
     return runner, sim, setup, published
 
@@ -129,3 +132,34 @@ def test_an_unexpected_exception_fails_that_press_and_the_next_press_works(
     finally:
         runner.close()
     assert second.states[-1].phase is Phase.FIX, second.states[-1].message
+
+
+def test_on_a_manual_clock_a_seed_gives_the_same_press_under_any_load(
+    gld100_site, star_cache_dir, tmp_path
+) -> None:  # type: ignore[no-untyped-def]
+    """Virtual time: the runner steps a manual clock and drains the IMU inline, so two runs
+    of one seed give the same states at the same device times and the same fix, even with
+    CPU hogs beside them."""
+    import subprocess
+    import sys
+
+    hog = subprocess.Popen([sys.executable, "-c", "while True: pass"])  # a core taken
+    runs = []
+    try:
+        for k in range(2):
+            runner, _sim, _setup, _pub = _runner(gld100_site, star_cache_dir, tmp_path / str(k),
+                                                 imu_thread=False, speed=None, seed=3)  # fmt: skip
+            try:
+                runs.append(runner.capture(timeout_s=300))
+            finally:
+                runner.close()
+    finally:
+        hog.kill()
+        hog.wait()
+    a, b = runs
+    assert a.states[-1].phase is Phase.FIX, a.states[-1].message
+    assert [(s.phase, s.message) for s in a.states] == [(s.phase, s.message) for s in b.states]
+    assert a.state_t_ns == b.state_t_ns
+    assert len(set(a.state_t_ns)) > len({s.phase for s in a.states})  # guidance has own times
+    assert a.result is not None and b.result is not None
+    assert a.result["lat_deg"] == b.result["lat_deg"] and a.result["lon_deg"] == b.result["lon_deg"]

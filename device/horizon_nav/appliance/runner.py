@@ -94,6 +94,7 @@ GNSS_BEFORE_S = 3.0  # GNSS fixes kept from this long before the star exposure
 GNSS_AFTER_S = 1.5  # and waited for after the horizon image (a 1 Hz fix, its latency)
 GNSS_POLL_S = 0.2  # the receiver buffers; no need to read it every loop turn
 GNSS_KEEP = 600  # fixes kept between presses (10 min at 1 Hz)
+MANUAL_STEP_S = 0.01  # device time per loop turn on a manual clock
 # The press stage each effect belongs to (what an INTERNAL_ERROR message names).
 _STAGE = {"Expose": "the exposure", "SolveStars": "the star solve", "BeginSlew": "the slew",
           "Guide": "the slew guidance", "SaveBundle": "storing the capture",
@@ -153,6 +154,7 @@ class CaptureRecord:
     """What one press left: the states it went through, the bundle and the result."""
 
     states: list[CaptureState] = field(default_factory=list)
+    state_t_ns: list[int] = field(default_factory=list)  # device clock at each announcement
     bundle: Path | None = None
     result: dict[str, Any] | None = None
 
@@ -298,12 +300,18 @@ class CaptureRunner:
 
     def capture(self, *, timeout_s: float = 120.0, press: Press | None = None) -> CaptureRecord:
         """Press and run until the capture ends in FIX or FAILED (or ``timeout_s`` of wall
-        time pass)."""
+        time pass). On a manual clock (a sim clock with ``speed`` None) each turn steps the
+        device time by ``MANUAL_STEP_S`` instead of sleeping: the press does not depend on
+        the machine's load."""
         self.record = CaptureRecord()
         self.poll([press or Press()])
         end = time.monotonic() + timeout_s
+        manual = getattr(self.dev.clock, "speed", 1.0) is None
         while self.state.phase not in (Phase.FIX, Phase.FAILED) and time.monotonic() < end:
-            time.sleep(0.01)
+            if manual:
+                self.dev.clock.advance(MANUAL_STEP_S)  # type: ignore[attr-defined]
+            else:
+                time.sleep(0.01)
             self.poll()
         return self.record
 
@@ -384,6 +392,7 @@ class CaptureRunner:
     def _run_effect(self, eff: Effect) -> None:
         if isinstance(eff, Announce):
             self.record.states.append(eff.state)
+            self.record.state_t_ns.append(self.dev.clock.now_ns())
             self.publish("state", eff.state)
         elif isinstance(eff, Indicate):
             if self.dev.indicator is not None:

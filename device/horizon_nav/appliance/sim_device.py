@@ -34,13 +34,15 @@ DEFAULT_SEARCH_START_NS = 1_798_761_600_000_000_000  # 2027-01-01T00:00Z
 @dataclass(frozen=True)
 class SimDeviceOptions:
     """``imu_profile`` (mems | tactical); ``slew_s``: how long the user takes to turn to the
-    horizon; ``speed``: sim seconds per wall second (1: real time); ``prior_offset_m``: how
+    horizon; ``speed``: sim seconds per wall second (1: real time; None: a manual clock that
+    moves only when the runner steps it, so a seed gives the same press at any machine load:
+    run the runner with ``imu_thread=False``); ``prior_offset_m``: how
     far off the prior the device is told is (random bearing); ``seed``; ``gnss``: a simulated
     GNSS receiver at the truth (None: no receiver)."""
 
     imu_profile: str = "tactical"
     slew_s: float = 3.0
-    speed: float = 1.0
+    speed: float | None = 1.0
     prior_offset_m: float = 300.0
     prior_sigma_m: float = 500.0
     star_elevation_deg: float = 60.0
@@ -62,7 +64,9 @@ def sim_capture_options(speed: float | None) -> CaptureOptions:
     """The hardware's timeouts, 4x longer in wall time: the sim camera ray-traces every frame
     (2-15 s on a loaded 2-core machine), which is slow, not a fault; a sim clock running
     ``speed`` times real time needs them ``speed`` times longer again in its own seconds."""
-    k = 4.0 * max(1.0, speed or 1.0)
+    if speed is None:  # manual time: rendering takes no device time, hardware timeouts hold
+        return CaptureOptions()
+    k = 4.0 * max(1.0, speed)
     return CaptureOptions(timeouts_s=tuple((p, k * s) for p, s in CaptureOptions().timeouts_s))
 
 

@@ -195,8 +195,8 @@ def run(
         "lon_deg": result.get("lon_deg"),
         "error_horizontal_m": err,
         "states": [
-            {"state": s.phase.value, "message": s.message, "t_ns": s.since_ns}
-            for s in record.states
+            {"state": s.phase.value, "message": s.message, "since_t_ns": s.since_ns, "t_ns": t}
+            for s, t in zip(record.states, record.state_t_ns, strict=True)
         ],
         "bundle": None if record.bundle is None else str(record.bundle),
         "reason": None if final.phase is Phase.FIX else final.message,
