@@ -110,6 +110,14 @@ def build_vectors() -> dict[str, dict[str, Message]]:
             bundle_id="hn-0001-20260308T200001Z", failure=pb.FAILURE_KIND_HORIZON,
         ),
         "idle": pb.State(header=_header(0, 0), state=pb.CAPTURE_STATE_IDLE),
+        "warming": pb.State(
+            header=_header(3, T0), state=pb.CAPTURE_STATE_WARMING,
+            message="starting up: compiled horizon sweep (62 s) (1/12); your press is queued "
+            "and starts when ready",
+            since_t_ns=T0 - 70 * SEC,
+            warm_up=pb.WarmUp(step=1, steps=12, what="compiled horizon sweep (62 s)",
+                              press_queued=True),
+        ),
         "slew_guidance": pb.State(
             header=_header(25, T0 + 6 * SEC), state=pb.CAPTURE_STATE_SLEW,
             message="slow down: turn left 30 deg, tilt down 40 deg", since_t_ns=T0 + 4 * SEC,
