@@ -153,7 +153,9 @@ def _add_device(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> Non
             "examples:\n  horizon-nav device --config /etc/horizon-nav/device.toml\n"
             "  horizon-nav device --sim --set storage.root=/tmp/captures "
             "--set button.backend=keyboard\n"
-            "  horizon-nav device --print-config > device.toml   # a commented starting point"
+            "  horizon-nav device --print-config > device.toml   # a commented starting point\n"
+            "  horizon-nav device --self-test --config /etc/horizon-nav/device.toml  # (service "
+            "stopped)"
         ),
     )
     p.add_argument("--config", type=Path, metavar="FILE", help="TOML configuration")
@@ -170,6 +172,14 @@ def _add_device(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> Non
         action="store_true",
         help="print the resolved configuration as TOML and exit",
     )
+    p.add_argument(
+        "--self-test",
+        action="store_true",
+        help="open the configured devices (or --sim's), run every self-test they have, print "
+        "each measured value against its limit and exit (0: all passed, 1: a check failed); "
+        "the service is not started: stop it first, the IMU is shared",
+    )
+    p.add_argument("--json", action="store_true", help="with --self-test: the report as JSON")
 
 
 def _add_bench(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -544,6 +554,10 @@ def _cmd_device(args: argparse.Namespace) -> int:
     if args.print_config:
         print(config.to_toml(), end="")
         return 0
+    if args.self_test:
+        report = device.self_test(config, sim=args.sim)
+        print(json.dumps(report.to_json()) if args.json else report.table())
+        return 0 if report.ok else 1
     return device.run(config, sim=args.sim)
 
 

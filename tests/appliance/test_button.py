@@ -156,11 +156,19 @@ class FakeLineRequest:
     """Stands in for gpiod.LineRequest: edges are scripted as (t_ns, logical level) on the
     shared clock and come out as real gpiod.EdgeEvent objects; waiting advances the clock."""
 
-    def __init__(self, clock: FakeClock, offset: int, edges: list[tuple[int, int]]) -> None:
+    def __init__(
+        self,
+        clock: FakeClock,
+        offset: int,
+        edges: list[tuple[int, int]],
+        buffer_size: int | None = None,
+    ) -> None:
         self.clock, self.offset = clock, offset
         self.edges = sorted(edges)
         self.seq = 0
         self.released = False
+        self.buffer_size = buffer_size  # the kernel's: older due edges are dropped
+        self.waits = 0
 
     def get_value(self, line: int) -> Value:
         assert line == self.offset
@@ -170,6 +178,7 @@ class FakeLineRequest:
         return bool(self.edges) and self.edges[0][0] <= self.clock.t_ns
 
     def wait_edge_events(self, timeout: float) -> bool:
+        self.waits += 1
         if not self._due() and timeout > 0:
             until = self.clock.t_ns + round(timeout * 1e9)
             nxt = self.edges[0][0] if self.edges else until
@@ -178,6 +187,11 @@ class FakeLineRequest:
 
     def read_edge_events(self) -> list[gpiod.EdgeEvent]:
         out = []
+        due = sum(1 for t, _ in self.edges if t <= self.clock.t_ns)
+        if self.buffer_size is not None and due > self.buffer_size:
+            for _ in range(due - self.buffer_size):  # the kernel overwrote the oldest
+                self.edges.pop(0)
+                self.seq += 1
         while self._due():
             t, level = self.edges.pop(0)
             self.seq += 1
@@ -195,13 +209,16 @@ def rig() -> tuple[FakeClock, dict[str, Any]]:
 
 
 def make_button(
-    clock: FakeClock, calls: dict[str, Any], edges: list[tuple[int, int]]
+    clock: FakeClock,
+    calls: dict[str, Any],
+    edges: list[tuple[int, int]],
+    buffer_size: int | None = None,
 ) -> GpiodButton:
     def request_lines(path: str, **kw: Any) -> FakeLineRequest:
         calls["path"] = path
         calls.update(kw)
         (line,) = kw["config"]
-        calls["request"] = FakeLineRequest(clock, line, edges)
+        calls["request"] = FakeLineRequest(clock, line, edges, buffer_size)
         return calls["request"]
 
     return GpiodButton(
@@ -252,6 +269,123 @@ def test_gpiod_missing_chip_is_device_not_found(tmp_path: Any) -> None:
     not_a_chip.write_bytes(b"")
     with pytest.raises(DeviceNotFound, match="GPIO chip"):
         GpiodButton(GpiodButtonOptions(chip_path=str(not_a_chip)))
+
+
+# --------------------------------------------------------------------------- faults
+
+
+def poll_for(button: Button, clock: FakeClock, *, until_ns: int, every_s: float) -> list[Any]:
+    """Poll like the service loop (``every_s`` timeouts) until ``until_ns``; (kind, t) UTC."""
+    out: list[Any] = []
+    while clock.t_ns < until_ns:
+        out += [(e.kind, e.t_ns) for e in button.poll(every_s)]
+    return out
+
+
+def test_a_button_held_down_gives_one_long_press_not_a_flood(rig: Any) -> None:
+    clock, calls = rig
+    t0 = clock.t_ns
+    edges = [(t0 + 100 * MS, 1), (t0 + 101 * MS, 0), (t0 + 102 * MS, 1)]  # bouncy contact
+    edges += [(t0 + 30 * S, 0)]  # stuck down for 30 s (a jammed key, a knee on the button)
+    button = make_button(clock, calls, edges)
+    utc = 1_700_000_000 * S
+    got = poll_for(button, clock, until_ns=t0 + 31 * S, every_s=0.02)
+    assert got == [
+        ("press", t0 + 100 * MS + utc),
+        ("long_press", t0 + 2100 * MS + utc),
+        ("release", t0 + 30 * S + utc),
+    ]
+    assert calls["request"].waits < 4 * 31 / 0.02  # no busy loop while held
+
+
+def test_chattering_contacts_are_one_press(rig: Any) -> None:
+    """Bounces at contact (every 3 ms for 25 ms), glitches while held (open for 5 ms, each
+    shorter than the 30 ms debounce), bounces at the release: one press, one release."""
+    clock, calls = rig
+    t0 = clock.t_ns
+    edges = [(t0 + 1 * S + k * 3 * MS, 1 - k % 2) for k in range(9)]  # ends pressed (k = 8)
+    for t_glitch in (1300, 1500, 1550):
+        edges += [(t0 + t_glitch * MS, 0), (t0 + (t_glitch + 5) * MS, 1)]
+    edges += [(t0 + 1800 * MS + k * 2 * MS, k % 2) for k in range(7)]  # ends released (k = 6)
+    button = make_button(clock, calls, edges)
+    utc = 1_700_000_000 * S
+    got = poll_for(button, clock, until_ns=t0 + 3 * S, every_s=0.05)
+    assert got == [("press", t0 + 1 * S + utc), ("release", t0 + 1800 * MS + utc)]
+    assert button.lost_edges == 0  # type: ignore[attr-defined]
+
+
+def test_a_release_just_before_the_long_press_does_not_spin_the_poll() -> None:
+    """Released 10 ms before the long press: while the release settles, the wake-up time is
+    never in the past (the poll would spin on a zero timeout until the burst ends)."""
+    d = Debouncer()
+    d.edge(0, 1)
+    assert d.advance(50 * MS) == [("press", 0)]
+    d.edge(1990 * MS, 0)
+    assert d.advance(2005 * MS) == []
+    wake = d.next_deadline_ns()
+    assert wake is not None and wake > 2005 * MS
+    assert d.advance(wake) == [("release", 1990 * MS)]
+
+
+def test_the_wake_up_time_is_never_in_the_past() -> None:
+    """Random bouncy presses, some released around the long-press time, polled at random:
+    after every advance(t), next_deadline_ns() is None or later than t."""
+    rng = np.random.default_rng(SEED + 1)
+    d = Debouncer()
+    t = 0
+    for _ in range(200):
+        duration = int(rng.choice([rng.integers(40, 400), rng.integers(1950, 2050)])) * MS
+        for edge_t, level in bouncy_edges(rng, t, 1) + bouncy_edges(rng, t + duration, 0):
+            d.edge(edge_t, level)
+            poll_t = edge_t + int(rng.integers(0, 40 * MS))
+            d.advance(poll_t)
+            wake = d.next_deadline_ns()
+            assert wake is None or wake > poll_t, f"seed {SEED + 1}"
+        t += duration + int(rng.integers(50, 300)) * MS
+
+
+def storm_edges(rng: np.random.Generator, t0: int, n: int) -> tuple[list[Any], list[int]]:
+    """``n`` bouncy presses 40 ms long, 80 ms apart (faster than anyone presses)."""
+    edges: list[tuple[int, int]] = []
+    starts = []
+    for k in range(n):
+        start = t0 + k * 80 * MS
+        starts.append(start)
+        edges += bouncy_edges(rng, start, 1) + bouncy_edges(rng, start + 40 * MS, 0)
+    return edges, starts
+
+
+def test_a_press_storm_polled_in_time_gives_every_press(rig: Any) -> None:
+    clock, calls = rig
+    t0 = clock.t_ns + 1 * S
+    edges, starts = storm_edges(np.random.default_rng(SEED), t0, 50)
+    button = make_button(clock, calls, edges)
+    got = poll_for(button, clock, until_ns=t0 + 5 * S, every_s=0.02)
+    utc = 1_700_000_000 * S
+    assert [t - utc for k, t in got if k == "press"] == starts, f"seed {SEED}"
+    assert [k for k, _ in got] == ["press", "release"] * 50
+    assert button.lost_edges == 0  # type: ignore[attr-defined]
+
+
+def test_a_press_storm_overflowing_the_kernel_buffer_is_counted(rig: Any) -> None:
+    """The service does not poll for 4 s during a storm of 50 presses (about 400 edges, the
+    kernel keeps the newest 64): the lost edges are counted, the presses reported are the
+    last real ones, in order, each followed by its release, and the button ends released."""
+    clock, calls = rig
+    t0 = clock.t_ns + 1 * S
+    edges, starts = storm_edges(np.random.default_rng(SEED), t0, 50)
+    button = make_button(clock, calls, edges, buffer_size=64)
+    clock.t_ns = t0 + 4 * S  # busy elsewhere: nothing read meanwhile
+    got = poll_for(button, clock, until_ns=t0 + 6 * S, every_s=0.02)
+    utc = 1_700_000_000 * S
+    presses = [t - utc for k, t in got if k == "press"]
+    n = len(presses)
+    assert 0 < n < 50, f"seed {SEED}"
+    # the newest presses survive; the first may have lost its first contact edges
+    assert presses[1:] == starts[50 - n + 1 :] and 0 <= presses[0] - starts[50 - n] < 8 * MS
+    assert [k for k, _ in got] == ["press", "release"] * n
+    assert not button._debouncer.pressed  # type: ignore[attr-defined]
+    assert button.lost_edges == len(edges) - 64  # type: ignore[attr-defined]
 
 
 # --------------------------------------------------------------------------- simulated
@@ -308,6 +442,34 @@ def test_sim_button_press_from_another_thread_wakes_poll() -> None:
     while len(kinds) < 3:
         kinds += [e.kind for e in button.poll(5.0)]
     assert kinds == ["press", "long_press", "release"]
+
+
+def test_sim_button_held_down_gives_one_long_press() -> None:
+    clock = SimClock()
+    t0 = clock.t_ns
+    button = SimButton(SimButtonOptions(presses=((1.0, 30.0),)), clock=clock)
+    got = []
+    while clock.t_ns < t0 + 32 * S:
+        got += [(e.kind, e.t_ns - t0) for e in button.poll(0.02)]
+    assert got == [("press", 1 * S), ("long_press", 3 * S), ("release", 31 * S)]
+
+
+def test_sim_button_press_storm_while_held_is_one_press() -> None:
+    """`press` called 20 times 50 ms apart (each 150 ms long): the button never comes up
+    between them, so (as on the real one) one press, then the release 150 ms after the last."""
+    clock = SimClock()
+    t0 = clock.t_ns
+    button = SimButton(SimButtonOptions(long_press_s=2.0), clock=clock)
+    for _ in range(20):
+        button.press()
+        clock.sleep(0.05)
+    got = []
+    while clock.t_ns < t0 + 3 * S:
+        got += [(e.kind, e.t_ns - t0) for e in button.poll(0.02)]
+    assert got == [("press", 0), ("release", 19 * 50 * MS + 150 * MS)]
+    spaced = SimButton(SimButtonOptions(presses=((0.0, 0.1), (0.1, 0.1), (0.5, 2.5))), clock=clock)
+    kinds = [e.kind for _ in range(8) for e in spaced.poll(1.0)]
+    assert kinds == ["press", "release", "press", "release", "press", "long_press", "release"]
 
 
 def test_sim_button_with_a_stopped_clock_does_not_hang() -> None:

@@ -251,3 +251,147 @@ def test_serial_port_loss_is_reported(pty_pair: tuple[int, str]) -> None:
 def test_missing_port_is_device_not_found() -> None:
     with pytest.raises(DeviceNotFound, match=r"/dev/ttyNOPE.*dialout"):
         NmeaGnss(NmeaGnssOptions(port="/dev/ttyNOPE"))
+
+
+# --------------------------------------------------------------------------- faults over time
+
+
+class ScriptedPort:
+    """A serial port whose ``read`` hands out a script: bytes, ``None`` (a read timeout: no
+    bytes), or an exception to raise (the port failing); then timeouts for ever."""
+
+    in_waiting = 0
+
+    def __init__(self, script: list[Any], timeout_s: float = 0.005) -> None:
+        self.script = list(script)
+        self.timeout_s = timeout_s
+        self.closed = False
+
+    def read(self, n: int) -> bytes:
+        if not self.script:
+            time.sleep(self.timeout_s)
+            return b""
+        item = self.script.pop(0)
+        if isinstance(item, BaseException):
+            raise item
+        if item is None:
+            time.sleep(self.timeout_s)
+            return b""
+        return bytes(item)
+
+    def close(self) -> None:
+        self.closed = True
+
+
+def scripted_gnss(*opens: Any) -> tuple[NmeaGnss, list[Any]]:
+    """`NmeaGnss` whose successive port opens give these `ScriptedPort`\\ s (or raise these
+    exceptions: the receiver not back yet)."""
+    pending = list(opens)
+    opened: list[Any] = []
+
+    def factory(port: str, **_: Any) -> ScriptedPort:
+        item = pending.pop(0) if pending else ScriptedPort([])
+        if isinstance(item, BaseException):
+            raise item
+        opened.append(item)
+        return item  # type: ignore[no-any-return]
+
+    options = NmeaGnssOptions(port="/dev/ttyFAKE", read_timeout_s=0.005, reopen_s=0.01)
+    return NmeaGnss(options, serial_factory=factory), opened
+
+
+def epoch(second: int) -> bytes:
+    """RMC + GGA for 10:15:<second> on 2025-07-14."""
+    t = f"1015{second:02d}.00"
+    return sentence(f"GNRMC,{t},A,3415.0000,N,11815.0000,W,0.0,0.0,140725,,,A") + sentence(
+        f"GNGGA,{t},3415.0000,N,11815.0000,W,1,14,0.8,350.2,M,-33.1,M,,"
+    )
+
+
+def collect(gnss: NmeaGnss, n: int, timeout_s: float = 3.0) -> tuple[list[int], list[str]]:
+    """Read like the runner until ``n`` fixes arrived: their seconds, and the errors raised."""
+    seconds: list[int] = []
+    errors: list[str] = []
+    deadline = time.monotonic() + timeout_s
+    while len(seconds) < n and time.monotonic() < deadline:
+        try:
+            seconds += [(f.t_ns // 1_000_000_000) % 60 for f in gnss.read()]
+        except HalError as exc:
+            errors.append(str(exc))
+        time.sleep(0.005)
+    return seconds, errors
+
+
+def test_garbage_on_the_line_is_counted_and_fixes_resume() -> None:
+    """Line noise (random bytes with stray '$' and newlines), a wrong baud rate's high-bit
+    bytes, an endless '$' line, then good sentences: nothing raised, the good epochs decoded."""
+    import numpy as np
+
+    rng = np.random.default_rng(4242)
+    noise = rng.integers(0, 256, 3000, dtype=np.uint8).tobytes()
+    wrong_baud = bytes(int(b) | 0x80 for b in rng.integers(0, 256, 500))
+    endless = b"$GPGGA," + b"9" * 600
+    script = [epoch(0), noise, wrong_baud, endless, None, epoch(1), epoch(2)]
+    gnss, _ = scripted_gnss(ScriptedPort(script))
+    try:
+        seconds, errors = collect(gnss, 3)
+        assert seconds == [0, 1, 2] and errors == []
+        c = gnss.counts
+        assert c["discarded_bytes"] > 1000 and c["overlong"] >= 1
+        assert c["port_errors"] == 0 and c["fixes"] == 3
+        assert gnss.read() == []  # and no error once the line is quiet
+    finally:
+        gnss.close()
+
+
+def test_a_receiver_that_stops_mid_sentence_then_resumes() -> None:
+    cut = epoch(1)[:70]  # RMC whole, GGA cut mid-sentence
+    script = [epoch(0), cut, None, None, None, epoch(2)]
+    gnss, _ = scripted_gnss(ScriptedPort(script))
+    try:
+        seconds, errors = collect(gnss, 2)
+        assert seconds == [0, 2] and errors == []  # the cut epoch is lost, nothing else
+        assert gnss.counts["malformed"] == 1  # the GGA cut short by the next '$'
+    finally:
+        gnss.close()
+
+
+def test_a_failing_port_is_reported_reopened_and_fixes_resume() -> None:
+    """The port errors mid-sentence (a USB receiver unplugged), is not back at the first
+    reopen, comes back mid-sentence: `read` raises meanwhile, then fixes flow again; the tail
+    after the reconnect is not glued onto the head before it (together they would pass)."""
+    whole = sentence("GNGGA,101501.00,3415.0000,N,11815.0000,W,1,14,0.8,350.2,M,-33.1,M,,")
+    head, tail = whole[:30], whole[30:]
+    first = ScriptedPort([epoch(0), head, OSError(5, "Input/output error")])
+    second = ScriptedPort([None, tail, epoch(2)])
+    gnss, opened = scripted_gnss(first, OSError(2, "No such file or directory"), second)
+    try:
+        seconds, errors = collect(gnss, 2)
+        assert seconds == [0, 2]  # 10:15:01 (head + tail) is never decoded
+        assert errors and all("serial port failed" in e and "reopening" in e for e in errors)
+        assert first.closed and opened == [first, second]
+        c = gnss.counts
+        assert (c["port_errors"], c["reopens"]) == (1, 1)
+        assert gnss.read() == []  # recovered: no error raised any more
+    finally:
+        gnss.close()
+    assert second.closed
+
+
+def test_a_decoder_exception_does_not_stop_the_reader(monkeypatch: Any) -> None:
+    gnss, _ = scripted_gnss(ScriptedPort([None] * 10 + [epoch(0), epoch(1), None, epoch(2)]))
+    try:
+        real = gnss._decoder.add_all
+
+        def flaky(sentences: Any) -> list[GnssFix]:
+            sentences = list(sentences)
+            if any("101501" in s.raw for s in sentences):
+                raise IndexError("a decoder bug")
+            return real(sentences)
+
+        monkeypatch.setattr(gnss._decoder, "add_all", flaky)
+        seconds, errors = collect(gnss, 2)
+        assert seconds == [0, 2] and errors == []
+        assert gnss.counts["decode_errors"] == 1
+    finally:
+        gnss.close()

@@ -6,7 +6,10 @@ driver's constants; sample values and times are compared with what the fake chip
 
 from __future__ import annotations
 
+import contextlib
 import math
+import threading
+import time
 
 import numpy as np
 import pytest
@@ -14,7 +17,7 @@ from imu_test_support import T0_NS, icm_rig, moving_truth, still_truth
 
 from horizon_nav.appliance.hal.base import DeviceNotFound, HalError
 from horizon_nav.appliance.hal.clock_sim import SimClock
-from horizon_nav.appliance.hal.fake_icm42688 import FakeIcm42688Bus
+from horizon_nav.appliance.hal.fake_icm42688 import BusTransfer, FakeIcm42688Bus
 from horizon_nav.appliance.hal.imu_icm42688 import (
     Icm42688Imu,
     Icm42688Options,
@@ -318,3 +321,120 @@ def test_close_is_idempotent_and_reads_after_close_fail():
     assert rig.fake.peek(0, 0x4E) == 0  # sensors off
     with pytest.raises(HalError, match="closed"):
         rig.imu.read()
+
+
+# --- threads: the recorder reading while a self-test runs ---------------------------------------
+
+
+class _Tagged:
+    """Labels every transfer the fake sees with the call its thread is in ("read 3",
+    "self-test"); `interleaved` lists the calls whose transfers are not one contiguous run."""
+
+    def __init__(self, fake: FakeIcm42688Bus) -> None:
+        self.current: dict[int, str] = {}
+        self.labels: list[str] = []
+        self.pause_in: str | None = None  # the first transfer of this call waits for `go`
+        self.go = threading.Event()
+        fake.on_transfer = self._on_transfer
+
+    def _on_transfer(self, record: BusTransfer) -> None:
+        label = self.current.get(record.thread, "?")
+        self.labels.append(label)
+        if label == self.pause_in:
+            self.pause_in = None
+            self.go.wait(2.0)  # hold the self-test mid-sequence: the recorder gets its chance
+            time.sleep(0.05)
+
+    def interleaved(self) -> list[str]:
+        first: dict[str, int] = {}
+        last: dict[str, int] = {}
+        for i, label in enumerate(self.labels):
+            first.setdefault(label, i)
+            last[label] = i
+        return [k for k in first if len(set(self.labels[first[k] : last[k] + 1])) > 1]
+
+
+def _self_test_while_recording(rig, tags: _Tagged) -> tuple[list[str], list[BaseException]]:
+    """A recorder-like thread calls ``read`` in a loop; the main thread runs the self-test,
+    which pauses at its first transfer until the recorder has entered a ``read``. Returns
+    the recorder's call labels in order and the errors of both threads."""
+    errors: list[BaseException] = []
+    calls: list[str] = []
+    stop = threading.Event()
+    self_testing = threading.Event()
+
+    def recorder() -> None:
+        k = 0
+        while not stop.is_set():
+            k += 1
+            tags.current[threading.get_ident()] = label = f"read {k}"
+            calls.append(label)
+            if self_testing.is_set():
+                tags.go.set()  # about to read while the self-test is mid-sequence
+            try:
+                rig.imu.read()
+            except HalError as exc:
+                errors.append(exc)
+            time.sleep(0.001)
+
+    thread = threading.Thread(target=recorder, daemon=True)
+    thread.start()
+    time.sleep(0.02)
+    tags.current[threading.get_ident()] = tags.pause_in = "self-test"
+    self_testing.set()
+    try:
+        rig.imu.self_test()
+    except HalError as exc:
+        errors.append(exc)
+    tags.current[threading.get_ident()] = "main"
+    time.sleep(0.02)
+    stop.set()
+    thread.join(5.0)
+    return calls, errors
+
+
+def test_a_self_test_while_the_recorder_reads_never_interleaves_bus_sequences():
+    rig = icm_rig(still_truth)
+    rig.clock.advance(0.05)
+    tags = _Tagged(rig.fake)
+    calls, errors = _self_test_while_recording(rig, tags)
+    assert errors == []
+    assert tags.go.is_set()  # a read was called while the self-test was mid-sequence ...
+    assert tags.interleaved() == []  # ... and waited: every call's transfers are one run
+    st = [i for i, lab in enumerate(tags.labels) if lab == "self-test"]
+    after = {lab for lab in tags.labels[st[-1] + 1 :] if lab.startswith("read")}
+    assert after and len(calls) > len(after)  # reads before the self-test and after it
+    assert rig.imu.last_self_test is not None and rig.imu.last_self_test.ok
+    assert rig.fake.violations == []
+    rig.fake.on_transfer = None
+    rig.clock.advance(0.1)
+    s = rig.imu.read()  # recording goes on at the configured scale, no dropout
+    assert s is not None and np.abs(s.accel_m_s2[:, 2] - 9.80665).max() < 0.01
+    assert len(rig.imu.dropouts) == 0
+
+
+def test_without_the_lock_the_interleaving_is_seen():
+    """The check above can fail: with the driver's lock replaced by a no-op, the recorder's
+    read lands inside the self-test's sequence (and confuses its register bank)."""
+    rig = icm_rig(still_truth)
+    rig.clock.advance(0.05)
+    rig.imu._lock = contextlib.nullcontext()  # type: ignore[assignment]
+    tags = _Tagged(rig.fake)
+    _self_test_while_recording(rig, tags)
+    assert "self-test" in tags.interleaved()
+
+
+def test_last_self_test_keeps_a_failure_and_a_bus_error():
+    rig = icm_rig(still_truth, gyro_st_gain=(1.0, 0.3, 1.0))
+    assert rig.imu.last_self_test is None
+    result = rig.imu.self_test()
+    assert rig.imu.last_self_test == result and not result.ok
+    assert result.limits["gyro_y_ratio"] == (0.5, None)
+    assert result.limits["accel_x_ratio"] == (0.5, 1.5)
+    assert result.limits["gyro_x_offset_dps"] == (-20.0, 20.0)
+    assert rig.imu.last_self_test_t_ns is not None
+    rig.fake.nack_after = 50  # the bus fails in the middle of the next self-test
+    with pytest.raises(HalError, match="did not acknowledge"):
+        rig.imu.self_test()
+    kept = rig.imu.last_self_test
+    assert kept is not None and not kept.ok and "did not acknowledge" in (kept.reason or "")

@@ -12,6 +12,7 @@ from typing import Any
 
 from horizon_nav.appliance.config import DeviceConfig
 from horizon_nav.appliance.runner import CaptureRunner, Devices, RunnerSetup
+from horizon_nav.appliance.self_test import DeviceOpener, SelfTestReport, run_self_tests
 from horizon_nav.appliance.service import TelemetryPublisher, serve
 from horizon_nav.appliance.storage import BundleStore, RetentionOptions
 from horizon_nav.appliance.telemetry import Telemetry
@@ -159,3 +160,68 @@ def run(config: DeviceConfig, *, sim: bool) -> int:
     finally:
         service.close()
     return 0
+
+
+# --- horizon-nav device --self-test (kept apart from the service above) -----------------------
+
+
+def self_test(config: DeviceConfig, *, sim: bool) -> SelfTestReport:
+    """``horizon-nav device --self-test``: open the configured devices one at a time (or the
+    simulated ones), run every self-test a backend has (the IMU's; a camera or GNSS backend's
+    when it has one), close them; the service is not started. Returns the
+    `SelfTestReport` (``table()``, ``to_json()``, ``ok``)."""
+    openers = _sim_self_test_openers(config) if sim else _hardware_self_test_openers(config)
+    return run_self_tests(openers)
+
+
+def _hardware_self_test_openers(config: DeviceConfig) -> list[DeviceOpener]:
+    """The hardware backends through the factory (the IMU opened without its own check: the
+    report runs it and shows every value)."""
+    from horizon_nav.appliance.hal import factory
+
+    return [
+        DeviceOpener("imu", config.imu.backend, lambda: factory.open_imu(config, self_test=False)),
+        DeviceOpener("camera", config.camera.backend, lambda: factory.open_camera(config)),
+        DeviceOpener("gnss", config.gnss.backend, lambda: factory.open_gnss(config)),
+        DeviceOpener("button", config.button.backend, lambda: factory.open_button(config)),
+        DeviceOpener("indicator", config.indicator.backend, lambda: factory.open_indicator(config)),
+    ]
+
+
+def _sim_self_test_openers(config: DeviceConfig) -> list[DeviceOpener]:
+    """The sim device's backends (the world of ``device --sim``: terrain, site, seed)."""
+    from horizon_nav.appliance.hal import factory
+    from horizon_nav.appliance.hal.gnss_sim import SimGnssOptions
+    from horizon_nav.appliance.sim_device import SimDeviceOptions, build_sim_device
+
+    choice = choose_terrain(list(config.solver.dem))
+    lat = config.sim.lat_deg if not choice.builtin else choice.default_lat_deg
+    lon = config.sim.lon_deg if not choice.builtin else choice.default_lon_deg
+    assert lat is not None and lon is not None
+    terrain = load_site_terrain(choice.paths, lat_deg=lat, lon_deg=lon, radius_m=TERRAIN_RADIUS_M)
+    gnss = None
+    if config.gnss.backend == "sim":
+        gnss = SimGnssOptions(
+            sigma_horizontal_m=config.gnss.sim_sigma_horizontal_m,
+            sigma_vertical_m=config.gnss.sim_sigma_vertical_m,
+            seed=config.sim.seed,
+        )
+    sim_device, _ = build_sim_device(
+        terrain, lat_deg=lat, lon_deg=lon, cache_dir=cache_dir(), camera=paper_camera(),
+        options=SimDeviceOptions(imu_profile=config.imu.sim_profile, seed=config.sim.seed,
+                                 gnss=gnss),
+    )  # fmt: skip
+    d = sim_device.devices
+    if config.gnss.backend == "nmea":  # a real receiver on the bench, as `device --sim` does
+        return [*_sim_openers(d), DeviceOpener("gnss", "nmea", lambda: factory.open_gnss(config))]
+    return [*_sim_openers(d), DeviceOpener("gnss", config.gnss.backend, lambda: d.gnss)]
+
+
+def _sim_openers(d: Devices) -> list[DeviceOpener]:
+    """The sim device's IMU, camera, button and indicator (already open)."""
+    return [
+        DeviceOpener("imu", "sim", lambda: d.imu),
+        DeviceOpener("camera", "sim", lambda: d.camera),
+        DeviceOpener("button", "sim", lambda: d.button),
+        DeviceOpener("indicator", "sim", lambda: d.indicator),
+    ]

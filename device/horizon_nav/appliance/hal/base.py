@@ -63,9 +63,15 @@ class Camera(Protocol):
 
 @dataclass(frozen=True)
 class SelfTestResult:
+    """A device's self-test: ``ok``; ``details`` the measured values (e.g. the self-test
+    response per axis); ``reason`` what failed and what to do (None when ok); ``limits`` the
+    range ``(low, high)`` (either None: unbounded) a detail was judged against, for the
+    details that have one (``horizon-nav device --self-test`` prints them side by side)."""
+
     ok: bool
-    details: dict[str, float]  # measured values (e.g. self-test response per axis)
+    details: dict[str, float]
     reason: str | None = None
+    limits: dict[str, tuple[float | None, float | None]] = field(default_factory=dict)
 
 
 @runtime_checkable

@@ -12,6 +12,12 @@ independent of whether the GPIO driver implements the kernel's debounce (the BCM
 not in hardware). Kernel timestamps go to UTC by an offset ``UTC - CLOCK_MONOTONIC`` measured
 at each poll.
 
+Faults: chattering contacts (bounces, or glitches while held, shorter than ``debounce_s``) are
+one press; a button held down gives one ``long_press`` and nothing more until released; a
+press storm gives every press whose edges reached us; when more edges than
+``event_buffer_size`` arrive between polls the kernel drops the oldest, and the gap in the
+line's sequence numbers is counted in ``lost_edges`` and logged.
+
 Tested here: `Debouncer` exhaustively, `GpiodButton` against a stand-in line request that
 replays edge events built as real ``gpiod.EdgeEvent`` objects, and opening a missing chip.
 Untested: a real GPIO chip (the CI machine has none; the ``gpio-sim`` kernel module would give
@@ -128,10 +134,17 @@ class Debouncer:
         return out
 
     def next_deadline_ns(self) -> int | None:
+        """When `advance` could next report something without a new edge; after an
+        ``advance(t)`` it is later than ``t`` (or None), so a poll waiting for it never spins.
+        While a release is settling the long press waits for the burst's outcome, not for
+        press + ``long_press_s`` (which may have passed: the release came just before it)."""
         candidates = []
         if self._burst_start_ns is not None:
             candidates.append(self._last_edge_ns + self._debounce_ns)
-        if self._stable == 1 and self._press_ns is not None and not self._long_sent:
+        releasing = self._burst_start_ns is not None and self._raw != self._stable
+        waiting_long = self._stable == 1 and self._press_ns is not None and not self._long_sent
+        if waiting_long and not releasing:
+            assert self._press_ns is not None
             candidates.append(self._press_ns + self._long_ns)
         return min(candidates) if candidates else None
 
@@ -218,6 +231,8 @@ class GpiodButton:
             raise HalError(f"button {self.name}: cannot read the line ({exc})") from exc
         self._debouncer = Debouncer(o.debounce, initial_level=initial, t0_ns=monotonic_ns())
         self._closed = False
+        self._last_seqno = 0  # the kernel numbers a request's edges from 1
+        self.lost_edges = 0  # edges the kernel dropped (its buffer overflowed between polls)
         if initial:
             log.warning("%s is held at start; it counts once released and pressed", self.name)
 
@@ -225,9 +240,27 @@ class GpiodButton:
         out: list[tuple[EventKind, int]] = []
         while self._request.wait_edge_events(0):
             for ev in self._request.read_edge_events():
+                self._count_lost(int(ev.line_seqno))
                 level = 1 if ev.event_type == self._rising else 0
                 out += self._debouncer.edge(int(ev.timestamp_ns), level)
         return out
+
+    def _count_lost(self, seqno: int) -> None:
+        """Gaps in the line's sequence numbers: the kernel's edge buffer overflowed (it drops
+        the oldest edges, so the level stays right; presses in the lost stretch are gone)."""
+        last, self._last_seqno = self._last_seqno, seqno
+        if seqno <= last + 1:
+            return
+        lost = seqno - last - 1
+        self.lost_edges += lost
+        log.warning(
+            "%s: %d edges lost (more than event_buffer_size=%d between polls: a press storm or "
+            "a noisy line); presses in that stretch are missed; check the wiring for "
+            "interference or raise GpiodButtonOptions.event_buffer_size",
+            self.name,
+            lost,
+            self.options.event_buffer_size,
+        )
 
     def poll(self, timeout_s: float) -> list[ButtonEvent]:
         """Debounced events since the last poll, waiting up to ``timeout_s`` for the first;

@@ -3,9 +3,11 @@
 
 It reports what the real (debounced) button reports for the same press: ``press`` at the start,
 ``long_press`` at start + ``long_press_s`` when the press lasts longer than that, ``release`` at
-the end; each event is handed out by `poll` once its time has come. Time comes from a `Clock`
-(a simulated clock whose ``sleep`` advances it makes `poll` instant); without one, the system
-clock, and a `press` from another thread wakes a waiting `poll`.
+the end; each event is handed out by `poll` once its time has come. A press that starts while
+the button is still held (a storm of `press` calls, overlapping scripted presses) extends the
+hold, as on the real button: one press, at most one long press, one release at the end. Time
+comes from a `Clock` (a simulated clock whose ``sleep`` advances it makes `poll` instant);
+without one, the system clock, and a `press` from another thread wakes a waiting `poll`.
 """
 
 from __future__ import annotations
@@ -46,8 +48,9 @@ class SimButton:
         self._queue: list[tuple[int, int, EventKind]] = []
         self._seq = itertools.count()
         self._closed = False
+        self._hold: tuple[int, int, bool] | None = None  # (press, release, long press?) ns
         t0 = self._now_ns()
-        for start_s, duration_s in o.presses:
+        for start_s, duration_s in sorted(o.presses):
             self._schedule(t0 + round(start_s * 1e9), duration_s)
 
     def _now_ns(self) -> int:
@@ -56,13 +59,23 @@ class SimButton:
     def _schedule(self, t_ns: int, duration_s: float) -> None:
         if duration_s <= 0:
             raise ValueError(f"a press lasts > 0 s, got {duration_s}")
-        events: list[tuple[EventKind, int]] = [("press", t_ns)]
-        if duration_s > self.options.long_press_s:
-            events.append(("long_press", t_ns + round(self.options.long_press_s * 1e9)))
-        events.append(("release", t_ns + round(duration_s * 1e9)))
+        end_ns = t_ns + round(duration_s * 1e9)
+        long_ns = round(self.options.long_press_s * 1e9)
         with self._cond:
-            for kind, t in events:
-                heapq.heappush(self._queue, (t, next(self._seq), kind))
+            if self._hold is not None and t_ns < self._hold[1]:  # still held: extend the hold
+                start, old_end, long_sent = self._hold
+                end_ns = max(end_ns, old_end)
+                self._queue = [e for e in self._queue if not (e[2] == "release" and e[1] == -1)]
+                heapq.heapify(self._queue)
+            else:
+                start, long_sent = t_ns, False
+                heapq.heappush(self._queue, (t_ns, next(self._seq), "press"))
+            if not long_sent and end_ns - start > long_ns:
+                heapq.heappush(self._queue, (start + long_ns, next(self._seq), "long_press"))
+                long_sent = True
+            # the pending release is marked by sequence -1 (there is at most one)
+            heapq.heappush(self._queue, (end_ns, -1, "release"))
+            self._hold = (start, end_ns, long_sent)
             self._cond.notify_all()
 
     def press(self, duration_s: float | None = None) -> None:

@@ -1,8 +1,9 @@
 """Config strings to hardware backends (``camera.backend = "picamera2"`` ...).
 
 Only the chosen backend's module is imported, so a laptop without picamera2 or gpiod can
-still run the sim. The sim and replay backends share a world or a bundle and are built by
-`appliance.sim_device` and the replay command instead.
+still run the sim. The IMU's self-test runs when it opens (`open_imu`). The sim and replay
+backends share a world or a bundle and are built by `appliance.sim_device` and the replay
+command instead.
 """
 
 from __future__ import annotations
@@ -31,7 +32,20 @@ def open_camera(config: DeviceConfig) -> Camera:
     )
 
 
-def open_imu(config: DeviceConfig) -> Imu:
+def open_imu(config: DeviceConfig, *, self_test: bool = True) -> Imu:
+    """The configured IMU, its self-test run at once (``self_test``): a failure closes it and
+    raises `SelfTestFailed` saying what failed and what to check (the ICM-42688 keeps the
+    result in ``last_self_test``). ``self_test=False``: opened only (``device --self-test``
+    runs the test itself and reports every value)."""
+    imu = _open_imu_backend(config)
+    if self_test:
+        from horizon_nav.appliance.self_test import require_self_test
+
+        require_self_test(imu)
+    return imu
+
+
+def _open_imu_backend(config: DeviceConfig) -> Imu:
     i = config.imu
     if i.backend == "icm42688":
         from horizon_nav.appliance.hal.imu_icm42688 import Icm42688Options, open_icm42688

@@ -32,7 +32,12 @@ What it models:
   healthy chip; 0.3 on an axis: a failing one);
 * the I2C bus: each transfer takes bus time (9 bits a byte at ``bus_hz``), advancing the clock;
   faults: NACK as ``OSError(121, 'Remote I/O error')`` like Linux (``nack``, ``nack_after``, a
-  wrong address), a corrupt packet header (``corrupt_next_headers``).
+  wrong address), a corrupt packet header (``corrupt_next_headers``);
+* a transaction log: every transfer in ``transfers_log`` (`BusTransfer`: the calling thread,
+  the operation, the bank, the register, the bytes), and ``on_transfer`` called with each
+  before it happens (a test can hold one thread mid-sequence there), so tests can check that
+  two threads' sequences of transfers never interleave. The fake itself is not thread-safe:
+  like the real bus, it relies on the driver to serialise its users.
 
 The truth is a callable ``truth(t_ns) -> (gyro_rad_s (3,), accel_m_s2 (3,))`` evaluated at the
 true UTC instant of each sample (``t_ns`` of the host clock the fake shares with the test).
@@ -43,6 +48,7 @@ LSB), so a test can compare what the driver returns with what the chip saw.
 from __future__ import annotations
 
 import math
+import threading
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -137,6 +143,19 @@ class EmittedSample:
     in_fifo: bool
 
 
+@dataclass(frozen=True)
+class BusTransfer:
+    """One I2C transfer the fake saw: ``thread`` (`threading.get_ident` of the caller), ``op``
+    ("read", "read_block", "write", "write_block"), the ``bank`` selected when it started,
+    the first ``register`` and ``length`` data bytes."""
+
+    thread: int
+    op: str
+    bank: int
+    register: int
+    length: int
+
+
 def _st_lsb(code: int, fs_sel: int) -> float:
     """Factory self-test response encoded by ``code``, in LSB at full-scale code ``fs_sel``."""
     return 0.0 if code == 0 else 2620.0 / 2.0 ** (3 - fs_sel) * 1.01 ** (code - 1)
@@ -199,6 +218,8 @@ class FakeIcm42688Bus:
         self.writes: list[tuple[int, int, int]] = []  # (bank, register, value)
         self.violations: list[str] = []
         self.transfers = 0
+        self.transfers_log: list[BusTransfer] = []
+        self.on_transfer: Callable[[BusTransfer], None] | None = None
         self.lost_packets = 0
         self.closed = False
         self._power_on_ns = clock.now_ns()
@@ -380,8 +401,13 @@ class FakeIcm42688Bus:
 
     # --- the bus ------------------------------------------------------------------------------
 
-    def _transfer(self, i2c_addr: int, nbytes: int) -> None:
-        """Checks before a transfer (closed, NACK, address, reset) and the bus time it takes."""
+    def _transfer(self, i2c_addr: int, nbytes: int, op: str, register: int) -> None:
+        """Logs the transfer (``transfers_log``, ``on_transfer``), then the checks before it
+        (closed, NACK, address, reset) and the bus time it takes."""
+        record = BusTransfer(threading.get_ident(), op, self._bank, register, nbytes - 1)
+        if self.on_transfer is not None:
+            self.on_transfer(record)
+        self.transfers_log.append(record)
         if self.closed:
             raise OSError(9, "Bad file descriptor")
         self.transfers += 1
@@ -397,7 +423,7 @@ class FakeIcm42688Bus:
         self._update()
 
     def read_byte_data(self, i2c_addr: int, register: int, force: bool | None = None) -> int:
-        self._transfer(i2c_addr, 2)
+        self._transfer(i2c_addr, 2, "read", register)
         value = self._read_reg(register)
         self._end_read()
         return value
@@ -407,7 +433,7 @@ class FakeIcm42688Bus:
     ) -> list[int]:
         if not 1 <= length <= 32:
             raise ValueError("Desired block length over 32 bytes")  # what smbus2 says
-        self._transfer(i2c_addr, 1 + length)
+        self._transfer(i2c_addr, 1 + length, "read_block", register)
         out = []
         reg = register
         for _ in range(length):
@@ -420,7 +446,7 @@ class FakeIcm42688Bus:
     def write_byte_data(
         self, i2c_addr: int, register: int, value: int, force: bool | None = None
     ) -> None:
-        self._transfer(i2c_addr, 2)
+        self._transfer(i2c_addr, 2, "write", register)
         self._write_reg(register, value & 0xFF)
 
     def write_i2c_block_data(
@@ -428,7 +454,7 @@ class FakeIcm42688Bus:
     ) -> None:
         if len(data) > 32:
             raise ValueError("Data length cannot exceed 32 bytes")
-        self._transfer(i2c_addr, 1 + len(data))
+        self._transfer(i2c_addr, 1 + len(data), "write_block", register)
         for i, value in enumerate(data):
             self._write_reg((register + i) & 0x7F, int(value) & 0xFF)
 

@@ -19,6 +19,15 @@ Three layers, the first two pure:
   only a few seconds of NMEA, and `read` may be called rarely) through the parser and decoder;
   `read` hands over the fixes decoded since the last call.
 
+Faults over time: garbage on the line (a wrong baud rate, line noise, another protocol) and
+sentences cut short are counted by the parser, never raised; fixes resume with the first good
+sentences. A port that fails (unplugged USB receiver, a UART error) is closed and reopened
+every ``reopen_s`` (doubling up to ``max_reopen_s``); the partial sentence from before the
+failure is dropped, so it cannot join the first bytes after it. `read` raises `HalError`
+while the port has failed and no byte has arrived since (the runner counts it and goes on);
+once data flows again it returns fixes as before. An exception from the decoder is counted
+(``decode_errors``) and logged, and the reader goes on: the thread never dies silently.
+
 Times: UTC ns from the sentence (the receiver's solution time), not the host clock. A leap
 second (``23:59:60``) maps onto the next day's 00:00:00, as Unix time does.
 
@@ -144,6 +153,14 @@ class NmeaParser:
             if sentence is not None:
                 out.append(sentence)
         return out
+
+    def drop_partial(self) -> int:
+        """Forget the sentence in progress (the port was reopened: what follows is not its
+        continuation); its bytes are counted in ``discarded_bytes``. Returns how many."""
+        n = len(self._buf)
+        self.counts.discarded_bytes += n
+        self._buf.clear()
+        return n
 
     def _parse_line(self, line: bytes) -> NmeaSentence | None:
         try:
@@ -449,18 +466,22 @@ class NmeaGnssOptions:
     ``enable_uart=1``; USB receivers appear as ``/dev/ttyACM0`` or ``/dev/ttyUSB0``).
     ``baudrate``: the receiver's (9600 is the NMEA default; many are set to 38400 or 115200).
     ``read_timeout_s``: how long the reader thread blocks per read (bounds `close`).
-    ``max_fixes``: fixes kept between `read` calls (oldest dropped)."""
+    ``max_fixes``: fixes kept between `read` calls (oldest dropped). ``reopen_s``: the first
+    wait before reopening a failed port, doubled per failed attempt up to ``max_reopen_s``."""
 
     port: str = "/dev/serial0"
     baudrate: int = 9600
     nmea: NmeaOptions = field(default_factory=NmeaOptions)
     read_timeout_s: float = 0.1
     max_fixes: int = 3600
+    reopen_s: float = 1.0
+    max_reopen_s: float = 30.0
 
 
 class NmeaGnss:
     """A `Gnss` on an NMEA serial receiver (module doc). ``serial_factory(port, baudrate,
-    timeout)`` opens the port (default ``serial.Serial``, imported here)."""
+    timeout)`` opens the port (default ``serial.Serial``, imported here); it is called again to
+    reopen a port that failed."""
 
     def __init__(
         self,
@@ -482,8 +503,10 @@ class NmeaGnss:
             open_errors: tuple[type[BaseException], ...] = (serial.SerialException, OSError)
         else:
             open_errors = (OSError,)
+        self._serial_factory = serial_factory
+        self._open_errors = open_errors
         try:
-            self._port = serial_factory(o.port, baudrate=o.baudrate, timeout=o.read_timeout_s)
+            self._port: Any = self._open_port()
         except open_errors as exc:
             raise DeviceNotFound(
                 f"GNSS {self.name}: cannot open {o.port} ({exc}); check the receiver is "
@@ -496,46 +519,109 @@ class NmeaGnss:
         self._fixes: deque[GnssFix] = deque(maxlen=o.max_fixes)
         self._lock = threading.Lock()
         self._stop = threading.Event()
-        self._error: BaseException | None = None
+        self._error: BaseException | None = None  # the port failed and nothing came since
+        self._stats = {"port_errors": 0, "reopens": 0, "decode_errors": 0}
         self._thread = threading.Thread(target=self._run, name=f"gnss {o.port}", daemon=True)
         self._thread.start()
 
+    def _open_port(self) -> Any:
+        o = self.options
+        return self._serial_factory(o.port, baudrate=o.baudrate, timeout=o.read_timeout_s)
+
     def _run(self) -> None:
+        """The reader thread: read, decode, and reopen the port when it fails (module doc)."""
+        backoff_s = self.options.reopen_s
         while not self._stop.is_set():
+            if self._port is None:
+                if self._stop.wait(backoff_s):
+                    return
+                backoff_s = min(2.0 * backoff_s, self.options.max_reopen_s)
+                self._reopen()
+                continue
             try:
                 waiting = int(getattr(self._port, "in_waiting", 0) or 0)
                 data = self._port.read(max(1, waiting))
             except Exception as exc:  # pyserial raises SerialException, OSError, TypeError
                 if not self._stop.is_set():
-                    self._error = exc
-                    log.error("%s: reading failed: %s", self.name, exc)
-                return
-            if not data:
+                    self._port_failed(exc)
                 continue
-            with self._lock:
+            if data:
+                backoff_s = self.options.reopen_s
+                self._take(data)
+
+    def _take(self, data: bytes) -> None:
+        """Bytes through the parser and decoder; a decoder exception is counted, not fatal."""
+        with self._lock:
+            self._error = None
+            try:
                 fixes = self._decoder.add_all(self._parser.feed(data))
-                self._fixes.extend(fixes)
+            except Exception as exc:  # a decoder bug must not stop the receiver
+                self._stats["decode_errors"] += 1
+                self._parser.drop_partial()
+                log.warning("%s: decoding failed, bytes dropped: %r", self.name, exc)
+                return
+            self._fixes.extend(fixes)
+
+    def _port_failed(self, exc: BaseException) -> None:
+        """Close the failed port (best effort); the reader reopens it."""
+        log.error(
+            "%s: reading failed (%s); reopening in %g s", self.name, exc, self.options.reopen_s
+        )
+        with self._lock:
+            self._error = exc
+            self._stats["port_errors"] += 1
+            self._parser.drop_partial()
+        port, self._port = self._port, None
+        try:
+            port.close()
+        except Exception as close_exc:  # the port is gone already
+            log.debug("%s: closing the failed port: %s", self.name, close_exc)
+
+    def _reopen(self) -> None:
+        try:
+            port = self._open_port()
+        except self._open_errors as exc:
+            log.debug("%s: reopening failed: %s", self.name, exc)
+            with self._lock:
+                self._error = exc
+            return
+        if self._stop.is_set():
+            port.close()
+            return
+        self._port = port
+        with self._lock:
+            self._stats["reopens"] += 1
+        log.info("%s: port reopened", self.name)
 
     def read(self) -> list[GnssFix]:
-        """Fixes decoded since the last call, oldest first. Raises `HalError` once the port has
-        failed (unplugged receiver)."""
+        """Fixes decoded since the last call, oldest first. Raises `HalError` while the port
+        has failed and no data came since (unplugged receiver: it is being reopened), or when
+        the reader thread has stopped."""
         with self._lock:
             out = list(self._fixes)
             self._fixes.clear()
-        if not out and self._error is not None:
+            error = self._error
+        if out:
+            return out
+        if error is not None:
             raise HalError(
-                f"GNSS {self.name}: the serial port failed ({self._error}); check the cable, "
-                "then reopen the backend"
-            ) from self._error
+                f"GNSS {self.name}: the serial port failed ({error}); reopening every "
+                f"{self.options.reopen_s:g}..{self.options.max_reopen_s:g} s: check the cable "
+                "and the receiver's power"
+            ) from error
+        if not self._thread.is_alive() and not self._stop.is_set():
+            raise HalError(f"GNSS {self.name}: the reader stopped; close and reopen the backend")
         return out
 
     @property
     def counts(self) -> dict[str, int]:
-        """Parser and decoder counters (sentences, bad checksums, malformed, fixes, ...)."""
+        """Parser and decoder counters (sentences, bad checksums, malformed, fixes, ...) and
+        the port's (``port_errors``, ``reopens``, ``decode_errors``)."""
         with self._lock:
             merged = dict(vars(self._parser.counts))
             for key, value in vars(self._decoder.counts).items():
                 merged[f"decoder_{key}" if key in merged else key] = value
+            merged.update(self._stats)
         return merged
 
     def close(self) -> None:
@@ -543,4 +629,6 @@ class NmeaGnss:
             return
         self._stop.set()
         self._thread.join(timeout=max(1.0, 5 * self.options.read_timeout_s))
-        self._port.close()
+        port, self._port = self._port, None
+        if port is not None:
+            port.close()

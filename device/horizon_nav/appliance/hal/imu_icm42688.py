@@ -84,13 +84,23 @@ average of 200 samples of each axis without and with ``SELF_TEST_CONFIG.EN_G*_ST
 1.01^(code - 1) LSB at the self-test full scale). Pass: gyro ratio > 0.5 with the off-level
 within +-20 dps (the device must be still); accel ratio within (0.5, 1.5). An unprogrammed
 code (0) falls back to absolute limits: gyro response >= 60 dps, accel 50..1200 mg. The
-configuration is restored afterwards and the FIFO restarts (the pause is not a dropout).
+configuration is restored afterwards and the FIFO restarts (the pause is not a dropout). The
+result (``details`` and the ``limits`` they were judged against) is kept in ``last_self_test``
+(a self-test that raised is kept as a failed result with the error as its reason), for the
+health report and ``horizon-nav device --self-test``.
+
+Threads: one lock per driver (``threading.RLock``) is held for every sequence of bus
+transfers: the configuration at open, each `read` (FIFO count, status, lost packets, data),
+the whole `self_test` (it switches register banks and the FIFO mode) and `close`. So the IMU
+recorder's thread reading every 20 ms and a self-test from another thread take turns; neither
+sees the other's half-finished sequence (a read waits out a running self-test, ~1 s).
 """
 
 from __future__ import annotations
 
 import logging
 import math
+import threading
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
@@ -596,8 +606,12 @@ class Icm42688Imu:
         self._lost_reg: int | None = None
         self._overflow_pending = False
         self._resync = False
+        self._lock = threading.RLock()  # held by every sequence of bus transfers
+        self.last_self_test: SelfTestResult | None = None
+        self.last_self_test_t_ns: int | None = None
         try:
-            self._configure()
+            with self._lock:
+                self._configure()
         except BaseException:
             self._close_bus()
             raise
@@ -757,7 +771,12 @@ class Icm42688Imu:
     # --- reading ------------------------------------------------------------------------------
 
     def read(self) -> ImuSamples | None:
-        """Every sample the FIFO holds (see the module docstring for timing and dropouts)."""
+        """Every sample the FIFO holds (see the module docstring for timing and dropouts).
+        Waits for a self-test running in another thread to finish (the driver's lock)."""
+        with self._lock:
+            return self._read_locked()
+
+    def _read_locked(self) -> ImuSamples | None:
         self._require_bus()
         self._select_bank(0)
         t0 = self._now_ns()
@@ -1007,7 +1026,21 @@ class Icm42688Imu:
 
     def self_test(self) -> SelfTestResult:
         """The chip's self-test against its factory codes (module docstring); keep the device
-        still. Restores the configuration; the FIFO restarts afterwards."""
+        still. Restores the configuration; the FIFO restarts afterwards. Holds the driver's
+        lock throughout (a concurrent `read` waits); the result is kept in
+        ``last_self_test``, also when the self-test raised (a bus error: `HalError`)."""
+        with self._lock:
+            t_ns = self._now_ns()
+            try:
+                result = self._self_test_locked()
+            except HalError as exc:
+                failed = SelfTestResult(ok=False, details={}, reason=str(exc))
+                self.last_self_test, self.last_self_test_t_ns = failed, t_ns
+                raise
+            self.last_self_test, self.last_self_test_t_ns = result, t_ns
+            return result
+
+    def _self_test_locked(self) -> SelfTestResult:
         self._require_bus()
         self._select_bank(0)
         saved_regs = (
@@ -1098,15 +1131,17 @@ class Icm42688Imu:
         return acc / ST_SAMPLES
 
     def close(self) -> None:
-        """Sensors off (best effort) and the bus closed; a second call does nothing."""
-        if self._bus is None:
-            return
-        try:
-            self._select_bank(0)
-            self._bus.write_byte_data(self._addr, PWR_MGMT0, 0)
-        except (OSError, HalError) as exc:
-            log.debug("ICM-42688-P at %s: could not power down on close: %s", self._where, exc)
-        self._close_bus()
+        """Sensors off (best effort) and the bus closed; a second call does nothing. Waits for
+        a read or self-test in another thread to finish."""
+        with self._lock:
+            if self._bus is None:
+                return
+            try:
+                self._select_bank(0)
+                self._bus.write_byte_data(self._addr, PWR_MGMT0, 0)
+            except (OSError, HalError) as exc:
+                log.debug("ICM-42688-P at %s: could not power down on close: %s", self._where, exc)
+            self._close_bus()
 
     def _close_bus(self) -> None:
         bus, self._bus = self._bus, None
@@ -1138,8 +1173,10 @@ def judge_self_test(
     g_lsb_per_dps = 32768.0 / ST_GYRO_FS_DPS
     a_lsb_per_g = 32768.0 / ST_ACCEL_FS_G
     details: dict[str, float] = {}
+    limits: dict[str, tuple[float | None, float | None]] = {}
     problems: list[str] = []
     for i, ax in enumerate("xyz"):
+        limits[f"gyro_{ax}_offset_dps"] = (-ST_GYRO_MAX_OFFSET_DPS, ST_GYRO_MAX_OFFSET_DPS)
         resp = abs(float(gyro_on_lsb[i] - gyro_off_lsb[i]))
         otp = st_otp_lsb(int(gyro_codes[i]), GYRO_FS_SEL[ST_GYRO_FS_DPS])
         off_dps = float(gyro_off_lsb[i]) / g_lsb_per_dps
@@ -1149,16 +1186,19 @@ def judge_self_test(
         if otp > 0:
             ratio = resp / otp
             details[f"gyro_{ax}_ratio"] = ratio
+            limits[f"gyro_{ax}_ratio"] = (ST_GYRO_MIN_RATIO, None)
             if ratio <= ST_GYRO_MIN_RATIO:
                 problems.append(
                     f"gyro {ax} responds {ratio:.2f} x its factory value (needs > "
                     f"{ST_GYRO_MIN_RATIO}): the gyro is damaged, replace the IMU"
                 )
-        elif resp / g_lsb_per_dps < ST_GYRO_MIN_DPS:
-            problems.append(
-                f"gyro {ax} responds {resp / g_lsb_per_dps:.1f} dps (needs >= "
-                f"{ST_GYRO_MIN_DPS:g} dps without a factory code): replace the IMU"
-            )
+        else:
+            limits[f"gyro_{ax}_response_dps"] = (ST_GYRO_MIN_DPS, None)
+            if resp / g_lsb_per_dps < ST_GYRO_MIN_DPS:
+                problems.append(
+                    f"gyro {ax} responds {resp / g_lsb_per_dps:.1f} dps (needs >= "
+                    f"{ST_GYRO_MIN_DPS:g} dps without a factory code): replace the IMU"
+                )
         if abs(off_dps) > ST_GYRO_MAX_OFFSET_DPS:
             problems.append(
                 f"gyro {ax} reads {off_dps:.1f} dps at rest (limit +-{ST_GYRO_MAX_OFFSET_DPS:g}): "
@@ -1172,12 +1212,14 @@ def judge_self_test(
         if otp > 0:
             ratio = resp / otp
             details[f"accel_{ax}_ratio"] = ratio
+            limits[f"accel_{ax}_ratio"] = (ST_ACCEL_MIN_RATIO, ST_ACCEL_MAX_RATIO)
             if not ST_ACCEL_MIN_RATIO < ratio < ST_ACCEL_MAX_RATIO:
                 problems.append(
                     f"accelerometer {ax} responds {ratio:.2f} x its factory value (needs "
                     f"{ST_ACCEL_MIN_RATIO}..{ST_ACCEL_MAX_RATIO}): replace the IMU"
                 )
         else:
+            limits[f"accel_{ax}_response_g"] = (ST_ACCEL_MIN_MG / 1e3, ST_ACCEL_MAX_MG / 1e3)
             mg = 1000.0 * resp / a_lsb_per_g
             if not ST_ACCEL_MIN_MG <= mg <= ST_ACCEL_MAX_MG:
                 problems.append(
@@ -1185,8 +1227,8 @@ def judge_self_test(
                     f"{ST_ACCEL_MAX_MG:g} mg without a factory code): replace the IMU"
                 )
     if problems:
-        return SelfTestResult(ok=False, details=details, reason="; ".join(problems))
-    return SelfTestResult(ok=True, details=details)
+        return SelfTestResult(ok=False, details=details, reason="; ".join(problems), limits=limits)
+    return SelfTestResult(ok=True, details=details, limits=limits)
 
 
 def open_icm42688(
