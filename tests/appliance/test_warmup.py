@@ -91,3 +91,24 @@ def test_start_up_thread_reports_progress_then_done_and_never_raises() -> None:
     assert runner.began and startup.done
     assert events[0] == WarmUpProgress(2, 2, "ready")  # progress coalesced to the newest
     assert events[-1] == WarmUpDone("RuntimeError: LLVM ran out of memory")
+
+
+def test_a_failed_imu_self_test_at_start_degrades_health_but_does_not_stop_the_service() -> None:
+    from horizon_nav.appliance.hal.base import HalError, SelfTestResult
+    from horizon_nav.commands.device import imu_self_test_at_start
+
+    class BadImu:
+        name = "bad"
+
+        def self_test(self) -> SelfTestResult:
+            return SelfTestResult(False, {"gyro_x_ratio": 0.1}, reason="gyro x response 0.1")
+
+    class NackImu:
+        name = "nack"
+
+        def self_test(self) -> SelfTestResult:
+            raise HalError("I2C NACK at 0x68")
+
+    assert imu_self_test_at_start(BadImu()).reason == "gyro x response 0.1"
+    r = imu_self_test_at_start(NackImu())
+    assert not r.ok and r.reason is not None and "NACK" in r.reason

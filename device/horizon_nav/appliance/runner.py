@@ -189,6 +189,7 @@ class CaptureRunner:
         self._horizon_el: F64 | None = None  # the slew guidance's horizon (warm_up)
         self.camera_health = CameraHealth()
         self.internal_errors = 0  # exceptions caught at the supervision boundary
+        self.imu_self_test: Any = None  # the SelfTestResult at service start (None: not run)
         self._advice_cache: dict[tuple[float, float, int], tuple[float, float] | None] = {}
         # (device clock when read, fix): the window is chosen on the device's clock, so a
         # device clock that disagrees with GNSS time (no RTC, no network) still finds the fixes.

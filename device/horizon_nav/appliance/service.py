@@ -256,6 +256,10 @@ def _imu_status(runner: CaptureRunner) -> tuple[int, str]:
     if rec.read_errors:
         return pb.DEVICE_STATUS_DEGRADED, (f"{rec.read_errors} reads failed since start "
                                            f"(last: {rec.last_error})")  # fmt: skip
+    test = runner.imu_self_test
+    if test is not None and not test.ok:
+        return pb.DEVICE_STATUS_DEGRADED, (f"self-test at start failed: {test.reason} "
+                                           "(horizon-nav device --self-test)")  # fmt: skip
     return pb.DEVICE_STATUS_OK, ""
 
 

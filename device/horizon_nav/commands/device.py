@@ -119,7 +119,7 @@ def build_service(
 
         devices = Devices(
             camera=factory.open_camera(config),
-            imu=factory.open_imu(config),
+            imu=factory.open_imu(config, self_test=False),  # tested below: degraded, not dead
             clock=SystemClock(),
             button=factory.open_button(config),
             indicator=factory.open_indicator(config),
@@ -140,7 +140,26 @@ def build_service(
     tel = Telemetry(config.zenoh, config.device.id) if telemetry else None
     pub = TelemetryPublisher(tel, config.device.id, devices.clock, terrain.body)
     runner = CaptureRunner(devices, setup, store, publish=pub)
+    runner.imu_self_test = imu_self_test_at_start(devices.imu)
     return Service(runner, tel, pub, config, sim_device)
+
+
+def imu_self_test_at_start(imu: Any) -> Any:
+    """The IMU's self-test when the service starts. A failure does not stop the service (a
+    restart loop would leave the user nothing on screen): it is logged and Health reports
+    the IMU degraded with the reason, and presses go on (a dead IMU then fails them)."""
+    name = getattr(imu, "name", type(imu).__name__)
+    try:
+        result = imu.self_test()
+    except Exception as exc:  # a bus error during the test is a failed test
+        from horizon_nav.appliance.hal.base import SelfTestResult
+
+        result = SelfTestResult(False, {}, reason=f"{type(exc).__name__}: {exc}")
+    if not result.ok:
+        log.warning("IMU %s: the self-test at start failed: %s; keep the device still and "
+                    "restart, or run `horizon-nav device --self-test`", name,
+                    result.reason)  # fmt: skip
+    return result
 
 
 def run(config: DeviceConfig, *, sim: bool) -> int:
