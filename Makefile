@@ -75,7 +75,7 @@ lint: setup ## ruff (style, imports, the core layer's banned imports)
 	$(RUN) ruff check device tests
 	$(RUN) ruff format --check device tests
 
-typecheck: setup ## mypy --strict on horizon_nav.core
+typecheck: setup ## mypy --strict on horizon_nav.core, the capture machine, warm-up, health, IMU recorder
 	$(RUN) mypy
 
 pytest: setup ## the test suite (real data from $$HORIZON_NAV_DATA)

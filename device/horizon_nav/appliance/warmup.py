@@ -82,7 +82,7 @@ def _step_table(sim: bool) -> tuple[dict[str, Callable[[], None]], tuple[str, ..
     from horizon_nav.core.kernels import warmup as core_warmup
 
     steps = dict(core_warmup.STEPS)
-    modules = core_warmup.KERNEL_MODULES
+    modules: tuple[str, ...] = core_warmup.KERNEL_MODULES
     if sim:
         from horizon_nav.sim import warmup as sim_warmup
 

@@ -382,6 +382,7 @@ def _slew(
         if state.target_elevation_rad is not None
         else 0.0
     )
+    assert state.target_azimuth_rad is not None  # set on entering SLEW
     d_az = wrap_pi(state.target_azimuth_rad - event.azimuth_rad)
     d_el = horizon_el - event.elevation_rad
     too_fast = event.rate_rad_s > o.max_slew_rate_rad_s

@@ -126,7 +126,7 @@ class _Imu:
         return self.loop.samples_until(self.loop.clock.now_ns())
 
     def self_test(self) -> SelfTestResult:
-        return SelfTestResult(True, {"backend": "replay-loop"})
+        return SelfTestResult(True, {})  # a recording cannot be tested
 
     def close(self) -> None:
         pass
