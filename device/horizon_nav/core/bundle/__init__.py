@@ -11,6 +11,9 @@ from horizon_nav.core.bundle.format import (
 )
 from horizon_nav.core.bundle.io import (
     Bundle,
+    check_bundle_files,
+    partial_dirs,
+    partial_name,
     read_bundle,
     remove_partial,
     write_bundle,
@@ -25,7 +28,10 @@ __all__ = [
     "BundleInfo",
     "Exposure",
     "Prior",
+    "check_bundle_files",
     "check_gnss",
+    "partial_dirs",
+    "partial_name",
     "read_bundle",
     "remove_partial",
     "write_bundle",

@@ -1,7 +1,12 @@
 """Read and write capture bundles (see `format`). Writes go to a temporary directory whose
 files are flushed to the disk (fsync) before it is renamed into place and the parent directory
 is flushed: a full disk, a crash or a power cut at any point leaves either the whole bundle or
-only a ``.<name>.partial`` directory, which the next writer (or `remove_partial`) deletes."""
+only a ``.<name>.partial`` directory (`partial_dirs` finds them; the device's store moves them
+into its quarantine, `remove_partial` deletes them). A write that fails raises `BundleError`
+and leaves nothing behind, not even a bundle it had already renamed into place.
+
+`check_bundle_files` is the cheap check of a complete bundle (its ``bundle.json`` parses and the
+files it names exist); `read_bundle` is the full one."""
 
 from __future__ import annotations
 
@@ -110,11 +115,26 @@ def write_bundle(
         _write_json(tmp / "bundle.json", info.to_json())
         _fsync_dir(tmp)
         os.replace(tmp, path)
-        _fsync_dir(path.parent)
     except OSError as exc:
         shutil.rmtree(tmp, ignore_errors=True)
         raise BundleError(f"cannot write the bundle {path}: {exc}; free space and retry") from exc
+    try:
+        _fsync_dir(path.parent)
+    except OSError as exc:  # the rename may not survive a power cut: withdraw the bundle
+        _withdraw(path, tmp)
+        raise BundleError(f"cannot write the bundle {path}: flushing {path.parent} failed "
+                          f"({exc}); free space and retry") from exc  # fmt: skip
     return path
+
+
+def _withdraw(path: Path, tmp: Path) -> None:
+    """Take a bundle that was renamed into place out again (back to its partial name, then
+    deleted), so that a failed write never leaves a bundle the caller was told is not there."""
+    try:
+        os.replace(path, tmp)
+    except OSError:
+        shutil.rmtree(path, ignore_errors=True)
+    shutil.rmtree(tmp, ignore_errors=True)
 
 
 def write_result(path: Path, result: dict[str, Any]) -> None:
@@ -137,14 +157,40 @@ def _write_json(path: Path, data: dict[str, Any]) -> None:
         raise
 
 
+PARTIAL_SUFFIX = ".partial"
+
+
+def partial_dirs(directory: Path) -> list[Path]:
+    """The ``.<name>.partial`` directories interrupted writes left in ``directory``, sorted."""
+    return sorted(p for p in Path(directory).glob(f".*{PARTIAL_SUFFIX}") if p.is_dir())
+
+
+def partial_name(partial: Path) -> str:
+    """The bundle name an interrupted write was writing: ``.<name>.partial`` -> ``<name>``."""
+    return partial.name.removeprefix(".").removesuffix(PARTIAL_SUFFIX)
+
+
 def remove_partial(directory: Path) -> list[Path]:
     """Delete the ``.*.partial`` directories interrupted writes left in ``directory``."""
-    removed = []
-    for p in sorted(Path(directory).glob(".*.partial")):
-        if p.is_dir():
-            shutil.rmtree(p, ignore_errors=True)
-            removed.append(p)
+    removed = partial_dirs(directory)
+    for p in removed:
+        shutil.rmtree(p, ignore_errors=True)
     return removed
+
+
+def check_bundle_files(path: Path) -> BundleInfo:
+    """The cheap check of a complete bundle directory: ``bundle.json`` parses, and the files it
+    names (images, IMU log) exist and are not empty; their contents are not decoded
+    (`read_bundle` does that). A `BundleError` naming the first problem."""
+    path = Path(path)
+    info = BundleInfo.from_json(_read_json(path / "bundle.json"), source=str(path / "bundle.json"))
+    for name in (info.star.file, info.horizon.file, info.imu_file):
+        f = path / name
+        if not f.is_file():
+            raise BundleError(f"{f}: named by bundle.json but missing")
+        if f.stat().st_size == 0:
+            raise BundleError(f"{f}: named by bundle.json but empty")
+    return info
 
 
 def _read_json(path: Path) -> Any:
