@@ -4,7 +4,9 @@
 A message that breaks one is a `MalformedMessage` naming the type and the field: a header
 missing or with an invalid device id, array lengths that disagree (``ImuBatch.gyro_rad_s``
 must hold 3 values per ``t_ns``), non-finite numbers where a value is required, a required
-enum left at 0, an ok `Fix` without a position, a `Config` whose hash does not match its text.
+enum left at 0, an ok `Fix` without a position, a `Config` whose hash does not match its text,
+a command's ``request_id`` over `MAX_REQUEST_ID_CHARS` (the device echoes it in every State and
+Fix, so an unbounded one would be repeated in each).
 
 Forward compatibility: unknown fields are kept and unknown (non-zero) enum values accepted,
 so a newer sender's messages still pass.
@@ -23,6 +25,8 @@ from google.protobuf.message import Message
 from horizon_nav.msgs.errors import MalformedMessage
 from horizon_nav.msgs.keys import InvalidKey, validate_device_id
 from horizon_nav.msgs.v1 import messages_pb2 as pb
+
+MAX_REQUEST_ID_CHARS = 256
 
 
 class _Checker:
@@ -284,14 +288,26 @@ def _log(c: _Checker, m: pb.Log) -> None:
     c.known_enum("level", m.level)
 
 
+def _request_id(c: _Checker, request_id: str) -> None:
+    c.require(len(request_id) <= MAX_REQUEST_ID_CHARS,
+              f"request_id of {len(request_id)} characters (at most {MAX_REQUEST_ID_CHARS}: "
+              "choose a short id)")  # fmt: skip
+
+
 def _locate(c: _Checker, m: pb.Locate) -> None:
     c.require(m.request_id != "", "request_id is empty (the sender chooses one)")
+    _request_id(c, m.request_id)
     if m.HasField("azimuth_hint_deg"):
         c.finite("azimuth_hint_deg", m.azimuth_hint_deg, low=0.0, high=360.0)
         c.require(m.azimuth_hint_deg < 360.0, "azimuth_hint_deg must be < 360")
 
 
+def _cancel(c: _Checker, m: pb.Cancel) -> None:
+    _request_id(c, m.request_id)
+
+
 def _set_prior(c: _Checker, m: pb.SetPrior) -> None:
+    _request_id(c, m.request_id)
     c.finite("lat_deg", m.lat_deg, low=-90.0, high=90.0)
     c.finite("lon_deg", m.lon_deg, low=-180.0, high=360.0)
     c.require(m.lon_deg < 360.0, "lon_deg must be < 360")
@@ -309,5 +325,6 @@ _CHECKS: dict[str, Callable[[_Checker, Any], None]] = {
     "horizon_nav.v1.Config": _config,
     "horizon_nav.v1.Log": _log,
     "horizon_nav.v1.Locate": _locate,
+    "horizon_nav.v1.Cancel": _cancel,
     "horizon_nav.v1.SetPrior": _set_prior,
 }

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import datetime as dt
 import logging
+import math
 import threading
 from collections import deque
 from collections.abc import Callable, Iterable
@@ -156,10 +157,8 @@ class NmeaParser:
         if star >= 0:
             given = body[star + 1 :].strip()
             body = body[:star]
-            try:
-                checksum = int(given, 16) if len(given) == 2 else -1
-            except ValueError:
-                checksum = -1
+            hex_ok = len(given) == 2 and all(c in "0123456789abcdefABCDEF" for c in given)
+            checksum = int(given, 16) if hex_ok else -1  # not "+F", "-1", "0x"
             if checksum < 0:
                 self.counts.malformed += 1
                 return None
@@ -242,17 +241,33 @@ def parse_date_days(ddmmyy: str) -> int:
         raise NmeaFieldError(f"date {ddmmyy!r}") from exc
 
 
-def _float(text: str, what: str) -> float:
+# What a GGA value can be on or near the Earth (and what a bundle's gnss.json accepts,
+# `core.bundle.check_gnss`): a fix outside these is a garbled sentence, not a position.
+MAX_ABS_HEIGHT_M = 1e5
+MAX_HDOP = 1e4
+
+
+def _float(text: str, what: str, *, low: float = -math.inf, high: float = math.inf) -> float:
+    """A decimal field; NaN, inf and values outside [low, high] are errors (float() alone
+    would take "nan", "inf", "1e999", " 1" and "1_0")."""
+    if not text or not all(c in "0123456789+-.eE" for c in text):
+        raise NmeaFieldError(f"{what} {text!r}")
     try:
-        return float(text)
+        value = float(text)
     except ValueError as exc:
         raise NmeaFieldError(f"{what} {text!r}") from exc
+    if not low <= value <= high:  # also refuses inf (1e999)
+        raise NmeaFieldError(f"{what} {text!r} outside {low:g}..{high:g}")
+    return value
 
 
-def _int(text: str, what: str) -> int:
+def _int(text: str, what: str, *, high: int | None = None) -> int:
     if not text.isdigit():
         raise NmeaFieldError(f"{what} {text!r}")
-    return int(text)
+    value = int(text)
+    if high is not None and value > high:
+        raise NmeaFieldError(f"{what} {text!r} above {high}")
+    return value
 
 
 @dataclass(frozen=True)
@@ -276,9 +291,9 @@ def parse_gga(fields: tuple[str, ...]) -> Gga:
     if len(fields) < 12:
         raise NmeaFieldError(f"GGA has {len(fields)} fields, at least 12 expected")
     tod = parse_time_of_day_ns(fields[0])
-    quality = _int(fields[5], "fix quality") if fields[5] else 0
-    satellites = _int(fields[6], "satellites") if fields[6] else 0
-    hdop = _float(fields[7], "HDOP") if fields[7] else float("nan")
+    quality = _int(fields[5], "fix quality", high=99) if fields[5] else 0
+    satellites = _int(fields[6], "satellites", high=999) if fields[6] else 0
+    hdop = _float(fields[7], "HDOP", low=0.0, high=MAX_HDOP) if fields[7] else float("nan")
     if not fields[1] or not fields[3]:
         return Gga(tod, None, None, quality, satellites, hdop, None, None)
     lat = parse_angle_deg(fields[1], fields[2], degree_digits=2)
@@ -287,12 +302,14 @@ def parse_gga(fields: tuple[str, ...]) -> Gga:
     if fields[8]:
         if fields[9] not in ("M", ""):
             raise NmeaFieldError(f"altitude unit {fields[9]!r}")
-        alt = _float(fields[8], "altitude")
+        alt = _float(fields[8], "altitude", low=-MAX_ABS_HEIGHT_M, high=MAX_ABS_HEIGHT_M)
     sep = None
     if fields[10]:
         if fields[11] not in ("M", ""):
             raise NmeaFieldError(f"separation unit {fields[11]!r}")
-        sep = _float(fields[10], "geoid separation")
+        sep = _float(fields[10], "geoid separation", low=-1000.0, high=1000.0)
+    if alt is not None and not abs(alt + (sep or 0.0)) <= MAX_ABS_HEIGHT_M:
+        raise NmeaFieldError(f"height above the ellipsoid {alt + (sep or 0.0):g} m")
     return Gga(tod, lat, lon, quality, satellites, hdop, alt, sep)
 
 

@@ -126,12 +126,12 @@ class BundleInfo:
         if not isinstance(d, dict):
             raise BundleError(f"{source}: not a JSON object")
         if d.get("format") != FORMAT:
-            raise BundleError(f"{source}: not a capture bundle (format {d.get('format')!r})")
+            raise BundleError(f"{source}: not a capture bundle (format {_short(d.get('format'))})")
         v = d.get("version")
-        if not isinstance(v, int) or v > VERSION or v < 1:
+        if isinstance(v, bool) or not isinstance(v, int) or v > VERSION or v < 1:
             raise BundleError(
-                f"{source}: bundle format version {v!r}; this software reads up to {VERSION}: "
-                "update horizon-nav"
+                f"{source}: bundle format version {_short(v)}; this software reads up to "
+                f"{VERSION}: update horizon-nav"
             )
         try:
             R = np.asarray(d["R_imu_from_cam"], dtype=np.float64)
@@ -148,33 +148,59 @@ class BundleInfo:
                 R_imu_from_cam=R,
                 star=_exposure(d["star"], "star", source),
                 horizon=_exposure(d["horizon"], "horizon", source),
-                imu_file=str(d["imu"]["file"]),
+                imu_file=_file_name(d["imu"], "imu", source),
                 imu_sensor=str(d["imu"].get("sensor", "unknown")),
-                prior=Prior(
-                    lat_deg=float(p["lat_deg"]),
-                    lon_deg=float(p["lon_deg"]),
-                    height_m=None if p.get("height_m") is None else float(p["height_m"]),
-                    sigma_horizontal_m=float(p["sigma_horizontal_m"]),
-                ),
+                prior=_prior(p, source),
                 config=dict(d.get("config", {})),
                 attitude_source=_attitude_source(d.get("attitude", {}), source),
             )
-        except (KeyError, TypeError, ValueError) as exc:
+        # OverflowError: an integer too large for a float (JSON numbers have no limit)
+        except (KeyError, TypeError, ValueError, OverflowError) as exc:
             if isinstance(exc, BundleError):
                 raise
-            raise BundleError(f"{source}: missing or malformed field: {exc!r}") from exc
+            raise BundleError(f"{source}: missing or malformed field: "
+                             f"{_short(exc, 200)}") from exc  # fmt: skip
+
+
+def _prior(p: Any, source: str) -> Prior:
+    prior = Prior(
+        lat_deg=float(p["lat_deg"]),
+        lon_deg=float(p["lon_deg"]),
+        height_m=None if p.get("height_m") is None else float(p["height_m"]),
+        sigma_horizontal_m=float(p["sigma_horizontal_m"]),
+    )
+    ok = (-90.0 <= prior.lat_deg <= 90.0 and math.isfinite(prior.lon_deg)
+          and 0.0 < prior.sigma_horizontal_m < math.inf
+          and (prior.height_m is None or math.isfinite(prior.height_m)))  # fmt: skip
+    if not ok:
+        raise BundleError(
+            f"{source}: prior {prior} is out of range (lat_deg in [-90, 90], lon_deg finite, "
+            "sigma_horizontal_m > 0 and finite, height_m finite or null); correct the prior "
+            "in bundle.json or locate with --prior"
+        )
+    return prior
+
+
+def _file_name(d: Any, name: str, source: str) -> str:
+    """``d["file"]``: a plain file name inside the bundle directory."""
+    v = d["file"]
+    if (not isinstance(v, str) or v in ("", ".", "..") or any(c in v for c in "/\\\0")
+            or len(v) > 255):  # fmt: skip
+        raise BundleError(f"{source}: {name}.file must be a file name inside the bundle "
+                          f"directory, got {_short(v)}")  # fmt: skip
+    return v
 
 
 def _attitude_source(d: Any, source: str) -> str:
     v = d.get("source", "stars") if isinstance(d, dict) else None
     if v not in ("stars", "sun"):
-        raise BundleError(f"{source}: attitude.source must be 'stars' or 'sun', got {v!r}")
+        raise BundleError(f"{source}: attitude.source must be 'stars' or 'sun', got {_short(v)}")
     return str(v)
 
 
 def _body(v: Any, source: str) -> str:
     if v not in ("moon", "earth"):
-        raise BundleError(f"{source}: body must be 'moon' or 'earth', got {v!r}")
+        raise BundleError(f"{source}: body must be 'moon' or 'earth', got {_short(v)}")
     return str(v)
 
 
@@ -183,9 +209,12 @@ def _exposure_json(e: Exposure) -> dict[str, Any]:
 
 
 def _exposure(d: Any, name: str, source: str) -> Exposure:
-    e = Exposure(str(d["file"]), int(d["t_ns"]), float(d["exposure_s"]), float(d.get("gain", 1)))
-    if not e.exposure_s > 0:
-        raise BundleError(f"{source}: {name}.exposure_s must be > 0, got {e.exposure_s}")
+    e = Exposure(_file_name(d, name, source), int(d["t_ns"]), float(d["exposure_s"]),
+                 float(d.get("gain", 1)))  # fmt: skip
+    if not 0 < e.exposure_s < math.inf:
+        raise BundleError(f"{source}: {name}.exposure_s must be > 0 and finite, got {e.exposure_s}")
+    if not 0 <= e.gain < math.inf:
+        raise BundleError(f"{source}: {name}.gain must be >= 0 and finite, got {e.gain}")
     return e
 
 
@@ -199,7 +228,8 @@ def check_gnss(d: Any, *, source: str) -> dict[str, Any]:
         raise BundleError(f"{source}: not a JSON object")
     receiver = d.get("receiver")
     if not isinstance(receiver, str) or not receiver:
-        raise BundleError(f"{source}: 'receiver' must be a non-empty string, got {receiver!r}")
+        raise BundleError(f"{source}: 'receiver' must be a non-empty string, "
+                          f"got {_short(receiver)}")  # fmt: skip
     fixes = d.get("fixes")
     if not isinstance(fixes, list):
         raise BundleError(f"{source}: 'fixes' must be a list, got {type(fixes).__name__}")
@@ -227,16 +257,30 @@ def check_gnss(d: Any, *, source: str) -> dict[str, Any]:
 
 def _int_field(v: Any, where: str, name: str) -> int:
     # JSON has one number type: an integral float (1.0) is accepted, a bool or 1.5 is not.
-    if (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)
-            or v != int(v)):  # fmt: skip
-        raise BundleError(f"{where}: {name} must be an integer, got {v!r}")
+    # (an int is checked as it is: math.isfinite(10**400) would overflow)
+    if (isinstance(v, bool) or not isinstance(v, (int, float))
+            or (isinstance(v, float) and (not math.isfinite(v) or v != int(v)))):  # fmt: skip
+        raise BundleError(f"{where}: {name} must be an integer, got {_short(v)}")
+    if not -(2**63) <= v < 2**63:
+        raise BundleError(f"{where}: {name} must be an integer within 64 bits, got {_short(v)}")
     return int(v)
 
 
 def _float_field(v: Any, where: str, name: str, lo: float, hi: float) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not lo <= float(v) <= hi:
-        raise BundleError(f"{where}: {name} must be a number within {lo:g}..{hi:g}, got {v!r}")
+    # Compared before float(): an integer beyond a float's range (10**400) is out of range too.
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not lo <= v <= hi:
+        raise BundleError(f"{where}: {name} must be a number within {lo:g}..{hi:g}, "
+                          f"got {_short(v)}")  # fmt: skip
     return float(v)
+
+
+def _short(v: Any, limit: int = 80) -> str:
+    """``repr(v)``, cut to ``limit`` characters (a garbage field can be megabytes long)."""
+    try:
+        r = repr(v)
+    except ValueError:  # an int of more than sys.get_int_max_str_digits() digits
+        return f"an integer of about {int(v.bit_length() * 0.30103)} digits"
+    return r if len(r) <= limit else f"{r[: limit - 20]}... ({len(r)} characters)"
 
 
 def _hdop(v: Any, where: str) -> float | None:

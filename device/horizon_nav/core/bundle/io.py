@@ -62,16 +62,39 @@ def _write_png16(path: Path, image: U16) -> None:
     _write_durable(path, encoded.tobytes())
 
 
-def _read_png16(path: Path) -> U16:
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def _read_png16(path: Path, *, width_px: int, height_px: int) -> U16:
+    """The 16-bit grey image in ``path``, of the camera model's size. The header is checked
+    before decoding, so a damaged one cannot make the decoder allocate a huge image."""
     import cv2
 
     if not path.is_file():
         raise BundleError(f"{path}: missing")
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise BundleError(f"{path}: cannot be read ({exc})") from exc
+    unreadable = f"{path}: not a readable PNG (corrupt or truncated"
+    # signature, then the IHDR chunk: length 13, b"IHDR", width, height, bit depth, colour type
+    if len(data) < 26 or data[:8] != _PNG_SIGNATURE or data[8:16] != b"\x00\x00\x00\x0dIHDR":
+        raise BundleError(f"{unreadable}: no PNG header); copy the bundle again")
+    width, height = int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+    if (width, height) != (width_px, height_px):
+        raise BundleError(
+            f"{path}: the image is {width} x {height} px but the camera model in bundle.json "
+            f"is {width_px} x {height_px}"
+        )
+    if (data[24], data[25]) != (16, 0):
+        raise BundleError(f"{path}: expected a 16-bit grey PNG, got bit depth {data[24]} and "
+                          f"colour type {data[25]}")  # fmt: skip
+    img = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
     if img is None:
-        raise BundleError(f"{path}: not a readable PNG (corrupt or truncated)")
-    if img.dtype != np.uint16 or img.ndim != 2:
-        raise BundleError(f"{path}: expected a 16-bit grey PNG, got {img.dtype} {img.shape}")
+        raise BundleError(f"{unreadable}); copy the bundle again")
+    if img.dtype != np.uint16 or img.shape != (height_px, width_px):
+        raise BundleError(f"{path}: expected a 16-bit grey PNG of {width_px} x {height_px} px, "
+                          f"got {img.dtype} {img.shape}")  # fmt: skip
     out: U16 = np.asarray(img, dtype=np.uint16)
     return out
 
@@ -152,30 +175,38 @@ def _read_json(path: Path) -> Any:
         return json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise BundleError(f"{path}: missing") from None
-    except (OSError, json.JSONDecodeError) as exc:
-        raise BundleError(f"{path}: not valid JSON ({exc})") from exc
+    # ValueError: not UTF-8 text, or an integer of more than 4300 digits; RecursionError:
+    # arrays or objects nested thousands deep
+    except (OSError, ValueError, RecursionError) as exc:
+        raise BundleError(f"{path}: not valid JSON ({str(exc)[:200]})") from exc
+
+
+def _read_object(path: Path) -> dict[str, Any] | None:
+    """An optional JSON object file (truth.json, result.json): None when absent."""
+    if not path.exists():
+        return None
+    d = _read_json(path)
+    if not isinstance(d, dict):
+        raise BundleError(f"{path}: not a JSON object (got a {type(d).__name__})")
+    return d
 
 
 def read_bundle(path: Path) -> Bundle:
-    """Read and check a bundle directory."""
+    """Read and check a bundle directory: any missing or malformed file is a `BundleError`
+    naming it."""
     path = Path(path)
     if not path.is_dir():
         raise BundleError(f"{path}: not a bundle directory")
     info = BundleInfo.from_json(_read_json(path / "bundle.json"), source=str(path / "bundle.json"))
-    star = _read_png16(path / info.star.file)
-    horizon = _read_png16(path / info.horizon.file)
-    for name, img in (("star", star), ("horizon", horizon)):
-        if img.shape != (info.camera.height_px, info.camera.width_px):
-            raise BundleError(
-                f"{path}: {name} image is {img.shape[1]} x {img.shape[0]} px but the camera "
-                f"model is {info.camera.width_px} x {info.camera.height_px}"
-            )
+    size = {"width_px": info.camera.width_px, "height_px": info.camera.height_px}
+    star = _read_png16(path / info.star.file, **size)
+    horizon = _read_png16(path / info.horizon.file, **size)
     try:
         imu = read_imu_csv(path / info.imu_file)
     except ValueError as exc:
         raise BundleError(f"{path / info.imu_file}: {exc}") from exc
-    truth = _read_json(path / "truth.json") if (path / "truth.json").exists() else None
-    result = _read_json(path / "result.json") if (path / "result.json").exists() else None
+    truth = _read_object(path / "truth.json")
+    result = _read_object(path / "result.json")
     gnss_path = path / "gnss.json"
     gnss = check_gnss(_read_json(gnss_path), source=str(gnss_path)) if gnss_path.exists() else None
     return Bundle(path, info, star, horizon, imu, truth, result, gnss)

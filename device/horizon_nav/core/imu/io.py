@@ -54,6 +54,10 @@ def read_imu_csv(path: Path, *, t0_ns: int = 0) -> ImuSamples:
             rows = list(csv.reader(f))
     except OSError as exc:
         raise ImuDataError(f"cannot read {path}: {exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise ImuDataError(f"{path}: not UTF-8 text ({exc}); is it a CSV file?") from exc
+    except csv.Error as exc:  # a field over csv.field_size_limit() (128 KiB), ...
+        raise ImuDataError(f"{path}: not a readable CSV file ({exc})") from exc
     if len(rows) < 3:
         raise ImuDataError(f"{path}: a header and at least 2 samples are needed")
     header = rows[0]
@@ -74,7 +78,11 @@ def read_imu_csv(path: Path, *, t0_ns: int = 0) -> ImuSamples:
             t = t0_ns + np.round(np.array([float(r[ti]) for r in body]) * tscale).astype(np.int64)
         vals = np.array([[float(r[i]) * s for i, s in cols] for r in body], dtype=np.float64)
     except (ValueError, IndexError) as exc:
-        raise ImuDataError(f"{path}: malformed row ({exc}); every row needs every column") from exc
+        raise ImuDataError(f"{path}: malformed row ({str(exc)[:200]}); every row needs every "
+                           "column") from exc  # fmt: skip
+    except OverflowError as exc:  # a time beyond int64 nanoseconds
+        raise ImuDataError(f"{path}: a time is out of range ({exc}); t_ns must fit in 64 bits "
+                           "(UTC ns)") from exc  # fmt: skip
     return ImuSamples.from_arrays(t, vals[:, :3], vals[:, 3:])
 
 
