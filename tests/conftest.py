@@ -92,3 +92,15 @@ def gld100_site(gld100_path: Path):  # type: ignore[no-untyped-def]
 
     terrain = load_site_terrain([gld100_path], lat_deg=25.5, lon_deg=30.5, radius_m=60_000)
     return terrain, observer_above_ground(terrain, math.radians(25.5), math.radians(30.5))
+
+
+@pytest.fixture(scope="session")
+def recorded_press(gld100_site, star_cache_dir: Path,
+                   tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped-def]  # fmt: skip
+    """One press rendered on simulated hardware over GLD100 (256 px camera): its bundle and
+    the runner's set-up, for the replayed-hardware tests (soak, router restart)."""
+    from horizon_nav.batch.soak import record_press
+
+    terrain, _obs = gld100_site
+    return record_press(terrain, lat_deg=25.5, lon_deg=30.5, cache_dir=star_cache_dir,
+                        out_dir=tmp_path_factory.mktemp("recorded"), camera_px=256, seed=0)  # fmt: skip

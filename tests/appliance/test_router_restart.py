@@ -17,7 +17,7 @@ from horizon_nav.appliance.capture.model import Press
 from horizon_nav.appliance.config import ZenohSection
 from horizon_nav.appliance.service import TelemetryPublisher
 from horizon_nav.appliance.telemetry import Telemetry, zenoh_config
-from horizon_nav.batch.soak import SoakOptions, _replay_runner, record_press
+from horizon_nav.batch.soak import SoakOptions, _replay_runner
 from horizon_nav.msgs.encoding import decode_sample
 
 
@@ -47,7 +47,8 @@ def _catch_up(endpoint: str, deadline_s: float = 15.0) -> dict[str, object]:
                 if reply.ok is not None:
                     key = str(reply.ok.key_expr)
                     got[key.split("/", 2)[2]] = decode_sample(
-                        key, reply.ok.payload.to_bytes(), reply.ok.encoding)
+                        key, reply.ok.payload.to_bytes(), reply.ok.encoding
+                    )
             time.sleep(0.2)
     finally:
         ground.close()
@@ -56,11 +57,9 @@ def _catch_up(endpoint: str, deadline_s: float = 15.0) -> dict[str, object]:
 
 @pytest.mark.slow
 def test_a_router_restart_mid_press_loses_neither_the_capture_nor_the_telemetry(
-    gld100_site, star_cache_dir: Path, tmp_path: Path
+    recorded_press, tmp_path: Path
 ) -> None:  # type: ignore[no-untyped-def]
-    terrain, _obs = gld100_site
-    bundle, setup = record_press(terrain, lat_deg=25.5, lon_deg=30.5, cache_dir=star_cache_dir,
-                                 out_dir=tmp_path, camera_px=256, seed=0)  # fmt: skip
+    bundle, setup = recorded_press
     endpoint = f"tcp/127.0.0.1:{_port()}"
     router = _router(endpoint)
     runner, loop, _none = _replay_runner(bundle, setup, tmp_path,
@@ -72,19 +71,22 @@ def test_a_router_restart_mid_press_loses_neither_the_capture_nor_the_telemetry(
         loop.rewind()
         runner.poll([Press()])
         killed = restarted = False
+        turns_since_kill = 0
         for _ in range(20_000):
             if runner.state.phase in (Phase.FIX, Phase.FAILED):
                 break
             if runner.state.phase is Phase.SLEW and not killed:
-                router.close()  # the router dies mid-press
+                router.close()  # the router dies mid-press: guidance goes nowhere
                 killed = True
-            if killed and not restarted and runner.state.phase is Phase.SOLVE:
+            turns_since_kill += killed
+            if killed and not restarted and turns_since_kill == 25:  # half a second later
                 router = _router(endpoint)  # ... and comes back before the fix goes out
                 restarted = True
                 time.sleep(1.5)  # the device's connect retry (0.2-1 s) finds it
             loop.clock.advance(0.02)
             runner.poll()
-        assert killed and restarted
+        assert killed and restarted, runner.state.message
+        assert any(s.phase is Phase.SLEW for s in runner.record.states)
         assert runner.state.phase is Phase.FIX, runner.state.message
         assert runner.record.bundle is not None and Path(runner.record.bundle).is_dir()
         seen = _catch_up(endpoint)

@@ -7,16 +7,14 @@ from pathlib import Path
 
 import pytest
 
-from horizon_nav.batch.soak import SoakOptions, record_press, soak
+from horizon_nav.batch.soak import SoakOptions, soak
 
 
 @pytest.mark.slow
 def test_fifty_presses_in_one_process_lose_nothing_and_leak_nothing(
-    gld100_site, star_cache_dir: Path, tmp_path: Path
+    recorded_press, tmp_path: Path
 ) -> None:  # type: ignore[no-untyped-def]
-    terrain, _obs = gld100_site
-    bundle, setup = record_press(terrain, lat_deg=25.5, lon_deg=30.5, cache_dir=star_cache_dir,
-                                 out_dir=tmp_path, camera_px=256, seed=0)  # fmt: skip
+    bundle, setup = recorded_press
     report = soak(bundle, setup, tmp_path, SoakOptions(presses=50, baseline_presses=10))
     assert report.problems(max_rss_growth_mb=20.0) == [], report.to_json()
     assert report.fixes == 50 and report.stored == 50, report.to_json()

@@ -311,6 +311,9 @@ def serve(
     imu_fwd = ImuForwarder(runner.recorder, runner.setup.imu_sensor)
     logs = LogForwarder()
     logs.install()
+    store = getattr(runner, "store", None)
+    if store is not None and store.quarantined:  # an interrupted write at the last power-off
+        log.warning("%s", store.quarantine_summary())  # also on Zenoh (log stream)
     try:
         while not stop.is_set():
             notifier.watchdog()
