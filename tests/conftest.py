@@ -102,5 +102,6 @@ def recorded_press(gld100_site, star_cache_dir: Path,
     from horizon_nav.batch.soak import record_press
 
     terrain, _obs = gld100_site
+    out = tmp_path_factory.mktemp("recorded")
     return record_press(terrain, lat_deg=25.5, lon_deg=30.5, cache_dir=star_cache_dir,
-                        out_dir=tmp_path_factory.mktemp("recorded"), camera_px=256, seed=0)  # fmt: skip
+                        out_dir=out, camera_px=256, seed=0)  # fmt: skip
