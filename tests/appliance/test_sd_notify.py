@@ -115,13 +115,7 @@ def test_serve_says_ready_pings_the_watchdog_and_says_stopping(
                              setup=SimpleNamespace(imu_sensor="sim"))  # fmt: skip
     pub = TelemetryPublisher(None, "hn-0001", SimpleNamespace(now_ns=lambda: 0), "moon")
     serve(runner, pub, None, DeviceConfig(), stop, warm_up=False)  # type: ignore[arg-type]
-    sock.setblocking(False)
-    got = []
-    while True:
-        try:
-            got.append(_read(sock))
-        except BlockingIOError:
-            break
+    got = _drain(sock)
     assert got[0] == "READY=1\nSTATUS=serving hn-0001"
     assert got[-1] == "STOPPING=1"
     assert got[1] == "WATCHDOG=1" and got.count("WATCHDOG=1") >= 3
@@ -173,13 +167,18 @@ def test_the_loop_survives_an_exception_and_says_ready_only_after_the_warm_up(
 
     pub = TelemetryPublisher(None, "hn-0001", SimpleNamespace(now_ns=lambda: 0), "moon")
     serve(Runner(), pub, None, DeviceConfig(), stop)  # type: ignore[arg-type]
+    got = _drain(sock)
+    assert failed == ["the device loop: a bug in the loop"] and len(polls) >= 40
+    ready = next(i for i, g in enumerate(got) if g.startswith("READY=1"))
+    assert any(g.startswith("STATUS=warming up 1/2") for g in got[:ready]), got
+
+
+def _drain(sock: socket.socket) -> list[str]:
+    """Every notification the listener holds now."""
     sock.setblocking(False)
     got = []
     while True:
         try:
             got.append(_read(sock))
         except BlockingIOError:
-            break
-    assert failed == ["the device loop: a bug in the loop"] and len(polls) >= 40
-    ready = next(i for i, g in enumerate(got) if g.startswith("READY=1"))
-    assert any(g.startswith("STATUS=warming up 1/2") for g in got[:ready]), got
+            return got

@@ -24,6 +24,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from horizon_nav.core.bundle.io import fsync_dir
+
 log = logging.getLogger(__name__)
 
 QUARANTINE_DIR = "quarantine"
@@ -98,7 +100,7 @@ class Quarantine:
         """fsync the store root and the quarantine directory (after moves)."""
         for d in (self.store_root, self.dir):
             if d.is_dir():
-                _fsync_dir(d)
+                fsync_dir(d)
 
     def _free_name(self, base: str) -> Path:
         dest, n = self.dir / base, 1
@@ -164,11 +166,3 @@ def _write_record(path: Path, data: dict[str, Any]) -> None:
     except OSError:
         tmp.unlink(missing_ok=True)
         raise
-
-
-def _fsync_dir(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)

@@ -47,7 +47,8 @@ def _write_durable(path: Path, data: bytes) -> None:
         os.fsync(f.fileno())
 
 
-def _fsync_dir(path: Path) -> None:
+def fsync_dir(path: Path) -> None:
+    """Make a directory's entries (a rename into it, a new file) durable."""
     fd = os.open(path, os.O_RDONLY)
     try:
         os.fsync(fd)
@@ -136,13 +137,13 @@ def write_bundle(
         if gnss is not None:
             _write_json(tmp / "gnss.json", gnss)
         _write_json(tmp / "bundle.json", info.to_json())
-        _fsync_dir(tmp)
+        fsync_dir(tmp)
         os.replace(tmp, path)
     except OSError as exc:
         shutil.rmtree(tmp, ignore_errors=True)
         raise BundleError(f"cannot write the bundle {path}: {exc}; free space and retry") from exc
     try:
-        _fsync_dir(path.parent)
+        fsync_dir(path.parent)
     except OSError as exc:  # the rename may not survive a power cut: withdraw the bundle
         _withdraw(path, tmp)
         raise BundleError(f"cannot write the bundle {path}: flushing {path.parent} failed "
