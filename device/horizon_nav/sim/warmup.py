@@ -20,7 +20,9 @@ from horizon_nav.sim.render_horizon import HorizonRenderOptions, render_horizon
 
 
 def warm_renderer() -> None:
-    """A 32 x 24 px render of the warm-up cone, lit, with shadows, antialiasing and the PSF."""
+    """A 32 x 24 px render of the warm-up cone, lit, with shadows, antialiasing and the PSF.
+    Without ``skip_sky`` (same kernels, an empty horizon table): the sweep it would call is
+    compiled by its own step, in another process, not twice."""
     terrain = _cone_terrain(MOON)
     obs = observer_above_ground(terrain, math.radians(10.0), math.radians(20.02))
     camera = CameraModel.from_fov(width_px=32, height_px=24, hfov_rad=math.radians(30.0))
@@ -30,7 +32,8 @@ def warm_renderer() -> None:
         render_horizon(terrain, camera=camera, p_cam_body=obs.p_body,
                        R_cam_from_body=R_cam_from_body,
                        sun_dir_body=obs.R_enu_from_body.T @ sun_enu,
-                       rng=np.random.default_rng(0), options=HorizonRenderOptions(sky=sky),
+                       rng=np.random.default_rng(0),
+                       options=HorizonRenderOptions(sky=sky, skip_sky=False),
                        stars_px_e=np.array([[10.0, 3.0, 500.0]]))  # fmt: skip
 
 
