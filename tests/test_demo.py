@@ -51,11 +51,12 @@ def test_demo_presses_locates_publishes_and_plots(
     result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert result["ok"] and result["error_horizontal_m"] < 50.0, result  # prior 300 m off
     states = [s["state"] for s in result["states"]]
-    # Start-up first (kernels loaded; the press taken meanwhile is queued), then the press.
+    # Start-up first (kernels loaded from the cache: a press during it would be queued, see
+    # test_capture_machine), then ready, then the press.
     assert states[0] == "warming" and states[-1] == "fix", states
     k = states.index("star_exposure")
     assert set(states[:k]) == {"warming", "idle"} and states[k - 1] == "idle", states
-    assert any("queued" in s["message"] for s in result["states"][:k]), result["states"][:k]
+    assert result["startup_s"] > 0.0
     assert Path(result["bundle"], "result.json").is_file()
     streams = {k.split("/", 2)[2] for k, _ in seen}
     # The watcher may connect after the first publications (the star image): not after these.
