@@ -11,6 +11,7 @@ resident memory after the presses.
 from __future__ import annotations
 
 import math
+import os
 import resource
 import statistics
 import tempfile
@@ -99,7 +100,7 @@ def _first_press_line(rows: list[dict[str, Any]]) -> str:
     first, warm = totals[0], statistics.median(totals[1:])
     return (f"First press after start (the service warmed up: kernels loaded from the cache): "
             f"{first * 1e3:.0f} ms compute against {warm * 1e3:.0f} ms for the later presses "
-            f"({100 * (first / warm - 1):+.0f} %; goal within 20 %).")  # fmt: skip
+            f"({100 * (first / warm - 1):+.0f} %; goal: at most 20 % slower).")  # fmt: skip
 
 
 def _format(
@@ -115,7 +116,8 @@ def _format(
     lines = [
         "## Device on simulated hardware (issue 6)",
         "",
-        f"- machine: {_machine()}; commit {_commit()}",
+        f"- machine: {_machine()}; commit {_commit()}; load average "
+        f"{os.getloadavg()[0]:.1f} at the end (other work on the cores slows every figure)",
         "- made by `make bench-device` (`horizon-nav bench --device`)",
         "",
         f"{len(ok)}/{len(rows)} presses gave a fix (built-in terrain, paper camera 1024 px / 30 "
