@@ -226,3 +226,61 @@ def test_a_straight_near_crest_gives_no_information_along_itself() -> None:
     assert np.sqrt(np.mean(j_north[ok] ** 2)) < 0.01  # px per metre
     # Walking east (towards the crest) does change the horizon, and J predicts it.
     assert np.sqrt(np.mean(j_east[ok] ** 2)) > 0.05
+
+
+def test_a_full_isotropic_attitude_covariance_is_the_scalar_prior(scene) -> None:  # type: ignore[no-untyped-def]
+    """The full (3, 3) prior with sigma^2 I is the scalar path: same fit, same covariance."""
+    from horizon_nav.core.pnp import so3_exp
+
+    terrain, obs, cam, R, uv = scene
+    sigma = math.radians(30.0 / 3600.0)
+    R_off = so3_exp(np.array([sigma, -0.5 * sigma, 0.0])) @ R
+    prior = obs.p_body + R.T @ np.array([150.0, 0.0, -200.0])
+    kw = dict(camera=cam, uv_observed_px=uv, R_cam_from_body=R_off, prior_position_body_m=prior,
+              prior_covariance_body_m2=np.eye(3) * 300.0**2)  # fmt: skip
+    scalar = fit_position(terrain, options=ProfileFitOptions(attitude_sigma_rad=sigma), **kw)  # type: ignore[arg-type]
+    full = fit_position(
+        terrain,
+        options=ProfileFitOptions(attitude_covariance_rad2=np.eye(3) * sigma**2),
+        **kw,  # type: ignore[arg-type]
+    )  # type: ignore[arg-type]
+    assert scalar.ok and full.ok
+    assert np.allclose(full.p_body, scalar.p_body, atol=1e-6)
+    assert full.covariance_horizontal_enu_m2 is not None
+    assert np.allclose(full.covariance_horizontal_enu_m2, scalar.covariance_horizontal_enu_m2,
+                       rtol=1e-6)  # fmt: skip
+    with pytest.raises(ValueError, match="positive definite"):
+        ProfileFitOptions(attitude_covariance_rad2=np.diag([1.0, 1.0, -1.0]))  # type: ignore[arg-type]
+
+
+def test_a_weak_attitude_axis_is_estimated_and_widens_the_reported_covariance(scene) -> None:  # type: ignore[no-untyped-def]
+    """A 2,000" pitch error under a prior that knows pitch only to 3,000" (the rest to 5"):
+    the fit estimates the pitch from the horizon; the reported covariance is the position's
+    marginal of the joint (position, attitude) information: wider than with the attitude
+    held, and equal to the inverse of the Schur complement."""
+    from horizon_nav.core.pnp import so3_exp
+    from horizon_nav.core.profile_fit.cost import huber_threshold_px
+    from horizon_nav.core.profile_fit.fit import _normal_equations
+
+    terrain, obs, cam, R, uv = scene
+    arcsec = math.radians(1.0 / 3600.0)
+    R_off = so3_exp(np.array([2000.0 * arcsec, 0.0, 0.0])) @ R
+    prior = obs.p_body + R.T @ np.array([50.0, 0.0, -60.0])
+    C = np.diag([3000.0**2, 5.0**2, 5.0**2]) * arcsec**2
+    kw = dict(camera=cam, uv_observed_px=uv, R_cam_from_body=R_off, prior_position_body_m=prior,
+              prior_covariance_body_m2=np.eye(3) * 100.0**2)  # fmt: skip
+    o = ProfileFitOptions(attitude_covariance_rad2=C)  # type: ignore[arg-type]
+    fit = fit_position(terrain, options=o, **kw)  # type: ignore[arg-type]
+    assert fit.ok, fit.reason
+    assert fit.R_cam_from_body is not None
+    pitch_left = math.acos(min(1.0, (np.trace(fit.R_cam_from_body @ R.T) - 1.0) / 2.0)) / arcsec
+    assert pitch_left < 200.0, pitch_left  # estimated from the horizon, not held at 2,000"
+    assert np.linalg.norm(fit.p_body - obs.p_body) < 10.0
+    assert fit.residuals is not None and fit.covariance_horizontal_enu_m2 is not None
+    H = _normal_equations(terrain, fit.residuals,
+                          huber_threshold_px(fit.residuals, o.huber_k * o.pixel_sigma_px,
+                                             o.huber_anneal), o, None, R_off)[0]  # fmt: skip
+    schur = H[:2, :2] - H[:2, 2:] @ np.linalg.solve(H[2:, 2:], H[2:, :2])
+    assert np.allclose(fit.covariance_horizontal_enu_m2, np.linalg.inv(schur), rtol=1e-6)
+    held = np.linalg.inv(H[:2, :2])
+    assert np.trace(fit.covariance_horizontal_enu_m2) > 1.2 * np.trace(held)  # 0.80 vs 0.59 m²

@@ -3,9 +3,15 @@
 1. **stars**: lost-in-space attitude of the star image (`core.stars`), turned into the body
    frame at the star image's time (`R_body_from_icrs`).
 2. **imu**: the gyro bias from the still window before the star image (when it is still), the
-   attitude carried through the slew to the horizon image (`core.imu`).
+   attitude carried through the slew to the horizon image (`core.imu`), and the covariance
+   the chain produced (``attitude_prior``: `core.attitude_prior`, the star or Sun-and-gravity
+   covariance rotated through the slew plus the gyro's and the mount's errors for the IMU
+   profile the bundle names, `core.imu.errors`).
 3. **horizon**: the horizon extracted from the horizon image (`core.horizon.extract`).
-4. **solve**: `locate_profile` with the carried attitude and the prior.
+4. **solve**: `locate_profile` with the carried attitude, refined within that full (3, 3)
+   prior (horizon camera axes) and the position prior; the reported covariance is the
+   position's marginal with the attitude estimated. Axes whose prior sigma exceeds
+   `WEAK_AXIS_SIGMA_RAD` are named in ``stages["solve"]["notes"]`` (estimated by the fit).
 
 A stage that fails stops the pipeline with its reason (``{"ok": false, "reason": ...}``); the
 stages that ran keep their diagnostics. core reads no clock: pass ``timer``.
@@ -27,6 +33,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from horizon_nav.core.attitude_prior import (
+    AttitudePrior,
+    describe_weak_axes,
+    slew_attitude_prior,
+)
 from horizon_nav.core.bodies import body_by_name
 from horizon_nav.core.bundle import Bundle
 from horizon_nav.core.dem.terrain import Terrain
@@ -43,6 +54,7 @@ from horizon_nav.core.imu import (
     integrate_gyro,
     propagate_camera_attitude,
 )
+from horizon_nav.core.imu.errors import gyro_figures_for_bundle
 from horizon_nav.core.locate import LocateFix
 from horizon_nav.core.locate_profile import ProfileLocateOptions, Solver, locate_profile
 from horizon_nav.core.profile_fit import ProfileFitOptions
@@ -86,10 +98,6 @@ def locate_bundle(
     """The JSON of `horizon-nav locate` (see its --help): ok, reason, position, covariance,
     per-stage diagnostics and per-stage elapsed seconds."""
     options_given = options
-    if options is None:
-        # The horizon image's attitude comes from the stars through the gyro: the paper's
-        # 20-30" (1 sigma). The fit refines it within that prior.
-        options = ProfileLocateOptions(fit=ProfileFitOptions(attitude_sigma_rad=30.0 * ARCSEC))
     info = bundle.info
     cam = info.camera
     stages: dict[str, Any] = {}
@@ -123,11 +131,9 @@ def locate_bundle(
             stages["sun"] = {"ok": False, "reason": sun}
             return failed(f"sun: {sun}")
         R_cam0, stages["sun"] = sun
-        if options_given is None:
-            # The fit refines the attitude within what the Sun and gravity know.
-            sigma = max(30.0 * ARCSEC, float(np.sqrt(np.max(np.linalg.eigvalsh(
-                np.asarray(stages["sun"]["covariance_rad2"]))))))  # fmt: skip
-            options = ProfileLocateOptions(fit=ProfileFitOptions(attitude_sigma_rad=sigma))
+        C0 = np.asarray(stages["sun"]["covariance_rad2"], dtype=np.float64)
+        C0_source = "the Sun-and-gravity covariance (camera axes at the Sun image)"
+        sun_cam0: F64 | None = np.asarray(stages["sun"]["sun_cam"], dtype=np.float64)
     else:
         db = load_star_database(cam, star_cache_dir)
         att = solve_star_attitude(bundle.star, cam, db)
@@ -140,6 +146,9 @@ def locate_bundle(
             R_cam0 = refraction_corrected_attitude(att, cam, R_body_icrs, up_prior)
         else:
             R_cam0 = att.R_cam_from_icrs @ R_body_icrs.T
+        C0 = np.asarray(att.covariance_rad2, dtype=np.float64)
+        C0_source = f"the star Wahba covariance ({att.n_used} stars, camera axes at the star image)"
+        sun_cam0 = None
         stages["stars"] = {
             "ok": True,
             "centroids": att.n_centroids,
@@ -171,6 +180,21 @@ def locate_bundle(
         stages["imu"] = {"ok": False, "reason": slew.reason}
         return failed(f"imu: {slew.reason}")
     R_cam1 = propagate_camera_attitude(R_cam0, slew, info.R_imu_from_cam)
+    figures, figures_source = gyro_figures_for_bundle(info.imu_sensor, info.config)
+    M = R_cam1 @ R_cam0.T  # horizon camera from star camera
+    att_prior = slew_attitude_prior(
+        initial_covariance_rad2=C0, initial_source=C0_source, R_cam1_from_cam0=M, slew=slew,
+        R_imu_from_cam=info.R_imu_from_cam, figures=figures, figures_source=figures_source,
+        bias_sigma_rad_s=still.sigma_rad_s if still.still else None,
+        bias_age_s=0.5 * (info.horizon.t_ns - int(imu.t_ns[0])) * 1e-9,
+    )  # fmt: skip
+    weak = describe_weak_axes(att_prior, sun_cam=None if sun_cam0 is None else M @ sun_cam0)
+    stages["attitude_prior"] = {**att_prior.to_json(), "estimated_by_fit": weak,
+                                "imu_profile": figures.name}  # fmt: skip
+    if options_given is None:
+        options = ProfileLocateOptions(fit=attitude_fit_options(att_prior))
+    else:
+        options = options_given
     stages["imu"] = {
         "ok": True,
         "duration_s": slew.duration_s,
@@ -222,6 +246,10 @@ def locate_bundle(
         # the position after each iteration (LM trial, accepted or not: then unchanged)
         "track_body_m": [s.position_body_m.tolist() for s in fix.steps],
         "prior_body_m": p_prior.tolist(),
+        "attitude_prior": "full covariance"
+        if options.fit.attitude_covariance_rad2 is not None
+        else ("isotropic" if options.fit.attitude_sigma_rad is not None else "held"),
+        "notes": weak if options.fit.refines_attitude else [],
     }
     points.update(_predicted_points(terrain, cam, fix, ext.uv_px, options))
     if timer:
@@ -249,6 +277,19 @@ def locate_bundle(
             "height_px": cam.height_px,
         },
     }
+
+
+def attitude_fit_options(prior: AttitudePrior) -> ProfileFitOptions:
+    """The fit's options for a horizon image whose attitude prior is ``prior``: the attitude
+    refined within that full covariance (horizon camera axes). With a weak axis (sigma above
+    `WEAK_AXIS_SIGMA_RAD`) attitude and position trade along curved valleys that one
+    linearised covariance does not cover (a pan on a far horizon against a sideways move):
+    the fit then also looks for other valleys (``ambiguity_check``, 4 starts) and widens its
+    covariance to hold one that explains the horizon as well."""
+    rows = tuple((float(r[0]), float(r[1]), float(r[2])) for r in prior.covariance_rad2)
+    weak = bool(prior.weak_axes())
+    return ProfileFitOptions(attitude_covariance_rad2=rows, ambiguity_check=weak,
+                             ambiguity_starts=4 if weak else 2)  # fmt: skip
 
 
 def _sun_attitude(bundle: Bundle, up_body: F64) -> tuple[F64, dict[str, Any]] | str:
@@ -293,6 +334,7 @@ def _sun_attitude(bundle: Bundle, up_body: F64) -> tuple[F64, dict[str, Any]] | 
         "mismatch_arcsec": att.residual_rad / ARCSEC,
         "sigma_arcsec": (np.sqrt(np.diag(att.covariance_rad2)) / ARCSEC).tolist(),
         "covariance_rad2": att.covariance_rad2.tolist(),
+        "sun_cam": att.sun_cam.tolist(),
     }
 
 

@@ -2,7 +2,8 @@
 
 `ImuErrorModel` carries the usual error terms: white rate noise (angle random walk), a turn-on
 bias plus a first-order Gauss–Markov bias (bias instability), rate random walk, scale factor,
-quantisation; for the accelerometer white noise, bias and quantisation. Two profiles:
+quantisation; for the accelerometer white noise, bias and quantisation. Two profiles, their
+gyro terms from `core.imu.errors` (the table the fix's attitude prior is built from):
 
 * `MEMS_ICM42688`: TDK ICM-42688-P class (datasheet: gyro noise 2.8 mdps/sqrt(Hz), zero-rate
   offset +-0.5 dps, sensitivity error +-0.5 %, 16 bit at +-250 dps; accel 70 ug/sqrt(Hz)); bias
@@ -29,6 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from horizon_nav.core.imu import ImuSamples
+from horizon_nav.core.imu.errors import MEMS_ICM42688_GYRO, TACTICAL_LN200_GYRO, GyroErrorFigures
 from horizon_nav.core.pnp import so3_exp
 
 F64 = NDArray[np.float64]
@@ -51,27 +53,28 @@ class ImuErrorModel:
     accel_lsb: float  # m/s^2 per count
 
 
+def _gyro(f: GyroErrorFigures) -> dict[str, float | str]:
+    """The gyro terms of an `ImuErrorModel` from core's figures (one table for both)."""
+    return {
+        "name": f.name,
+        "gyro_noise_density": f.angle_random_walk,
+        "gyro_turn_on_bias": f.turn_on_bias_rad_s,
+        "gyro_bias_instability": f.bias_instability_rad_s,
+        "gyro_bias_tau_s": f.bias_tau_s,
+        "gyro_rate_random_walk": f.rate_random_walk,
+        "gyro_scale_factor": f.scale_factor,
+    }
+
+
 MEMS_ICM42688 = ImuErrorModel(
-    name="mems",
-    gyro_noise_density=2.8e-3 * DEG,
-    gyro_turn_on_bias=0.25 * DEG,
-    gyro_bias_instability=5.0 * DEG / 3600.0,
-    gyro_bias_tau_s=100.0,
-    gyro_rate_random_walk=0.0,
-    gyro_scale_factor=2.5e-3,
+    **_gyro(MEMS_ICM42688_GYRO),  # type: ignore[arg-type]
     gyro_lsb=DEG / 131.0,
     accel_noise_density=70e-6 * G0,
     accel_bias=20e-3 * G0,
     accel_lsb=G0 / 16384.0,
 )
 TACTICAL_LN200 = ImuErrorModel(
-    name="tactical",
-    gyro_noise_density=0.07 * DEG / 60.0,
-    gyro_turn_on_bias=1.0 * DEG / 3600.0,
-    gyro_bias_instability=0.35 * DEG / 3600.0,
-    gyro_bias_tau_s=100.0,
-    gyro_rate_random_walk=0.0,
-    gyro_scale_factor=100e-6,
+    **_gyro(TACTICAL_LN200_GYRO),  # type: ignore[arg-type]
     gyro_lsb=0.0,
     accel_noise_density=50e-6 * G0,
     accel_bias=300e-6 * G0,

@@ -81,6 +81,13 @@ class Slew:
     rotation_deg: float  # total angle turned
     covariance_rad2: F64 | None  # (3, 3) small-angle error of R_imu0_from_imu1, imu0 axes
     notes: tuple[str, ...] = ()
+    # How rate errors reach the attitude (first order, imu0 axes): a constant rate error d
+    # (rad/s, IMU axes) turns R_imu0_from_imu1 by ``bias_sensitivity @ d`` (= integral of
+    # R_imu0_from_imu(t) dt, s); an error matrix D on the measured rate (scale factor on the
+    # diagonal, misalignment off it) by ``sum_j rate_sensitivity[j] @ D[:, j]``
+    # (rate_sensitivity[j] = integral of R_imu0_from_imu(t) dtheta_j, rad).
+    bias_sensitivity: F64 | None = None  # (3, 3)
+    rate_sensitivity: F64 | None = None  # (3, 3, 3)
 
     ok: bool = True
     reason: None = None
@@ -131,7 +138,9 @@ def integrate_gyro(
     rates = np.stack([np.interp(nodes, ts, w[:, k]) for k in range(3)], axis=1)
     dt = np.diff(nodes)[:, None] * 1e-9
     steps = 0.5 * (rates[:-1] + rates[1:]) * dt
-    R = ordered_product(so3_exp_batch(steps))
+    E = so3_exp_batch(steps)
+    R = ordered_product(E)
+    bias_sens, rate_sens = _sensitivities(E, steps, dt[:, 0])
     turned = float(np.linalg.norm(steps, axis=1).sum())
     duration = (t1_ns - t0_ns) * 1e-9
     if np.any(body != 0.0):
@@ -151,7 +160,24 @@ def integrate_gyro(
         rotation_deg=math.degrees(turned),
         covariance_rad2=cov,
         notes=notes,
+        bias_sensitivity=bias_sens,
+        rate_sensitivity=rate_sens,
     )
+
+
+def _sensitivities(E: F64, steps: F64, dt_s: F64) -> tuple[F64, F64]:
+    """(Slew.bias_sensitivity, Slew.rate_sensitivity) from the per-interval rotations ``E``
+    (K, 3, 3), their rotation vectors ``steps`` (K, 3) and durations ``dt_s`` (K,): the
+    orientation over each interval taken as the mean of those at its ends (trapezoid)."""
+    k = E.shape[0]
+    C = np.empty((k + 1, 3, 3))
+    C[0] = np.eye(3)
+    for i in range(k):
+        C[i + 1] = C[i] @ E[i]
+    mid = 0.5 * (C[:-1] + C[1:])
+    bias: F64 = np.einsum("kab,k->ab", mid, dt_s)
+    rate: F64 = np.einsum("kab,kj->jab", mid, steps)
+    return bias, rate
 
 
 def propagate_camera_attitude(

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -75,6 +75,12 @@ class ProfileFitOptions:
     ``attitude_sigma_rad`` (None): 1-sigma of the given attitude per axis; set, the descent also
     refines the attitude (a small rotation held to the given one by this prior): a pitch
     error otherwise turns into a position error of metres per arcsecond on far horizons.
+    ``attitude_covariance_rad2`` (None): the full (3, 3) prior instead (rad^2, small rotation
+    ``omega`` in the camera axes of the given attitude, ``R = exp([omega]x) R_given``: the
+    horizon camera's frame, see `core.attitude_prior`); when given it replaces
+    ``attitude_sigma_rad`` in the prior term (information ``inv(C)``), the cost and the step
+    clamp (3 sigma in the Mahalanobis sense). An axis with a huge variance is estimated by the
+    fit from the horizon alone. Stored as nested tuples (arrays are accepted).
     ``ambiguity_check`` (False; about +40 ms): after the fit, coarse descents from the
     ``ambiguity_starts`` (2) best grid starts more than 3 sigma away (`_other_valleys`): a
     clearly better valley replaces the fit; one that explains the horizon about as well
@@ -102,6 +108,7 @@ class ProfileFitOptions:
     coarse_convergence_m: float = 2.0
     max_starts: int = 4
     attitude_sigma_rad: float | None = None
+    attitude_covariance_rad2: tuple[tuple[float, float, float], ...] | None = None
     grid_levels: int = 3
     local_search_m: tuple[float, ...] = (80.0, 30.0)
     accept_loss: float = 0.65
@@ -123,6 +130,33 @@ class ProfileFitOptions:
             raise ValueError(f"huber_anneal must be >= 0, got {self.huber_anneal}")
         if self.min_points < 3 or self.grid_sample_points < 3:
             raise ValueError("min_points and grid_sample_points must be >= 3")
+        if self.attitude_sigma_rad is not None and not (
+            self.attitude_sigma_rad > 0.0 and math.isfinite(self.attitude_sigma_rad)
+        ):
+            raise ValueError(f"attitude_sigma_rad must be > 0, got {self.attitude_sigma_rad}")
+        if self.attitude_covariance_rad2 is not None:
+            C = np.asarray(self.attitude_covariance_rad2, dtype=np.float64)
+            if C.shape != (3, 3) or not np.isfinite(C).all():
+                raise ValueError(f"attitude_covariance_rad2 must be a finite (3, 3), got {C.shape}")
+            C = 0.5 * (C + C.T)
+            if not np.linalg.eigvalsh(C)[0] > 0.0:
+                raise ValueError("attitude_covariance_rad2 must be positive definite")
+            rows = tuple((float(r[0]), float(r[1]), float(r[2])) for r in C)
+            object.__setattr__(self, "attitude_covariance_rad2", rows)
+
+    @property
+    def refines_attitude(self) -> bool:
+        """The fit refines the attitude within a prior (scalar or full)."""
+        return self.attitude_covariance_rad2 is not None or self.attitude_sigma_rad is not None
+
+    def attitude_information(self) -> F64 | None:
+        """(3, 3) rad^-2: the inverse of the attitude prior's covariance (None: held)."""
+        if self.attitude_covariance_rad2 is not None:
+            out: F64 = np.linalg.inv(np.asarray(self.attitude_covariance_rad2, dtype=np.float64))
+            return 0.5 * (out + out.T)
+        if self.attitude_sigma_rad is not None:
+            return np.eye(3) / self.attitude_sigma_rad**2
+        return None
 
 
 @dataclass(frozen=True)
@@ -216,7 +250,7 @@ def fit_position(
             first_start = starts[0]
             level0_starts = starts if n else []
         for start in starts[: o.max_starts]:
-            d = _descend(terrain, evaluate, start, o, timer, R)
+            d = _descend_start(terrain, evaluate, start, o, timer, R)
             history.extend(d.iterations)
             if d.res is None or d.res.n_ok < o.min_points:
                 problem = d.problem
@@ -236,7 +270,7 @@ def fit_position(
         starts, n = _grid_starts(terrain, camera, R, uv, normals, best.p, C_local, o, o.grid_points)
         n_grid += n
         for start in starts[:2]:
-            d = _descend(terrain, evaluate, start, o, timer, R)
+            d = _descend_start(terrain, evaluate, start, o, timer, R)
             history.extend(d.iterations)
             if d.res is not None and d.res.n_ok >= o.min_points and d.quality < best.quality:
                 best = d
@@ -290,6 +324,30 @@ def fit_position(
     )
 
 
+def _descend_start(
+    terrain: Terrain,
+    evaluate: Callable[..., ProfileResiduals],
+    start: F64,
+    o: ProfileFitOptions,
+    timer: Callable[[], float] | None,
+    R_given: F64,
+) -> _Descent:
+    """`_descend`, and when the attitude is refined and that descent is not acceptable, again
+    with the attitude held during the coarse descent; the better of the two. Freed from the
+    start, a weak attitude prior can let the attitude twist to fit a wrong valley (a
+    Sun-and-gravity capture on Big Tujunga, 130" prior, found none of its starts acceptable);
+    held, it cannot, and is refined once the position is close."""
+    d = _descend(terrain, evaluate, start, o, timer, R_given)
+    if not o.refines_attitude or not o.coarse_points or d.quality <= o.accept_loss:
+        return d
+    held = _descend(terrain, evaluate, start, o, timer, R_given, hold=True)
+    held.iterations[:0] = d.iterations
+    if held.res is not None and held.res.n_ok >= o.min_points and held.quality < d.quality:
+        return held
+    d.iterations[:] = held.iterations
+    return d
+
+
 @dataclass
 class _Descent:
     start: F64
@@ -308,10 +366,12 @@ def _descend(
     o: ProfileFitOptions,
     timer: Callable[[], float] | None,
     R_given: F64,
+    hold: bool = False,
 ) -> _Descent:
     """Levenberg–Marquardt from ``start`` (module docstring, step 2): first on a subsample of
     ``coarse_points`` observed pixels (4x cheaper predictions while the steps are long), then
-    on all of them from where the coarse descent stopped."""
+    on all of them from where the coarse descent stopped. ``hold``: the coarse descent holds
+    the attitude (refined only on all pixels; see `_descend_start`)."""
     history: list[FitIteration] = []
     p = start
     R_start: F64 | None = None
@@ -319,8 +379,9 @@ def _descend(
     if o.coarse_points:
         coarse = evaluate(p, True)
         if coarse.n_ok >= o.min_points:
+            o_c = replace(o, attitude_sigma_rad=None, attitude_covariance_rad2=None) if hold else o
             p, res_c, used, _conv = _lm(
-                terrain, lambda q, Rq: evaluate(q, True, Rq), coarse, o, timer, history, budget,
+                terrain, lambda q, Rq: evaluate(q, True, Rq), coarse, o_c, timer, history, budget,
                 o.coarse_convergence_m, R_given,
             )  # fmt: skip
             R_start = res_c.R_cam_from_body
@@ -354,8 +415,9 @@ def _lm(
 ) -> tuple[F64, ProfileResiduals, int, bool]:
     """LM iterations from the residuals ``res`` at ``res.p_body``; appends to ``history``.
     Returns the position, its residuals (with the attitude they were computed at), the
-    iterations used and whether it converged. With ``o.attitude_sigma_rad`` the attitude is
-    refined too, held to the given one by that prior."""
+    iterations used and whether it converged. With an attitude prior (``o.attitude_sigma_rad``
+    or ``o.attitude_covariance_rad2``) the attitude is refined too, held to the given one by
+    that prior."""
     p = res.p_body
     assert res.R_cam_from_body is not None
     R = res.R_cam_from_body
@@ -366,6 +428,7 @@ def _lm(
     used = 0
     first = not history
     secant: tuple[F64, F64, NDArray[np.bool_]] | None = None
+    info_att = o.attitude_information()
     for _ in range(max_iterations):
         used += 1
         t0 = timer() if timer else None
@@ -382,10 +445,11 @@ def _lm(
         if step > o.max_step_m:
             delta *= o.max_step_m / step
             step = o.max_step_m
-        if delta.size > 2 and o.attitude_sigma_rad is not None:
-            rot = float(np.linalg.norm(delta[2:]))
-            if rot > 3.0 * o.attitude_sigma_rad:  # the prior makes larger turns implausible
-                delta[2:] *= 3.0 * o.attitude_sigma_rad / rot
+        if delta.size > 2 and info_att is not None:
+            # the prior makes larger turns than 3 sigma implausible
+            rot_sigma = math.sqrt(max(float(delta[2:] @ info_att @ delta[2:]), 0.0))
+            if rot_sigma > 3.0:
+                delta[2:] *= 3.0 / rot_sigma
         R_cand = so3_exp(delta[2:]) @ R if delta.size > 2 else R
         cand = on_ground(terrain, p + B @ delta[:2], o.height_above_ground_m)
         new = evaluate(cand, R_cand) if cand is not None else None
@@ -434,8 +498,10 @@ def _normal_equations(
     R_given: F64 | None = None,
 ) -> tuple[F64, F64, F64]:
     """Gauss–Newton information H (2, 2) m^-2, gradient g (2,) and the ground basis (3, 2);
-    with ``o.attitude_sigma_rad``, H (5, 5) and g (5,) over (east, north, omega) with the
-    attitude prior (omega: the small rotation from ``R_given``, camera axes, rad).
+    with an attitude prior (`ProfileFitOptions.attitude_information`), H (5, 5) and g (5,) over
+    (east, north, omega) with the prior's information added (omega: the small rotation from
+    ``R_given``, camera axes, rad): its inverse is the joint covariance, whose (2, 2) block is
+    the position's marginal with the attitude estimated.
 
     ``secant`` (dr, dx, ok) of the last accepted step: the Jacobian is corrected (Broyden
     rank-one) to reproduce the residual change that step produced. The analytic Jacobian is
@@ -446,7 +512,7 @@ def _normal_equations(
     w = np.where(res.ok, irls_weights(res.r_px, threshold_px), 0.0)
     w = w / o.pixel_sigma_px**2
     Jh = res.J @ B
-    if o.attitude_sigma_rad is not None and res.J_rot is not None:
+    if o.refines_attitude and res.J_rot is not None:
         Jh = np.concatenate((Jh, res.J_rot), axis=1)
     if secant is not None and secant[1].size == Jh.shape[1]:
         dr, dx, both = secant
@@ -457,10 +523,11 @@ def _normal_equations(
             Jh[:, :2] += np.where(both[:, None], np.outer(dr - Jh @ dx, dx_pos) / nx, 0.0)
     H: F64 = (Jh * w[:, None]).T @ Jh
     g: F64 = (Jh * w[:, None]).T @ res.r_px
-    if H.shape[0] == 5 and o.attitude_sigma_rad is not None:
+    info_att = o.attitude_information()
+    if H.shape[0] == 5 and info_att is not None:
         omega = _attitude_offset(res, R_given)
-        H[2:, 2:] += np.eye(3) / o.attitude_sigma_rad**2
-        g[2:] += omega / o.attitude_sigma_rad**2
+        H[2:, 2:] += info_att
+        g[2:] += info_att @ omega
     return H, g, B
 
 
@@ -481,11 +548,12 @@ def _total_cost(
 ) -> float:
     """Robust cost in units of sigma^2 (half a chi-square), plus the attitude prior."""
     c = robust_cost(res, threshold_px, o.missing_px) / o.pixel_sigma_px**2
-    if o.attitude_sigma_rad is not None:
+    info_att = o.attitude_information()
+    if info_att is not None:
         from scipy.spatial.transform import Rotation
 
         omega = Rotation.from_matrix(R @ R_given.T).as_rotvec()
-        c += 0.5 * float(omega @ omega) / o.attitude_sigma_rad**2
+        c += 0.5 * float(omega @ info_att @ omega)
     return c
 
 
