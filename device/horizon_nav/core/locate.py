@@ -33,6 +33,7 @@ from horizon_nav.core.horizon.predict import (
     predict_along_pixels,
     predict_camera_horizon,
 )
+from horizon_nav.core.integrity.model import Integrity
 from horizon_nav.core.pnp import PnPResult, Pose
 
 F64 = NDArray[np.float64]
@@ -124,6 +125,7 @@ class LocateFix:
     elapsed_s: float | None
     method: str = "bootstrap"
     grid_evaluations: int = 0  # coarse-start predictions (locate_profile), not iterations
+    integrity: Integrity | None = None  # status, protection level, hypotheses (profile fit)
 
     @property
     def iterations(self) -> int:
@@ -135,6 +137,7 @@ class LocateFailed:
     reason: str
     steps: tuple[BootstrapStep, ...] = field(default_factory=tuple)
     elapsed_s: float | None = None
+    integrity: Integrity | None = None  # set when the fix failed its integrity test (fault)
 
     @property
     def iterations(self) -> int:
