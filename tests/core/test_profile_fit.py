@@ -260,7 +260,7 @@ def test_a_weak_attitude_axis_is_estimated_and_widens_the_reported_covariance(sc
     held, and equal to the inverse of the Schur complement."""
     from horizon_nav.core.pnp import so3_exp
     from horizon_nav.core.profile_fit.cost import huber_threshold_px
-    from horizon_nav.core.profile_fit.fit import _normal_equations
+    from horizon_nav.core.profile_fit.normal_equations import normal_equations
 
     terrain, obs, cam, R, uv = scene
     arcsec = math.radians(1.0 / 3600.0)
@@ -277,10 +277,14 @@ def test_a_weak_attitude_axis_is_estimated_and_widens_the_reported_covariance(sc
     assert pitch_left < 200.0, pitch_left  # estimated from the horizon, not held at 2,000"
     assert np.linalg.norm(fit.p_body - obs.p_body) < 10.0
     assert fit.residuals is not None and fit.covariance_horizontal_enu_m2 is not None
-    H = _normal_equations(terrain, fit.residuals,
+    H = normal_equations(terrain, fit.residuals,
                           huber_threshold_px(fit.residuals, o.huber_k * o.pixel_sigma_px,
                                              o.huber_anneal), o, None, R_off)[0]  # fmt: skip
     schur = H[:2, :2] - H[:2, 2:] @ np.linalg.solve(H[2:, 2:], H[2:, :2])
-    assert np.allclose(fit.covariance_horizontal_enu_m2, np.linalg.inv(schur), rtol=1e-6)
+    # the information part (the considered biases, here the DEM under the observer, add to it)
+    assert fit.covariance_pixel_only_enu_m2 is not None
+    assert np.allclose(fit.covariance_pixel_only_enu_m2, np.linalg.inv(schur), rtol=1e-6)
+    assert np.all(np.linalg.eigvalsh(fit.covariance_horizontal_enu_m2
+                                     - fit.covariance_pixel_only_enu_m2) >= -1e-12)  # fmt: skip
     held = np.linalg.inv(H[:2, :2])
-    assert np.trace(fit.covariance_horizontal_enu_m2) > 1.2 * np.trace(held)  # 0.80 vs 0.59 m²
+    assert np.trace(fit.covariance_pixel_only_enu_m2) > 1.2 * np.trace(held)  # 0.80 vs 0.59 m²

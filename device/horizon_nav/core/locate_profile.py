@@ -35,6 +35,7 @@ from numpy.typing import ArrayLike, NDArray
 from horizon_nav.core.camera import CameraModel
 from horizon_nav.core.dem.terrain import Terrain
 from horizon_nav.core.frames import R_enu_from_body_radial, body_to_geodetic
+from horizon_nav.core.integrity.assess import IntegrityOptions, assess_fit
 from horizon_nav.core.locate import BootstrapStep, LocateFailed, LocateFix
 from horizon_nav.core.pnp import (
     GateOptions,
@@ -60,12 +61,15 @@ Solver = Literal["tdlt", "epnp", "sqpnp"]
 class ProfileLocateOptions:
     """``fit``: `ProfileFitOptions`. ``tangent_weight`` (1e-4): weight of the along-curve
     error relative to the across-curve one. ``surface_sigma_m`` (1.0 m): sigma of the height
-    pseudo-measurement, None to skip it. ``gates``: acceptance of the final solve (2 px RMS)."""
+    pseudo-measurement, None to skip it. ``gates``: acceptance of the final solve (2 px RMS).
+    ``integrity``: the residual test's false-alarm rate and the HPL's integrity risk
+    (`core.integrity.assess`); a fix that fails the test is a `LocateFailed` carrying it."""
 
     fit: ProfileFitOptions = ProfileFitOptions()
     tangent_weight: float = 1e-4
     surface_sigma_m: float | None = 1.0
     gates: GateOptions = field(default_factory=GateOptions)
+    integrity: IntegrityOptions = IntegrityOptions()
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.tangent_weight <= 1.0:
@@ -138,6 +142,13 @@ def locate_profile(
         if solver == "tdlt" and fit.covariance_horizontal_enu_m2 is not None:
             cov = _profile_covariance(terrain, p, fit.covariance_horizontal_enu_m2,
                                       options.surface_sigma_m)  # fmt: skip
+    fo = options.fit
+    integrity = assess_fit(fit, p_fix_body=p, body=terrain.body, huber_k=fo.huber_k,
+                           pixel_sigma_px=fo.pixel_sigma_px, n_params=5 if fo.refines_attitude
+                           else 2, options=options.integrity)  # fmt: skip
+    if integrity.status == "fault":
+        return LocateFailed(reason=f"integrity: {integrity.reason}", steps=steps,
+                            elapsed_s=elapsed(), integrity=integrity)  # fmt: skip
     lat, lon, h = body_to_geodetic(p, terrain.body)
     R_enu = R_enu_from_body_radial(p)
     return LocateFix(
@@ -153,6 +164,7 @@ def locate_profile(
         elapsed_s=elapsed(),
         method=f"profile+{solved.method}",
         grid_evaluations=fit.grid_evaluations,
+        integrity=integrity,
     )
 
 

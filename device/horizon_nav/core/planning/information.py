@@ -26,15 +26,11 @@ The error model (`ErrorModel`):
 
 * pixel noise ``sigma_px`` per observed point (independent, isotropic; 0.1 px as in the batch);
 * attitude error ``sigma_att`` per axis (30" as the device's fit prior);
-* DEM resolution: the true terrain departs from the DEM's bilinear surface between postings.
-  A horizon point's height is off by ``sigma_h = posting * slope / sqrt(12)`` (the slope of
-  the DEM there, times a position uniform over one posting), which moves its image across the
-  curve by ``n^T d(uv)/d(h) sigma_h`` px, about ``f sigma_h / range``: far ridges are hurt less.
-  Points within one posting of each other along the ridge share that error: with ``m_i =
-  posting / (range_i * spacing_rad)`` observed points per posting the per-point variance is
-  ``sigma_px^2 + m_i sigma_dem_px^2`` (a block of m fully correlated errors carries the
-  information of one). The same height error under the observer is a common error of the
-  camera height.
+* DEM resolution and the product's random vertical error (`core.dem.height_error`, the
+  same model the fix weights its points with): a horizon point's height is off by
+  ``sigma_h``, which moves its image across the curve by about ``f sigma_h / range`` px; points
+  within one posting share that error. The same height error under the observer is a common
+  error of the camera height.
 
 ``sigma_horizontal_m = sqrt(trace C_en)`` (the RMS horizontal error, as the batch reports it).
 Validated against the batch Monte Carlo at fixed sites and headings (`horizon_nav.planner`,
@@ -52,18 +48,23 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from horizon_nav.core.camera import CameraModel
+from horizon_nav.core.dem.height_error import (
+    dem_pixel_variance,
+    height_sigma_m,
+    points_per_posting,
+    terrain_slope,
+    weighted_variance,
+)
 from horizon_nav.core.dem.terrain import Terrain
 from horizon_nav.core.frames import R_enu_from_body_radial, body_to_geodetic
 from horizon_nav.core.pnp._inputs import project_with_jacobian
 from horizon_nav.core.pnp.pose import skew
 from horizon_nav.core.profile_fit.ground import ground_tangent_basis, height_gradient
 from horizon_nav.core.profile_fit.normals import curve_normals
-from horizon_nav.core.raytrace import terrain_heights
 
 F64 = NDArray[np.float64]
 Solver = Literal["tdlt", "epnp", "sqpnp"]
 ARCSEC = math.pi / (180.0 * 3600.0)
-SQRT12 = math.sqrt(12.0)
 
 
 @dataclass(frozen=True)
@@ -73,7 +74,8 @@ class ErrorModel:
     ``pixel_sigma_px`` (0.1): observed pixel noise. ``attitude_sigma_arcsec`` (30): attitude
     error per axis. ``refine_attitude`` (True, as the device): TDLT refines the attitude within
     that prior; False holds it (its error becomes position error). ``dem_error`` (True): the
-    DEM resolution term; ``dem_posting_m`` (None: the terrain's finest posting).
+    DEM resolution term; ``dem_posting_m`` (None: the terrain's finest posting);
+    ``dem_vertical_sigma_m`` (0): the product's random vertical error (`core.dem.height_error`).
     ``surface_sigma_m`` (1.0): the height pseudo-measurement of the 6-DOF fixes.
     ``observed_points`` (512): horizon points observed across the horizontal FOV (evenly in
     azimuth, as the batch). ``min_points`` (16): fewer in the image is no fix (inf sigma).
@@ -84,6 +86,7 @@ class ErrorModel:
     refine_attitude: bool = True
     dem_error: bool = True
     dem_posting_m: float | None = None
+    dem_vertical_sigma_m: float = 0.0
     surface_sigma_m: float = 1.0
     observed_points: int = 512
     min_points: int = 16
@@ -134,26 +137,6 @@ def _failed(n: int, reason: str) -> FixPrediction:
     return FixPrediction(nan, math.inf, n, math.inf, math.inf, reason)
 
 
-def terrain_slope(
-    terrain: Terrain, lat_rad: ArrayLike, lon_rad: ArrayLike, baseline_m: float
-) -> F64:
-    """|grad h| (N,) of the DEM at points, central differences over ``baseline_m`` (0 where a
-    neighbour has no height)."""
-    lat = np.atleast_1d(np.asarray(lat_rad, dtype=np.float64))
-    lon = np.atleast_1d(np.asarray(lon_rad, dtype=np.float64))
-    r = terrain.body.mean_radius_m
-    dlat = baseline_m / r
-    dlon = baseline_m / (r * np.maximum(np.cos(lat), 1e-9))
-    lats = np.concatenate((lat, lat, lat + dlat, lat - dlat))
-    lons = np.concatenate((lon + dlon, lon - dlon, lon, lon))
-    h, _ = terrain_heights(terrain, lats, lons)
-    h = h.reshape(4, lat.size)
-    gx = (h[0] - h[1]) / (2.0 * baseline_m)
-    gy = (h[2] - h[3]) / (2.0 * baseline_m)
-    out: F64 = np.nan_to_num(np.hypot(gx, gy), nan=0.0)
-    return out
-
-
 @dataclass(frozen=True)
 class SiteGeometry:
     """What every heading at one site shares: the camera position, its ground basis, height
@@ -173,7 +156,8 @@ def site_geometry(terrain: Terrain, p_body: ArrayLike, model: ErrorModel) -> Sit
     sig0 = 0.0
     if model.dem_error:
         lat, lon, _h = body_to_geodetic(p, terrain.body)
-        sig0 = float(terrain_slope(terrain, lat, lon, posting)[0]) * posting / SQRT12
+        slope0 = terrain_slope(terrain, lat, lon, posting)
+        sig0 = float(height_sigma_m(posting, slope0, model.dem_vertical_sigma_m)[0])
     return SiteGeometry(
         p_body=p,
         basis_en=ground_tangent_basis(terrain, p),
@@ -236,9 +220,9 @@ def predict_fix(
     if model.dem_error:
         spacing = spacing_rad or camera.hfov_rad / max(model.observed_points - 1, 1)
         rng = np.linalg.norm(X - site.p_body, axis=1)
-        per_posting = np.maximum(1.0, site.posting_m / (rng * spacing))
-        sig_h = site.posting_m * s / SQRT12
-        var = var + per_posting * (Jh * sig_h) ** 2
+        per_posting = points_per_posting(site.posting_m, rng, spacing)
+        sig_h = height_sigma_m(site.posting_m, s, model.dem_vertical_sigma_m)
+        var = weighted_variance(model.pixel_sigma_px, dem_pixel_variance(Jh, sig_h), per_posting)
     w = point_weight / var
     w0 = point_weight / var_no_dem
     up = site.R_enu_from_body[2]

@@ -35,19 +35,49 @@ def huber_threshold_px(res: ProfileResiduals, floor_px: float, anneal: float) ->
     below ``floor_px`` (``huber_k`` sigma). Far from the solution every residual is large and
     a fixed threshold would turn the fit into a slow L1 crawl; the threshold shrinks to the
     noise-level one as the fit converges (graduated, like GNC)."""
-    a = np.abs(res.r_px[res.ok])
+    a = np.abs(scaled_residuals(res)[res.ok])
     med = float(np.median(a)) if a.size else 0.0
     return max(floor_px, anneal * med)
 
 
 def robust_cost(res: ProfileResiduals, threshold_px: float, missing_px: float) -> float:
-    """Sum of Huber losses (px^2); a missing point costs as much as a ``missing_px`` residual."""
+    """Sum of Huber losses (px^2) of the `scaled_residuals` (each point's variance counted when
+    the residuals carry a ``point_weight``: the DEM's error, `error_model`); a missing point
+    costs as much as a ``missing_px`` residual."""
     n_missing = res.ok.size - res.n_ok
     missing = float(huber_rho(np.array([missing_px]), threshold_px)[0])
-    return float(np.sum(huber_rho(res.r_px[res.ok], threshold_px))) + n_missing * missing
+    rho = huber_rho(scaled_residuals(res)[res.ok], threshold_px)
+    return float(np.sum(rho)) + n_missing * missing
+
+
+def scaled_residuals(res: ProfileResiduals) -> F64:
+    """Residuals in pixel-noise units times sigma_px: ``r_i sqrt(omega_i)`` (``r`` itself
+    without point weights), so that one Huber threshold serves points of any variance."""
+    if res.point_weight is None:
+        return res.r_px
+    out: F64 = res.r_px * np.sqrt(res.point_weight)
+    return out
+
+
+def point_irls_weights(res: ProfileResiduals, threshold_px: float) -> F64:
+    """(N,) IRLS weights of the scaled Huber cost, including the point weights (0 where no
+    prediction)."""
+    z = scaled_residuals(res)
+    w = irls_weights(z, threshold_px)
+    if res.point_weight is not None:
+        w = w * res.point_weight
+    out: F64 = np.where(res.ok, w, 0.0)
+    return out
 
 
 def median_abs_residual(res: ProfileResiduals, missing_px: float) -> float:
     """Median |normal residual| with missing points counted as ``missing_px`` (px)."""
     a = np.where(res.ok, np.abs(res.r_px), missing_px)
     return float(np.median(a))
+
+
+def residual_statistic(res: ProfileResiduals, huber_k: float, pixel_sigma_px: float) -> float:
+    """``sum 2 rho(z_i) / sigma_px^2`` over the predicted points: the sum of squared
+    normalised residuals, Huber-clipped at ``huber_k`` sigma (the residual test's statistic)."""
+    z = scaled_residuals(res)[res.ok]
+    return float(np.sum(2.0 * huber_rho(z, huber_k * pixel_sigma_px))) / pixel_sigma_px**2

@@ -36,11 +36,14 @@ from horizon_nav.core.horizon.predict import HorizonOptions
 from horizon_nav.core.pnp import so3_exp
 from horizon_nav.core.profile_fit.cost import (
     huber_threshold_px,
-    irls_weights,
     median_abs_residual,
     robust_cost,
 )
-from horizon_nav.core.profile_fit.ground import ground_tangent_basis, on_ground
+from horizon_nav.core.profile_fit.error_model import FitErrorModel, PointErrors
+from horizon_nav.core.profile_fit.evaluator import Evaluator
+from horizon_nav.core.profile_fit.ground import on_ground
+from horizon_nav.core.profile_fit.hypotheses import FitHypothesis, fit_covariance, keep_hypotheses
+from horizon_nav.core.profile_fit.normal_equations import normal_equations
 from horizon_nav.core.profile_fit.normals import curve_normals
 from horizon_nav.core.profile_fit.residuals import ProfileResiduals, profile_residuals
 
@@ -86,7 +89,11 @@ class ProfileFitOptions:
     clearly better valley replaces the fit; one that explains the horizon about as well
     widens the covariance to hold both. Turn it on where fixes feed a filter: the gate can
     only catch a wrong fix whose covariance is honest.
-    ``horizon``: how the horizon is predicted.
+    ``horizon``: how the horizon is predicted. ``errors``: the error sources beyond pixel
+    noise (`error_model`: the DEM's height error weights the points; the camera's calibration
+    and the DEM under the observer enter the covariance as considered biases).
+    ``hypothesis_loss`` (0.1): a minimum whose mean loss is within this of the best (or
+    below ``accept_loss``) and more than 3 sigma away is kept as a hypothesis (`hypotheses`).
     """
 
     pixel_sigma_px: float = 0.1
@@ -114,8 +121,10 @@ class ProfileFitOptions:
     accept_loss: float = 0.65
     ambiguity_check: bool = False
     ambiguity_starts: int = 2
+    hypothesis_loss: float = 0.1
     min_points: int = 10
     horizon: HorizonOptions = HorizonOptions(method="sweep")
+    errors: FitErrorModel = FitErrorModel()
 
     def __post_init__(self) -> None:
         for name in ("pixel_sigma_px", "huber_k", "missing_px", "max_step_m", "initial_damping"):
@@ -192,6 +201,9 @@ class ProfileFit:
     starts: int = 1  # descents run (a bad valley makes the fit try the next grid start)
     mean_loss: float = math.nan  # mean Huber loss per observed point, sigma^2 (0.5: a good fit)
     alternative_p_body: F64 | None = None  # another valley explaining the horizon as well
+    hypotheses: tuple[FitHypothesis, ...] = ()  # every kept minimum, best (the fit) first
+    point_errors: PointErrors | None = None  # the DEM's per-point errors at the fit
+    covariance_pixel_only_enu_m2: F64 | None = None  # (2, 2) without the considered biases
 
 
 def fit_position(
@@ -230,13 +242,11 @@ def fit_position(
 
     coarse = _subsample(uv.shape[0], o.coarse_points) if o.coarse_points else None
 
-    def evaluate(p: F64, use_coarse: bool, R_now: F64 | None = None) -> ProfileResiduals:
-        Rk = R if R_now is None else R_now
-        if use_coarse and coarse is not None:
-            return profile_residuals(terrain, camera, Rk, p, uv[coarse], normals[coarse], o.horizon)
-        return profile_residuals(terrain, camera, Rk, p, uv, normals, o.horizon)
+    evaluate = Evaluator(terrain, camera, R, uv, normals, coarse, o.horizon, o.pixel_sigma_px,
+                         o.errors)  # fmt: skip
 
     history: list[FitIteration] = []
+    candidates: list[_Descent] = []
     best: _Descent | None = None
     problem = "no start position"
     n_grid = 0
@@ -255,6 +265,7 @@ def fit_position(
             if d.res is None or d.res.n_ok < o.min_points:
                 problem = d.problem
                 continue
+            candidates.append(d)
             if best is None or d.quality < best.quality:
                 best = d
             if best.quality <= o.accept_loss:
@@ -272,38 +283,55 @@ def fit_position(
         for start in starts[:2]:
             d = _descend_start(terrain, evaluate, start, o, timer, R)
             history.extend(d.iterations)
-            if d.res is not None and d.res.n_ok >= o.min_points and d.quality < best.quality:
-                best = d
+            if d.res is not None and d.res.n_ok >= o.min_points:
+                candidates.append(d)
+                if d.quality < best.quality:
+                    best = d
     if best is None or best.res is None:
         return _failed(first_start, problem, n_grid=n_grid, history=history)
-    res = best.res
-    floor_px = o.huber_k * o.pixel_sigma_px
-    H = _normal_equations(
-        terrain, res, huber_threshold_px(res, floor_px, o.huber_anneal), o, None, R
-    )[0]
-    try:
-        cov: F64 | None = np.asarray(np.linalg.inv(H)[:2, :2], dtype=np.float64)
-    except np.linalg.LinAlgError:
-        cov = None
-    alternative = None
-    if o.ambiguity_check and cov is not None and level0_starts:
-        better, alternative = _other_valleys(terrain, evaluate, best, cov, level0_starts, o,
-                                             timer, R)  # fmt: skip
-        if better is not None:
-            d = _descend(terrain, evaluate, better, o, timer, R)
-            history.extend(d.iterations)
-            if d.res is not None and d.res.n_ok >= o.min_points and d.quality < best.quality:
-                best = d
-                res = d.res
-                H = _normal_equations(
-                    terrain, res, huber_threshold_px(res, floor_px, o.huber_anneal), o, None, R
-                )[0]
-                try:
-                    cov = np.asarray(np.linalg.inv(H)[:2, :2], dtype=np.float64)
-                except np.linalg.LinAlgError:
-                    cov = None
-        if alternative is not None and cov is not None:
-            d_en = R_enu_from_body_radial(best.p)[:2] @ (alternative - best.p)
+    return _finish(terrain, camera, evaluate, best, candidates, level0_starts, o, timer, R,
+                   history, n_grid)  # fmt: skip
+
+
+def _finish(
+    terrain: Terrain,
+    camera: CameraModel,
+    evaluate: Evaluator,
+    best: _Descent,
+    candidates: list[_Descent],
+    level0_starts: list[F64],
+    o: ProfileFitOptions,
+    timer: Callable[[], float] | None,
+    R: F64,
+    history: list[FitIteration],
+    n_grid: int,
+) -> ProfileFit:
+    """The fit's result from its best descent: covariance (with the considered biases), the
+    other valleys when asked (`_other_valleys`), and the kept hypotheses."""
+    assert best.res is not None
+    others: list[tuple[F64, ProfileResiduals, float]] = []
+    if o.ambiguity_check and level0_starts:
+        cov0 = fit_covariance(terrain, camera, evaluate, best.res, o, R)[0]
+        if cov0 is not None:
+            better, others = _other_valleys(terrain, evaluate, best, cov0, level0_starts, o,
+                                            timer, R)  # fmt: skip
+            if better is not None:
+                d = _descend(terrain, evaluate, better, o, timer, R)
+                history.extend(d.iterations)
+                if d.res is not None and d.res.n_ok >= o.min_points and d.quality < best.quality:
+                    candidates.append(best)
+                    best = d
+    assert best.res is not None
+    others = [(p, r, best.quality + dq) for p, r, dq in others]  # coarse loss, relative
+    cov, cov_pix, res, pe = fit_covariance(terrain, camera, evaluate, best.res, o, R)
+    pool = [(c.p, c.res, c.quality) for c in candidates if c is not best and c.res is not None]
+    hyps = keep_hypotheses(terrain, camera, evaluate, (best.p, res, best.quality), cov,
+                           pool + others, o, R)  # fmt: skip
+    alternative = hyps[1].p_body if len(hyps) > 1 else None
+    if cov is not None:
+        E = R_enu_from_body_radial(best.p)[:2]
+        for h in hyps[1:]:
+            d_en = E @ (h.p_body - best.p)
             cov = cov + np.outer(d_en, d_en)
     a = res.r_px[res.ok]
     return ProfileFit(
@@ -321,12 +349,15 @@ def fit_position(
         starts=sum(1 for it in history if it.first_of_start) or 1,
         mean_loss=best.quality,
         alternative_p_body=alternative,
+        hypotheses=hyps,
+        point_errors=pe,
+        covariance_pixel_only_enu_m2=cov_pix,
     )
 
 
 def _descend_start(
     terrain: Terrain,
-    evaluate: Callable[..., ProfileResiduals],
+    evaluate: Evaluator,
     start: F64,
     o: ProfileFitOptions,
     timer: Callable[[], float] | None,
@@ -361,7 +392,7 @@ class _Descent:
 
 def _descend(
     terrain: Terrain,
-    evaluate: Callable[..., ProfileResiduals],
+    evaluate: Evaluator,
     start: F64,
     o: ProfileFitOptions,
     timer: Callable[[], float] | None,
@@ -393,6 +424,7 @@ def _descend(
             f"the DEM predicts a horizon for only {res.n_ok} of {res.ok.size} observed pixels "
             "at the start position; check the attitude (is the camera pointed at the horizon?)",
         )  # fmt: skip
+    res = evaluate.reweigh(res)[0]
     p, res, _used, converged = _lm(
         terrain, lambda q, Rq: evaluate(q, False, Rq), res, o, timer, history, budget,
         o.convergence_m, R_given,
@@ -434,7 +466,7 @@ def _lm(
         t0 = timer() if timer else None
         threshold = huber_threshold_px(res, floor_px, o.huber_anneal)
         cost = _total_cost(res, threshold, o, R, R_given)
-        H, g, B = _normal_equations(terrain, res, threshold, o, secant, R_given)
+        H, g, B = normal_equations(terrain, res, threshold, o, secant, R_given)
         try:
             delta: F64 = np.asarray(
                 -np.linalg.solve(H + lam * np.diag(np.diag(H)), g), dtype=np.float64
@@ -489,60 +521,6 @@ def _lm(
     return p, res, used, converged
 
 
-def _normal_equations(
-    terrain: Terrain,
-    res: ProfileResiduals,
-    threshold_px: float,
-    o: ProfileFitOptions,
-    secant: tuple[F64, F64, NDArray[np.bool_]] | None = None,
-    R_given: F64 | None = None,
-) -> tuple[F64, F64, F64]:
-    """Gauss–Newton information H (2, 2) m^-2, gradient g (2,) and the ground basis (3, 2);
-    with an attitude prior (`ProfileFitOptions.attitude_information`), H (5, 5) and g (5,) over
-    (east, north, omega) with the prior's information added (omega: the small rotation from
-    ``R_given``, camera axes, rad): its inverse is the joint covariance, whose (2, 2) block is
-    the position's marginal with the attitude estimated.
-
-    ``secant`` (dr, dx, ok) of the last accepted step: the Jacobian is corrected (Broyden
-    rank-one) to reproduce the residual change that step produced. The analytic Jacobian is
-    first-order exact, but in the long, shallow valleys of near horizons its error along the
-    valley makes plain Gauss–Newton crawl; the secant condition restores the step length.
-    """
-    B = ground_tangent_basis(terrain, res.p_body)
-    w = np.where(res.ok, irls_weights(res.r_px, threshold_px), 0.0)
-    w = w / o.pixel_sigma_px**2
-    Jh = res.J @ B
-    if o.refines_attitude and res.J_rot is not None:
-        Jh = np.concatenate((Jh, res.J_rot), axis=1)
-    if secant is not None and secant[1].size == Jh.shape[1]:
-        dr, dx, both = secant
-        dx_pos = dx[:2]
-        nx = float(dx_pos @ dx_pos)
-        if nx > 0.0:  # correct the position columns only (metres and radians do not mix)
-            Jh = Jh.copy()
-            Jh[:, :2] += np.where(both[:, None], np.outer(dr - Jh @ dx, dx_pos) / nx, 0.0)
-    H: F64 = (Jh * w[:, None]).T @ Jh
-    g: F64 = (Jh * w[:, None]).T @ res.r_px
-    info_att = o.attitude_information()
-    if H.shape[0] == 5 and info_att is not None:
-        omega = _attitude_offset(res, R_given)
-        H[2:, 2:] += info_att
-        g[2:] += info_att @ omega
-    return H, g, B
-
-
-def _attitude_offset(res: ProfileResiduals, R_given: F64 | None) -> F64:
-    """The rotation vector (rad, camera axes) from the given attitude to the residuals' one."""
-    if R_given is None or res.R_cam_from_body is None:
-        return np.zeros(3)
-    from scipy.spatial.transform import Rotation
-
-    out: F64 = np.asarray(
-        Rotation.from_matrix(res.R_cam_from_body @ R_given.T).as_rotvec(), dtype=np.float64
-    )
-    return out
-
-
 def _total_cost(
     res: ProfileResiduals, threshold_px: float, o: ProfileFitOptions, R: F64, R_given: F64
 ) -> float:
@@ -559,15 +537,16 @@ def _total_cost(
 
 def _other_valleys(
     terrain: Terrain,
-    evaluate: Callable[..., ProfileResiduals],
+    evaluate: Evaluator,
     best: _Descent,
     cov_en: F64,
     starts: list[F64],
     o: ProfileFitOptions,
     timer: Callable[[], float] | None,
     R_given: F64,
-) -> tuple[F64 | None, F64 | None]:
-    """(a better valley, an equally good one), each None when not found.
+) -> tuple[F64 | None, list[tuple[F64, ProfileResiduals, float]]]:
+    """(a better valley or None, the valleys that explain the horizon about as well: position,
+    coarse residuals, mean loss).
 
     Descents on the coarse pixels only (about a tenth of the fit's cost each) from the
     ``ambiguity_starts`` best-scoring grid starts more than 3 sigma from the fit. A near,
@@ -585,14 +564,14 @@ def _other_valleys(
 
     far = [q for q in starts if mahalanobis(q) > 3.0][: o.ambiguity_starts]
     if not far:
-        return None, None
+        return None, []
     here = evaluate(best.p, True, best.res.R_cam_from_body if best.res else None)
     if here.n_ok < o.min_points:
-        return None, None
+        return None, []
     floor_px = o.huber_k * o.pixel_sigma_px
     n = here.ok.size * o.pixel_sigma_px**2
     q_here = robust_cost(here, floor_px, o.missing_px) / n
-    similar: F64 | None = None
+    similar: list[tuple[F64, ProfileResiduals, float]] = []
     for start in far:
         coarse = evaluate(start, True)
         if coarse.n_ok < o.min_points:
@@ -605,10 +584,10 @@ def _other_valleys(
             continue  # it came back to the fit's valley
         q_alt = robust_cost(res_alt, floor_px, o.missing_px) / n
         # The mean loss of a correct fit scatters by about 0.5 sqrt(2 / N) (0.06 on 128 px).
-        if q_alt < q_here - 0.1:
-            return p_alt, None
-        if similar is None and q_alt <= max(o.accept_loss, q_here + 0.1):
-            similar = p_alt
+        if q_alt < q_here - o.hypothesis_loss:
+            return p_alt, similar
+        if q_alt <= max(o.accept_loss, q_here + o.hypothesis_loss):
+            similar.append((p_alt, res_alt, q_alt - q_here))  # loss relative to the fit's
     return None, similar
 
 

@@ -44,6 +44,9 @@ class ProfileResiduals:
     J: F64
     R_cam_from_body: F64 | None = None  # the attitude the residuals were computed at
     J_rot: F64 | None = None  # (N, 3) px/rad: d r / d omega, R -> exp([omega]x) R
+    gain: F64 | None = None  # (N, 2): d r_i = gain_i . (image motion of horizon point i)
+    J_height: F64 | None = None  # (N,) px/m: d r / d (height of horizon point i)
+    point_weight: F64 | None = None  # (N,) in (0, 1]: pixel variance / the point's variance
 
     @property
     def n_ok(self) -> int:
@@ -87,13 +90,18 @@ def profile_residuals(
     gain = _along_vertical_gain(uv_pred, ok, normals, J_cam, R_cam_from_body, p_body)
     J = np.einsum("ni,nik->nk", gain, m_pos)
     J_rot = np.einsum("ni,nik->nk", gain, m_rot)
+    up_cam = (
+        X / np.linalg.norm(np.where(ok[:, None], X, 1.0), axis=1, keepdims=True)
+    ) @ R_cam_from_body.T
+    J_height = np.einsum("ni,nij,nj->n", gain, J_cam, np.where(ok[:, None], up_cam, 0.0))
+    J_height = np.where(ok, J_height, 0.0)
     r = np.where(ok, r, 0.0)
     J = np.where(ok[:, None], J, 0.0)
     J_rot = np.where(ok[:, None], J_rot, 0.0)
     points = np.where(ok[:, None], X, np.nan)
     return ProfileResiduals(
         p_body=p_body, points_body=points, ok=ok, r_px=r, J=J, R_cam_from_body=R_cam_from_body,
-        J_rot=J_rot,
+        J_rot=J_rot, gain=gain, J_height=J_height,
     )  # fmt: skip
 
 

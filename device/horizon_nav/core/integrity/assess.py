@@ -1,0 +1,128 @@
+"""A fix's integrity from its fit: the residual test, the protection level and the status.
+
+**Residual test** (fault detection). ``T = sum_i 2 rho(z_i) / sigma_px^2`` over the predicted
+points, ``z_i`` the residuals scaled by their variance (`profile_fit.cost.scaled_residuals`) and
+``rho`` the fit's Huber loss (a few extraction outliers do not fail a fix; a wrong valley, whose
+residuals are large over a whole stretch, does). Without a fault ``T`` is a sum of squared
+normalised residuals whose DEM part is shared within postings (`core.dem.height_error
+.residual_test_moments`): its mean and variance, less the fitted parameters, give a scaled
+chi-square ``c chi2(nu)`` (Satterthwaite), and the threshold is its ``1 - false_alarm`` quantile.
+
+**Protection level.** For each hypothesis ``h`` (the fit's kept minima), ``|d_h| + K_h
+sqrt(lambda_max(C_h))`` with ``d_h`` its horizontal offset from the reported fix and ``K_h =
+sqrt(-2 ln(risk / n))``: for a 2-D Gaussian ``P(|e| > K sqrt(lambda_max)) <= exp(-K^2 / 2)``,
+and the integrity risk is split evenly over the ``n`` hypotheses. The HPL is the largest.
+
+It bounds the error only as far as the covariance is honest: which is what the integrity
+benchmark (`horizon-nav integrity`) measures, counting runs whose error exceeds their HPL.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from horizon_nav.core.bodies import Body
+from horizon_nav.core.dem.height_error import residual_test_moments
+from horizon_nav.core.frames import R_enu_from_body_radial, body_to_geodetic
+from horizon_nav.core.integrity.model import Hypothesis, Integrity, Status
+from horizon_nav.core.profile_fit.cost import residual_statistic
+from horizon_nav.core.profile_fit.fit import ProfileFit
+
+F64 = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class IntegrityOptions:
+    """``integrity_risk`` (1e-4 per fix): the probability the HPL may fail to bound the
+    error; ``false_alarm`` (1e-3): the probability a correct fix fails the residual test."""
+
+    integrity_risk: float = 1e-4
+    false_alarm: float = 1e-3
+
+    def __post_init__(self) -> None:
+        for name in ("integrity_risk", "false_alarm"):
+            v = getattr(self, name)
+            if not 0.0 < v < 0.5:
+                raise ValueError(f"{name} must be in (0, 0.5), got {v}")
+
+
+def residual_test(
+    fit: ProfileFit, huber_k: float, pixel_sigma_px: float, n_params: int, false_alarm: float
+) -> tuple[float, float, int]:
+    """(statistic, threshold, effective dof) of the fit's residual test (module docstring)."""
+    from scipy.stats import chi2
+
+    res, pe = fit.residuals, fit.point_errors
+    if res is None or res.n_ok <= n_params:
+        return math.inf, math.nan, 0
+    ok = res.ok
+    T = residual_statistic(res, huber_k, pixel_sigma_px)
+    if pe is None:
+        mean, var = float(ok.sum()), 2.0 * float(ok.sum())
+    else:
+        mean, var = residual_test_moments(pixel_sigma_px, pe.dem_var_px2[ok], pe.per_posting[ok])
+    mean_f = max(mean - n_params, 1.0)
+    var_f = var * mean_f / mean
+    c = var_f / (2.0 * mean_f)
+    nu = 2.0 * mean_f**2 / var_f
+    return T, float(c * chi2.isf(false_alarm, nu)), round(nu)
+
+
+def protection_level(
+    hypotheses: tuple[Hypothesis, ...], p_fix_body: F64, integrity_risk: float
+) -> float:
+    """The HPL (m) over the hypotheses (module docstring); inf without any."""
+    if not hypotheses:
+        return math.inf
+    k = math.sqrt(-2.0 * math.log(integrity_risk / len(hypotheses)))
+    E = R_enu_from_body_radial(p_fix_body)[:2]
+    out = 0.0
+    for h in hypotheses:
+        d = float(np.linalg.norm(E @ (h.p_body - p_fix_body)))
+        lam = float(np.linalg.eigvalsh(np.asarray(h.covariance_enu_m2))[-1])
+        out = max(out, d + k * math.sqrt(max(lam, 0.0)))
+    return out
+
+
+def assess_fit(
+    fit: ProfileFit,
+    *,
+    p_fix_body: F64,
+    body: Body,
+    huber_k: float,
+    pixel_sigma_px: float,
+    n_params: int,
+    options: IntegrityOptions = IntegrityOptions(),
+) -> Integrity:
+    """The `Integrity` of a fit whose reported position is ``p_fix_body``."""
+    T, threshold, dof = residual_test(fit, huber_k, pixel_sigma_px, n_params, options.false_alarm)
+    hyps = tuple(_hypothesis(h.p_body, h.cost, h.covariance_horizontal_enu_m2, body)
+                 for h in fit.hypotheses)  # fmt: skip
+    hpl = protection_level(hyps, p_fix_body, options.integrity_risk)
+    status: Status = "ok"
+    reason = None
+    if not threshold >= T:
+        status = "fault"
+        reason = (f"the horizon does not match the map at the best position (residual test "
+                  f"{T:.0f} > {threshold:.0f}): the attitude may be wrong (a star mismatch, the "
+                  "camera moved between the images) or the position is outside the prior; "
+                  "retake both images, or widen the prior")  # fmt: skip
+    elif len(hyps) > 1:
+        status = "ambiguous"
+        E = R_enu_from_body_radial(p_fix_body)[:2]
+        far = max(float(np.linalg.norm(E @ (h.p_body - p_fix_body))) for h in hyps[1:])
+        reason = (f"the horizon matches the map in {len(hyps)} places up to {far:.0f} m apart; "
+                  "press again facing another direction to tell them apart")  # fmt: skip
+    return Integrity(status=status, hpl_m=hpl, integrity_risk=options.integrity_risk,
+                     test_statistic=T, threshold=threshold, hypotheses=hyps, reason=reason,
+                     dof=dof)  # fmt: skip
+
+
+def _hypothesis(p: F64, cost: float, cov: F64, body: Body) -> Hypothesis:
+    lat, lon, _h = body_to_geodetic(p, body)
+    return Hypothesis(p_body=p, lat_deg=math.degrees(float(lat)), lon_deg=math.degrees(float(lon)),
+                      cost=cost, covariance_enu_m2=cov)  # fmt: skip

@@ -1,0 +1,137 @@
+"""The fit's covariance with every error source, and the minima it keeps as hypotheses.
+
+`fit_covariance`: the inverse of the Gauss–Newton information at the solution (pixel noise
+and the DEM's per-point height errors, through the weights; the DEM part scaled to what the
+residuals support, `error_model.dem_variance_scale`), plus the considered biases of
+`error_model` (camera calibration, the DEM under the observer).
+
+`keep_hypotheses`: every minimum the descents found whose mean loss is within
+``hypothesis_loss`` of the best (or below ``accept_loss``) and that lies more than 3 sigma
+(combined covariance) from every hypothesis already kept, best first.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+from horizon_nav.core.camera import CameraModel
+from horizon_nav.core.dem.terrain import Terrain
+from horizon_nav.core.frames import R_enu_from_body_radial
+from horizon_nav.core.profile_fit.cost import huber_threshold_px
+from horizon_nav.core.profile_fit.error_model import (
+    PointErrors,
+    camera_sensitivity,
+    consider_covariance,
+    dem_variance_scale,
+    scaled_point_weights,
+)
+from horizon_nav.core.profile_fit.normal_equations import design
+from horizon_nav.core.profile_fit.residuals import ProfileResiduals
+
+if TYPE_CHECKING:
+    from horizon_nav.core.profile_fit.evaluator import Evaluator
+    from horizon_nav.core.profile_fit.fit import ProfileFitOptions
+
+F64 = NDArray[np.float64]
+MAX_HYPOTHESES = 4
+SEPARATION_SIGMA = 3.0
+
+
+@dataclass(frozen=True)
+class FitHypothesis:
+    """A kept minimum: position, mean loss per observed point (sigma^2) and its (2, 2)
+    east/north covariance (m^2)."""
+
+    p_body: F64
+    cost: float
+    covariance_horizontal_enu_m2: F64
+
+
+def fit_covariance(
+    terrain: Terrain,
+    camera: CameraModel,
+    evaluate: Evaluator,
+    res: ProfileResiduals,
+    o: ProfileFitOptions,
+    R_given: F64,
+) -> tuple[F64 | None, F64 | None, ProfileResiduals, PointErrors]:
+    """(east/north covariance with the considered biases, the same without them, the
+    residuals re-weighted at this position, the per-point errors). None where singular.
+    ``res`` must be full-pixel residuals."""
+    res_w, pe = evaluate.reweigh(res)
+    n_params = 5 if o.refines_attitude else 2
+    scale = dem_variance_scale(res_w, pe, o.pixel_sigma_px, o.huber_k, n_params,
+                               o.errors.dem_variance_floor) if o.errors.dem_error else 1.0
+    res_c = res_w
+    if scale < 1.0:
+        res_c = replace(res_w, point_weight=scaled_point_weights(pe, o.pixel_sigma_px, scale))
+    threshold = huber_threshold_px(res_c, o.huber_k * o.pixel_sigma_px, o.huber_anneal)
+    A, w, _B = design(terrain, res_c, threshold, o)
+    H = (A * w[:, None]).T @ A
+    info_att = o.attitude_information()
+    if A.shape[1] == 5 and info_att is not None:
+        H[2:, 2:] += info_att
+    try:
+        H_inv = np.linalg.inv(H)
+    except np.linalg.LinAlgError:
+        return None, None, res_w, pe
+    if not np.isfinite(H_inv).all():
+        return None, None, res_w, pe
+    up = res_w.p_body / np.linalg.norm(res_w.p_body)
+    b = np.concatenate((camera_sensitivity(res_w, camera), (res_w.J @ up)[:, None]), axis=1)
+    S = np.zeros((5, 5))
+    S[:4, :4] = o.errors.camera_covariance
+    S[4, 4] = scale * pe.observer_sigma_m**2
+    C = H_inv + consider_covariance(H_inv, A, w, b, S)
+    cov: F64 = 0.5 * (C[:2, :2] + C[:2, :2].T)
+    pix: F64 = 0.5 * (H_inv[:2, :2] + H_inv[:2, :2].T)
+    return cov, pix, res_w, pe
+
+
+def keep_hypotheses(
+    terrain: Terrain,
+    camera: CameraModel,
+    evaluate: Evaluator,
+    best: tuple[F64, ProfileResiduals, float],
+    cov_best: F64 | None,
+    pool: list[tuple[F64, ProfileResiduals, float]],
+    o: ProfileFitOptions,
+    R_given: F64,
+) -> tuple[FitHypothesis, ...]:
+    """The fit and the other minima worth keeping (module docstring), best first."""
+    if cov_best is None:
+        return ()
+    kept = [FitHypothesis(best[0], best[2], cov_best)]
+    limit = max(o.accept_loss, best[2] + o.hypothesis_loss)
+    for p, res, q in sorted(pool, key=lambda t: t[2]):
+        if len(kept) >= MAX_HYPOTHESES:
+            break
+        if not q <= limit:
+            continue
+        if any(_separation(h, p, h.covariance_horizontal_enu_m2) <= SEPARATION_SIGMA for h in kept):
+            continue  # the same valley as one kept
+        if res.ok.size != evaluate.uv.shape[0]:  # coarse residuals: predict on all pixels
+            res = evaluate(p, False, res.R_cam_from_body)
+            if res.n_ok < o.min_points:
+                continue
+        cov = fit_covariance(terrain, camera, evaluate, res, o, R_given)[0]
+        if cov is None:
+            continue
+        if all(_separation(h, p, h.covariance_horizontal_enu_m2 + cov) > SEPARATION_SIGMA
+               for h in kept):  # fmt: skip
+            kept.append(FitHypothesis(p, q, cov))
+    return tuple(kept)
+
+
+def _separation(h: FitHypothesis, p: F64, cov: F64) -> float:
+    """Mahalanobis distance (sigma) from hypothesis ``h`` to ``p`` under ``cov`` (2, 2)."""
+    d = R_enu_from_body_radial(h.p_body)[:2] @ (p - h.p_body)
+    try:
+        return math.sqrt(max(float(d @ np.linalg.solve(cov, d)), 0.0))
+    except np.linalg.LinAlgError:
+        return math.inf
