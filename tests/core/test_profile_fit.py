@@ -21,6 +21,7 @@ from horizon_nav.core.profile_fit import (
     fit_position,
     profile_residuals,
 )
+from horizon_nav.core.profile_fit.error_model import FitErrorModel
 
 
 def test_curve_normals_are_perpendicular_and_point_up() -> None:
@@ -269,7 +270,9 @@ def test_a_weak_attitude_axis_is_estimated_and_widens_the_reported_covariance(sc
     C = np.diag([3000.0**2, 5.0**2, 5.0**2]) * arcsec**2
     kw = dict(camera=cam, uv_observed_px=uv, R_cam_from_body=R_off, prior_position_body_m=prior,
               prior_covariance_body_m2=np.eye(3) * 100.0**2)  # fmt: skip
-    o = ProfileFitOptions(attitude_covariance_rad2=C)  # type: ignore[arg-type]
+    # pixel noise only (the map is the truth here): the covariance is the information's inverse
+    o = ProfileFitOptions(attitude_covariance_rad2=C,  # type: ignore[arg-type]
+                          errors=FitErrorModel(dem_error=False))  # fmt: skip
     fit = fit_position(terrain, options=o, **kw)  # type: ignore[arg-type]
     assert fit.ok, fit.reason
     assert fit.R_cam_from_body is not None
@@ -281,10 +284,6 @@ def test_a_weak_attitude_axis_is_estimated_and_widens_the_reported_covariance(sc
                           huber_threshold_px(fit.residuals, o.huber_k * o.pixel_sigma_px,
                                              o.huber_anneal), o, None, R_off)[0]  # fmt: skip
     schur = H[:2, :2] - H[:2, 2:] @ np.linalg.solve(H[2:, 2:], H[2:, :2])
-    # the information part (the considered biases, here the DEM under the observer, add to it)
-    assert fit.covariance_pixel_only_enu_m2 is not None
-    assert np.allclose(fit.covariance_pixel_only_enu_m2, np.linalg.inv(schur), rtol=1e-6)
-    assert np.all(np.linalg.eigvalsh(fit.covariance_horizontal_enu_m2
-                                     - fit.covariance_pixel_only_enu_m2) >= -1e-12)  # fmt: skip
+    assert np.allclose(fit.covariance_horizontal_enu_m2, np.linalg.inv(schur), rtol=1e-6)
     held = np.linalg.inv(H[:2, :2])
-    assert np.trace(fit.covariance_pixel_only_enu_m2) > 1.2 * np.trace(held)  # 0.80 vs 0.59 m²
+    assert np.trace(fit.covariance_horizontal_enu_m2) > 1.2 * np.trace(held)  # 0.80 vs 0.59 m²

@@ -586,7 +586,16 @@ class CaptureRunner:
         self.events.append(Solved(capture_id, result))
 
     def _filter(self, t_ns: int, result: dict[str, Any]) -> None:
-        """The EKF update; the next press starts from the filter's position."""
+        """The EKF update; the next press starts from the filter's position. An ambiguous fix
+        (several places match the horizon) is not one Gaussian measurement: it is held from
+        the filter, and the next press searches a prior wide enough for all its hypotheses."""
+        integrity = result.get("integrity") or {}
+        if integrity.get("status") == "ambiguous":
+            log.info("ambiguous fix held from the filter: %s", integrity.get("reason"))
+            hpl = float(integrity.get("hpl_m") or 0.0)
+            sigma = max(hpl / 2.0, self.prior.sigma_m if self.prior else 0.0, 50.0)
+            self.prior = BundlePrior(float(result["lat_deg"]), float(result["lon_deg"]), sigma)
+            return
         p = np.asarray(result["position_body_m"], dtype=np.float64)
         C_enu = np.asarray(result["covariance_enu_m2"], dtype=np.float64)
         R = R_enu_from_body_radial(p)

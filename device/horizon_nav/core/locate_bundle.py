@@ -10,7 +10,10 @@
 3. **horizon**: the horizon extracted from the horizon image (`core.horizon.extract`).
 4. **solve**: `locate_profile` with the carried attitude, refined within that full (3, 3)
    prior (horizon camera axes) and the position prior; the reported covariance is the
-   position's marginal with the attitude estimated. Axes whose prior sigma exceeds
+   position's marginal with the attitude estimated, the DEM's height error and the camera's
+   calibration counted (`profile_fit.error_model`). ``integrity`` holds the residual test,
+   the protection level and the hypotheses (`core.integrity`); a fix that fails the test is
+   ``ok: false`` with that object kept. Axes whose prior sigma exceeds
    `WEAK_AXIS_SIGMA_RAD` are named in ``stages["solve"]["notes"]`` (estimated by the fit).
 
 A stage that fails stops the pipeline with its reason (``{"ok": false, "reason": ...}``); the
@@ -110,12 +113,12 @@ def locate_bundle(
 
     points: dict[str, Any] | None = None
 
-    def failed(reason: str) -> dict[str, Any]:
+    def failed(reason: str, integrity: dict[str, Any] | None = None) -> dict[str, Any]:
         if timer:
             elapsed["total"] = timer() - t_all
         out = {"ok": False, "reason": reason, "lat_deg": None, "lon_deg": None,
                "height_m": None, "position_body_m": None, "covariance_enu_m2": None,
-               "stages": stages, "elapsed_s": elapsed}  # fmt: skip
+               "integrity": integrity, "stages": stages, "elapsed_s": elapsed}  # fmt: skip
         if points is not None:
             out["horizon_points"] = points
         return out
@@ -236,7 +239,8 @@ def locate_bundle(
     lap("solve", t0)
     if not isinstance(fix, LocateFix):
         stages["solve"] = {"ok": False, "reason": fix.reason, "iterations": fix.iterations}
-        return failed(f"solve: {fix.reason}")
+        return failed(f"solve: {fix.reason}",
+                      None if fix.integrity is None else fix.integrity.to_json())  # fmt: skip
     stages["solve"] = {
         "ok": True,
         "method": fix.method,
@@ -264,6 +268,7 @@ def locate_bundle(
         "covariance_enu_m2": None
         if fix.covariance_enu_m2 is None
         else fix.covariance_enu_m2.tolist(),
+        "integrity": None if fix.integrity is None else fix.integrity.to_json(),
         "stages": stages,
         "elapsed_s": elapsed,
         "horizon_points": points,
