@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from horizon_nav import __version__
+from horizon_nav.appliance.ambiguity import guide_ambiguous, headings_away_from_sun
 from horizon_nav.appliance.capture import CaptureOptions, CaptureState, Phase, step
 from horizon_nav.appliance.capture.exposure import frame_stats
 from horizon_nav.appliance.capture.guidance import boresight_pointing
@@ -83,7 +84,7 @@ from horizon_nav.core.locate_bundle import BundlePrior, locate_bundle
 from horizon_nav.core.planning.advise import advise_heading
 from horizon_nav.core.raytrace import terrain_heights
 from horizon_nav.core.stars import StarAttitude, load_star_database, solve_star_attitude
-from horizon_nav.core.stars.frames import R_body_from_icrs, sun_direction_body
+from horizon_nav.core.stars.frames import R_body_from_icrs
 from horizon_nav.core.stars.solve import StarFailure
 
 log = logging.getLogger(__name__)
@@ -191,6 +192,7 @@ class CaptureRunner:
         self.internal_errors = 0  # exceptions caught at the supervision boundary
         self.imu_self_test: Any = None  # the SelfTestResult at service start (None: not run)
         self._advice_cache: dict[tuple[float, float, int], tuple[float, float] | None] = {}
+        self._discriminate_az: float | None = None  # after an ambiguous fix
         # (device clock when read, fix): the window is chosen on the device's clock, so a
         # device clock that disagrees with GNSS time (no RTC, no network) still finds the fixes.
         self._gnss_fixes: deque[tuple[int, GnssFix]] = deque(maxlen=GNSS_KEEP)
@@ -451,6 +453,8 @@ class CaptureRunner:
         """(azimuth deg, sigma m) of the heading with the best predicted fix at the prior,
         among those not facing the Sun (a sunward view shows the slopes' shadowed sides);
         cached per prior and hour. None when the advisor cannot say (logged)."""
+        if self._discriminate_az is not None:  # the last fix was ambiguous: tell them apart
+            return (self._discriminate_az, self.prior.sigma_m)
         if not self.setup.advise_heading:
             return None
         key = (round(self.prior.lat_deg, 4), round(self.prior.lon_deg, 4), t_ns // (3600 * S))
@@ -458,15 +462,7 @@ class CaptureRunner:
             return self._advice_cache[key]
         out = None
         try:
-            body = self.setup.terrain.body
-            p = self._prior_position()
-            E = R_enu_from_body_radial(p)
-            sun = E @ sun_direction_body(t_ns, body, p)
-            candidates = np.arange(36) * 10.0
-            if sun[2] > 0.0:  # the Sun is up: keep it behind the camera
-                sun_az = math.degrees(math.atan2(float(sun[0]), float(sun[1])))
-                off = np.abs((candidates - sun_az + 180.0) % 360.0 - 180.0)
-                candidates = candidates[off >= 100.0]
+            candidates = headings_away_from_sun(self.setup.terrain, self._prior_position(), t_ns)
             advice = advise_heading(self.setup.terrain, lat_deg=self.prior.lat_deg,
                                     lon_deg=self.prior.lon_deg, camera=self.setup.camera_model,
                                     azimuths_deg=candidates)  # fmt: skip
@@ -569,6 +565,8 @@ class CaptureRunner:
             )  # fmt: skip
         except ValueError as exc:
             result = {"ok": False, "reason": f"solve: {exc}"}
+        self._discriminate_az = guide_ambiguous(result, self.setup.terrain,
+                                                self.setup.camera_model, bundle.info.horizon.t_ns)
         result["elapsed_s"] = {**result.get("elapsed_s", {}), "wall": time.perf_counter() - t0}
         if bundle.truth is not None and result.get("ok"):
             result["truth_error_m"] = truth_error(bundle.truth, result)

@@ -60,7 +60,7 @@ def residual_test(
     if res is None or res.n_ok <= n_params:
         return math.inf, math.nan, 0
     ok = res.ok
-    T = residual_statistic(res, huber_k, pixel_sigma_px)
+    T = residual_statistic(res, huber_k, pixel_sigma_px, None if pe is None else pe.omega)
     if pe is None:
         mean, var = float(ok.sum()), 2.0 * float(ok.sum())
     else:

@@ -76,8 +76,13 @@ def median_abs_residual(res: ProfileResiduals, missing_px: float) -> float:
     return float(np.median(a))
 
 
-def residual_statistic(res: ProfileResiduals, huber_k: float, pixel_sigma_px: float) -> float:
+def residual_statistic(
+    res: ProfileResiduals, huber_k: float, pixel_sigma_px: float, omega: F64 | None = None
+) -> float:
     """``sum 2 rho(z_i) / sigma_px^2`` over the predicted points: the sum of squared
-    normalised residuals, Huber-clipped at ``huber_k`` sigma (the residual test's statistic)."""
-    z = scaled_residuals(res)[res.ok]
+    normalised residuals, Huber-clipped at ``huber_k`` sigma (the residual test's statistic).
+    ``omega`` (N,): each point's pixel variance over its full variance (default: the
+    residuals' own point weights, or none)."""
+    z = scaled_residuals(res) if omega is None else res.r_px * np.sqrt(omega)
+    z = z[res.ok]
     return float(np.sum(2.0 * huber_rho(z, huber_k * pixel_sigma_px))) / pixel_sigma_px**2

@@ -1,10 +1,12 @@
 """The fit's error sources beyond pixel noise: the map is not the truth, the camera's
 calibration is a little off.
 
-* **DEM** (`core.dem.height_error`, the planner's model): each observed point is weighted with
-  ``sigma_px^2 + m_i (J_h sigma_h)^2``, stored on the residuals as a relative weight
-  ``omega_i = sigma_px^2 / v_i``. The same height error under the observer moves the camera's
-  height: a considered error (below).
+* **DEM** (`core.dem.height_error`, the planner's model): each observed point's variance is
+  ``sigma_px^2 + m_i (J_h sigma_h)^2``, kept as a relative weight ``omega_i = sigma_px^2 /
+  v_i``. The fit itself weights its points by pixel noise (``dem_weights`` False): the
+  covariance is then the sandwich ``H^-1 (sum_i w_i^2 a_i a_i^T v_i) H^-1``, which holds the
+  DEM's errors whatever the weights. The same height error under the observer moves the
+  camera's height: a considered error (below).
 * **Camera**: focal length (ppm, from calibration plus thermal drift), principal point (px) and
   the radial term k1 are not estimated; each moves every point of the horizon together, so they
   enter the covariance as a bias (a "consider" covariance) through the sensitivity of the
@@ -43,7 +45,11 @@ PPM = 1e-6
 
 @dataclass(frozen=True)
 class FitErrorModel:
-    """``dem_error`` (True): weight points by the DEM's height error at their slope;
+    """``dem_error`` (True): count the DEM's height error at each point's slope in the
+    covariance and the residual test; ``dem_weights`` (False): also weight the fit's points by
+    it (the generalised least-squares estimate: efficient when the map's errors are as
+    modelled, but the near ridges that put the descent in the right valley lose their pull:
+    on rugged Earth terrain the fit then lands in wrong valleys);
     ``dem_variance_floor`` (0.5): the least fraction of that modelled variance the covariance
     keeps when the residuals show a smaller one (`dem_variance_scale`);
     ``dem_posting_m`` (None: the terrain's finest posting); ``dem_vertical_sigma_m`` (0): the
@@ -51,7 +57,8 @@ class FitErrorModel:
     estimated): ``focal_sigma_ppm``, ``principal_point_sigma_px``, ``k1_sigma``."""
 
     dem_error: bool = True
-    dem_variance_floor: float = 0.5
+    dem_weights: bool = False
+    dem_variance_floor: float = 0.1
     dem_posting_m: float | None = None
     dem_vertical_sigma_m: float = 0.0
     focal_sigma_ppm: float = 0.0
@@ -178,7 +185,7 @@ def dem_variance_scale(
     mean, var = residual_test_moments(pixel_sigma_px, d, m)
     mean_f = max(mean - n_params, 1.0)
     nu = 2.0 * mean_f**2 / (var * mean_f / mean)
-    T = residual_statistic(res, huber_k, pixel_sigma_px)
+    T = residual_statistic(res, huber_k, pixel_sigma_px, pe.omega)
     g_up = (T / mean_f) * nu / float(chi2.ppf(0.05, nu))
     P, D = float(np.sum(s2 / v)), float(np.sum(d / v))
     f = (g_up * mean - P) / D

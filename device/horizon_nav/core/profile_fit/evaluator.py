@@ -19,9 +19,10 @@ F64 = NDArray[np.float64]
 
 class Evaluator:
     """``evaluate(p, use_coarse, R)``: `profile_residuals` at ``p`` (attitude ``R``, or the
-    given one). `reweigh` computes the DEM's point weights at some residuals and keeps them
-    for the full-pixel evaluations that follow (the coarse ones stay unweighted: they only
-    bring the descent close)."""
+    given one). `reweigh` computes the DEM's per-point errors at some residuals and, when the
+    fit weights by them (``FitErrorModel.dem_weights``), keeps the weights for the full-pixel
+    evaluations that follow (the coarse ones stay unweighted: they only bring the descent
+    close)."""
 
     def __init__(
         self,
@@ -55,5 +56,5 @@ class Evaluator:
         per-point errors behind them."""
         pe = point_errors(self.terrain, res, self.uv, self.camera, self.pixel_sigma_px,
                           self.errors)  # fmt: skip
-        self.omega = pe.omega if self.errors.dem_error else None
+        self.omega = pe.omega if self.errors.dem_error and self.errors.dem_weights else None
         return replace(res, point_weight=self.omega), pe

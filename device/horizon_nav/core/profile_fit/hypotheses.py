@@ -1,9 +1,10 @@
 """The fit's covariance with every error source, and the minima it keeps as hypotheses.
 
-`fit_covariance`: the inverse of the Gauss–Newton information at the solution (pixel noise
-and the DEM's per-point height errors, through the weights; the DEM part scaled to what the
+`fit_covariance`: the sandwich ``H^-1 M H^-1`` of the fit's weights ``w`` and each residual's
+variance (pixel noise plus the DEM's per-point height error, its DEM part scaled to what the
 residuals support, `error_model.dem_variance_scale`), plus the considered biases of
-`error_model` (camera calibration, the DEM under the observer).
+`error_model` (camera calibration, the DEM under the observer). With weights ``1 / v`` (the
+fit weighting by the DEM too) it is the inverse of the information.
 
 `keep_hypotheses`: every minimum the descents found whose mean loss is within
 ``hypothesis_loss`` of the best (or below ``accept_loss``) and that lies more than 3 sigma
@@ -13,7 +14,7 @@ residuals support, `error_model.dem_variance_scale`), plus the considered biases
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -67,15 +68,17 @@ def fit_covariance(
     n_params = 5 if o.refines_attitude else 2
     scale = dem_variance_scale(res_w, pe, o.pixel_sigma_px, o.huber_k, n_params,
                                o.errors.dem_variance_floor) if o.errors.dem_error else 1.0
-    res_c = res_w
-    if scale < 1.0:
-        res_c = replace(res_w, point_weight=scaled_point_weights(pe, o.pixel_sigma_px, scale))
-    threshold = huber_threshold_px(res_c, o.huber_k * o.pixel_sigma_px, o.huber_anneal)
-    A, w, _B = design(terrain, res_c, threshold, o)
+    threshold = huber_threshold_px(res_w, o.huber_k * o.pixel_sigma_px, o.huber_anneal)
+    A, w, _B = design(terrain, res_w, threshold, o)
+    # the variance of each residual: pixel noise plus the DEM's part (scaled to what the
+    # residuals support), per posting as the weights would count it
+    v = o.pixel_sigma_px**2 / scaled_point_weights(pe, o.pixel_sigma_px, scale)
     H = (A * w[:, None]).T @ A
+    meat = (A * (w**2 * v)[:, None]).T @ A
     info_att = o.attitude_information()
     if A.shape[1] == 5 and info_att is not None:
         H[2:, 2:] += info_att
+        meat[2:, 2:] += info_att
     try:
         H_inv = np.linalg.inv(H)
     except np.linalg.LinAlgError:
@@ -87,9 +90,10 @@ def fit_covariance(
     S = np.zeros((5, 5))
     S[:4, :4] = o.errors.camera_covariance
     S[4, 4] = scale * pe.observer_sigma_m**2
-    C = H_inv + consider_covariance(H_inv, A, w, b, S)
+    C_info = H_inv @ meat @ H_inv
+    C = C_info + consider_covariance(H_inv, A, w, b, S)
     cov: F64 = 0.5 * (C[:2, :2] + C[:2, :2].T)
-    pix: F64 = 0.5 * (H_inv[:2, :2] + H_inv[:2, :2].T)
+    pix: F64 = 0.5 * (H_inv[:2, :2] + H_inv[:2, :2].T)  # pixel noise only
     return cov, pix, res_w, pe
 
 

@@ -1,0 +1,65 @@
+"""Guidance after an ambiguous fix: which way to face on the next press.
+
+The fix's hypotheses (`core.integrity`) go to `core.planning.discriminate`; the heading is kept
+out of the Sun (a sunward view shows the slopes' shadowed sides), and written into the
+result's ``integrity`` (``suggested_azimuth_deg``, and the reason's "press again facing ...").
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from horizon_nav.core.camera import CameraModel
+from horizon_nav.core.dem.errors import DemError
+from horizon_nav.core.dem.terrain import Terrain
+from horizon_nav.core.frames import R_enu_from_body_radial
+from horizon_nav.core.planning.discriminate import discriminating_heading
+from horizon_nav.core.stars.frames import sun_direction_body
+
+log = logging.getLogger(__name__)
+F64 = NDArray[np.float64]
+SUN_CLEARANCE_DEG = 100.0
+
+
+def headings_away_from_sun(terrain: Terrain, p_body: F64, t_ns: int, step_deg: float = 10.0
+                           ) -> F64:  # fmt: skip
+    """Candidate azimuths (deg) every ``step_deg``, without those within
+    ``180 - SUN_CLEARANCE_DEG`` of the Sun's azimuth while it is up."""
+    candidates: F64 = np.arange(0.0, 360.0, step_deg)
+    sun = R_enu_from_body_radial(p_body) @ sun_direction_body(t_ns, terrain.body, p_body)
+    if sun[2] > 0.0:
+        sun_az = math.degrees(math.atan2(float(sun[0]), float(sun[1])))
+        off = np.abs((candidates - sun_az + 180.0) % 360.0 - 180.0)
+        candidates = candidates[off >= SUN_CLEARANCE_DEG]
+    return candidates
+
+
+def guide_ambiguous(result: dict[str, Any], terrain: Terrain, camera: CameraModel, t_ns: int
+                    ) -> float | None:  # fmt: skip
+    """For an ambiguous result: the heading (deg) that tells its hypotheses apart, also
+    written into ``result["integrity"]``; None otherwise, or when no heading does (logged)."""
+    integrity = result.get("integrity") or {}
+    hyps = integrity.get("hypotheses") or []
+    if integrity.get("status") != "ambiguous" or len(hyps) < 2:
+        return None
+    p = np.asarray(result["position_body_m"], dtype=np.float64)
+    try:
+        d = discriminating_heading(
+            terrain, hypotheses_lat_lon_deg=[(h["lat_deg"], h["lon_deg"]) for h in hyps],
+            camera=camera, azimuths_deg=headings_away_from_sun(terrain, p, t_ns),
+        )  # fmt: skip
+    except (ValueError, DemError) as exc:
+        log.warning("no heading to tell the hypotheses apart: %s", exc)
+        return None
+    if d.azimuth_deg is None:
+        return None
+    integrity["suggested_azimuth_deg"] = d.azimuth_deg
+    integrity["separation_px"] = d.separation_px
+    integrity["reason"] = (f"the horizon matches the map in {len(hyps)} places; press again "
+                           f"facing {d.azimuth_deg:.0f}° to tell them apart")  # fmt: skip
+    return d.azimuth_deg

@@ -1,0 +1,96 @@
+"""A planted wrong valley: two identical craters, the observer in one, a prior covering both.
+The horizon is the same from either floor, so the fix must not claim one of them inside a
+tight bound: it is ambiguous (both kept, the HPL holding both) or, when it found only the
+right one, bounded. Never ``ok`` with the truth outside its HPL."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from horizon_nav.core.bodies import body_by_name
+from horizon_nav.core.camera import paper_camera
+from horizon_nav.core.dem.layer import layer_from_latlon_grid
+from horizon_nav.core.dem.terrain import Terrain
+from horizon_nav.core.frames import R_cam_from_enu, R_enu_from_body_radial, geodetic_to_body
+from horizon_nav.core.horizon.predict import observer_above_ground, predict_camera_horizon
+from horizon_nav.core.locate import LocateFix
+from horizon_nav.core.locate_profile import ProfileLocateOptions, locate_profile
+from horizon_nav.core.planning.discriminate import discriminating_heading
+from horizon_nav.core.profile_fit import ProfileFitOptions
+
+ARCSEC = math.pi / (180.0 * 3600.0)
+SPACING_M = 4000.0  # between the two crater centres, east-west
+
+
+@pytest.fixture(scope="module")
+def twin_craters() -> tuple[Terrain, float]:
+    """Flat mare at 0 m with two identical 2.4 km craters (rim 120 m) SPACING_M apart on the
+    equator, and a third, different (smaller) crater north that breaks the symmetry for the
+    heading advice. Returns the terrain and the grid's metres per degree."""
+    moon = body_by_name("moon")
+    m_per_deg = math.radians(1.0) * moon.mean_radius_m
+    step_m = 20.0
+    n = 600  # 12 km square
+    x = (np.arange(n) - n / 2) * step_m
+    X, Y = np.meshgrid(x, -x)  # east, north (row 0 north)
+
+    def crater(cx: float, cy: float, radius: float, rim: float) -> np.ndarray:
+        r = np.hypot(X - cx, Y - cy) / radius
+        inside = -0.6 * rim * (1.0 - r**2)
+        outside = rim * np.exp(-((r - 1.0) / 0.25) ** 2)
+        return np.where(r < 1.0, inside + rim * np.exp(-((r - 1.0) / 0.15) ** 2), outside)
+
+    h = crater(-SPACING_M / 2, 0.0, 1200.0, 120.0) + crater(SPACING_M / 2, 0.0, 1200.0, 120.0)
+    h = h + crater(0.0, 3500.0, 500.0, 60.0)
+    step_deg = step_m / m_per_deg
+    layer = layer_from_latlon_grid(h, lat_north_deg=(n / 2) * step_deg, lon_west_deg=-(n / 2) * step_deg,
+                                   lat_step_deg=step_deg, lon_step_deg=step_deg, body=moon,
+                                   name="twin craters")  # fmt: skip
+    return Terrain.of(layer), m_per_deg
+
+
+def test_a_planted_wrong_valley_is_ambiguous_or_bounded(twin_craters) -> None:  # type: ignore[no-untyped-def]
+    terrain, m_per_deg = twin_craters
+    cam = paper_camera()
+    lon_true = -SPACING_M / 2 / m_per_deg + 150.0 / m_per_deg
+    obs = observer_above_ground(terrain, 0.0, math.radians(lon_true))
+    R = R_cam_from_enu(math.radians(180.0), 0.0) @ obs.R_enu_from_body  # facing south
+    truth = predict_camera_horizon(terrain, p_cam_body=obs.p_body, R_cam_from_body=R, camera=cam,
+                                   n_points=256, fov_widening=1.0)  # fmt: skip
+    uv = truth.image_px[truth.in_image]
+    uv = uv + np.random.default_rng(2).normal(0.0, 0.1, uv.shape)
+    # the prior sits between the craters, its sigma covering both floors
+    prior = geodetic_to_body(0.0, 0.0, 1.7, terrain.body)
+    o = ProfileLocateOptions(fit=ProfileFitOptions(attitude_sigma_rad=10.0 * ARCSEC))
+    fix = locate_profile(terrain, camera=cam, uv_observed_px=uv, R_cam_from_body=R,
+                         prior_position_body_m=prior,
+                         prior_covariance_body_m2=np.eye(3) * 1500.0**2, options=o)  # fmt: skip
+    if not isinstance(fix, LocateFix):
+        assert fix.integrity is not None and fix.integrity.status == "fault", fix.reason
+        return
+    integ = fix.integrity
+    assert integ is not None
+    e = R_enu_from_body_radial(obs.p_body) @ (fix.position_body_m - obs.p_body)
+    err = math.hypot(e[0], e[1])
+    assert err <= integ.hpl_m, (err, integ.status, integ.hpl_m)
+    assert integ.status == "ambiguous", (err, integ)  # the twin was found and kept
+    assert len(integ.hypotheses) >= 2
+    far = max(np.linalg.norm(h.p_body - fix.position_body_m) for h in integ.hypotheses)
+    assert far == pytest.approx(SPACING_M, rel=0.1)
+
+
+def test_the_discriminating_heading_faces_what_differs(twin_craters) -> None:  # type: ignore[no-untyped-def]
+    """From the two floors the view south is the same; north, one of them sees the small
+    crater: the advice points to where the horizons differ."""
+    terrain, m_per_deg = twin_craters
+    lon_a = -SPACING_M / 2 / m_per_deg
+    hyps = [(0.0, lon_a), (0.0, -lon_a)]
+    d = discriminating_heading(terrain, hypotheses_lat_lon_deg=hyps, camera=paper_camera())
+    assert d.azimuth_deg is not None
+    south = float(d.separation_by_azimuth_px[list(d.azimuths_deg).index(180.0)])
+    assert d.separation_px > 3.0 * max(south, 0.1), (d.azimuth_deg, d.separation_px, south)
+    with pytest.raises(ValueError, match="at least 2"):
+        discriminating_heading(terrain, hypotheses_lat_lon_deg=hyps[:1], camera=paper_camera())
