@@ -94,7 +94,8 @@ def test_mapping_round_trips_through_the_crs(
 
 
 def test_tujunga_heights_match_rasterio_sample(tujunga_path: Path) -> None:
-    src = open_dem(tujunga_path)
+    # the file's own numbers (EGM96 heights taken as they are; test_dem_geoid converts them)
+    src = open_dem(tujunga_path, vertical_datum="ellipsoid")
     assert src.body is EARTH
     layer = src.read_window(34.3, -118.1, 10_000.0)
     with rasterio.open(tujunga_path) as ds:

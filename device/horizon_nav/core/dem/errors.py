@@ -25,3 +25,11 @@ class DemUnits(DemError):
 
 class DemOutsideCoverage(DemError):
     """A requested site or point is outside the DEM's coverage."""
+
+
+class DemVerticalDatum(DemError):
+    """The heights' vertical datum is unsupported, contradicts the option, or cannot be used."""
+
+
+class DemGeoidGridMissing(DemVerticalDatum):
+    """The PROJ geoid grid a conversion to ellipsoidal heights needs is not installed."""

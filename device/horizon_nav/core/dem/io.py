@@ -4,6 +4,13 @@ Everything GDAL reads goes through rasterio (GeoTIFF in any CRS pyproj knows, PD
 ISIS cubes, ...). matplotlib's ``jacksboro_fault_dem.npz`` is wrapped into an in-memory GeoTIFF
 so it takes the same path. Only the window around a site is read, so global products larger
 than memory work.
+
+Heights come out above the body's ellipsoid (sphere on the Moon): Earth DEMs above a geoid
+(SRTM: EGM96, Copernicus GLO: EGM2008) are converted with PROJ's geoid grids when read. The
+datum is the file's vertical CRS when it has one, else the ``vertical_datum`` option of
+:func:`open_dem` (default ``"auto"``: an Earth DEM without one is EGM96, the SRTM convention);
+see :mod:`horizon_nav.core.dem.geoid`. Each layer records the datum, why, and the undulation
+range applied.
 """
 
 from __future__ import annotations
@@ -32,6 +39,12 @@ from horizon_nav.core.dem.errors import (
     DemOutsideCoverage,
     DemUnits,
     DemUnknownCrs,
+)
+from horizon_nav.core.dem.geoid import (
+    VerticalDatum,
+    find_geoid_grid,
+    resolve_vertical_datum,
+    undulation_on_window,
 )
 from horizon_nav.core.dem.layer import DemLayer
 from horizon_nav.core.dem.mapping import GridMapping, build_lut, fit_affine
@@ -96,7 +109,14 @@ class Coverage:
 class DemSource:
     """An opened DEM. Nothing but metadata is read until :meth:`read_window`."""
 
-    def __init__(self, path: Path, dataset: Any, *, name: str | None = None) -> None:
+    def __init__(
+        self,
+        path: Path,
+        dataset: Any,
+        *,
+        name: str | None = None,
+        vertical_datum: VerticalDatum = "auto",
+    ) -> None:
         self.path = path
         self._ds = dataset
         self.name = name or path.name
@@ -107,11 +127,19 @@ class DemSource:
                 f"{path}: no CRS in the file; add one (gdal_edit.py -a_srs) and try again"
             )
         try:
-            self.crs = pyproj.CRS.from_wkt(dataset.crs.to_wkt())
+            full_crs = pyproj.CRS.from_wkt(dataset.crs.to_wkt())
+            self.crs = full_crs.to_2d()  # the horizontal part of a compound or 3-D CRS
         except pyproj.exceptions.CRSError as exc:
             raise DemUnknownCrs(f"{path}: PROJ cannot read the CRS: {exc}") from exc
         self.body, self.radius_offset_m = _body_from_crs(self.crs, path)
         _check_units(self.crs, dataset.units[0] if dataset.units else None, path)
+        self.vertical = resolve_vertical_datum(
+            full_crs, earth=self.body is EARTH, option=vertical_datum, name=self.name
+        )
+        # looked up now, so a missing grid fails at open, not at the first read
+        self.geoid_grid: Path | None = None
+        if self.vertical.geoid is not None:
+            self.geoid_grid = find_geoid_grid(self.vertical.datum)
         self.width: int = int(dataset.width)
         self.height: int = int(dataset.height)
         self.transform = dataset.transform
@@ -295,6 +323,7 @@ class DemSource:
             c += n
         raw = pieces[0] if len(pieces) == 1 else np.hstack(pieces)
         heights = self._to_heights(raw)
+        undulation = self._to_ellipsoidal(heights, c0, r0)
         mapping = self._window_mapping(c0, r0, c1, r1)
         layer = DemLayer(
             heights_m=heights,
@@ -303,10 +332,38 @@ class DemSource:
             pixel_size_m=self.pixel_size_m,
             name=self.name,
             crs_wkt=self.crs.to_wkt(),
+            vertical_datum=self.vertical.datum,
+            vertical_datum_source=self.vertical.source,
+            geoid_undulation_m=undulation,
         )
         if layer.valid_fraction == 0.0:
             raise DemCorrupt(f"{self.name}: the window around the site is entirely nodata")
         return layer
+
+    def _to_ellipsoidal(
+        self, heights: NDArray[np.float32], c0: int, r0: int
+    ) -> tuple[float, float] | None:
+        """Add the geoid undulation to geoid heights in place (module docstring); the range of
+        N applied, None when the heights were ellipsoidal already."""
+        if self.geoid_grid is None or not np.isfinite(heights).any():
+            return None
+        n = undulation_on_window(
+            self.geoid_grid,
+            self.pixel_to_geo,
+            col0=c0,
+            row0=r0,
+            heights_m=heights,
+            pixel_size_m=self.pixel_size_m,
+        )
+        good = np.isfinite(heights)
+        heights[good] += n[good]
+        lo, hi = float(np.min(n[good])), float(np.max(n[good]))
+        log.info(
+            "%s: %s heights -> ellipsoidal, N %.2f..%.2f m (%s; grid %s)",
+            self.name, self.vertical.datum.upper(), lo, hi, self.vertical.source,
+            self.geoid_grid.name,
+        )  # fmt: skip
+        return lo, hi
 
     def _read_raw(self, window: Window) -> NDArray[Any]:
         try:
@@ -408,8 +465,12 @@ def _jacksboro_dataset(path: Path) -> Any:
     return mem.open()
 
 
-def open_dem(path: str | Path) -> DemSource:
-    """Open a DEM: any single-band raster GDAL reads, a PDS3 IMG/LBL pair, or a DEM .npz."""
+def open_dem(path: str | Path, *, vertical_datum: VerticalDatum = "auto") -> DemSource:
+    """Open a DEM: any single-band raster GDAL reads, a PDS3 IMG/LBL pair, or a DEM .npz.
+
+    ``vertical_datum``: what the heights are above when the file's CRS does not say (module
+    docstring); windows read from it are in heights above the ellipsoid either way.
+    """
     p = Path(path).expanduser()
     if not p.exists():
         raise DemFileNotFound(
@@ -419,7 +480,12 @@ def open_dem(path: str | Path) -> DemSource:
     if p.is_dir():
         raise DemCorrupt(f"{p} is a directory; give the DEM file itself")
     if p.suffix.lower() == ".npz":
-        return DemSource(p, _jacksboro_dataset(p))
+        mem_ds = _jacksboro_dataset(p)
+        try:
+            return DemSource(p, mem_ds, vertical_datum=vertical_datum)
+        except (DemError, ValueError):
+            mem_ds.close()
+            raise
     if p.suffix.lower() == ".img":
         label = next(
             (q for q in (p.with_suffix(".LBL"), p.with_suffix(".lbl")) if q.exists()), None
@@ -435,15 +501,15 @@ def open_dem(path: str | Path) -> DemSource:
         hint = " (a PDS3 .IMG needs its .LBL label beside it)" if p.suffix.lower() == ".img" else ""
         raise DemCorrupt(f"{p}: not a readable DEM{hint}: {msg}") from exc
     try:
-        return DemSource(p, ds)
-    except DemError:
+        return DemSource(p, ds, vertical_datum=vertical_datum)
+    except (DemError, ValueError):
         ds.close()
         raise
 
 
 @contextmanager
-def opened(path: str | Path) -> Iterator[DemSource]:
-    src = open_dem(path)
+def opened(path: str | Path, *, vertical_datum: VerticalDatum = "auto") -> Iterator[DemSource]:
+    src = open_dem(path, vertical_datum=vertical_datum)
     try:
         yield src
     finally:

@@ -38,6 +38,11 @@ class DemLayer:
 
     ``mapping`` turns (lat, lon) into this array's pixel-centre (col, row). ``pixel_size_m`` is
     the nominal ground spacing, used to choose ray-march steps.
+
+    ``vertical_datum`` is what the file's heights were above (``egm96``, ``egm2008``, or
+    ``ellipsoid``: the body's reference surface), ``vertical_datum_source`` why the loader
+    decided so, and ``geoid_undulation_m`` the (min, max) geoid height it added to reach the
+    ellipsoid (None: nothing added). ``heights_m`` is above the ellipsoid in every case.
     """
 
     heights_m: F32
@@ -46,6 +51,9 @@ class DemLayer:
     pixel_size_m: float
     name: str = "dem"
     crs_wkt: str = ""
+    vertical_datum: str = "ellipsoid"
+    vertical_datum_source: str = ""
+    geoid_undulation_m: tuple[float, float] | None = None
     pyramid: list[F32] = field(default_factory=list, repr=False, compare=False)
 
     def __post_init__(self) -> None:

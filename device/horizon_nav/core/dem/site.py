@@ -7,6 +7,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from horizon_nav.core.dem.errors import DemError, DemOutsideCoverage
+from horizon_nav.core.dem.geoid import VerticalDatum
 from horizon_nav.core.dem.io import open_dem
 from horizon_nav.core.dem.layer import DemLayer
 from horizon_nav.core.dem.terrain import Terrain
@@ -15,19 +16,26 @@ log = logging.getLogger(__name__)
 
 
 def load_site_terrain(
-    paths: Sequence[str | Path], *, lat_deg: float, lon_deg: float, radius_m: float
+    paths: Sequence[str | Path],
+    *,
+    lat_deg: float,
+    lon_deg: float,
+    radius_m: float,
+    vertical_datum: VerticalDatum = "auto",
 ) -> Terrain:
     """Read every DEM's window within ``radius_m`` of the site and stack them (finest first).
 
     The first DEM must hold the site; a DEM behind it that does not reach the site is an error
-    (say so rather than silently dropping the far field).
+    (say so rather than silently dropping the far field). Heights are above the ellipsoid:
+    ``vertical_datum`` (see `open_dem`) applies to every DEM whose CRS does not name its own;
+    ``Terrain.vertical_datums`` says what each was in.
     """
     if not paths:
         raise ValueError("load_site_terrain needs at least one DEM path")
     layers: list[DemLayer] = []
     bodies: set[str] = set()
     for path in paths:
-        with open_dem(path) as src:
+        with open_dem(path, vertical_datum=vertical_datum) as src:
             bodies.add(src.body.name)
             if len(bodies) > 1:
                 raise DemError(
@@ -37,5 +45,6 @@ def load_site_terrain(
                 layers.append(src.read_window(lat_deg, lon_deg, radius_m))
             except DemOutsideCoverage as exc:
                 raise DemOutsideCoverage(f"{exc} [{path}]") from exc
-            log.info("loaded %s: %s px window", src.name, layers[-1].shape)
+            log.info("loaded %s: %s px window, heights from %s", src.name, layers[-1].shape,
+                     src.vertical.datum)  # fmt: skip
     return Terrain(layers=tuple(layers))

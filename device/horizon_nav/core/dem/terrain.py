@@ -129,3 +129,19 @@ class Terrain:
     @property
     def name(self) -> str:
         return " + ".join(layer.name for layer in self.layers)
+
+    @property
+    def vertical_datums(self) -> list[dict[str, object]]:
+        """Per layer: the datum its file's heights were in, why, and the geoid undulation
+        range (m) added to put them above the ellipsoid (None: none added)."""
+        return [
+            {
+                "name": layer.name,
+                "vertical_datum": layer.vertical_datum,
+                "source": layer.vertical_datum_source,
+                "geoid_undulation_m": None
+                if layer.geoid_undulation_m is None
+                else list(layer.geoid_undulation_m),
+            }
+            for layer in self.layers
+        ]
