@@ -26,10 +26,12 @@ demo: setup ## the main job: press to locate on simulated hardware (built-in ter
 
 test: setup tools kicad lint typecheck pytest board gui-test gui-check-aarch64 ## everything CI checks
 
-APT_TOOLS := device-tree-compiler shellcheck openssl
-tools: ## the Debian tools the firmware checks need (dtc, fdtget, shellcheck, openssl)
+APT_TOOLS := device-tree-compiler shellcheck openssl proj-data proj-bin
+tools: ## Debian tools: dtc, fdtget, shellcheck, openssl (firmware); PROJ's EGM96 grid and cs2cs (DEM datums)
 	@command -v dtc >/dev/null && command -v fdtget >/dev/null && command -v shellcheck >/dev/null \
-	  && command -v openssl >/dev/null || { echo "installing $(APT_TOOLS)"; \
+	  && command -v openssl >/dev/null && command -v cs2cs >/dev/null \
+	  && [ -f /usr/share/proj/egm96_15.gtx -o -f /usr/share/proj/us_nga_egm96_15.tif ] \
+	  || { echo "installing $(APT_TOOLS)"; \
 	  if [ "$$(id -u)" = 0 ]; then apt-get update -qq && apt-get install -y -qq $(APT_TOOLS); \
 	  else sudo apt-get install -y -qq $(APT_TOOLS); fi; }
 
