@@ -137,10 +137,19 @@ def test_up_is_the_ellipsoid_normal_not_the_radial(tmp_path: Path) -> None:
 
 def test_vertical_datum_and_antenna_offsets(tmp_path: Path) -> None:
     make_bundle(tmp_path, 0, error_enu_m=(3.0, 4.0, 35.0))  # a fix on an EGM96 DEM
-    o = FieldOptions(dem_geoid_offset_m=-35.0, antenna_above_camera_m=0.5)
-    (f,) = field_report([tmp_path], options=o)["fixes"]
+    o = FieldOptions(dem_geoid_offset_m=-35.0, antenna_above_camera_m=0.5)  # the override
+    rep = field_report([tmp_path], options=o)
+    (f,) = rep["fixes"]
     assert f["error_horizontal_m"] == pytest.approx(5.0, abs=1e-6)
     assert f["error_vertical_m"] == pytest.approx(0.5, abs=1e-6)
+    assert rep["config"]["dem_geoid_offset_source"] == "explicit"
+    assert any("--dem-geoid-offset-m -35" in n for n in rep["notes"])
+    # by default nothing is added: the DEM loader put the DEM (so the fix) on the ellipsoid
+    rep = field_report([tmp_path], options=FieldOptions(antenna_above_camera_m=0.5))
+    assert rep["fixes"][0]["error_vertical_m"] == pytest.approx(35.5, abs=1e-6)
+    cfg = rep["config"]
+    assert cfg["dem_geoid_offset_m"] == 0.0 and cfg["dem_geoid_offset_source"] == "loader"
+    assert cfg["dem_vertical_datum"] is None  # no --dem
 
 
 def test_failed_unsolved_no_truth_and_unreadable_are_listed(tmp_path: Path) -> None:
@@ -288,3 +297,10 @@ def test_with_the_dem_range_and_relief_come_from_the_terrain(
     for name in ("fixes_map.png", "error_vs_range.png", "error_vs_relief.png", "error_cdf.png"):
         assert (rep_dir / name).stat().st_size > 1000, name
     assert "DEM `" in (rep_dir / "report.md").read_text()
+    # the vertical datum: the loader put SRTM's EGM96 heights on the ellipsoid, nothing added
+    cfg = rep["config"]
+    assert cfg["dem_geoid_offset_m"] == 0.0 and cfg["dem_geoid_offset_source"] == "loader"
+    (vd,) = cfg["dem_vertical_datum"]
+    assert vd["vertical_datum"] == "egm96" and "auto" in vd["source"]
+    assert -35.0 < vd["geoid_undulation_m"][0] < vd["geoid_undulation_m"][1] < -32.0
+    assert "heights in egm96" in (rep_dir / "report.md").read_text()

@@ -13,7 +13,7 @@ EPILOG = """\
 examples:
   # the day's captures copied off the device, solved on the device (result.json in each)
   horizon-nav field-report captures/ --dem ../shared/data/earth/srtm_bigtujunga30m_utm11.tif \\
-      --dem-geoid-offset-m -35 --json field.json --report field_report
+      --json field.json --report field_report
   # simulated: a bundle with GNSS truth, solved, then reported
   horizon-nav simulate --dem DEM.tif --lat 34.29 --lon -118.20 --azimuth-deg 200 \\
       --gnss-sigma-m 2 --out sim1 && horizon-nav locate sim1 --dem DEM.tif
@@ -27,10 +27,12 @@ the bundle's GNSS fixes of quality >= --min-quality (or the one nearest the hori
 ellipsoid normal. A bundle that cannot be read, was never solved, failed, or has no GNSS
 truth is listed with why; only fixes with truth are in the statistics.
 
-Vertical datum: the fix sits on the DEM, GNSS heights are above the ellipsoid. SRTM heights
-are above the EGM96 geoid: pass the geoid height there (--dem-geoid-offset-m, about -35 at Big
-Tujunga; the receiver's GGA "geoid separation" is the same number) or the vertical errors carry
-it. The horizontal errors do not depend on it.
+Vertical datum: the fix sits on the DEM, GNSS heights are above the ellipsoid. The DEM loader
+puts the DEM on the ellipsoid (SRTM's EGM96 heights through PROJ's geoid grid, Debian
+proj-data), so nothing is added by default; "config" records the DEM's datum and the geoid
+undulation applied. --dem-geoid-offset-m N overrides it for fixes solved on heights left in a
+geoid (N: that geoid's height at the site, about -33.5 for EGM96 at Big Tujunga; the
+receiver's GGA "geoid separation"). The horizontal errors do not depend on it.
 
 OUT holds {"fixes": [{"bundle", "path", "t_ns", "ok", "reason", "truth": {"method",
 "lat_deg", "lon_deg", "height_m", "n_fixes", "dt_s", "quality", "hdop", "spread_m", ...},
@@ -67,9 +69,10 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser], formatt
                    "image")  # fmt: skip
     p.add_argument("--min-quality", type=int, default=1, metavar="Q",
                    help="NMEA quality a GNSS fix needs (1 GPS, 2 DGPS, 4 RTK fixed)")  # fmt: skip
-    p.add_argument("--dem-geoid-offset-m", type=float, default=0.0, metavar="N",
-                   help="height of the DEM's zero above the ellipsoid (EGM96 geoid for SRTM; "
-                   "0: ellipsoidal DEM, as in simulation)")  # fmt: skip
+    p.add_argument("--dem-geoid-offset-m", type=float, default=None, metavar="N",
+                   help="override: add N m to the fix heights (the height above the ellipsoid "
+                   "of the zero of the DEM heights they were solved on). Default: nothing, "
+                   "the DEM loader converts geoid heights to ellipsoidal ones")  # fmt: skip
     p.add_argument("--antenna-above-camera-m", type=float, default=0.0, metavar="M",
                    help="how far the GNSS antenna was above the camera")  # fmt: skip
     p.add_argument("--relief-radius-m", type=float, default=5000.0, metavar="M",

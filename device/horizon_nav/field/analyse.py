@@ -46,7 +46,9 @@ class FieldOptions:
 
     truth_method: TruthMethod = "median"
     min_quality: int = 1
-    dem_geoid_offset_m: float = 0.0
+    # None: the fixes are above the ellipsoid already (the DEM loader converts geoid heights,
+    # `core.dem.geoid`); a number overrides it, for fixes solved on heights left in a geoid
+    dem_geoid_offset_m: float | None = None
     antenna_above_camera_m: float = 0.0
     relief_radius_m: float = 5000.0
     max_range_m: float = 50_000.0
@@ -153,6 +155,8 @@ def field_report(
     notes = []
     if dem is None:
         notes.append("no --dem: range_to_horizon_m and relief_m are null")
+    datum_config, datum_note = _vertical_datum_config(options, cache)
+    notes += datum_note
     clock = [e["truth"]["dt_s"] for e in entries if e["truth"] is not None]
     lags = [e["truth"]["receive_lag_s"] for e in entries
             if e["truth"] is not None and e["truth"]["receive_lag_s"] is not None]  # fmt: skip
@@ -185,13 +189,36 @@ def field_report(
             "paths": [str(p) for p in paths],
             "truth_method": options.truth_method,
             "min_quality": options.min_quality,
-            "dem_geoid_offset_m": options.dem_geoid_offset_m,
+            **datum_config,
             "antenna_above_camera_m": options.antenna_above_camera_m,
             "relief_radius_m": options.relief_radius_m,
         },
         "notes": notes,
         "software_version": __version__,
     }
+
+
+def _vertical_datum_config(
+    options: FieldOptions, cache: _TerrainCache | None
+) -> tuple[dict[str, Any], list[str]]:
+    """The report's vertical datum entries: the offset added to the fix heights and where it
+    came from, the datum the loader found for the --dem (its heights, how it decided, the
+    geoid undulation it applied), and a note when an explicit offset is given."""
+    explicit = options.dem_geoid_offset_m is not None
+    config: dict[str, Any] = {
+        "dem_geoid_offset_m": options.dem_geoid_offset_m if explicit else 0.0,
+        "dem_geoid_offset_source": "explicit" if explicit else "loader",
+        "dem_vertical_datum": None,
+    }
+    if cache is not None and cache.terrain is not None:
+        config["dem_vertical_datum"] = cache.terrain.vertical_datums
+    notes = []
+    if explicit and options.dem_geoid_offset_m != 0.0:
+        notes.append(f"--dem-geoid-offset-m {options.dem_geoid_offset_m:g}: added to the fix "
+                     "heights; the DEM loader already puts geoid heights (SRTM's EGM96) on the "
+                     "ellipsoid, so this is only for fixes solved on heights left in a "
+                     "geoid")  # fmt: skip
+    return config, notes
 
 
 def _one(bundle: Bundle, cache: _TerrainCache | None, o: FieldOptions) -> dict[str, Any]:
@@ -223,7 +250,7 @@ def _one(bundle: Bundle, cache: _TerrainCache | None, o: FieldOptions) -> dict[s
         return entry
     if ok and res is not None:
         try:
-            err = fix_error(res, truth, body, dem_geoid_offset_m=o.dem_geoid_offset_m,
+            err = fix_error(res, truth, body, dem_geoid_offset_m=o.dem_geoid_offset_m or 0.0,
                             antenna_above_camera_m=o.antenna_above_camera_m)  # fmt: skip
         except (ValueError, TypeError) as exc:
             entry.update(ok=False, reason=f"result.json: {exc}")

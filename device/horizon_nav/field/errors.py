@@ -6,11 +6,12 @@ Moon's sphere it is the radial). Horizontal = |(east, north)|, vertical = up (si
 when the fix is above the truth).
 
 Vertical datum: the pipeline puts the fix on the DEM (1.7 m above it), so its height is in the
-DEM's datum while GNSS heights are above the ellipsoid. ``dem_geoid_offset_m`` is the height of
-the DEM's zero above the ellipsoid (SRTM is above the EGM96 geoid: about -35 m around Los
-Angeles; 0 for a DEM in ellipsoidal heights, as the simulator assumes) and is added to the
-fix's height. ``antenna_above_camera_m`` is how far the GNSS antenna sat above the camera;
-it is taken off the truth's height.
+datum of the DEM heights it was solved on, while GNSS heights are above the ellipsoid. The DEM
+loader converts geoid heights (SRTM's EGM96, `core.dem.geoid`) to ellipsoidal heights, so
+``dem_geoid_offset_m`` is 0 by default; it is an explicit override for fixes solved on heights
+left in a geoid (the height of that zero above the ellipsoid: about -33.5 m for EGM96 at Big
+Tujunga), added to the fix's height. ``antenna_above_camera_m`` is how far the GNSS antenna
+sat above the camera; it is taken off the truth's height.
 
 CEP50 / CEP95: the 50th / 95th percentiles of the horizontal errors (numpy's linear
 interpolation), over the fixes that succeeded and have truth.

@@ -201,6 +201,23 @@ def _m(v: Any, digits: int = 1) -> str:
     return "-" if v is None else f"{v:.{digits}f}"
 
 
+def _datum_line(cfg: dict[str, Any]) -> str:
+    """How the fix heights were put on the ellipsoid, for report.md."""
+    given = cfg.get("dem_geoid_offset_source", "explicit" if cfg["dem_geoid_offset_m"] else "")
+    if given == "explicit":  # (a report from before the loader converted: no source, N != 0)
+        text = (f"DEM vertical datum offset {cfg['dem_geoid_offset_m']:g} m (given, added to "
+                "the fix heights).")  # fmt: skip
+    else:
+        text = ("Fix heights above the ellipsoid as solved (the DEM loader converts geoid "
+                "heights; no offset added).")  # fmt: skip
+    for d in cfg.get("dem_vertical_datum") or []:
+        n = d["geoid_undulation_m"]
+        applied = "none" if n is None else f"{n[0]:.2f}..{n[1]:.2f} m"
+        text += (f" DEM `{d['name']}`: heights in {d['vertical_datum']} ({d['source']}), "
+                 f"geoid undulation applied {applied}.")  # fmt: skip
+    return text
+
+
 def write_markdown(report: dict[str, Any], path: Path, figures: list[str]) -> Path:
     c, cfg = report["counts"], report["config"]
     lines = [
@@ -223,8 +240,7 @@ def write_markdown(report: dict[str, Any], path: Path, figures: list[str]) -> Pa
         "east-north-up at the truth (up along the ellipsoid normal); CEP50/95 are the 50th/95th "
         "percentiles of the horizontal errors of the scored fixes (failed fixes are not in "
         "them: read them with the failure count).",
-        f"DEM vertical datum offset {cfg['dem_geoid_offset_m']:g} m (added to the fix "
-        f"heights), GNSS antenna {cfg['antenna_above_camera_m']:g} m above the camera.",
+        _datum_line(cfg) + f" GNSS antenna {cfg['antenna_above_camera_m']:g} m above the camera.",
     ]
     if cfg["dem"] is None:
         lines += ["", "No `--dem`: the range to the horizon and the terrain relief are not "
