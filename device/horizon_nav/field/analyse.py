@@ -156,19 +156,7 @@ def field_report(
     if dem is None:
         notes.append("no --dem: range_to_horizon_m and relief_m are null")
     datum_config, datum_note = _vertical_datum_config(options, cache)
-    notes += datum_note
-    clock = [e["truth"]["dt_s"] for e in entries if e["truth"] is not None]
-    lags = [e["truth"]["receive_lag_s"] for e in entries
-            if e["truth"] is not None and e["truth"]["receive_lag_s"] is not None]  # fmt: skip
-    worst_lag = max((abs(x) for x in lags), default=0.0)
-    if worst_lag > 1.0:
-        notes.append(f"GNSS fixes arrived up to {worst_lag:.1f} s off their own time on the "
-                     "device clock: the device clock is off (on the Earth 1 s of clock error "
-                     "is ~400 m of fix error): discipline it to GNSS (chrony)")  # fmt: skip
-    worst_dt = max((abs(x) for x in clock), default=0.0)
-    if worst_dt > 30.0:
-        notes.append(f"the device clock and GNSS time differ by up to {worst_dt:.0f} s "
-                     "(no network or RTC on the device?)")  # fmt: skip
+    notes += _clock_notes(entries) + datum_note
     return {
         "fixes": entries,
         **stats,
@@ -196,6 +184,24 @@ def field_report(
         "notes": notes,
         "software_version": __version__,
     }
+
+
+def _clock_notes(entries: list[dict[str, Any]]) -> list[str]:
+    """Notes on the device clock against GNSS time, from the bundles' truth."""
+    notes = []
+    clock = [e["truth"]["dt_s"] for e in entries if e["truth"] is not None]
+    lags = [e["truth"]["receive_lag_s"] for e in entries
+            if e["truth"] is not None and e["truth"]["receive_lag_s"] is not None]  # fmt: skip
+    worst_lag = max((abs(x) for x in lags), default=0.0)
+    if worst_lag > 1.0:
+        notes.append(f"GNSS fixes arrived up to {worst_lag:.1f} s off their own time on the "
+                     "device clock: the device clock is off (on the Earth 1 s of clock error "
+                     "is ~400 m of fix error): discipline it to GNSS (chrony)")  # fmt: skip
+    worst_dt = max((abs(x) for x in clock), default=0.0)
+    if worst_dt > 30.0:
+        notes.append(f"the device clock and GNSS time differ by up to {worst_dt:.0f} s "
+                     "(no network or RTC on the device?)")  # fmt: skip
+    return notes
 
 
 def _vertical_datum_config(
