@@ -25,7 +25,7 @@ WHEELHOUSE=""
 GUI_BIN=""
 UNITS=(horizon-nav-zenohd.service horizon-nav-device.service horizon-nav-gui.service)
 APT_PACKAGES=(python3-venv python3-pip python3-picamera2 python3-libcamera cage
-  device-tree-compiler openssl i2c-tools)
+  device-tree-compiler openssl i2c-tools proj-data)  # proj-data: EGM96 grid for Earth DEMs
 
 die() { echo "install.sh: $*" >&2; exit 2; }
 usage() { sed -n '2,15p' "$0" | sed 's/^# \{0,1\}//'; exit "${1:-2}"; }
