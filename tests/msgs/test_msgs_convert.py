@@ -180,6 +180,97 @@ def test_a_received_fix_with_a_short_covariance_is_malformed() -> None:
         convert.locate_result_from_fix(fix)
 
 
+# -- Integrity (the locate result's "integrity" object) ----------------------------------------
+
+
+def integrity(status: str, n_hypotheses: int = 1, **kw: Any) -> dict[str, Any]:
+    """``core.integrity.Integrity.to_json()`` of a fix at ok_result()'s position."""
+    from horizon_nav.core.integrity.model import Hypothesis, Integrity
+
+    res = ok_result()
+    hyps = tuple(
+        Hypothesis(p_body=np.asarray(res["position_body_m"]), lat_deg=res["lat_deg"] + 0.004 * i,
+                   lon_deg=res["lon_deg"] - 0.003 * i, cost=0.5 + 0.01 * i,
+                   covariance_enu_m2=np.array([[4.0 + i, 0.5], [0.5, 6.25]]))
+        for i in range(n_hypotheses)
+    )  # fmt: skip
+    args: dict[str, Any] = dict(status=status, hpl_m=23.4, integrity_risk=1e-5,
+                                test_statistic=1380.5, threshold=1523.25, hypotheses=hyps,
+                                dof=1450)  # fmt: skip
+    args.update(kw)
+    return Integrity(**args).to_json()
+
+
+@pytest.mark.parametrize(
+    ("status", "n", "reason", "want"),
+    [("ok", 1, None, pb.INTEGRITY_STATUS_OK),
+     ("ambiguous", 2, "two valleys: press again facing 120", pb.INTEGRITY_STATUS_AMBIGUOUS)],
+)  # fmt: skip
+def test_integrity_of_an_ok_fix_round_trips(status: str, n: int, reason: str | None,
+                                            want: int) -> None:  # fmt: skip
+    res = ok_result()
+    res["integrity"] = integrity(status, n, reason=reason)
+    fix = over_the_wire(convert.fix_from_locate_result(res, header=hdr(), t_ns=T0))
+    g = fix.integrity
+    assert fix.HasField("integrity") and g.status == want and len(g.hypotheses) == n
+    assert (g.hpl_m, g.integrity_risk, g.dof) == (23.4, 1e-5, 1450)
+    assert list(g.hypotheses[-1].covariance_enu_m2) == [4.0 + n - 1, 0.5, 0.5, 6.25]
+    assert convert.locate_result_from_fix(fix)["integrity"] == res["integrity"]
+
+
+def test_a_fault_is_a_failed_fix_with_its_integrity() -> None:
+    res = failed_result("solve", "integrity fault", "solve: the horizon does not fit")
+    why = "the camera moved between the images: press again"
+    res["integrity"] = integrity("fault", 0, hpl_m=math.inf, threshold=math.nan, reason=why)
+    fix = over_the_wire(convert.fix_from_locate_result(res, header=hdr(), t_ns=T0))
+    assert not fix.ok and fix.failure == pb.FAILURE_KIND_SOLVE
+    assert fix.integrity.status == pb.INTEGRITY_STATUS_FAULT
+    assert not fix.integrity.HasField("hpl_m") and not fix.integrity.HasField("threshold")
+    assert fix.integrity.reason.startswith("the camera moved")
+    back = convert.locate_result_from_fix(fix)["integrity"]
+    assert back == res["integrity"] and back["hpl_m"] is None
+
+
+def test_a_result_without_integrity_leaves_the_field_unset() -> None:
+    for res in (ok_result(), {**ok_result(), "integrity": None}):
+        fix = over_the_wire(convert.fix_from_locate_result(res, header=hdr(), t_ns=T0))
+        assert not fix.HasField("integrity")
+        assert convert.locate_result_from_fix(fix)["integrity"] is None
+
+
+@pytest.mark.parametrize(
+    ("edit", "match"),
+    [
+        (lambda g: g.update(status="fault", reason="x"), "ok with integrity status FAULT"),
+        (lambda g: g.update(status="maybe"), "status 'maybe' is not one of"),
+        (lambda g: g.update(hpl_m=-1.0), r"integrity.hpl_m = -1.0 is outside"),
+        (lambda g: g["hypotheses"][0].update(covariance_enu_m2=[1.0, 2.0, 3.0]),
+         r"hypotheses\[0\].covariance_enu_m2 must hold 4 values"),
+        (lambda g: g["hypotheses"][0].update(covariance_enu_m2=[[1.0, 2.0], [0.0, 1.0]]),
+         "not symmetric"),
+        (lambda g: g["hypotheses"][0].update(lat_deg=91.0), "lat_deg = 91.0 is outside"),
+    ],
+)  # fmt: skip
+def test_integrity_that_cannot_be_sent_is_refused(edit: Any, match: str) -> None:
+    res = ok_result()
+    res["integrity"] = integrity("ok")
+    edit(res["integrity"])
+    with pytest.raises(MalformedMessage, match=match):
+        convert.fix_from_locate_result(res, header=hdr(), t_ns=T0)
+
+
+def test_a_fault_without_a_reason_is_malformed() -> None:
+    fix = convert.fix_from_locate_result(failed_result("solve", "x", "solve: x"), header=hdr(),
+                                         t_ns=T0)  # fmt: skip
+    fix.integrity.status = pb.INTEGRITY_STATUS_FAULT
+    fix.integrity.integrity_risk = 1e-5
+    with pytest.raises(MalformedMessage, match="FAULT without a reason"):
+        over_the_wire(fix)
+    fix.integrity.status = 7  # a newer status: passes
+    assert over_the_wire(fix).integrity.status == 7
+    assert convert.integrity_json_from_message(fix.integrity)["status"] == "unknown"
+
+
 # -- ImuBatch <-> ImuSamples ------------------------------------------------------------------
 
 

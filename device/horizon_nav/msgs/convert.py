@@ -153,6 +153,8 @@ def fix_from_locate_result(
             fx_px=float(cam["fx_px"]), fy_px=float(cam["fy_px"]), cx_px=float(cam["cx_px"]),
             cy_px=float(cam["cy_px"]), width_px=int(cam["width_px"]),
             height_px=int(cam["height_px"])))  # fmt: skip
+    if result.get("integrity") is not None:
+        fix.integrity.CopyFrom(integrity_from_json(result["integrity"]))
     return _checked(fix)
 
 
@@ -180,7 +182,86 @@ def locate_result_from_fix(fix: pb.Fix) -> dict[str, Any]:
             "horizontal": fix.truth_error.horizontal_m,
             "vertical": fix.truth_error.vertical_m,
         }
+    has_integrity = fix.HasField("integrity")
+    out["integrity"] = integrity_json_from_message(fix.integrity) if has_integrity else None
     return out
+
+
+# ---------------------------------------------------------------------------------------------
+# Integrity <-> the locate result's "integrity" object (core.integrity.Integrity.to_json)
+
+INTEGRITY_STATUS: dict[str, pb.IntegrityStatus] = {
+    "ok": pb.INTEGRITY_STATUS_OK,
+    "ambiguous": pb.INTEGRITY_STATUS_AMBIGUOUS,
+    "fault": pb.INTEGRITY_STATUS_FAULT,
+}
+_STATUS_NAME = {v: k for k, v in INTEGRITY_STATUS.items()}
+
+
+def _finite(value: Any) -> float | None:
+    """A JSON number as a float, None for null and non-finite values (absent on the wire)."""
+    if value is None:
+        return None
+    x = float(value)
+    return x if math.isfinite(x) else None
+
+
+def integrity_from_json(d: Mapping[str, Any]) -> pb.Integrity:
+    """The `Integrity` of an ``integrity`` object (``Integrity.to_json``: status, hpl_m,
+    integrity_risk, test_statistic, threshold, dof, reason, hypotheses[] of lat_deg, lon_deg,
+    cost, covariance_enu_m2 (2, 2)); null numbers are left absent. Not validated here: the
+    `Fix` it goes into is."""
+    status = INTEGRITY_STATUS.get(str(d.get("status")))
+    if status is None:
+        raise MalformedMessage(f"horizon_nav.v1.Integrity: status {d.get('status')!r} is not "
+                               f"one of {', '.join(INTEGRITY_STATUS)}")  # fmt: skip
+    msg = pb.Integrity(status=status, integrity_risk=float(d["integrity_risk"]),
+                       dof=int(d.get("dof") or 0), reason=str(d.get("reason") or ""))  # fmt: skip
+    for name in ("hpl_m", "test_statistic", "threshold"):
+        value = _finite(d.get(name))
+        if value is not None:
+            setattr(msg, name, value)
+    for i, h in enumerate(d.get("hypotheses") or []):
+        hyp = msg.hypotheses.add(lat_deg=float(h["lat_deg"]), lon_deg=float(h["lon_deg"]))
+        cost = _finite(h.get("cost"))
+        if cost is not None:
+            hyp.cost = cost
+        if h.get("covariance_enu_m2") is not None:
+            hyp.covariance_enu_m2.extend(
+                _floats(f"integrity.hypotheses[{i}].covariance_enu_m2", h["covariance_enu_m2"], 4)
+            )
+    return msg
+
+
+def integrity_json_from_message(msg: pb.Integrity) -> dict[str, Any]:
+    """The ``integrity`` object of an `Integrity` (`integrity_from_json`'s inverse: absent
+    numbers are None, the covariances (2, 2) nested lists or None; an unknown, newer status
+    is ``"unknown"``)."""
+
+    return {
+        "status": _STATUS_NAME.get(msg.status, "unknown"),
+        "hpl_m": _opt(msg, "hpl_m"),
+        "integrity_risk": msg.integrity_risk,
+        "test_statistic": _opt(msg, "test_statistic"),
+        "threshold": _opt(msg, "threshold"),
+        "dof": msg.dof,
+        "reason": msg.reason or None,
+        "hypotheses": [_hypothesis_json(h) for h in msg.hypotheses],
+    }
+
+
+def _opt(msg: Any, name: str) -> float | None:
+    return float(getattr(msg, name)) if msg.HasField(name) else None
+
+
+def _hypothesis_json(h: pb.Hypothesis) -> dict[str, Any]:
+    c = list(h.covariance_enu_m2)
+    return {
+        "lat_deg": h.lat_deg,
+        "lon_deg": h.lon_deg,
+        "cost": _opt(h, "cost"),
+        "covariance_enu_m2": [c[0:2], c[2:4]] if c else None,
+    }
 
 
 # ---------------------------------------------------------------------------------------------

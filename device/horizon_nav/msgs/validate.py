@@ -4,9 +4,9 @@
 A message that breaks one is a `MalformedMessage` naming the type and the field: a header
 missing or with an invalid device id, array lengths that disagree (``ImuBatch.gyro_rad_s``
 must hold 3 values per ``t_ns``), non-finite numbers where a value is required, a required
-enum left at 0, an ok `Fix` without a position, a `Config` whose hash does not match its text,
-a command's ``request_id`` over `MAX_REQUEST_ID_CHARS` (the device echoes it in every State and
-Fix, so an unbounded one would be repeated in each).
+enum left at 0, an ok `Fix` without a position or with an integrity FAULT, a `Config` whose
+hash does not match its text, a command's ``request_id`` over `MAX_REQUEST_ID_CHARS` (the
+device echoes it in every State and Fix, so an unbounded one would be repeated in each).
 
 Forward compatibility: unknown fields are kept and unknown (non-zero) enum values accepted,
 so a newer sender's messages still pass.
@@ -234,6 +234,33 @@ def _fix(c: _Checker, m: pb.Fix) -> None:
         c.finite("truth_error.vertical_m", m.truth_error.vertical_m)
         c.length("truth_error.truth_position_body_m", m.truth_error.truth_position_body_m, [0, 3])
         c.values("truth_error.truth_position_body_m", m.truth_error.truth_position_body_m)
+    if m.HasField("integrity"):
+        _integrity(c, m.integrity, ok=m.ok)
+
+
+def _integrity(c: _Checker, g: pb.Integrity, *, ok: bool) -> None:
+    """A fault is never an ok fix (and says why); numbers finite where present; hypotheses
+    on the globe with 2x2 covariances. A newer, unknown status passes."""
+    c.known_enum("integrity.status", g.status)
+    if g.status == pb.INTEGRITY_STATUS_FAULT:
+        c.require(not ok, "ok with integrity status FAULT")
+        c.require(g.reason != "", "integrity status FAULT without a reason")
+    if g.HasField("hpl_m"):
+        c.finite("integrity.hpl_m", g.hpl_m, low=0.0)
+    c.finite("integrity.integrity_risk", g.integrity_risk, low=0.0, high=1.0, low_open=True)
+    c.require(g.integrity_risk < 1.0, "integrity.integrity_risk must be < 1")
+    for name in ("test_statistic", "threshold"):
+        if g.HasField(name):
+            c.finite(f"integrity.{name}", getattr(g, name), low=0.0)
+    for i, h in enumerate(g.hypotheses):
+        p = f"integrity.hypotheses[{i}]"
+        c.finite(f"{p}.lat_deg", h.lat_deg, low=-90.0, high=90.0)
+        c.finite(f"{p}.lon_deg", h.lon_deg, low=-360.0, high=360.0)
+        if h.HasField("cost"):
+            c.finite(f"{p}.cost", h.cost)
+        c.length(f"{p}.covariance_enu_m2", h.covariance_enu_m2, [0, 4])
+        if h.covariance_enu_m2:
+            _covariance(c, f"{p}.covariance_enu_m2", h.covariance_enu_m2, 2)
 
 
 def _track(c: _Checker, m: pb.Track) -> None:

@@ -202,6 +202,46 @@ def build_vectors() -> dict[str, dict[str, Message]]:
             r_cam_from_body=[0.0, 1.0, 0.0, 0.0, 0.0, -1.0, -1.0, 0.0, 0.0],
             camera=pb.PinholeIntrinsics(fx_px=1910.5, fy_px=1911.25, cx_px=511.5, cy_px=383.5,
                                         width_px=1024, height_px=768),
+            integrity=pb.Integrity(
+                status=pb.INTEGRITY_STATUS_OK, hpl_m=23.4, integrity_risk=1e-5,
+                test_statistic=1380.5, threshold=1523.25, dof=1450,
+                hypotheses=[pb.Hypothesis(lat_deg=25.512345678, lon_deg=30.487654321,
+                                          cost=0.4765625,
+                                          covariance_enu_m2=[4.0, 0.5, 0.5, 6.25])],
+            ),
+        ),
+        "ambiguous": pb.Fix(
+            header=_header(11, T0 + 31 * SEC), ok=True, t_ns=T0 + 28 * SEC, lat_deg=25.5123,
+            lon_deg=30.4876, height_m=-1843.5,
+            position_body_m=[1346321.0, 790512.25, 747005.5],
+            covariance_enu_m2=[2500.0, -400.0, 0.0, -400.0, 900.0, 0.0, 0.0, 0.0, 16.0],
+            method="tdlt", bundle_id="hn-0001-20260308T200021Z", stars_matched=31,
+            horizon_points=980, rms_px=0.42,
+            integrity=pb.Integrity(
+                status=pb.INTEGRITY_STATUS_AMBIGUOUS, hpl_m=812.5, integrity_risk=1e-5,
+                test_statistic=1012.0, threshold=1071.75, dof=978,
+                reason="two valleys explain the horizon (170 m apart): press again facing "
+                "another way",
+                hypotheses=[
+                    pb.Hypothesis(lat_deg=25.5123, lon_deg=30.4876, cost=0.5078125,
+                                  covariance_enu_m2=[2500.0, -400.0, -400.0, 900.0]),
+                    pb.Hypothesis(lat_deg=25.51625, lon_deg=30.4921875, cost=0.5234375,
+                                  covariance_enu_m2=[3600.0, 250.0, 250.0, 1225.0]),
+                ],
+            ),
+        ),
+        "failed_integrity": pb.Fix(
+            header=_header(12, T0 + 41 * SEC), ok=False,
+            reason="solve: the horizon does not fit (residual test 4210.5 > 1523.25): the "
+            "camera may have moved between the images; press again",
+            failure=pb.FAILURE_KIND_SOLVE, t_ns=T0 + 38 * SEC,
+            bundle_id="hn-0001-20260308T200031Z", stars_matched=23, horizon_points=1456,
+            integrity=pb.Integrity(
+                status=pb.INTEGRITY_STATUS_FAULT, integrity_risk=1e-5, test_statistic=4210.5,
+                threshold=1523.25, dof=1450,
+                reason="the residuals fail the test: the camera may have moved between the "
+                "images; press again",
+            ),
         ),
         "failed_horizon": pb.Fix(
             header=_header(9, T0 + 11 * SEC), ok=False,

@@ -48,6 +48,13 @@ class ImageEncoding(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     IMAGE_ENCODING_JPEG: _ClassVar[ImageEncoding]
     IMAGE_ENCODING_PNG8: _ClassVar[ImageEncoding]
 
+class IntegrityStatus(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
+    __slots__ = ()
+    INTEGRITY_STATUS_UNSPECIFIED: _ClassVar[IntegrityStatus]
+    INTEGRITY_STATUS_OK: _ClassVar[IntegrityStatus]
+    INTEGRITY_STATUS_AMBIGUOUS: _ClassVar[IntegrityStatus]
+    INTEGRITY_STATUS_FAULT: _ClassVar[IntegrityStatus]
+
 class DeviceStatus(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     __slots__ = ()
     DEVICE_STATUS_UNSPECIFIED: _ClassVar[DeviceStatus]
@@ -93,6 +100,10 @@ IMAGE_ENCODING_UNSPECIFIED: ImageEncoding
 IMAGE_ENCODING_PNG16: ImageEncoding
 IMAGE_ENCODING_JPEG: ImageEncoding
 IMAGE_ENCODING_PNG8: ImageEncoding
+INTEGRITY_STATUS_UNSPECIFIED: IntegrityStatus
+INTEGRITY_STATUS_OK: IntegrityStatus
+INTEGRITY_STATUS_AMBIGUOUS: IntegrityStatus
+INTEGRITY_STATUS_FAULT: IntegrityStatus
 DEVICE_STATUS_UNSPECIFIED: DeviceStatus
 DEVICE_STATUS_OK: DeviceStatus
 DEVICE_STATUS_DEGRADED: DeviceStatus
@@ -278,7 +289,7 @@ class TruthError(_message.Message):
     def __init__(self, horizontal_m: _Optional[float] = ..., vertical_m: _Optional[float] = ..., truth_position_body_m: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class Fix(_message.Message):
-    __slots__ = ("header", "ok", "reason", "failure", "t_ns", "lat_deg", "lon_deg", "height_m", "position_body_m", "covariance_enu_m2", "method", "elapsed", "bundle_id", "request_id", "stars_matched", "horizon_points", "rms_px", "truth_error", "r_cam_from_body", "camera")
+    __slots__ = ("header", "ok", "reason", "failure", "t_ns", "lat_deg", "lon_deg", "height_m", "position_body_m", "covariance_enu_m2", "method", "elapsed", "bundle_id", "request_id", "stars_matched", "horizon_points", "rms_px", "truth_error", "r_cam_from_body", "camera", "integrity")
     HEADER_FIELD_NUMBER: _ClassVar[int]
     OK_FIELD_NUMBER: _ClassVar[int]
     REASON_FIELD_NUMBER: _ClassVar[int]
@@ -299,6 +310,7 @@ class Fix(_message.Message):
     TRUTH_ERROR_FIELD_NUMBER: _ClassVar[int]
     R_CAM_FROM_BODY_FIELD_NUMBER: _ClassVar[int]
     CAMERA_FIELD_NUMBER: _ClassVar[int]
+    INTEGRITY_FIELD_NUMBER: _ClassVar[int]
     header: Header
     ok: bool
     reason: str
@@ -319,7 +331,40 @@ class Fix(_message.Message):
     truth_error: TruthError
     r_cam_from_body: _containers.RepeatedScalarFieldContainer[float]
     camera: PinholeIntrinsics
-    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., ok: _Optional[bool] = ..., reason: _Optional[str] = ..., failure: _Optional[_Union[FailureKind, str]] = ..., t_ns: _Optional[int] = ..., lat_deg: _Optional[float] = ..., lon_deg: _Optional[float] = ..., height_m: _Optional[float] = ..., position_body_m: _Optional[_Iterable[float]] = ..., covariance_enu_m2: _Optional[_Iterable[float]] = ..., method: _Optional[str] = ..., elapsed: _Optional[_Iterable[_Union[StageElapsed, _Mapping]]] = ..., bundle_id: _Optional[str] = ..., request_id: _Optional[str] = ..., stars_matched: _Optional[int] = ..., horizon_points: _Optional[int] = ..., rms_px: _Optional[float] = ..., truth_error: _Optional[_Union[TruthError, _Mapping]] = ..., r_cam_from_body: _Optional[_Iterable[float]] = ..., camera: _Optional[_Union[PinholeIntrinsics, _Mapping]] = ...) -> None: ...
+    integrity: Integrity
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., ok: _Optional[bool] = ..., reason: _Optional[str] = ..., failure: _Optional[_Union[FailureKind, str]] = ..., t_ns: _Optional[int] = ..., lat_deg: _Optional[float] = ..., lon_deg: _Optional[float] = ..., height_m: _Optional[float] = ..., position_body_m: _Optional[_Iterable[float]] = ..., covariance_enu_m2: _Optional[_Iterable[float]] = ..., method: _Optional[str] = ..., elapsed: _Optional[_Iterable[_Union[StageElapsed, _Mapping]]] = ..., bundle_id: _Optional[str] = ..., request_id: _Optional[str] = ..., stars_matched: _Optional[int] = ..., horizon_points: _Optional[int] = ..., rms_px: _Optional[float] = ..., truth_error: _Optional[_Union[TruthError, _Mapping]] = ..., r_cam_from_body: _Optional[_Iterable[float]] = ..., camera: _Optional[_Union[PinholeIntrinsics, _Mapping]] = ..., integrity: _Optional[_Union[Integrity, _Mapping]] = ...) -> None: ...
+
+class Hypothesis(_message.Message):
+    __slots__ = ("lat_deg", "lon_deg", "cost", "covariance_enu_m2")
+    LAT_DEG_FIELD_NUMBER: _ClassVar[int]
+    LON_DEG_FIELD_NUMBER: _ClassVar[int]
+    COST_FIELD_NUMBER: _ClassVar[int]
+    COVARIANCE_ENU_M2_FIELD_NUMBER: _ClassVar[int]
+    lat_deg: float
+    lon_deg: float
+    cost: float
+    covariance_enu_m2: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, lat_deg: _Optional[float] = ..., lon_deg: _Optional[float] = ..., cost: _Optional[float] = ..., covariance_enu_m2: _Optional[_Iterable[float]] = ...) -> None: ...
+
+class Integrity(_message.Message):
+    __slots__ = ("status", "hpl_m", "integrity_risk", "test_statistic", "threshold", "dof", "reason", "hypotheses")
+    STATUS_FIELD_NUMBER: _ClassVar[int]
+    HPL_M_FIELD_NUMBER: _ClassVar[int]
+    INTEGRITY_RISK_FIELD_NUMBER: _ClassVar[int]
+    TEST_STATISTIC_FIELD_NUMBER: _ClassVar[int]
+    THRESHOLD_FIELD_NUMBER: _ClassVar[int]
+    DOF_FIELD_NUMBER: _ClassVar[int]
+    REASON_FIELD_NUMBER: _ClassVar[int]
+    HYPOTHESES_FIELD_NUMBER: _ClassVar[int]
+    status: IntegrityStatus
+    hpl_m: float
+    integrity_risk: float
+    test_statistic: float
+    threshold: float
+    dof: int
+    reason: str
+    hypotheses: _containers.RepeatedCompositeFieldContainer[Hypothesis]
+    def __init__(self, status: _Optional[_Union[IntegrityStatus, str]] = ..., hpl_m: _Optional[float] = ..., integrity_risk: _Optional[float] = ..., test_statistic: _Optional[float] = ..., threshold: _Optional[float] = ..., dof: _Optional[int] = ..., reason: _Optional[str] = ..., hypotheses: _Optional[_Iterable[_Union[Hypothesis, _Mapping]]] = ...) -> None: ...
 
 class PinholeIntrinsics(_message.Message):
     __slots__ = ("fx_px", "fy_px", "cx_px", "cy_px", "width_px", "height_px")
