@@ -114,3 +114,41 @@ def test_slew_guidance_rides_on_the_state_message() -> None:
     assert back.guidance.too_fast and back.guidance.target_azimuth_deg == pytest.approx(350.0)
     idle = state_message(CaptureState(), make_header(DEVICE, 2, 10), guide=g)
     assert not idle.HasField("guidance")
+
+
+def _locate_result(integrity: object) -> dict[str, object]:
+    """Shaped like core.locate_bundle's result, with its ``integrity`` object."""
+    return {"ok": True, "reason": None, "lat_deg": 25.5, "lon_deg": 30.5, "height_m": -1843.0,
+            "position_body_m": [1346321.0, 790512.0, 747005.0],
+            "covariance_enu_m2": [[4.0, 0.5, 0.0], [0.5, 6.25, 0.0], [0.0, 0.0, 1.0]],
+            "stages": {"solve": {"ok": True, "method": "tdlt"}}, "elapsed_s": {"total": 3.0},
+            "integrity": integrity}  # fmt: skip
+
+
+def test_a_fix_carries_its_integrity_and_a_bad_one_does_not_lose_the_fix(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    from types import SimpleNamespace
+
+    from horizon_nav.appliance.service import TelemetryPublisher
+
+    sent: list[tuple[Stream, object]] = []
+    tel = SimpleNamespace(publish=lambda stream, msg: sent.append((stream, msg)))
+    pub = TelemetryPublisher(tel, DEVICE, SimpleNamespace(now_ns=lambda: 10), "moon")  # type: ignore[arg-type]
+    good = {"status": "ambiguous", "hpl_m": 812.5, "integrity_risk": 1e-5,
+            "test_statistic": 1012.0, "threshold": 1071.75, "dof": 978,
+            "reason": "two valleys", "hypotheses": [
+                {"lat_deg": 25.5, "lon_deg": 30.5, "cost": 0.5,
+                 "covariance_enu_m2": [[4.0, 0.5], [0.5, 6.25]]},
+                {"lat_deg": 25.504, "lon_deg": 30.497, "cost": None,
+                 "covariance_enu_m2": None}]}  # fmt: skip
+    pub("fix", ("b-1", _locate_result(good), 5))
+    pub("fix", ("b-2", _locate_result({**good, "status": "fault"}), 5))  # fault on an ok fix
+    pub("fix", ("b-3", _locate_result(None), 5))
+    fixes = [decode(*encode(m), pb.Fix) for s, m in sent if s is Stream.FIX]
+    assert [f.bundle_id for f in fixes] == ["b-1", "b-2", "b-3"]
+    g = fixes[0].integrity
+    assert g.status == pb.INTEGRITY_STATUS_AMBIGUOUS and g.hpl_m == 812.5
+    assert len(g.hypotheses) == 2 and not g.hypotheses[1].HasField("cost")
+    assert not fixes[1].HasField("integrity") and not fixes[2].HasField("integrity")
+    assert "integrity cannot be sent" in caplog.text and pub.errors == 0

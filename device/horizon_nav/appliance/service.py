@@ -168,9 +168,8 @@ class TelemetryPublisher:
                 self.fixes_ok += 1
             else:
                 self.fixes_failed += 1
-            return Stream.FIX, convert.fix_from_locate_result(
-                result, header=h, t_ns=t_ns, bundle_id=bundle_id, request_id=self.request_id,
-            )  # fmt: skip
+            return Stream.FIX, fix_message(result, h, t_ns=t_ns, bundle_id=bundle_id,
+                                           request_id=self.request_id)  # fmt: skip
         if kind == "horizon/points":
             bundle_id, t_ns, hp = payload
             return Stream.HORIZON_POINTS, convert.horizon_points_from_arrays(
@@ -190,6 +189,26 @@ class TelemetryPublisher:
                 last=outcome, body=self.body,
             )  # fmt: skip
         return Stream.LOG, None
+
+
+def fix_message(result: dict[str, Any], header: pb.Header, *, t_ns: int, bundle_id: str,
+                request_id: str) -> pb.Fix:  # fmt: skip
+    """The `Fix` of a locate result (with its ``integrity`` object when there is one). An
+    integrity object that cannot be sent (a bug in computing it) is dropped with a warning:
+    the fix goes out without it rather than not at all."""
+
+    def build(r: dict[str, Any]) -> pb.Fix:
+        return convert.fix_from_locate_result(r, header=header, t_ns=t_ns, bundle_id=bundle_id,
+                                              request_id=request_id)  # fmt: skip
+
+    try:
+        return build(result)
+    except (MalformedMessage, ValueError, KeyError, TypeError) as exc:
+        if result.get("integrity") is None:
+            raise
+        log.warning("telemetry: the fix's integrity cannot be sent (%s); publishing %s without "
+                    "it", exc, bundle_id)  # fmt: skip
+        return build({k: v for k, v in result.items() if k != "integrity"})
 
 
 def _nan_array(values: Any) -> Any:
