@@ -706,6 +706,9 @@ def _cmd_locate(args: argparse.Namespace) -> int:
         print("stages   " + ", ".join(f"{k} {v * 1e3:.0f} ms" for k, v in t.items()))
     else:
         print(f"no fix: {res['reason']}")
+    line = capture.integrity_line(res.get("integrity"))
+    if line is not None:
+        print(line)
     return 0 if res["ok"] else 1
 
 

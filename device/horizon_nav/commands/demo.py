@@ -26,6 +26,7 @@ from typing import Any
 from horizon_nav.appliance.capture import Phase
 from horizon_nav.appliance.config import DeviceConfig, load
 from horizon_nav.appliance.service import serve
+from horizon_nav.commands.capture import integrity_line
 from horizon_nav.commands.demo_terrain import terrain_report
 from horizon_nav.commands.device import build_service
 
@@ -223,6 +224,9 @@ def run(
         )
     else:
         lines.append(f"no fix        {final.message}")
+    integrity = integrity_line(result.get("integrity"))
+    if integrity is not None:
+        lines.append(f"integrity     {integrity.removeprefix('integrity: ')}")
     lines.append(f"bundle        {out['bundle']}")
     lines.append(f"start-up      {startup_s:.1f} s (kernels compiled or loaded, star database, "
                  "horizon at the prior)")  # fmt: skip
