@@ -9,7 +9,7 @@ import pytest
 
 from horizon_nav.cli import main
 from horizon_nav.commands import capture
-from horizon_nav.commands.capture import integrity_line
+from horizon_nav.core.integrity.summary import integrity_line
 
 
 def _integrity(status: str, **kw: Any) -> dict[str, Any]:

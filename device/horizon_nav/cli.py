@@ -685,6 +685,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 def _cmd_locate(args: argparse.Namespace) -> int:
     from horizon_nav.commands import capture
+    from horizon_nav.core.integrity.summary import integrity_line
 
     res = capture.locate(
         bundle_dir=args.bundle,
@@ -706,7 +707,7 @@ def _cmd_locate(args: argparse.Namespace) -> int:
         print("stages   " + ", ".join(f"{k} {v * 1e3:.0f} ms" for k, v in t.items()))
     else:
         print(f"no fix: {res['reason']}")
-    line = capture.integrity_line(res.get("integrity"))
+    line = integrity_line(res.get("integrity"))
     if line is not None:
         print(line)
     return 0 if res["ok"] else 1

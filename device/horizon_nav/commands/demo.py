@@ -26,9 +26,9 @@ from typing import Any
 from horizon_nav.appliance.capture import Phase
 from horizon_nav.appliance.config import DeviceConfig, load
 from horizon_nav.appliance.service import serve
-from horizon_nav.commands.capture import integrity_line
 from horizon_nav.commands.demo_terrain import terrain_report
 from horizon_nav.commands.device import build_service
+from horizon_nav.core.integrity.summary import integrity_line
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 
