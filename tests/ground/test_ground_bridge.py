@@ -174,3 +174,77 @@ def test_the_first_position_draws_the_terrain_around_it(gld100_path: Path, tmp_p
     verts = np.asarray(seen["/terrain"]["Mesh3D:vertex_positions"][0])
     assert np.abs(verts[:, :2]).max() > 15_000  # tens of km around the site, in metres ENU
     assert np.allclose(seen["/devices/dev-1/fix"]["Points3D:positions"][0][0], 0.0, atol=1e-6)
+
+
+def _integrity(status: str, lats: list[float], **kw: Any) -> dict[str, Any]:
+    """An ``integrity`` object (Integrity.to_json) with hypotheses at ``lats``, lon 30.5."""
+    cov = [[4.0, 0.0], [0.0, 4.0]]
+    hyps = [{"lat_deg": lat, "lon_deg": 30.5, "cost": 0.5 + 0.01 * i, "covariance_enu_m2": cov}
+            for i, lat in enumerate(lats)]  # fmt: skip
+    out = {"status": status, "hpl_m": 23.4, "integrity_risk": 1e-5, "test_statistic": 1380.5,
+           "threshold": 1523.25, "dof": 1450, "reason": None, "hypotheses": hyps}  # fmt: skip
+    out.update(kw)
+    return out
+
+
+def _fix(seq: int, lat: float, integrity: dict[str, Any] | None, ok: bool = True) -> pb.Fix:
+    from horizon_nav.core.bodies import MOON
+    from horizon_nav.core.frames import geodetic_to_body
+
+    p = geodetic_to_body(np.radians(lat), np.radians(30.5), -2000.0, MOON)
+    res: dict[str, Any] = {"ok": ok, "reason": None if ok else "solve: the horizon does not fit",
+                           "stages": {"solve": {"ok": ok}}, "integrity": integrity}  # fmt: skip
+    if ok:
+        res.update(lat_deg=lat, lon_deg=30.5, height_m=-2000.0, position_body_m=list(p),
+                   covariance_enu_m2=(np.eye(3) * 4.0).tolist())  # fmt: skip
+    t = 1_773_000_000_000_000_000 + seq * 1_000_000_000
+    return convert.fix_from_locate_result(res, header=convert.make_header("dev-1", seq, t),
+                                          t_ns=t, bundle_id=f"b-{seq}")  # fmt: skip
+
+
+def test_each_fix_logs_its_integrity_status_hpl_and_circle(tmp_path: Path) -> None:
+    import rerun as rr
+
+    from horizon_nav.ground.bridge import Bridge
+
+    rrd = tmp_path / "integrity.rrd"
+    rec = rr.RecordingStream("test-integrity")
+    rec.save(str(rrd))
+    bridge = Bridge(rec)
+    why = "the camera moved between the images: press again"
+    ambiguous = _integrity("ambiguous", [25.5, 25.506], hpl_m=812.5, reason="two valleys")
+    fault = _integrity("fault", [], hpl_m=None, test_statistic=4e3, reason=why)
+    fixes = [
+        _fix(1, 25.5, _integrity("ok", [25.5])),
+        _fix(2, 25.5, ambiguous),
+        _fix(3, 0.0, fault, ok=False),
+        _fix(4, 25.5, None),  # an older device: the circle is cleared
+    ]
+    for f in fixes:
+        bridge.log("dev-1", Stream.FIX, f)
+    rec.flush()
+    rec.disconnect()
+    seen = _read(rrd)
+    log = seen["/devices/dev-1/log"]
+    entries = list(zip(_texts(log["TextLog:text"]), _texts(log["TextLog:level"]), strict=True))
+    assert entries == [
+        ("fix (b-1); integrity: ok, HPL 23.4 m", "INFO"),
+        ("fix (b-2); integrity: ambiguous, HPL 812.5 m, 2 hypotheses: two valleys", "WARN"),
+        ("no fix (b-3): solve: the horizon does not fit; integrity: fault, residual test "
+         f"4000.0 > 1523.2 (1450 dof): {why}", "ERROR"),
+    ]  # fmt: skip
+    assert [v for row in seen["/devices/dev-1/hpl_m"]["Scalars:scalars"] for v in row] == [
+        23.4, 812.5]  # fmt: skip
+    hpl = seen["/devices/dev-1/fix/hpl"]
+    rings = [np.asarray(r[0]) for r in hpl["LineStrips3D:strips"] if r]
+    centre = np.asarray(seen["/devices/dev-1/fix"]["Points3D:positions"][1][0])
+    for ring, radius in zip(rings, (23.4, 812.5), strict=True):
+        assert np.allclose(np.hypot(*(ring - centre)[:, :2].T), radius, rtol=1e-5)
+        assert np.allclose(ring[:, 2], centre[2]) and np.allclose(ring[0], ring[-1])
+    assert _texts(hpl["LineStrips3D:labels"]) == ["HPL 23.4 m (ok)", "HPL 812.5 m (ambiguous)"]
+    assert hpl["Clear:is_recursive"] == [[False]]  # by the fix without integrity
+    # The ambiguous fix's second hypothesis, 0.006 deg (about 180 m) north of the fix.
+    hyp = [np.asarray(r) for r in seen["/devices/dev-1/fix/hypotheses"]["Points3D:positions"] if r]
+    assert len(hyp) == 1 and hyp[0].shape == (1, 3)
+    assert 170.0 < hyp[0][0][1] - centre[1] < 190.0 and abs(hyp[0][0][0] - centre[0]) < 1.0
+    assert bridge.malformed == 0

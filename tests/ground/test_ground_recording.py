@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -44,7 +45,7 @@ def test_from_bundles_writes_terrain_fix_truth_camera_and_points(
     assert "Image:buffer" in ents["/devices/sim/camera/image"]
     assert "Pinhole:image_from_camera" in ents["/devices/sim/camera/image"]
     assert "Points2D:positions" in ents["/devices/sim/camera/image/observed"]
-    if read_bundle(solved_bundle).result["ok"]:  # type: ignore[index]
+    if read_bundle(solved_bundle).result["ok"]:
         assert "Ellipsoids3D:half_sizes" in ents["/devices/sim/fix/ellipsoid"]
         assert "Points2D:positions" in ents["/devices/sim/camera/image/predicted"]
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
@@ -102,3 +103,60 @@ def test_the_planner_map_is_a_layer_of_the_scene(
     assert main(["ground", "--from-bundles", str(solved_bundle), "--plan",
                  str(tmp_path / "bad.json"), "--record", str(rrd)]) == 2  # fmt: skip
     assert "not a `horizon-nav plan` JSON" in capsys.readouterr().err
+
+
+def _read(rrd: Path) -> dict[str, dict[str, list[Any]]]:
+    """entity -> column -> values (every row, in file order)."""
+    import rerun.chunk as rc
+
+    out: dict[str, dict[str, list[Any]]] = {}
+    for chunk in rc.RrdReader(str(rrd)).stream():
+        batch = chunk.to_record_batch()
+        cols = out.setdefault(str(chunk.entity_path), {})
+        for name in batch.schema.names:
+            if ":" in name:
+                cols.setdefault(name, []).extend(batch.column(name).to_pylist())
+    return out
+
+
+def test_result_json_integrity_is_logged_with_its_level_hpl_and_circle(
+    solved_bundle: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import shutil
+
+    import numpy as np
+
+    res = read_bundle(solved_bundle).result
+    assert res is not None
+    root = tmp_path / "captures"
+    root.mkdir()
+    a, b = root / "a", root / "b"
+    shutil.copytree(solved_bundle, a)
+    shutil.copytree(solved_bundle, b)
+    hyp = {"lat_deg": 25.5, "lon_deg": 30.5, "cost": 0.5, "covariance_enu_m2": None}
+    base = {"hpl_m": 640.0, "integrity_risk": 1e-5, "test_statistic": 900.0, "threshold": 1000.0,
+            "dof": 950}  # fmt: skip
+    if res["ok"]:  # the simulated capture's fix, made ambiguous
+        ambiguous = {**base, "status": "ambiguous", "reason": "2 valleys",
+                     "hypotheses": [hyp, {**hyp, "lat_deg": 25.51}]}  # fmt: skip
+        write_result(a, {**res, "integrity": ambiguous})
+    write_result(b, {"ok": False, "reason": "solve: does not fit",
+                     "integrity": {**base, "status": "fault", "hpl_m": None,
+                                   "test_statistic": 5000.0, "reason": "press again",
+                                   "hypotheses": []}})  # fmt: skip
+    rrd = tmp_path / "g.rrd"
+    assert main(["ground", "--from-bundles", str(root), "--record", str(rrd), "--json"]) == 0
+    capsys.readouterr()
+    seen = _read(rrd)
+    log = seen["/devices/sim/log"]
+    texts = [t for row in log["TextLog:text"] for t in row]
+    entries = list(zip(texts, [v for row in log["TextLog:level"] for v in row], strict=True))
+    assert any(lvl == "ERROR" and "integrity: fault" in t and "press again" in t
+               for t, lvl in entries)  # fmt: skip
+    if res["ok"]:
+        assert any(lvl == "WARN" and "integrity: ambiguous, HPL 640.0 m" in t for t, lvl in entries)
+        assert seen["/devices/sim/hpl_m"]["Scalars:scalars"] == [[640.0]]
+        ring = np.asarray(seen["/devices/sim/fix/hpl"]["LineStrips3D:strips"][0][0])
+        centre = np.asarray(seen["/devices/sim/fix"]["Points3D:positions"][0][0])
+        assert np.allclose(np.hypot(*(ring - centre)[:, :2].T), 640.0, rtol=1e-5)
+        assert len(seen["/devices/sim/fix/hypotheses"]["Points3D:positions"][0]) == 1

@@ -9,13 +9,16 @@ fix and track at once.
 Entities, per device (``devices/<id>/...``), in the local ENU frame anchored at the first
 position seen (as in `recording`):
 
-- ``fix`` (+ ``/ellipsoid``, 3 sigma), ``truth`` (simulated devices), ``track`` (the EKF);
+- ``fix`` (+ ``/ellipsoid``, 3 sigma; ``/hpl``, the protection level's circle, and
+  ``/hypotheses`` of an ambiguous fix: `integrity_layer`), ``truth`` (simulated devices),
+  ``track`` (the EKF);
 - ``camera`` at the capture pose, ``camera/image`` its pinhole and horizon image, with
   ``camera/image/observed`` and ``camera/image/predicted`` horizon points; the star image
   under ``star_images/<id>``;
-- time series: ``sigma_horizontal_m``, ``ekf_sigma_m``, ``stars_matched``, ``residual_rms_px``,
-  ``imu/gyro_dps``, ``guidance/*``, ``health/*``; ``log`` (states, failures, log records) and
-  ``config`` as text. The bridge's own counters and link events are under ``bridge/``.
+- time series: ``sigma_horizontal_m``, ``hpl_m``, ``ekf_sigma_m``, ``stars_matched``,
+  ``residual_rms_px``, ``imu/gyro_dps``, ``guidance/*``, ``health/*``; ``log`` (states,
+  failures, each fix's integrity at its level, log records) and ``config`` as text. The
+  bridge's own counters and link events are under ``bridge/``.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from horizon_nav.core.dem.terrain import Terrain
+from horizon_nav.ground.integrity_layer import hypotheses_enu, log_integrity
 from horizon_nav.ground.recording import Origin, _ellipsoid, log_terrain
 from horizon_nav.msgs import convert
 from horizon_nav.msgs.encoding import decode_sample
@@ -163,10 +167,15 @@ class Bridge:
         import rerun as rr
 
         if not msg.ok:
-            self._rr(f"{dev}/log", rr.TextLog(f"no fix ({msg.bundle_id}): {msg.reason}",
-                                              level="WARN"))  # fmt: skip
+            title = f"no fix ({msg.bundle_id}): {msg.reason}"
+            if msg.HasField("integrity"):  # a fault: one entry, at its level
+                log_integrity(self._rr, dev, convert.integrity_json_from_message(msg.integrity),
+                              title=title)  # fmt: skip
+            else:
+                self._rr(f"{dev}/log", rr.TextLog(title, level="WARN"))
             return
         p = self._enu(msg.position_body_m)
+        self._integrity(dev, msg, p)
         self._rr(f"{dev}/fix", rr.Points3D([p], radii=[2.0], colors=[FIX_GREEN],
                                            labels=[msg.bundle_id]))  # fmt: skip
         if len(msg.covariance_enu_m2) == 9:
@@ -190,6 +199,18 @@ class Bridge:
             self._rr(f"{dev}/camera/image", rr.Pinhole(
                 focal_length=[k.fx_px, k.fy_px], principal_point=[k.cx_px, k.cy_px],
                 width=k.width_px, height=k.height_px, image_plane_distance=50.0))  # fmt: skip
+
+    def _integrity(self, dev: str, msg: pb.Fix, p: Any) -> None:
+        """The fix's integrity: status in the log, HPL series and circle, hypotheses."""
+        from horizon_nav.ground.plan_layer import body_of_position
+
+        has = msg.HasField("integrity")
+        g = convert.integrity_json_from_message(msg.integrity) if has else None
+        hyps = None
+        if g is not None and g["hypotheses"] and self.origin is not None:
+            hyps = hypotheses_enu(g, self.origin, body_of_position(self.origin.p0), msg.height_m)
+        log_integrity(self._rr, dev, g, title=f"fix ({msg.bundle_id})", centre_enu=p,
+                      hypotheses=hyps)  # fmt: skip
 
     def _draw_terrain(self, lat_deg: float, lon_deg: float) -> None:
         assert self._terrain_for is not None and self.origin is not None

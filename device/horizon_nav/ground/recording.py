@@ -101,6 +101,50 @@ def _ellipsoid(cov_enu: F64) -> tuple[F64, F64]:
     return 3.0 * np.sqrt(np.maximum(w, 0.0)), q
 
 
+def _log_result(rec: Any, bundle: Bundle, origin: Origin, logged: dict[str, Any]) -> None:
+    """The bundle's result: the fix with its ellipsoid, sigma, stars matched and integrity
+    (`integrity_layer`), or why there is none; the fix's ENU goes into ``logged``."""
+    import rerun as rr
+
+    from horizon_nav.core.bodies import EARTH, MOON
+    from horizon_nav.ground.integrity_layer import hypotheses_enu, log_integrity
+
+    info, res = bundle.info, bundle.result or {}
+    dev = f"devices/{info.device_id}"
+
+    def emit(entity: str, archetype: Any) -> None:
+        rr.log(entity, archetype, recording=rec)
+
+    integrity = res.get("integrity")
+    if not res.get("ok"):
+        title = f"{info.bundle_id}: no fix: {res.get('reason')}"
+        if integrity is not None:
+            log_integrity(emit, dev, integrity, title=title)
+        else:
+            emit(f"{dev}/log", rr.TextLog(title))
+        return
+    p = origin.enu(res["position_body_m"])
+    emit(f"{dev}/fix", rr.Points3D([p], radii=[2.0], colors=[[40, 200, 80]],
+                                   labels=[info.bundle_id]))  # fmt: skip
+    cov = res.get("covariance_enu_m2")
+    if cov is not None:
+        half, q = _ellipsoid(np.asarray(cov, dtype=np.float64))
+        emit(f"{dev}/fix/ellipsoid", rr.Ellipsoids3D(
+            centers=[p], half_sizes=[half], quaternions=[q], colors=[[40, 200, 80]]))  # fmt: skip
+        sigma = math.sqrt(max(float(np.trace(np.asarray(cov)[:2, :2])), 0.0))
+        emit(f"{dev}/sigma_horizontal_m", rr.Scalars(sigma))
+    stars = (res.get("stages") or {}).get("stars") or {}
+    if "matched" in stars:
+        emit(f"{dev}/stars_matched", rr.Scalars(float(stars["matched"])))
+    hyps = None
+    if integrity is not None and integrity.get("hypotheses") and res.get("height_m") is not None:
+        body = MOON if info.body == "moon" else EARTH
+        hyps = hypotheses_enu(integrity, origin, body, float(res["height_m"]))
+    log_integrity(emit, dev, integrity, title=f"{info.bundle_id}: fix", centre_enu=p,
+                  hypotheses=hyps)  # fmt: skip
+    logged["fix_enu_m"] = p
+
+
 def log_bundle(rec: Any, bundle: Bundle, origin: Origin) -> dict[str, Any]:
     """One capture on the ``capture`` timeline; returns what was logged (for the caller)."""
     import rerun as rr
@@ -112,38 +156,7 @@ def log_bundle(rec: Any, bundle: Bundle, origin: Origin) -> dict[str, Any]:
     rec.set_time("capture", timestamp=info.horizon.t_ns * 1e-9)
     logged: dict[str, Any] = {"bundle": info.bundle_id}
     res = bundle.result or {}
-    if res.get("ok"):
-        p = origin.enu(res["position_body_m"])
-        rr.log(
-            f"{dev}/fix",
-            rr.Points3D([p], radii=[2.0], colors=[[40, 200, 80]], labels=[info.bundle_id]),
-            recording=rec,
-        )
-        cov = res.get("covariance_enu_m2")
-        if cov is not None:
-            half, q = _ellipsoid(np.asarray(cov, dtype=np.float64))
-            rr.log(
-                f"{dev}/fix/ellipsoid",
-                rr.Ellipsoids3D(
-                    centers=[p], half_sizes=[half], quaternions=[q], colors=[[40, 200, 80]]
-                ),
-                recording=rec,
-            )
-            rr.log(
-                f"{dev}/sigma_horizontal_m",
-                rr.Scalars(math.sqrt(max(float(np.trace(np.asarray(cov)[:2, :2])), 0.0))),
-                recording=rec,
-            )
-        stars = (res.get("stages") or {}).get("stars") or {}
-        if "matched" in stars:
-            rr.log(f"{dev}/stars_matched", rr.Scalars(float(stars["matched"])), recording=rec)
-        logged["fix_enu_m"] = p
-    else:
-        rr.log(
-            f"{dev}/log",
-            rr.TextLog(f"{info.bundle_id}: no fix: {res.get('reason')}"),
-            recording=rec,
-        )
+    _log_result(rec, bundle, origin, logged)
     truth = bundle.truth or {}
     cam_pos = None
     if "p_body_m" in truth:
