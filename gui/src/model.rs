@@ -550,6 +550,15 @@ fn check_fix(m: &proto::Fix) -> Result<(), String> {
             ));
         }
     }
+    if let Some(g) = &m.integrity {
+        if m.ok && g.status == proto::IntegrityStatus::Fault as i32 {
+            return Err("Fix: ok with integrity status FAULT".to_owned());
+        }
+        finite_opt("Fix.integrity.hpl_m", g.hpl_m)?;
+        if g.hypotheses.iter().any(|h| !matches!(h.covariance_enu_m2.len(), 0 | 4)) {
+            return Err("Fix.integrity: a hypothesis covariance holds neither 0 nor 4 values".to_owned());
+        }
+    }
     Ok(())
 }
 

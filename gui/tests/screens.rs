@@ -249,3 +249,88 @@ fn reconnect_asks_again_and_recovers() {
     assert!(rig.has_label("hn-0001 connected"));
     assert!(!rig.harness.get_by_role_and_label(Role::Button, "LOCATE").accesskit_node().is_disabled());
 }
+
+fn hypothesis(lat_deg: f64, lon_deg: f64, cost: f64) -> proto::Hypothesis {
+    proto::Hypothesis { lat_deg, lon_deg, cost: Some(cost), covariance_enu_m2: vec![4.0, 0.5, 0.5, 6.25] }
+}
+
+#[test]
+fn fix_shows_its_integrity_ok_then_ambiguous_with_a_heading() {
+    let mut rig = Rig::new();
+    rig.connect();
+    rig.state(CaptureState::Idle, |_| {});
+    let h = rig.header();
+    let mut fix = fix_ok(h, "gui-1");
+    fix.integrity = Some(proto::Integrity {
+        status: proto::IntegrityStatus::Ok as i32,
+        hpl_m: Some(23.4),
+        integrity_risk: 1e-5,
+        test_statistic: Some(1380.5),
+        threshold: Some(1523.25),
+        dof: 1450,
+        hypotheses: vec![hypothesis(25.512345678, 30.487654321, 0.48)],
+        ..Default::default()
+    });
+    rig.publish(Stream::Fix, &fix);
+    rig.harness.get_by_role_and_label(Role::Button, "Fix").click();
+    rig.harness.run();
+    assert!(rig.has_label_containing("Error (1 sigma): 2.5 m x 2.0 m, up 1.0 m"));
+    assert!(rig.has_label("Integrity OK, HPL 23.4 m"));
+    assert!(!rig.has_label_containing("places fit"));
+
+    // Ambiguous: amber, the HPL holding both, and what to do.
+    let h = rig.header();
+    let mut amb = fix_ok(h, "gui-2");
+    amb.integrity = Some(proto::Integrity {
+        status: proto::IntegrityStatus::Ambiguous as i32,
+        hpl_m: Some(812.5),
+        integrity_risk: 1e-5,
+        reason: "two valleys explain the horizon".into(),
+        hypotheses: vec![hypothesis(25.5123, 30.4876, 0.51), hypothesis(25.51625, 30.4921875, 0.52)],
+        ..Default::default()
+    });
+    rig.publish(Stream::Fix, &amb);
+    assert!(rig.has_label("Integrity AMBIGUOUS, HPL 812 m"));
+    assert!(rig.has_label("2 places fit: two valleys explain the horizon"));
+    // The device suggests a heading (guidance in the state): the hint names it.
+    rig.state(CaptureState::Idle, |s| {
+        s.guidance = Some(proto::Guidance { target_azimuth_deg: 120.0, ..Default::default() });
+    });
+    assert_eq!(rig.harness.state().screen, Screen::Fix);
+    assert!(rig.has_label("2 places fit: press again facing 120\u{b0}"));
+    rig.harness.snapshot("fix_ambiguous");
+}
+
+#[test]
+fn a_fault_says_no_fix_and_why_in_red() {
+    let mut rig = Rig::new();
+    rig.connect();
+    rig.state(CaptureState::Idle, |_| {});
+    let h = rig.header();
+    let fault = proto::Fix {
+        header: h,
+        ok: false,
+        reason: "solve: the horizon does not fit (residual test 4210.5 > 1523.25)".into(),
+        failure: proto::FailureKind::Solve as i32,
+        t_ns: T0,
+        bundle_id: "hn-0001-20260308T200031Z".into(),
+        integrity: Some(proto::Integrity {
+            status: proto::IntegrityStatus::Fault as i32,
+            integrity_risk: 1e-5,
+            test_statistic: Some(4210.5),
+            threshold: Some(1523.25),
+            dof: 1450,
+            reason: "the camera may have moved between the images: press again".into(),
+            ..Default::default()
+        }),
+        ..Default::default()
+    };
+    rig.publish(Stream::Fix, &fault);
+    rig.harness.get_by_role_and_label(Role::Button, "Fix").click();
+    rig.harness.run();
+    assert!(rig.has_label("No fix"));
+    assert!(rig.has_label("Integrity FAULT"));
+    assert!(rig.has_label("the camera may have moved between the images: press again"));
+    assert!(rig.has_label("Cause: position solve"));
+    rig.harness.snapshot("fix_fault");
+}

@@ -198,6 +198,26 @@ fn device_health(j: &Value, p: &str, d: &Option<proto::DeviceHealth>) {
     }
 }
 
+fn integrity(j: &Value, g: &Option<proto::Integrity>) {
+    assert_eq!(g.is_some(), has(j, "integrity"), "integrity presence");
+    let Some(g) = g else { return };
+    assert_eq!(g.status().as_str_name(), e(j, "integrity.status", "INTEGRITY_STATUS_UNSPECIFIED"));
+    same_opt(g.hpl_m, of(j, "integrity.hpl_m"), "hpl_m");
+    same(g.integrity_risk, f(j, "integrity.integrity_risk"), "integrity_risk");
+    same_opt(g.test_statistic, of(j, "integrity.test_statistic"), "test_statistic");
+    same_opt(g.threshold, of(j, "integrity.threshold"), "threshold");
+    assert_eq!(g.dof, u32_(j, "integrity.dof"));
+    assert_eq!(g.reason, s(j, "integrity.reason"));
+    let hs = get(j, "integrity.hypotheses").and_then(Value::as_array).cloned().unwrap_or_default();
+    assert_eq!(g.hypotheses.len(), hs.len(), "hypotheses");
+    for (h, y) in g.hypotheses.iter().zip(&hs) {
+        same(h.lat_deg, f(y, "lat_deg"), "hypothesis lat_deg");
+        same(h.lon_deg, f(y, "lon_deg"), "hypothesis lon_deg");
+        same_opt(h.cost, of(y, "cost"), "hypothesis cost");
+        same_all(&h.covariance_enu_m2, &floats(y, "covariance_enu_m2"), "hypothesis covariance_enu_m2");
+    }
+}
+
 /// Check one vector; returns the stream it travels on (for the model check).
 fn check(msg: &str, name: &str, bytes: &[u8], j: &Value) -> (Stream, String) {
     match msg {
@@ -335,6 +355,7 @@ fn check(msg: &str, name: &str, bytes: &[u8], j: &Value) -> (Stream, String) {
                     (u32_(j, "camera.width_px"), u32_(j, "camera.height_px"))
                 );
             }
+            integrity(j, &m.integrity);
             (Stream::Fix, m.header.unwrap().device_id)
         }
         "Track" => {
@@ -514,6 +535,17 @@ fn key_values_of_some_vectors() {
     );
     let e = horizon_gui::model::Ellipse::from_covariance(&fix.covariance_enu_m2).unwrap();
     assert!((e.vertical_m - 1.0).abs() < 1e-12 && e.major_m > e.minor_m);
+    let g = fix.integrity.unwrap();
+    assert_eq!((g.status(), g.hpl_m, g.hypotheses.len()), (proto::IntegrityStatus::Ok, Some(23.4), 1));
+    let amb = proto::Fix::decode(get("Fix", "ambiguous").as_slice()).unwrap().integrity.unwrap();
+    assert_eq!((amb.status(), amb.hpl_m), (proto::IntegrityStatus::Ambiguous, Some(812.5)));
+    assert_eq!(amb.hypotheses[1].covariance_enu_m2, vec![3600.0, 250.0, 250.0, 1225.0]);
+    assert_eq!(amb.hypotheses[1].cost, Some(0.5234375));
+    let fault = proto::Fix::decode(get("Fix", "failed_integrity").as_slice()).unwrap();
+    let fg = fault.integrity.unwrap();
+    assert!(!fault.ok && fg.status() == proto::IntegrityStatus::Fault && fg.hpl_m.is_none());
+    let old = proto::Fix::decode(get("Fix", "ok_minimal").as_slice()).unwrap();
+    assert!(old.integrity.is_none(), "a fix without integrity leaves it unset");
     let hp = proto::HorizonPoints::decode(get("HorizonPoints", "partial_prediction").as_slice()).unwrap();
     assert!(hp.predicted_uv_px[2].is_nan() && hp.residual_px[1].is_nan());
     let imu = proto::ImuBatch::decode(get("ImuBatch", "single_sample_extremes").as_slice()).unwrap();

@@ -1,9 +1,11 @@
 //! The last fix: latitude, longitude, height, its age, the horizontal error ellipse from the
-//! ENU covariance, and how it was obtained (solver, stars, horizon points, residual, time).
+//! ENU covariance, its integrity (OK / AMBIGUOUS / FAULT and the protection level), and how
+//! it was obtained (solver, stars, horizon points, residual, time).
 
-use egui::{Pos2, Rect, RichText, Shape, Stroke, Ui, Vec2, vec2};
+use egui::{Color32, Pos2, Rect, RichText, Shape, Stroke, Ui, Vec2, vec2};
 
 use crate::model::{Ellipse, Model};
+use crate::proto::{self, IntegrityStatus};
 use crate::theme;
 
 pub fn show(ui: &mut Ui, m: &Model, now_ns: i64) {
@@ -16,6 +18,9 @@ pub fn show(ui: &mut Ui, m: &Model, now_ns: i64) {
     if !f.ok {
         ui.label(RichText::new("No fix").size(theme::HEADING).color(theme::BAD));
         ui.label(RichText::new(&f.reason).size(theme::BODY));
+        if let Some(g) = &f.integrity {
+            integrity(ui, g, None);
+        }
         ui.label(RichText::new(format!("Cause: {}", super::failure_text(f.failure))).color(theme::DIM));
         ui.label(RichText::new(format!("{age} ago, bundle {}", f.bundle_id)).color(theme::DIM));
         return;
@@ -40,6 +45,10 @@ pub fn show(ui: &mut Ui, m: &Model, now_ns: i64) {
                         super::metres(e.vertical_m)
                     )));
                 }
+                if let Some(g) = &f.integrity {
+                    let guidance = m.state.as_ref().and_then(|s| s.msg.guidance.as_ref());
+                    integrity(ui, g, guidance);
+                }
                 ui.label(RichText::new(how(f)).size(theme::SMALL).color(theme::DIM));
                 if let Some(t) = &f.truth_error {
                     ui.label(
@@ -58,6 +67,54 @@ pub fn show(ui: &mut Ui, m: &Model, now_ns: i64) {
         let (resp, painter) = ui.allocate_painter(Vec2::splat(side), egui::Sense::hover());
         draw_ellipse(&painter, resp.rect, ellipse);
     });
+}
+
+/// The integrity status as a word and its colour (green, amber, red).
+pub fn integrity_word(status: i32) -> (&'static str, Color32) {
+    match IntegrityStatus::try_from(status) {
+        Ok(IntegrityStatus::Ok) => ("OK", theme::OK),
+        Ok(IntegrityStatus::Ambiguous) => ("AMBIGUOUS", theme::WARN),
+        Ok(IntegrityStatus::Fault) => ("FAULT", theme::BAD),
+        Ok(IntegrityStatus::Unspecified) => ("UNKNOWN", theme::DIM),
+        Err(_) => ("NEWER", theme::DIM),
+    }
+}
+
+/// "Integrity OK, HPL 23.4 m"; a fault without a bound says only "Integrity FAULT".
+pub fn integrity_summary(g: &proto::Integrity) -> String {
+    let (word, _) = integrity_word(g.status);
+    match g.hpl_m {
+        Some(h) => format!("Integrity {word}, HPL {}", super::metres(h)),
+        None if g.status == IntegrityStatus::Fault as i32 => format!("Integrity {word}"),
+        None => format!("Integrity {word}, HPL unbounded"),
+    }
+}
+
+/// The line under the summary: for an ambiguous fix what to do (the heading the device
+/// suggests in the state's guidance, else its reason), for a fault its reason; `None` for OK.
+pub fn integrity_hint(g: &proto::Integrity, guidance: Option<&proto::Guidance>) -> Option<String> {
+    match IntegrityStatus::try_from(g.status) {
+        Ok(IntegrityStatus::Ambiguous) => {
+            let n = g.hypotheses.len();
+            let fit = if n >= 2 { format!("{n} places fit") } else { "Several places fit".to_owned() };
+            Some(match guidance {
+                Some(h) => format!("{fit}: press again facing {:.0}\u{b0}", h.target_azimuth_deg),
+                None if !g.reason.is_empty() => format!("{fit}: {}", g.reason),
+                None => format!("{fit}: press again facing another way"),
+            })
+        }
+        Ok(IntegrityStatus::Fault) if !g.reason.is_empty() => Some(g.reason.clone()),
+        _ => None,
+    }
+}
+
+/// The integrity summary in its status's colour, and the hint under it.
+fn integrity(ui: &mut Ui, g: &proto::Integrity, guidance: Option<&proto::Guidance>) {
+    let (_, colour) = integrity_word(g.status);
+    ui.label(RichText::new(integrity_summary(g)).size(theme::BODY).color(colour));
+    if let Some(hint) = integrity_hint(g, guidance) {
+        ui.label(RichText::new(hint).size(theme::SMALL).color(colour));
+    }
 }
 
 /// How the fix was obtained, one line.
@@ -125,4 +182,41 @@ fn draw_ellipse(painter: &egui::Painter, rect: Rect, e: Option<Ellipse>) {
         theme::font(theme::SMALL),
         theme::DIM,
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn g(status: IntegrityStatus, hpl_m: Option<f64>, reason: &str, n: usize) -> proto::Integrity {
+        proto::Integrity {
+            status: status as i32,
+            hpl_m,
+            reason: reason.into(),
+            hypotheses: vec![proto::Hypothesis::default(); n],
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn integrity_words_summaries_and_hints() {
+        assert_eq!(integrity_word(IntegrityStatus::Ok as i32), ("OK", theme::OK));
+        assert_eq!(integrity_word(IntegrityStatus::Ambiguous as i32), ("AMBIGUOUS", theme::WARN));
+        assert_eq!(integrity_word(IntegrityStatus::Fault as i32), ("FAULT", theme::BAD));
+        assert_eq!(integrity_word(9).0, "NEWER");
+        let ok = g(IntegrityStatus::Ok, Some(23.4), "", 1);
+        assert_eq!(integrity_summary(&ok), "Integrity OK, HPL 23.4 m");
+        assert_eq!(integrity_hint(&ok, None), None);
+        let amb = g(IntegrityStatus::Ambiguous, None, "", 3);
+        assert_eq!(integrity_summary(&amb), "Integrity AMBIGUOUS, HPL unbounded");
+        assert_eq!(integrity_hint(&amb, None).unwrap(), "3 places fit: press again facing another way");
+        let heading = proto::Guidance { target_azimuth_deg: 359.6, ..Default::default() };
+        assert_eq!(
+            integrity_hint(&amb, Some(&heading)).unwrap(),
+            "3 places fit: press again facing 360\u{b0}"
+        );
+        let fault = g(IntegrityStatus::Fault, None, "press again", 0);
+        assert_eq!(integrity_summary(&fault), "Integrity FAULT");
+        assert_eq!(integrity_hint(&fault, None).as_deref(), Some("press again"));
+    }
 }
