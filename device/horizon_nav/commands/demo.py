@@ -28,6 +28,7 @@ from horizon_nav.appliance.config import DeviceConfig, load
 from horizon_nav.appliance.service import serve
 from horizon_nav.commands.demo_terrain import terrain_report
 from horizon_nav.commands.device import build_service
+from horizon_nav.core.integrity.summary import integrity_line
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 
@@ -223,6 +224,9 @@ def run(
         )
     else:
         lines.append(f"no fix        {final.message}")
+    integrity = integrity_line(result.get("integrity"))
+    if integrity is not None:
+        lines.append(f"integrity     {integrity.removeprefix('integrity: ')}")
     lines.append(f"bundle        {out['bundle']}")
     lines.append(f"start-up      {startup_s:.1f} s (kernels compiled or loaded, star database, "
                  "horizon at the prior)")  # fmt: skip
