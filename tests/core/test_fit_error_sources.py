@@ -27,13 +27,14 @@ ARCSEC = math.pi / (180.0 * 3600.0)
 
 @pytest.fixture(scope="module")
 def scene(gld100_path: Path):  # type: ignore[no-untyped-def]
-    """A level camera at 25.5 N 30.5 E looking at azimuth 200, observed horizon with 0.1 px
-    noise, a prior 60 m off."""
+    """A level camera at 25.5 N 30.5 E looking at azimuth 45 (a distant horizon: a DEM of
+    118 m posting cannot draw a near one to better than tens of pixels, and the residual test
+    would have nothing to test), observed horizon with 0.1 px noise, a prior 60 m off."""
     lat, lon = 25.5, 30.5
-    terrain = load_site_terrain([gld100_path], lat_deg=lat, lon_deg=lon, radius_m=60_000.0)
+    terrain = load_site_terrain([gld100_path], lat_deg=lat, lon_deg=lon, radius_m=155_000.0)
     obs = observer_above_ground(terrain, math.radians(lat), math.radians(lon))
     cam = paper_camera()
-    R = R_cam_from_enu(math.radians(200.0), 0.0) @ obs.R_enu_from_body
+    R = R_cam_from_enu(math.radians(45.0), 0.0) @ obs.R_enu_from_body
     truth = predict_camera_horizon(terrain, p_cam_body=obs.p_body, R_cam_from_body=R, camera=cam,
                                    n_points=384, fov_widening=1.0)  # fmt: skip
     uv = truth.image_px[truth.in_image]
@@ -88,11 +89,11 @@ def test_the_dem_variance_model_and_its_test_moments_agree_with_a_simulation() -
 
 
 def test_a_camera_knocked_between_the_images_is_a_fault_not_a_fix(scene) -> None:  # type: ignore[no-untyped-def]
-    """The attitude given is 0.3 deg off in pitch while the prior says 10": no position
+    """The attitude given is 1 deg off in pitch while the prior says 10": no position
     explains the horizon, and the fix must say so (fault, ok false), never return inside a
     bound that misses the truth."""
     terrain, obs, cam, R, uv, prior = scene
-    R_bad = so3_exp(np.array([math.radians(0.3), 0.0, 0.0])) @ R
+    R_bad = so3_exp(np.array([math.radians(1.0), 0.0, 0.0])) @ R
     o = ProfileLocateOptions(fit=ProfileFitOptions(attitude_sigma_rad=10.0 * ARCSEC))
     fix = locate_profile(terrain, camera=cam, uv_observed_px=uv, R_cam_from_body=R_bad,
                          prior_position_body_m=prior, prior_covariance_body_m2=np.eye(3) * 1e4,

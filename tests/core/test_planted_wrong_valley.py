@@ -12,7 +12,7 @@ import pytest
 
 from horizon_nav.core.bodies import body_by_name
 from horizon_nav.core.camera import paper_camera
-from horizon_nav.core.dem.layer import layer_from_latlon_grid
+from horizon_nav.core.dem.layer import layer_from_lonlat_grid
 from horizon_nav.core.dem.terrain import Terrain
 from horizon_nav.core.frames import R_cam_from_enu, R_enu_from_body_radial, geodetic_to_body
 from horizon_nav.core.horizon.predict import observer_above_ground, predict_camera_horizon
@@ -22,14 +22,14 @@ from horizon_nav.core.planning.discriminate import discriminating_heading
 from horizon_nav.core.profile_fit import ProfileFitOptions
 
 ARCSEC = math.pi / (180.0 * 3600.0)
-SPACING_M = 4000.0  # between the two crater centres, east-west
+SPACING_M = 1400.0  # between the two crater centres, east-west
 
 
 @pytest.fixture(scope="module")
 def twin_craters() -> tuple[Terrain, float]:
-    """Flat mare at 0 m with two identical 2.4 km craters (rim 120 m) SPACING_M apart on the
-    equator, and a third, different (smaller) crater north that breaks the symmetry for the
-    heading advice. Returns the terrain and the grid's metres per degree."""
+    """Flat mare at 0 m with two identical 1 km craters (rim 50 m) SPACING_M apart on the
+    equator, and an 800 m hill to the north-east that breaks the symmetry for the heading
+    advice (out of a south-facing camera's view). Returns the terrain and the grid's metres per degree."""
     moon = body_by_name("moon")
     m_per_deg = math.radians(1.0) * moon.mean_radius_m
     step_m = 20.0
@@ -43,31 +43,36 @@ def twin_craters() -> tuple[Terrain, float]:
         outside = rim * np.exp(-((r - 1.0) / 0.25) ** 2)
         return np.where(r < 1.0, inside + rim * np.exp(-((r - 1.0) / 0.15) ** 2), outside)
 
-    h = crater(-SPACING_M / 2, 0.0, 1200.0, 120.0) + crater(SPACING_M / 2, 0.0, 1200.0, 120.0)
-    h = h + crater(0.0, 3500.0, 500.0, 60.0)
+    h = crater(-SPACING_M / 2, 0.0, 500.0, 50.0) + crater(SPACING_M / 2, 0.0, 500.0, 50.0)
+    h = h + 800.0 * np.exp(-((X - 3000.0) ** 2 + (Y - 3000.0) ** 2) / (2.0 * 600.0**2))
     step_deg = step_m / m_per_deg
-    layer = layer_from_latlon_grid(h, lat_north_deg=(n / 2) * step_deg, lon_west_deg=-(n / 2) * step_deg,
+    layer = layer_from_lonlat_grid(h, lat_north_deg=(n / 2) * step_deg, lon_west_deg=-(n / 2) * step_deg,
                                    lat_step_deg=step_deg, lon_step_deg=step_deg, body=moon,
                                    name="twin craters")  # fmt: skip
     return Terrain.of(layer), m_per_deg
 
 
-def test_a_planted_wrong_valley_is_ambiguous_or_bounded(twin_craters) -> None:  # type: ignore[no-untyped-def]
+@pytest.mark.parametrize("prior_east_m", [0.0, 300.0, -300.0])
+def test_a_planted_wrong_valley_is_never_ok_outside_its_bound(  # type: ignore[no-untyped-def]
+    twin_craters, prior_east_m: float
+) -> None:
     terrain, m_per_deg = twin_craters
     cam = paper_camera()
-    lon_true = -SPACING_M / 2 / m_per_deg + 150.0 / m_per_deg
+    lon_true = -SPACING_M / 2 / m_per_deg + 60.0 / m_per_deg
     obs = observer_above_ground(terrain, 0.0, math.radians(lon_true))
     R = R_cam_from_enu(math.radians(180.0), 0.0) @ obs.R_enu_from_body  # facing south
     truth = predict_camera_horizon(terrain, p_cam_body=obs.p_body, R_cam_from_body=R, camera=cam,
                                    n_points=256, fov_widening=1.0)  # fmt: skip
     uv = truth.image_px[truth.in_image]
     uv = uv + np.random.default_rng(2).normal(0.0, 0.1, uv.shape)
-    # the prior sits between the craters, its sigma covering both floors
-    prior = geodetic_to_body(0.0, 0.0, 1.7, terrain.body)
-    o = ProfileLocateOptions(fit=ProfileFitOptions(attitude_sigma_rad=10.0 * ARCSEC))
+    # the prior sits between the craters, its sigma covering both floors. The attitude is known
+    # to 600" (the Sun and gravity by day): the local vertical 1.4 km away turns by 166" in the
+    # body frame, and a 10" star attitude would tell the twins apart by that alone.
+    prior = geodetic_to_body(0.0, math.radians(prior_east_m / m_per_deg), 1.7, terrain.body)
+    o = ProfileLocateOptions(fit=ProfileFitOptions(attitude_sigma_rad=600.0 * ARCSEC))
     fix = locate_profile(terrain, camera=cam, uv_observed_px=uv, R_cam_from_body=R,
                          prior_position_body_m=prior,
-                         prior_covariance_body_m2=np.eye(3) * 1500.0**2, options=o)  # fmt: skip
+                         prior_covariance_body_m2=np.eye(3) * 500.0**2, options=o)  # fmt: skip
     if not isinstance(fix, LocateFix):
         assert fix.integrity is not None and fix.integrity.status == "fault", fix.reason
         return
@@ -76,15 +81,15 @@ def test_a_planted_wrong_valley_is_ambiguous_or_bounded(twin_craters) -> None:  
     e = R_enu_from_body_radial(obs.p_body) @ (fix.position_body_m - obs.p_body)
     err = math.hypot(e[0], e[1])
     assert err <= integ.hpl_m, (err, integ.status, integ.hpl_m)
-    assert integ.status == "ambiguous", (err, integ)  # the twin was found and kept
-    assert len(integ.hypotheses) >= 2
-    far = max(np.linalg.norm(h.p_body - fix.position_body_m) for h in integ.hypotheses)
-    assert far == pytest.approx(SPACING_M, rel=0.1)
+    if prior_east_m == 0.0:  # halfway: both floors are as likely, and both must be kept
+        assert integ.status == "ambiguous" and len(integ.hypotheses) >= 2, integ
+        far = max(float(np.linalg.norm(h.p_body - fix.position_body_m)) for h in integ.hypotheses)
+        assert far == pytest.approx(SPACING_M, rel=0.1)
 
 
 def test_the_discriminating_heading_faces_what_differs(twin_craters) -> None:  # type: ignore[no-untyped-def]
-    """From the two floors the view south is the same; north, one of them sees the small
-    crater: the advice points to where the horizons differ."""
+    """From the two floors the view south is the same; to the north-east the hill stands at
+    different azimuths: the advice points to where the horizons differ."""
     terrain, m_per_deg = twin_craters
     lon_a = -SPACING_M / 2 / m_per_deg
     hyps = [(0.0, lon_a), (0.0, -lon_a)]

@@ -289,12 +289,12 @@ def attitude_fit_options(prior: AttitudePrior) -> ProfileFitOptions:
     refined within that full covariance (horizon camera axes). With a weak axis (sigma above
     `WEAK_AXIS_SIGMA_RAD`) attitude and position trade along curved valleys that one
     linearised covariance does not cover (a pan on a far horizon against a sideways move):
-    the fit then also looks for other valleys (``ambiguity_check``, 4 starts) and widens its
-    covariance to hold one that explains the horizon as well."""
+    the fit looks for other valleys from 4 starts instead of 3 (``ambiguity_starts``; the
+    check itself is always on: every valley that explains the horizon as well is kept)."""
     rows = tuple((float(r[0]), float(r[1]), float(r[2])) for r in prior.covariance_rad2)
     weak = bool(prior.weak_axes())
-    return ProfileFitOptions(attitude_covariance_rad2=rows, ambiguity_check=weak,
-                             ambiguity_starts=4 if weak else 2)  # fmt: skip
+    return ProfileFitOptions(attitude_covariance_rad2=rows, ambiguity_check=True,
+                             ambiguity_starts=4 if weak else 3)  # fmt: skip
 
 
 def _sun_attitude(bundle: Bundle, up_body: F64) -> tuple[F64, dict[str, Any]] | str:

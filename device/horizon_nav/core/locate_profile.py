@@ -114,6 +114,15 @@ def locate_profile(
 
     if not fit.ok or fit.residuals is None:
         return LocateFailed(reason=fit.reason or "fit failed", steps=steps, elapsed_s=elapsed())
+    # the residual test first: a fit that does not explain the horizon is a fault, whatever
+    # the solve on its pairs would say
+    fo = options.fit
+    integrity = assess_fit(fit, p_fix_body=fit.p_body, body=terrain.body, huber_k=fo.huber_k,
+                           pixel_sigma_px=fo.pixel_sigma_px, n_params=5 if fo.refines_attitude
+                           else 2, options=options.integrity)  # fmt: skip
+    if integrity.status == "fault":
+        return LocateFailed(reason=f"integrity: {integrity.reason}", steps=steps,
+                            elapsed_s=elapsed(), integrity=integrity)  # fmt: skip
     res = fit.residuals
     ok = res.ok
     X, uvo = res.points_body[ok], uv[ok]
@@ -142,13 +151,6 @@ def locate_profile(
         if solver == "tdlt" and fit.covariance_horizontal_enu_m2 is not None:
             cov = _profile_covariance(terrain, p, fit.covariance_horizontal_enu_m2,
                                       options.surface_sigma_m)  # fmt: skip
-    fo = options.fit
-    integrity = assess_fit(fit, p_fix_body=p, body=terrain.body, huber_k=fo.huber_k,
-                           pixel_sigma_px=fo.pixel_sigma_px, n_params=5 if fo.refines_attitude
-                           else 2, options=options.integrity)  # fmt: skip
-    if integrity.status == "fault":
-        return LocateFailed(reason=f"integrity: {integrity.reason}", steps=steps,
-                            elapsed_s=elapsed(), integrity=integrity)  # fmt: skip
     lat, lon, h = body_to_geodetic(p, terrain.body)
     R_enu = R_enu_from_body_radial(p)
     return LocateFix(

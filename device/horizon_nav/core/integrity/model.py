@@ -43,11 +43,12 @@ class Hypothesis:
     covariance_enu_m2: F64
 
     def to_json(self) -> dict[str, Any]:
+        C = np.asarray(self.covariance_enu_m2, dtype=np.float64)
         return {
             "lat_deg": self.lat_deg,
             "lon_deg": self.lon_deg,
             "cost": _finite_or_none(self.cost),
-            "covariance_enu_m2": np.asarray(self.covariance_enu_m2, dtype=np.float64).tolist(),
+            "covariance_enu_m2": C.tolist() if np.isfinite(C).all() else None,
         }
 
 

@@ -48,6 +48,7 @@ from horizon_nav.core.profile_fit.normals import curve_normals
 from horizon_nav.core.profile_fit.residuals import ProfileResiduals, profile_residuals
 
 F64 = NDArray[np.float64]
+PROMISING_LOSS = 20.0  # x the acceptable loss: an alternative worth a full descent
 
 
 @dataclass(frozen=True)
@@ -84,13 +85,13 @@ class ProfileFitOptions:
     ``attitude_sigma_rad`` in the prior term (information ``inv(C)``), the cost and the step
     clamp (3 sigma in the Mahalanobis sense). An axis with a huge variance is estimated by the
     fit from the horizon alone. Stored as nested tuples (arrays are accepted).
-    ``ambiguity_check`` (False; about +40 ms): after the fit, coarse descents from the
-    ``ambiguity_starts`` (2) best grid starts more than 3 sigma away (`_other_valleys`): a
+    ``ambiguity_check`` (True; about +40 ms): after the fit, coarse descents from the
+    ``ambiguity_starts`` (3) best grid points more than 3 sigma away (`_other_valleys`): a
     clearly better valley replaces the fit; one that explains the horizon about as well
-    widens the covariance to hold both. Turn it on where fixes feed a filter: the gate can
-    only catch a wrong fix whose covariance is honest.
+    is kept as a hypothesis (``ambiguous``, `core.integrity`). Off only where speed matters
+    more than knowing (a fix that does not look cannot say it is ambiguous).
     ``horizon``: how the horizon is predicted. ``errors``: the error sources beyond pixel
-    noise (`error_model`: the DEM's height error weights the points; the camera's calibration
+    noise (`error_model`: the DEM's height error per point; the camera's calibration
     and the DEM under the observer enter the covariance as considered biases).
     ``hypothesis_loss`` (0.1): a minimum whose mean loss is within this of the best (or
     below ``accept_loss``) and more than 3 sigma away is kept as a hypothesis (`hypotheses`).
@@ -119,8 +120,8 @@ class ProfileFitOptions:
     grid_levels: int = 3
     local_search_m: tuple[float, ...] = (80.0, 30.0)
     accept_loss: float = 0.65
-    ambiguity_check: bool = False
-    ambiguity_starts: int = 2
+    ambiguity_check: bool = True
+    ambiguity_starts: int = 3
     hypothesis_loss: float = 0.1
     min_points: int = 10
     horizon: HorizonOptions = HorizonOptions(method="sweep")
@@ -254,11 +255,11 @@ def fit_position(
     level0_starts: list[F64] = []
     for level in range(o.grid_levels if o.grid_points > 1 else 1):
         points = (o.grid_points - 1) * 2**level + 1
-        starts, n = _grid_starts(terrain, camera, R, uv, normals, p0, C, o, points)
+        starts, n, ranked = _grid_starts(terrain, camera, R, uv, normals, p0, C, o, points)
         n_grid += n
         if level == 0:
             first_start = starts[0]
-            level0_starts = starts if n else []
+            level0_starts = ranked if n else []  # every grid point, best first
         for start in starts[: o.max_starts]:
             d = _descend_start(terrain, evaluate, start, o, timer, R)
             history.extend(d.iterations)
@@ -278,7 +279,8 @@ def fit_position(
         if best is None or best.quality <= o.accept_loss:
             break
         C_local = np.eye(3) * (half_width / o.grid_sigma) ** 2
-        starts, n = _grid_starts(terrain, camera, R, uv, normals, best.p, C_local, o, o.grid_points)
+        starts, n, _ = _grid_starts(terrain, camera, R, uv, normals, best.p, C_local, o,
+                                    o.grid_points)  # fmt: skip
         n_grid += n
         for start in starts[:2]:
             d = _descend_start(terrain, evaluate, start, o, timer, R)
@@ -290,7 +292,7 @@ def fit_position(
     if best is None or best.res is None:
         return _failed(first_start, problem, n_grid=n_grid, history=history)
     return _finish(terrain, camera, evaluate, best, candidates, level0_starts, o, timer, R,
-                   history, n_grid)  # fmt: skip
+                   history, n_grid, C)  # fmt: skip
 
 
 def _finish(
@@ -305,6 +307,7 @@ def _finish(
     R: F64,
     history: list[FitIteration],
     n_grid: int,
+    cov_prior: F64 | None = None,
 ) -> ProfileFit:
     """The fit's result from its best descent: covariance (with the considered biases), the
     other valleys when asked (`_other_valleys`), and the kept hypotheses."""
@@ -314,7 +317,7 @@ def _finish(
         cov0 = fit_covariance(terrain, camera, evaluate, best.res, o, R)[0]
         if cov0 is not None:
             better, others = _other_valleys(terrain, evaluate, best, cov0, level0_starts, o,
-                                            timer, R)  # fmt: skip
+                                            timer, R, cov_prior)  # fmt: skip
             if better is not None:
                 d = _descend(terrain, evaluate, better, o, timer, R)
                 history.extend(d.iterations)
@@ -322,7 +325,6 @@ def _finish(
                     candidates.append(best)
                     best = d
     assert best.res is not None
-    others = [(p, r, best.quality + dq) for p, r, dq in others]  # coarse loss, relative
     cov, cov_pix, res, pe = fit_covariance(terrain, camera, evaluate, best.res, o, R)
     pool = [(c.p, c.res, c.quality) for c in candidates if c is not best and c.res is not None]
     hyps = keep_hypotheses(terrain, camera, evaluate, (best.p, res, best.quality), cov,
@@ -544,16 +546,18 @@ def _other_valleys(
     o: ProfileFitOptions,
     timer: Callable[[], float] | None,
     R_given: F64,
+    cov_prior: F64 | None = None,
 ) -> tuple[F64 | None, list[tuple[F64, ProfileResiduals, float]]]:
     """(a better valley or None, the valleys that explain the horizon about as well: position,
-    coarse residuals, mean loss).
+    residuals, mean loss on all pixels).
 
     Descents on the coarse pixels only (about a tenth of the fit's cost each) from the
     ``ambiguity_starts`` best-scoring grid starts more than 3 sigma from the fit. A near,
     featureless horizon can match in two places: a fix that only knows one of them claims a
     precision it does not have, and a filter that trusts it follows the wrong one. A valley
     clearly better than the fit's (the fit stopped in a local minimum that passed the
-    acceptance loss) is returned first, for a full descent.
+    acceptance loss) is returned first, for a full descent. A coarse descent that ends within
+    ``PROMISING_LOSS`` times the acceptable loss goes on with a full descent.
     """
     E = R_enu_from_body_radial(best.p)[:2]
     info = np.linalg.inv(cov_en)
@@ -562,7 +566,10 @@ def _other_valleys(
         d = E @ (q - best.p)
         return math.sqrt(max(float(d @ info @ d), 0.0))
 
-    far = [q for q in starts if mahalanobis(q) > 3.0][: o.ambiguity_starts]
+    # a start within one grid spacing of the fit descends back into its valley: skip those
+    spacing = _grid_spacing_m(best.p, cov_prior, o, o.grid_points) if cov_prior is not None else 0.0
+    far = [q for q in starts if mahalanobis(q) > 3.0
+           and float(np.linalg.norm(E @ (q - best.p))) > spacing][: o.ambiguity_starts]
     if not far:
         return None, []
     here = evaluate(best.p, True, best.res.R_cam_from_body if best.res else None)
@@ -572,13 +579,16 @@ def _other_valleys(
     n = here.ok.size * o.pixel_sigma_px**2
     q_here = robust_cost(here, floor_px, o.missing_px) / n
     similar: list[tuple[F64, ProfileResiduals, float]] = []
+    o_held = replace(o, attitude_sigma_rad=None, attitude_covariance_rad2=None)
     for start in far:
         coarse = evaluate(start, True)
         if coarse.n_ok < o.min_points:
             continue
+        # attitude held (as `_descend_start`'s second try): a weak attitude prior lets the
+        # turn trade with the position along the way and the descent stall
         p_alt, res_alt, _used, _conv = _lm(
-            terrain, lambda q, Rq: evaluate(q, True, Rq), coarse, o, timer, [],
-            max(o.max_iterations // 2, 1), o.coarse_convergence_m, R_given,
+            terrain, lambda q, Rq: evaluate(q, True, Rq), coarse, o_held, timer, [],
+            o.max_iterations, o.coarse_convergence_m, R_given,
         )  # fmt: skip
         if mahalanobis(p_alt) <= 3.0:
             continue  # it came back to the fit's valley
@@ -586,8 +596,17 @@ def _other_valleys(
         # The mean loss of a correct fit scatters by about 0.5 sqrt(2 / N) (0.06 on 128 px).
         if q_alt < q_here - o.hypothesis_loss:
             return p_alt, similar
-        if q_alt <= max(o.accept_loss, q_here + o.hypothesis_loss):
-            similar.append((p_alt, res_alt, q_alt - q_here))  # loss relative to the fit's
+        if q_alt > PROMISING_LOSS * max(o.accept_loss, q_here):
+            continue
+        # Promising but not there yet (a weak attitude lets position and turn trade slowly):
+        # a full descent says whether it is another valley as good as the fit's.
+        d = _descend(terrain, evaluate, p_alt, o, timer, R_given)
+        if d.res is None or d.res.n_ok < o.min_points or mahalanobis(d.p) <= 3.0:
+            continue
+        if d.quality < best.quality - o.hypothesis_loss:
+            return d.p, similar
+        if d.quality <= max(o.accept_loss, best.quality + o.hypothesis_loss):
+            similar.append((d.p, d.res, d.quality))
     return None, similar
 
 
@@ -595,6 +614,13 @@ def _subsample(n: int, k: int) -> NDArray[np.int64]:
     """``k`` indices spread evenly over ``n`` (all of them when ``k >= n``)."""
     out: NDArray[np.int64] = np.unique(np.linspace(0, n - 1, min(k, n)).round().astype(np.int64))
     return out
+
+
+def _grid_spacing_m(p0: F64, C: F64, o: ProfileFitOptions, grid_points: int) -> float:
+    """The coarse grid's spacing along the prior's narrow axis (m)."""
+    E = R_enu_from_body_radial(p0)[:2]
+    ev = np.linalg.eigvalsh(0.5 * (E @ C @ E.T + (E @ C @ E.T).T))
+    return 2.0 * o.grid_sigma * math.sqrt(max(float(ev[0]), 0.0)) / max(grid_points - 1, 1)
 
 
 def _grid_starts(
@@ -607,13 +633,15 @@ def _grid_starts(
     C: F64,
     o: ProfileFitOptions,
     grid_points: int,
-) -> tuple[list[F64], int]:
+) -> tuple[list[F64], int, list[F64]]:
     """Start positions, best first: ``grid_points`` x ``grid_points`` positions by median
     |residual|, keeping only those at least 1.5 grid spacings from a better one (one start per
-    valley). ``[p0]`` without a grid.
+    valley); the number of positions scored; and every scored position, best first (twin
+    valleys closer than 1.5 spacings are one start, but the ambiguity check must see both).
+    ``[p0]`` without a grid.
     """
     if grid_points == 1:
-        return [p0], 0
+        return [p0], 0, [p0]
     E = R_enu_from_body_radial(p0)[:2]  # east, north in body axes
     Ch = E @ C @ E.T
     Ch = 0.5 * (Ch + Ch.T)
@@ -632,14 +660,14 @@ def _grid_starts(
             res = profile_residuals(terrain, camera, R, q, uv[sub], normals[sub], o.horizon)
             scored.append((median_abs_residual(res, o.missing_px), q))
     if not scored:
-        return [p0], 0
+        return [p0], 0, [p0]
     scored.sort(key=lambda t: t[0])
-    spacing = 2.0 * o.grid_sigma * math.sqrt(float(evals[0])) / (grid_points - 1)
+    spacing = _grid_spacing_m(p0, C, o, grid_points)
     starts: list[F64] = []
     for _c, q in scored:
         if all(np.linalg.norm(q - k) > 1.5 * spacing for k in starts):
             starts.append(q)
-    return starts, len(scored)
+    return starts, len(scored), [q for _c, q in scored]
 
 
 def _failed(
