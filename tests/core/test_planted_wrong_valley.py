@@ -29,7 +29,7 @@ SPACING_M = 1400.0  # between the two crater centres, east-west
 def twin_craters() -> tuple[Terrain, float]:
     """Flat mare at 0 m with two identical 1 km craters (rim 50 m) SPACING_M apart on the
     equator, and an 800 m hill to the north-east that breaks the symmetry for the heading
-    advice (out of a south-facing camera's view). Returns the terrain and the grid's metres per degree."""
+    advice (out of a south-facing camera's view). Returns the terrain and metres per degree."""
     moon = body_by_name("moon")
     m_per_deg = math.radians(1.0) * moon.mean_radius_m
     step_m = 20.0
@@ -46,7 +46,8 @@ def twin_craters() -> tuple[Terrain, float]:
     h = crater(-SPACING_M / 2, 0.0, 500.0, 50.0) + crater(SPACING_M / 2, 0.0, 500.0, 50.0)
     h = h + 800.0 * np.exp(-((X - 3000.0) ** 2 + (Y - 3000.0) ** 2) / (2.0 * 600.0**2))
     step_deg = step_m / m_per_deg
-    layer = layer_from_lonlat_grid(h, lat_north_deg=(n / 2) * step_deg, lon_west_deg=-(n / 2) * step_deg,
+    half = (n / 2) * step_deg
+    layer = layer_from_lonlat_grid(h, lat_north_deg=half, lon_west_deg=-half,
                                    lat_step_deg=step_deg, lon_step_deg=step_deg, body=moon,
                                    name="twin craters")  # fmt: skip
     return Terrain.of(layer), m_per_deg
