@@ -7,7 +7,9 @@ star pointing to the horizon (`sim.imu.SlewTrajectory`: a pitch down and a turn 
 measured by the simulated IMU (`sim.imu.simulate_imu`, the chosen profile, a 2 s still
 window first), plus what the simulator does not draw: the gyro's misalignment and the
 camera-to-IMU mount error, from `core.imu.errors`. The pipeline's steps follow
-(`estimate_gyro_bias`, `integrate_gyro`, `propagate_camera_attitude`), and the position is fitted
+(`estimate_gyro_bias`, `integrate_gyro`, `propagate_camera_attitude`); the draw is
+`batch.attitude_chain.draw_attitude_chain`, shared with the integrity benchmark (a fixed 3 s
+slew here). The position is fitted
 twice from the same observations: with the old fixed 30" isotropic attitude prior ("before")
 and as `locate_bundle` now does, within the chain's own covariance (`core.attitude_prior`,
 `locate_bundle.attitude_fit_options`: "after").
@@ -27,34 +29,20 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from horizon_nav.batch.attitude_chain import ChainOptions, draw_attitude_chain
 from horizon_nav.batch.run_one import terrains
 from horizon_nav.batch.scenario import BatchConfig, draw_scenario
-from horizon_nav.core.attitude_prior import ARCSEC, slew_attitude_prior
+from horizon_nav.core.attitude_prior import ARCSEC
 from horizon_nav.core.camera import paper_camera
 from horizon_nav.core.dem.errors import DemError
 from horizon_nav.core.ekf.consistency import chi2_mean_bounds
 from horizon_nav.core.frames import R_enu_from_body_radial
-from horizon_nav.core.imu import (
-    Slew,
-    SlewOptions,
-    estimate_gyro_bias,
-    integrate_gyro,
-    propagate_camera_attitude,
-)
 from horizon_nav.core.imu.errors import GYRO_PROFILES
 from horizon_nav.core.locate import LocateFix
 from horizon_nav.core.locate_bundle import attitude_fit_options
 from horizon_nav.core.locate_profile import ProfileLocateOptions, locate_profile
-from horizon_nav.core.pnp import so3_exp
 from horizon_nav.core.profile_fit import ProfileFitOptions
-from horizon_nav.sim.imu import PROFILES, SlewTrajectory, simulate_imu
-
-F64 = NDArray[np.float64]
-R_IMU_FROM_CAM = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
-STAR_SIGMA_ARCSEC = (5.0, 5.0, 40.0)  # a typical Wahba fit: pointing 5", roll 40"
-RATE_HZ = 200.0
 
 
 @dataclass(frozen=True)
@@ -76,8 +64,12 @@ def run_attitude_mc(config: BatchConfig, options: AttitudeMcOptions = AttitudeMc
     counts of each; runs whose fit failed (either way) are left out and counted."""
     truth, chart = terrains(config)
     cam = paper_camera()
-    fig = GYRO_PROFILES[options.imu]
-    model = PROFILES[options.imu]
+    chain_options = ChainOptions(
+        imu=options.imu,
+        slew_s=(options.slew_s, options.slew_s),
+        pitch_deg=options.pitch_deg,
+        turn_deg=options.turn_deg,
+    )
     records: list[dict[str, Any]] = []
     failed = 0
     for i in range(config.runs):
@@ -87,43 +79,11 @@ def run_attitude_mc(config: BatchConfig, options: AttitudeMcOptions = AttitudeMc
             failed += 1
             continue
         rng = np.random.default_rng([config.seed, i, 99])
-        # the chain's truth: slew (IMU axes) and mount; the star camera from the horizon one
-        pitch = math.radians(rng.uniform(*options.pitch_deg))
-        turn = math.radians(rng.uniform(-options.turn_deg, options.turn_deg))
-        traj = SlewTrajectory(axis1=(0.0, 1.0, 0.0), angle1_rad=pitch, axis2=(0.0, 0.0, 1.0),
-                              angle2_rad=turn, duration_s=options.slew_s, start_s=2.5)  # fmt: skip
-        mu = rng.normal(0.0, fig.mount_sigma_rad, 3)
-        R_ic_true = R_IMU_FROM_CAM @ so3_exp(mu)
-        t_star_s, t_hor_s = 2.0, 2.5 + options.slew_s + 0.5
-        S_true = traj.R_imu0_from_imu(t_hor_s) @ traj.R_imu0_from_imu(t_star_s).T
-        R_cam0_true = R_ic_true.T @ S_true @ R_ic_true @ sc.R_true
-        C0 = np.diag(np.square(np.asarray(STAR_SIGMA_ARCSEC) * ARCSEC))
-        R_cam0 = so3_exp(rng.multivariate_normal(np.zeros(3), C0)) @ R_cam0_true
-        up_imu0 = R_ic_true @ R_cam0_true @ (sc.p_true_body / np.linalg.norm(sc.p_true_body))
-        imu = simulate_imu(traj, t0_ns=0, duration_s=t_hor_s + 0.5, rate_hz=RATE_HZ, model=model,
-                           up_imu0=up_imu0, gravity_m_s2=1.62, rng=rng)  # fmt: skip
-        D = np.zeros((3, 3))
-        D[~np.eye(3, dtype=bool)] = rng.normal(0.0, fig.misalignment_rad, 6)
-        imu = type(imu).from_arrays(imu.t_ns, imu.gyro_rad_s @ (np.eye(3) + D).T, imu.accel_m_s2)
-        t_star, t_hor = int(t_star_s * 1e9), int(t_hor_s * 1e9)
-        still = estimate_gyro_bias(imu, 0, t_star)
-        b = still.bias_rad_s if still.still else np.zeros(3)
-        slew = integrate_gyro(
-            imu, t_star, t_hor, SlewOptions(bias_rad_s=(float(b[0]), float(b[1]), float(b[2])))
-        )
-        if not isinstance(slew, Slew):
+        chain = draw_attitude_chain(sc.R_true, sc.p_true_body, rng, chain_options, cam)
+        if isinstance(chain, str):
             failed += 1
             continue
-        R_given = propagate_camera_attitude(R_cam0, slew, R_IMU_FROM_CAM)
-        prior = slew_attitude_prior(
-            initial_covariance_rad2=C0, initial_source="drawn star error", slew=slew,
-            R_cam1_from_cam0=R_given @ R_cam0.T, R_imu_from_cam=R_IMU_FROM_CAM, figures=fig,
-            figures_source=options.imu, bias_sigma_rad_s=still.sigma_rad_s if still.still else None,
-            bias_age_s=0.5 * t_hor_s,
-        )  # fmt: skip
-        from scipy.spatial.transform import Rotation
-
-        omega = Rotation.from_matrix(sc.R_true @ R_given.T).as_rotvec()
+        R_given, prior, omega = chain.R_given, chain.prior, chain.omega_rad
         rec: dict[str, Any] = {
             "index": i,
             "attitude_error_arcsec": (omega / ARCSEC).tolist(),
