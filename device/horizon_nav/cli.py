@@ -472,6 +472,9 @@ def build_parser() -> argparse.ArgumentParser:
     from horizon_nav.commands import filter_mc
 
     filter_mc.add_parser(sub, _Formatter)
+    from horizon_nav.commands import integrity
+
+    integrity.add_parser(sub, _Formatter)
     from horizon_nav.commands import plan
 
     plan.add_parser(sub, _Formatter)
@@ -637,6 +640,12 @@ def _cmd_filter_mc(args: argparse.Namespace) -> int:
     return filter_mc.run(args)
 
 
+def _cmd_integrity(args: argparse.Namespace) -> int:
+    from horizon_nav.commands import integrity
+
+    return integrity.run(args)
+
+
 def _cmd_field_report(args: argparse.Namespace) -> int:
     from horizon_nav.commands import field_report
 
@@ -734,6 +743,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "bench": _cmd_bench,
         "batch": _cmd_batch,
         "filter-mc": _cmd_filter_mc,
+        "integrity": _cmd_integrity,
         "plan": plan_cmd.run,
         "field-report": _cmd_field_report,
         "dem-resample": _cmd_dem_resample,

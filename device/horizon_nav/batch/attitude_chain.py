@@ -124,8 +124,14 @@ def _draw_truth(R_true: F64, rng: np.random.Generator, o: ChainOptions) -> _Trut
     pitch = math.radians(rng.uniform(*o.pitch_deg))
     turn = math.radians(rng.uniform(-o.turn_deg, o.turn_deg))
     slew_s = o.slew_s[0] if o.slew_s[0] == o.slew_s[1] else float(rng.uniform(*o.slew_s))
-    traj = SlewTrajectory(axis1=(0.0, 1.0, 0.0), angle1_rad=pitch, axis2=(0.0, 0.0, 1.0),
-                          angle2_rad=turn, duration_s=slew_s, start_s=SLEW_START_S)  # fmt: skip
+    traj = SlewTrajectory(
+        axis1=(0.0, 1.0, 0.0),
+        angle1_rad=pitch,
+        axis2=(0.0, 0.0, 1.0),
+        angle2_rad=turn,
+        duration_s=slew_s,
+        start_s=SLEW_START_S,
+    )
     mu = rng.normal(0.0, fig.mount_sigma_rad, 3)
     R_ic = R_IMU_FROM_CAM @ so3_exp(mu)
     t_star_s, t_hor_s = STILL_S, SLEW_START_S + slew_s + 0.5
@@ -138,9 +144,16 @@ def _simulate(t: _Truth, up_body: F64, rng: np.random.Generator, o: ChainOptions
     """The IMU's samples with the misalignment the simulator leaves out (step 3)."""
     fig = GYRO_PROFILES[o.imu]
     up_imu0 = t.R_ic @ t.R_cam0 @ up_body
-    imu = simulate_imu(t.traj, t0_ns=0, duration_s=t.t_hor_s + 0.5, rate_hz=RATE_HZ,
-                       model=PROFILES[o.imu], up_imu0=up_imu0, gravity_m_s2=o.gravity_m_s2,
-                       rng=rng)  # fmt: skip
+    imu = simulate_imu(
+        t.traj,
+        t0_ns=0,
+        duration_s=t.t_hor_s + 0.5,
+        rate_hz=RATE_HZ,
+        model=PROFILES[o.imu],
+        up_imu0=up_imu0,
+        gravity_m_s2=o.gravity_m_s2,
+        rng=rng,
+    )
     D = np.zeros((3, 3))
     D[~np.eye(3, dtype=bool)] = rng.normal(0.0, fig.misalignment_rad, 6)
     return ImuSamples.from_arrays(imu.t_ns, imu.gyro_rad_s @ (np.eye(3) + D).T, imu.accel_m_s2)
@@ -153,8 +166,14 @@ def _star_start(t: _Truth, rng: np.random.Generator) -> tuple[F64, F64, str]:
     return R_cam0, C0, "drawn star error"
 
 
-def _sun_start(t: _Truth, imu: ImuSamples, up_body: F64, rng: np.random.Generator,
-               o: ChainOptions, camera: CameraModel) -> tuple[F64, F64, str] | str:  # fmt: skip
+def _sun_start(
+    t: _Truth,
+    imu: ImuSamples,
+    up_body: F64,
+    rng: np.random.Generator,
+    o: ChainOptions,
+    camera: CameraModel,
+) -> tuple[F64, F64, str] | str:
     """The first image's Sun-and-gravity attitude, as `core.locate_bundle` makes it."""
     off = rng.uniform(-SUN_OFFSET_RAD, SUN_OFFSET_RAD, 2)
     s_cam = np.array([off[0], off[1], 1.0]) / math.sqrt(1.0 + float(off @ off))
@@ -170,9 +189,15 @@ def _sun_start(t: _Truth, imu: ImuSamples, up_body: F64, rng: np.random.Generato
     scatter = float(np.linalg.norm(accel.std(axis=0))) / math.sqrt(len(accel)) / g
     bias_g = PROFILES[o.imu].accel_bias / G0
     sigma_g = math.hypot(scatter, bias_g * G0 / g)
-    att = sun_gravity_attitude(uv, sun_sigma_px=o.sun_sigma_px, camera=camera, up_cam=up_cam,
-                               gravity_sigma_rad=sigma_g, sun_dir_body=sun_body,
-                               up_body=up_body)  # fmt: skip
+    att = sun_gravity_attitude(
+        uv,
+        sun_sigma_px=o.sun_sigma_px,
+        camera=camera,
+        up_cam=up_cam,
+        gravity_sigma_rad=sigma_g,
+        sun_dir_body=sun_body,
+        up_body=up_body,
+    )
     if isinstance(att, SunGravityFailed):
         return att.reason
     return att.R_cam_from_body, att.covariance_rad2, "the Sun-and-gravity covariance"
@@ -211,17 +236,28 @@ def draw_attitude_chain(
         return f"imu: {slew.reason}"
     R_given = propagate_camera_attitude(R_cam0, slew, R_IMU_FROM_CAM)
     prior = slew_attitude_prior(
-        initial_covariance_rad2=C0, initial_source=C0_source, slew=slew,
-        R_cam1_from_cam0=R_given @ R_cam0.T, R_imu_from_cam=R_IMU_FROM_CAM,
-        figures=GYRO_PROFILES[o.imu], figures_source=o.imu,
-        bias_sigma_rad_s=still.sigma_rad_s if still.still else None, bias_age_s=0.5 * t.t_hor_s,
-    )  # fmt: skip
+        initial_covariance_rad2=C0,
+        initial_source=C0_source,
+        slew=slew,
+        R_cam1_from_cam0=R_given @ R_cam0.T,
+        R_imu_from_cam=R_IMU_FROM_CAM,
+        figures=GYRO_PROFILES[o.imu],
+        figures_source=o.imu,
+        bias_sigma_rad_s=still.sigma_rad_s if still.still else None,
+        bias_age_s=0.5 * t.t_hor_s,
+    )
     from scipy.spatial.transform import Rotation
 
     omega = np.asarray(Rotation.from_matrix(R_true @ R_given.T).as_rotvec(), dtype=np.float64)
-    return ChainDraw(R_given=R_given, prior=prior, omega_rad=omega, slew_s=t.traj.duration_s,
-                     pitch_deg=math.degrees(t.traj.angle1_rad),
-                     turn_deg=math.degrees(t.traj.angle2_rad), source=o.source)  # fmt: skip
+    return ChainDraw(
+        R_given=R_given,
+        prior=prior,
+        omega_rad=omega,
+        slew_s=t.traj.duration_s,
+        pitch_deg=math.degrees(t.traj.angle1_rad),
+        turn_deg=math.degrees(t.traj.angle2_rad),
+        source=o.source,
+    )
 
 
 def geodetic_up(lat_deg: float, lon_deg: float) -> F64:

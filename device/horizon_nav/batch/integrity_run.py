@@ -1,0 +1,341 @@
+"""One run of the integrity benchmark in a worker (`batch.integrity` has the model).
+
+Random streams, each ``numpy.random.default_rng([seed, index, k])``: k = 0 the site and
+heading, 1 the pixel noise, 2 the attitude chain, 3 the focal length, 4 the prior offset; so
+switching one error source off (the ablation) leaves the others' draws unchanged. Terrains are
+built once per worker process and kept (`_WORLDS`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from horizon_nav.batch.integrity import (
+    INTEGRITY_RISK,
+    SITE_ATTEMPTS,
+    USABLE,
+    IntegrityConfig,
+    hpl_from_covariance,
+)
+from horizon_nav.core.camera import CameraModel, paper_camera
+from horizon_nav.core.camera_uncertainty import DEFAULT_CAMERA_UNCERTAINTY, with_focal_error
+from horizon_nav.core.dem.errors import DemError, DemOutsideCoverage
+from horizon_nav.core.dem.terrain import Terrain
+from horizon_nav.core.frames import R_cam_from_enu, R_enu_from_body_radial
+from horizon_nav.core.horizon.predict import observer_above_ground, predict_camera_horizon
+from horizon_nav.core.locate import LocateFailed, LocateFix
+from horizon_nav.core.profile_fit import ProfileFitOptions
+
+F64 = NDArray[np.float64]
+ARCSEC = math.pi / (180.0 * 3600.0)
+GRAVITY_M_S2 = {"moon": 1.62, "earth": 9.80665}
+_WORLDS: dict[tuple[Any, ...], tuple[Terrain, Terrain, dict[str, Any]]] = {}
+
+
+@dataclass(frozen=True)
+class View:
+    """A drawn site and its observed horizon (before pixel noise)."""
+
+    lat_deg: float
+    lon_deg: float
+    azimuth_deg: float
+    p_true_body: F64
+    R_true: F64
+    uv_px: F64
+
+
+def world(config: IntegrityConfig) -> tuple[Terrain, Terrain, dict[str, Any]]:
+    """(truth, map, what the truth is) for the config, cached per process."""
+    from horizon_nav.batch.run_one import region_terrains
+
+    key = (
+        config.dem,
+        config.truth_dem,
+        config.map_dem,
+        config.region,
+        config.max_range_m,
+        config.relief,
+        config.seed,
+        config.dem_product,
+        config.body,
+    )
+    if key in _WORLDS:
+        return _WORLDS[key]
+    dem_truth, chart = region_terrains(
+        config.dem, config.map_dem, config.region, config.max_range_m
+    )
+    info: dict[str, Any] = {"truth": "the DEM as given (truth = map)"}
+    if config.truth_dem is not None:
+        truth, _ = region_terrains(config.truth_dem, None, config.region, config.max_range_m)
+        info = {"truth": f"--truth-dem {config.truth_dem} as given"}
+    elif config.relief:
+        truth, info = _relief_truth(dem_truth, config)
+    else:
+        truth = dem_truth
+    _WORLDS[key] = (truth, chart, info)
+    return _WORLDS[key]
+
+
+def _relief_truth(dem: Terrain, config: IntegrityConfig) -> tuple[Terrain, dict[str, Any]]:
+    from horizon_nav.core.dem.accuracy import guess_product
+    from horizon_nav.core.dem.relief import ReliefOptions, truth_terrain
+
+    acc = guess_product(config.dem, override=config.dem_product)
+    opts = ReliefOptions(
+        sigma_m=acc.random_sigma_m,
+        region=config.region,
+        seed=config.seed,
+        effective_resolution_m=acc.resolution_m(dem.pixel_size_m),
+        craters=config.body == "moon",
+    )
+    rel = truth_terrain(dem, opts)
+    info = {
+        "truth": "the DEM plus sub-posting relief",
+        "product": acc.product,
+        "random_sigma_m": acc.random_sigma_m,
+        "accuracy_source": acc.source,
+        "hurst": opts.hurst,
+        "corner_m": opts.corner_m,
+        **rel.to_json(),
+    }
+    return rel.terrain, info
+
+
+def draw_view(truth: Terrain, config: IntegrityConfig, index: int, camera: CameraModel) -> View:
+    """Site, heading and the horizon the true camera sees; `DemOutsideCoverage` when no site
+    in `SITE_ATTEMPTS` tries has a height and a horizon in view."""
+    rng = np.random.default_rng([config.seed, index, 0])
+    la0, la1, lo0, lo1 = config.region
+    for _ in range(SITE_ATTEMPTS):
+        lat, lon = float(rng.uniform(la0, la1)), float(rng.uniform(lo0, lo1))
+        az = float(rng.uniform(0.0, 360.0))
+        try:
+            obs = observer_above_ground(
+                truth,
+                math.radians(lat),
+                math.radians(lon),
+                height_above_ground_m=config.height_above_ground_m,
+            )
+        except DemOutsideCoverage:
+            continue
+        R = R_cam_from_enu(math.radians(az), 0.0) @ obs.R_enu_from_body
+        hz = predict_camera_horizon(
+            truth,
+            p_cam_body=obs.p_body,
+            R_cam_from_body=R,
+            camera=camera,
+            n_points=config.observed_points,
+            fov_widening=1.0,
+        )
+        uv = hz.image_px[hz.in_image]
+        if uv.shape[0] >= 16:
+            return View(lat, lon, az, obs.p_body, R, uv)
+    raise DemOutsideCoverage(
+        f"run {index}: no site with DEM heights and a horizon in view after {SITE_ATTEMPTS} "
+        f"draws in region {config.region}; check that the region lies inside the DEM"
+    )
+
+
+def _prior(view: View, R_given: F64, config: IntegrityConfig, index: int) -> tuple[F64, F64, F64]:
+    """(offset in the true camera frame, prior position, prior covariance) as the batch."""
+    rng = np.random.default_rng([config.seed, index, 4])
+    a = config.perturb_m
+    ox, oz = rng.uniform(-a, a, 2)
+    offset = np.array([ox, 0.0, oz])
+    s = max(a, 1.0) / math.sqrt(3.0)
+    cov_body = R_given.T @ np.diag([s * s, 25.0, s * s]) @ R_given
+    return offset, view.p_true_body + view.R_true.T @ offset, 0.5 * (cov_body + cov_body.T)
+
+
+def _attitude(
+    view: View, config: IntegrityConfig, index: int, camera: CameraModel
+) -> tuple[F64, ProfileFitOptions, dict[str, Any]] | str:
+    """(attitude given to the fit, fit options, record fields), or why there is none."""
+    if not config.attitude_chain:
+        return (
+            view.R_true,
+            ProfileFitOptions(),
+            {"attitude_error_arcsec": 0.0, "attitude_prior_sigma_arcsec": None},
+        )
+    from horizon_nav.batch.attitude_chain import ChainOptions, draw_attitude_chain, geodetic_up
+    from horizon_nav.core.locate_bundle import attitude_fit_options
+
+    opts = ChainOptions(
+        imu=config.imu,
+        slew_s=config.slew_s,
+        pitch_deg=config.pitch_deg,
+        source=config.attitude,
+        gravity_m_s2=GRAVITY_M_S2[config.body],
+    )
+    up = geodetic_up(view.lat_deg, view.lon_deg) if config.body == "earth" else None
+    rng = np.random.default_rng([config.seed, index, 2])
+    chain = draw_attitude_chain(view.R_true, view.p_true_body, rng, opts, camera, up_body=up)
+    if isinstance(chain, str):
+        return chain
+    fields = {
+        "attitude_error_arcsec": chain.error_arcsec,
+        "attitude_error_axes_arcsec": (chain.omega_rad / ARCSEC).tolist(),
+        "attitude_prior_sigma_arcsec": (chain.prior.sigma_rad / ARCSEC).tolist(),
+        "slew_s": chain.slew_s,
+        "slew_pitch_deg": chain.pitch_deg,
+    }
+    return chain.R_given, attitude_fit_options(chain.prior), fields
+
+
+def fit_options(
+    base: ProfileFitOptions, pixel_sigma_px: float, dem_sigma_m: float | None
+) -> ProfileFitOptions:
+    """``base`` told the pixel sigma. The fit's DEM height error model
+    (``dem_vertical_sigma_m``) is set from the accuracy table when this version of
+    `ProfileFitOptions` has the field."""
+    kw: dict[str, Any] = {"pixel_sigma_px": max(pixel_sigma_px, 0.01)}
+    names = {f.name for f in dataclasses.fields(ProfileFitOptions)}
+    if dem_sigma_m is not None and "dem_vertical_sigma_m" in names:
+        kw["dem_vertical_sigma_m"] = dem_sigma_m
+    return dataclasses.replace(base, **kw)
+
+
+def _map_sigma(config: IntegrityConfig) -> float | None:
+    """The map product's random height error (for the fit's DEM model); None in ideal."""
+    if config.ideal:
+        return None
+    from horizon_nav.core.dem.accuracy import guess_product
+
+    try:
+        return guess_product(
+            config.map_dem or config.dem, override=config.dem_product
+        ).random_sigma_m
+    except ValueError:
+        return None
+
+
+def run_one(config_json: dict[str, Any], index: int) -> dict[str, Any]:
+    """One run as the JSON record of the CLI contract."""
+    from horizon_nav.core.locate_profile import ProfileLocateOptions, locate_profile
+
+    config = IntegrityConfig.from_json(config_json)
+    truth, chart, info = world(config)
+    nominal = paper_camera()
+    ppm = 0.0
+    if config.focal:
+        rng_f = np.random.default_rng([config.seed, index, 3])
+        ppm = DEFAULT_CAMERA_UNCERTAINTY.draw_focal_ppm(rng_f, config.body)
+    rec: dict[str, Any] = {"index": index, "focal_error_ppm": ppm}
+    if index == 0:
+        rec["world"] = info  # what the truth is, measured where it was built (one per run set)
+    t0 = time.perf_counter()
+    try:
+        view = draw_view(truth, config, index, with_focal_error(nominal, ppm))
+    except DemError as exc:
+        return _unavailable(rec, f"scenario: {exc}", t0)
+    rec.update(lat_deg=view.lat_deg, lon_deg=view.lon_deg, azimuth_deg=view.azimuth_deg)
+    rng_p = np.random.default_rng([config.seed, index, 1])
+    sigma_px = float(rng_p.uniform(*config.pixel_noise_px))
+    uv = view.uv_px + rng_p.normal(0.0, sigma_px, view.uv_px.shape)
+    rec["pixel_sigma_px"] = sigma_px
+    att = _attitude(view, config, index, nominal)
+    if isinstance(att, str):
+        return _unavailable(rec, f"attitude: {att}", t0)
+    R_given, fo, fields = att
+    rec.update(fields)
+    offset, prior_p, prior_cov = _prior(view, R_given, config, index)
+    rec["prior_offset_cam_m"] = offset.tolist()
+    fo = fit_options(fo, sigma_px, _map_sigma(config))
+    t_fit = time.perf_counter()
+    try:
+        fix = locate_profile(
+            chart,
+            camera=nominal,
+            uv_observed_px=uv,
+            R_cam_from_body=R_given,
+            prior_position_body_m=prior_p,
+            prior_covariance_body_m2=prior_cov,
+            options=ProfileLocateOptions(fit=fo),
+            timer=time.perf_counter,
+        )
+    except (ValueError, DemError) as exc:
+        return _unavailable(rec, f"error: {exc}", t0)
+    rec["fit_s"] = time.perf_counter() - t_fit
+    return _evaluate(rec, fix, view, t0)
+
+
+def _evaluate(
+    rec: dict[str, Any], fix: LocateFix | LocateFailed, view: View, t0: float
+) -> dict[str, Any]:
+    """The fix's error, covariance, NEES and integrity into ``rec``."""
+    if isinstance(fix, LocateFailed):
+        integ = fix.integrity
+        if integ is not None and integ.status == "fault":
+            rec.update(_integrity_fields(integ.to_json(), "fix"))
+            return _finish(rec, "fault", fix.reason, t0)
+        return _unavailable(rec, fix.reason, t0)
+    e = R_enu_from_body_radial(view.p_true_body) @ (fix.position_body_m - view.p_true_body)
+    rec["error_en_m"] = e[:2].tolist()
+    rec["horizontal_error_m"] = float(math.hypot(e[0], e[1]))
+    P = None if fix.covariance_enu_m2 is None else np.asarray(fix.covariance_enu_m2)[:2, :2]
+    rec["covariance_en_m2"] = None if P is None else P.tolist()
+    rec["nees2"] = None if P is None else float(e[:2] @ np.linalg.solve(P, e[:2]))
+    if fix.integrity is not None:
+        rec.update(_integrity_fields(fix.integrity.to_json(), "fix"))
+    elif P is not None:
+        rec.update(
+            status="ok",
+            hpl_m=hpl_from_covariance(P),
+            test_statistic=None,
+            threshold=None,
+            n_hypotheses=1,
+            integrity_risk=INTEGRITY_RISK,
+            integrity_source="covariance-only",
+        )
+    else:
+        return _unavailable(rec, "the fix has no covariance (no HPL)", t0)
+    status = rec["status"]
+    rec["mi"] = bool(
+        status in USABLE and rec["hpl_m"] is not None and rec["horizontal_error_m"] > rec["hpl_m"]
+    )
+    return _finish(rec, status, None, t0)
+
+
+def _integrity_fields(j: dict[str, Any], source: str) -> dict[str, Any]:
+    return {
+        "status": j["status"],
+        "hpl_m": j.get("hpl_m"),
+        "test_statistic": j.get("test_statistic"),
+        "threshold": j.get("threshold"),
+        "n_hypotheses": len(j.get("hypotheses") or []),
+        "integrity_risk": j.get("integrity_risk"),
+        "integrity_source": source,
+    }
+
+
+def _finish(rec: dict[str, Any], status: str, reason: str | None, t0: float) -> dict[str, Any]:
+    base = {
+        "lat_deg": None,
+        "lon_deg": None,
+        "azimuth_deg": None,
+        "error_en_m": None,
+        "horizontal_error_m": None,
+        "covariance_en_m2": None,
+        "nees2": None,
+        "hpl_m": None,
+        "test_statistic": None,
+        "threshold": None,
+        "n_hypotheses": 0,
+        "integrity_source": None,
+        "mi": False,
+        "attitude_error_arcsec": None,
+    }
+    out = {**base, **rec, "status": status, "reason": reason}
+    out["elapsed_s"] = time.perf_counter() - t0
+    return out
+
+
+def _unavailable(rec: dict[str, Any], reason: str, t0: float) -> dict[str, Any]:
+    return _finish(rec, "unavailable", reason, t0)
