@@ -10,10 +10,10 @@ test a fix against a world that is not its own map, `truth_terrain` adds that re
   terrain uses the same), ``k0 = 1 / corner_m`` with the corner at ten times the product's
   effective resolution (`CORNER_RESOLUTIONS`; the spectrum is flat beyond), and ``sigma_m``
   RMS in all: most of it in waves of the effective resolution and longer (where the stated
-  accuracy is measured), a few percent below it. It is made in two bands: on the DEM's own grid (wavelengths of
-  four postings and more, out to the far field) and, on a finer grid over the region, the band
-  between two fine postings and four DEM postings; each band's RMS is its share of the
-  spectrum's variance (closed form), so the sum has ``sigma_m``.
+  accuracy is measured), a few percent below it. It is made in two bands: on the DEM's own
+  grid (wavelengths of four postings and more, out to the far field) and, on a finer grid over
+  the region, the band between two fine postings and four DEM postings; each band's RMS is its
+  share of the spectrum's variance (closed form), so the sum has ``sigma_m``.
 * **Small craters** (the Moon): the fine grid also gets the craters the DEM cannot resolve,
   diameters from ``crater_min_diameter_m`` up to the effective resolution, drawn and stamped
   by `core.dem.procedural` (its SFD, shapes, degradation and erasure of older relief) with the
