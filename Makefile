@@ -5,7 +5,7 @@ UV ?= $(shell command -v uv 2>/dev/null || echo $(HOME)/.local/bin/uv)
 RUN := $(UV) run --frozen
 export HORIZON_NAV_DATA ?= $(abspath ../shared/data)
 
-.PHONY: bench-cold-start soak bench-plan help setup tools kicad gui-tools gui-test gui-check-aarch64 board-check board firmware-check demo test lint typecheck pytest bench bench-batch bench-filter bench-images proto clean
+.PHONY: bench-cold-start soak bench-plan bench-integrity help setup tools kicad gui-tools gui-test gui-check-aarch64 board-check board firmware-check demo test lint typecheck pytest bench bench-batch bench-filter bench-images proto clean
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
@@ -109,6 +109,29 @@ bench-batch: setup ## the batch analysis (about an hour on 2 cores) -> BENCHMARK
 	  $(B)/kepler_realistic_tdlt_refine.json \
 	  $(B)/gld100_paper_tdlt.json $(B)/tujunga_tdlt.json \
 	  --batch-command "make bench-batch  # see the Makefile: BATCH_CMDS"
+
+# The integrity benchmark (horizon-nav integrity): realistic by default (truth = DEM + relief,
+# the attitude chain, focal-length error, 0.1-0.3 px). The issue's goal is 10,000 GLD100 runs:
+# make bench-integrity INTEG_RUNS=10000 (a realistic run takes 10-40 s on one core: ~2000 runs
+# are about 6-10 hours on 2 cores). The Earth region is computed from the SRTM file's bounds.
+INTEG_RUNS ?= 2000
+INTEG_EARTH_RUNS ?= 500
+INTEG := $(RUN) horizon-nav integrity --no-progress --workers 2
+INTEG_BENCH := $(RUN) python -m horizon_nav.batch.bench_integrity
+INTEG_CMDS := \
+  TUJ_REGION=$$($(INTEG_BENCH) --region-of $(TUJUNGA)); \
+  $(INTEG) --dem $(GLD100) --region 25 26 30 31 --runs $(INTEG_RUNS) --json $(B)/integrity_gld100.json --report $(B)/integrity_gld100; \
+  $(INTEG) --dem $(GLD100) --region 25 26 30 31 --runs $(INTEG_RUNS) --ideal --json $(B)/integrity_gld100_ideal.json --report $(B)/integrity_gld100_ideal; \
+  for a in stars sun; do $(INTEG) --dem $(TUJUNGA) --body earth --attitude $$a --region $$TUJ_REGION --runs $(INTEG_EARTH_RUNS) --json $(B)/integrity_tujunga_$$a.json --report $(B)/integrity_tujunga_$$a; done
+
+bench-integrity: setup ## integrity: Stanford diagram, MI, availability (GLD100 + Big Tujunga; hours on 2 cores) -> BENCHMARKS.md
+	mkdir -p $(B)
+	set -e; $(INTEG_CMDS)
+	$(INTEG_BENCH) --out BENCHMARKS.md \
+	  --results $(B)/integrity_gld100.json $(B)/integrity_gld100_ideal.json $(B)/integrity_tujunga_stars.json $(B)/integrity_tujunga_sun.json \
+	  --reports $(B)/integrity_gld100 $(B)/integrity_gld100_ideal $(B)/integrity_tujunga_stars $(B)/integrity_tujunga_sun \
+	  --command "make bench-integrity INTEG_RUNS=$(INTEG_RUNS) INTEG_EARTH_RUNS=$(INTEG_EARTH_RUNS)  # see the Makefile: INTEG_CMDS" \
+	  --command "# e.g. $(subst $(RUN) ,,$(INTEG)) --dem GLD100.tif --region 25 26 30 31 --runs $(INTEG_RUNS) --json integrity_gld100.json --report integrity_gld100"
 
 PLAN_VAL := $(RUN) python -m horizon_nav.planner.bench_plan --no-progress --workers 2 --validate-only --quantiles 0 0.5
 bench-plan: setup ## heading advisor: predicted sigma vs Monte Carlo, advisor and 20 x 20 km map times (about 25 min on 2 cores) -> BENCHMARKS.md

@@ -1,0 +1,185 @@
+"""The integrity section of BENCHMARKS.md, from `horizon-nav integrity` result files.
+
+    python -m horizon_nav.batch.bench_integrity --region-of SRTM.tif      # a region inside
+    python -m horizon_nav.batch.bench_integrity --out BENCHMARKS.md \\
+        --results bench_out/integrity_gld100.json ... --reports bench_out/integrity_gld100 ... \\
+        --command "make bench-integrity"
+
+The runs take hours, so ``make bench-integrity`` runs them and this only summarises: one row
+per result, the figures the runs were drawn with, and each result's Stanford diagram copied to
+``docs/integrity/`` (committed, linked from the section).
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+from pathlib import Path
+from typing import Any
+
+DOCS = Path("docs/integrity")
+
+
+def region_of(path: str | Path, *, step: float = 0.02) -> tuple[float, float, float, float]:
+    """The largest box (lat min, lat max, lon min, lon max) shrunk from the DEM's lat/lon
+    bounds, in steps of ``step`` of its extent per side, whose corners and edge midpoints all
+    lie inside the DEM (a projected DEM's bounding box has corners outside its data)."""
+    from horizon_nav.core.dem.io import open_dem
+
+    with open_dem(path) as src:
+        c = src.coverage
+        s, n, w, e = c.lat_south_deg, c.lat_north_deg, c.lon_west_deg, c.lon_east_deg
+        f = step
+        while f < 0.45:
+            la0, la1 = s + f * (n - s), n - f * (n - s)
+            lo0, lo1 = w + f * (e - w), e - f * (e - w)
+            pts = [
+                (la, lo)
+                for la in (la0, 0.5 * (la0 + la1), la1)
+                for lo in (lo0, 0.5 * (lo0 + lo1), lo1)
+            ]
+            if all(src.contains(la, lo) for la, lo in pts):
+                return (round(la0, 4), round(la1, 4), round(lo0, 4), round(lo1, 4))
+            f += step
+    raise ValueError(f"{path}: no box inside the DEM's coverage holds its corners")
+
+
+def _fmt(v: float | None, unit: str = "", digits: int = 3) -> str:
+    return "n/a" if v is None else f"{v:.{digits}g}{unit}"
+
+
+def _pct(v: float) -> str:
+    return f"{100 * v:.1f} %"
+
+
+def _case(d: dict[str, Any]) -> str:
+    c = d["config"]
+    parts = [Path(c["dem"]).name, c["stage"], c["body"], f"attitude {c['attitude']} ({c['imu']})"]
+    if c.get("map_dem"):
+        parts.append(f"map {Path(c['map_dem']).name}")
+    if c.get("truth_dem"):
+        parts.append(f"truth {Path(c['truth_dem']).name}")
+    return ", ".join(parts)
+
+
+def row(d: dict[str, Any]) -> str:
+    s, c = d["summary"], d["config"]
+    lo, hi = s["nees2_bounds"]
+    nees = "n/a" if s["nees2_mean"] is None else f"{s['nees2_mean']:.3g} ({lo:.2f}-{hi:.2f})"
+    n = max(s["runs"], 1)
+    return (
+        f"| {_case(d)} | {c.get('commit', '?')} | {s['runs']} | {_pct(s['availability'])} | "
+        f"{s['mi_count']} ({_pct(s['mi_count'] / n)}) | {_pct(s['ambiguous_fraction'])} | "
+        f"{_pct(s['fault_fraction'])} | {_pct(s.get('unavailable_fraction', 0.0))} | "
+        f"{_fmt(s['median_horizontal_m'], ' m')} | {_fmt(s['p95_horizontal_m'], ' m')} | "
+        f"{_fmt(s['median_hpl_m'], ' m')} | {nees} | "
+        f"{_fmt(s.get('median_elapsed_s'), ' s')} | "
+        f"{', '.join(s.get('integrity_sources') or []) or 'n/a'} |"
+    )
+
+
+def _figures(results: list[dict[str, Any]]) -> list[str]:
+    """The realism figures of the first realistic result (what a default run draws)."""
+    real = next((d for d in results if d["config"]["stage"] == "realistic"), None)
+    if real is None:
+        return []
+    c = real["config"]
+    t = c.get("truth_terrain") or {}
+    cam = c.get("camera_uncertainty") or {}
+    acc = c.get("map_vertical_accuracy")
+    out = ["Realism (default), as drawn:", ""]
+    if t.get("product"):
+        out.append(
+            f"- terrain: the DEM plus {t['random_sigma_m']:g} m RMS fractal relief "
+            f"(Hurst {t['hurst']:g}, corner {t['corner_m']:g} m; {t['product']}: "
+            f"{t['accuracy_source']}), made at {t['fine_posting_m']:.3g} m over the region, "
+            f"{t['craters']} craters below the resolution (RMS {t['crater_rms_m']:.2g} m)"
+        )
+    if cam:
+        out.append(f"- focal length: {cam['focal_sigma_ppm']:.0f} ppm 1-sigma ({cam['source']})")
+    out.append(
+        "- attitude: the star (or Sun-and-gravity) chain through a 3-5 s slew of 40-70 deg, "
+        "simulated IMU of the named profile (batch/attitude_chain.py)"
+    )
+    out.append("- pixels: sigma uniform in 0.1-0.3 px per run, the fit told it; prior ±500 m")
+    if isinstance(acc, dict):
+        out.append(f"- the fit's DEM error model: options set {', '.join(c['fit_options_set'])}")
+    return [*out, ""]
+
+
+def integrity_section(
+    results: list[dict[str, Any]], *, figures: list[Path], commands: list[str], machine: str
+) -> str:
+    """The section's markdown (the Stanford diagrams already under ``docs/integrity``)."""
+    lines = [
+        "## Integrity: protection level against the error",
+        "",
+        f"- machine: {machine}",
+        "- made by `make bench-integrity`:",
+        "",
+        "```sh",
+        *commands,
+        "```",
+        "",
+        "| case | commit | runs | availability | MI (error > HPL) | ambiguous | fault | "
+        "unavailable | median horizontal | p95 horizontal | median HPL | NEES mean "
+        "(95 % bounds) | time per run | HPL from |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    lines += [row(d) for d in results]
+    lines += ["", *_figures(results)]
+    lines += [
+        "Availability: runs with a usable fix (status ok or ambiguous) / runs. MI: a usable "
+        "fix whose horizontal error exceeds its HPL. Until the fit reports its own "
+        "integrity, HPL = sqrt(largest eigenvalue of the 2x2 covariance) x "
+        'sqrt(-2 ln 1e-4) ("covariance-only").',
+        "",
+    ]
+    for fig in figures:
+        lines.append(f"![{fig.stem}]({fig.as_posix()})")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--region-of", type=Path, help="print a region inside this DEM and exit")
+    ap.add_argument("--out", type=Path, help="BENCHMARKS.md to rewrite the section of")
+    ap.add_argument("--results", nargs="*", type=Path, default=[])
+    ap.add_argument(
+        "--reports",
+        nargs="*",
+        type=Path,
+        default=[],
+        help="the --report directories (their stanford.png is copied to docs)",
+    )
+    ap.add_argument("--command", action="append", default=[], help="the command, shown")
+    a = ap.parse_args(argv)
+    if a.region_of is not None:
+        print(" ".join(f"{v:g}" for v in region_of(a.region_of)))
+        return 0
+    if a.out is None or not a.results:
+        ap.error("--out and --results are needed (or --region-of)")
+    import json
+
+    from horizon_nav.batch.bench import _machine
+    from horizon_nav.batch.bench_batch import replace_section
+
+    results = [json.loads(p.read_text()) for p in a.results]
+    DOCS.mkdir(parents=True, exist_ok=True)
+    figures = []
+    for rep in a.reports:
+        src = rep / "stanford.png"
+        if src.is_file():
+            dst = DOCS / f"{rep.name}_stanford.png"
+            shutil.copyfile(src, dst)
+            figures.append(dst)
+    text = integrity_section(
+        results, figures=figures, commands=a.command or ["make bench-integrity"], machine=_machine()
+    )
+    a.out.write_text(replace_section(a.out, "integrity", text))
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

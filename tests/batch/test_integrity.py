@@ -1,0 +1,306 @@
+"""The integrity benchmark: the CLI contract, determinism, realism against --ideal, the shared
+attitude chain (attitude_mc unchanged), and bad inputs."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from horizon_nav.batch import integrity_run
+from horizon_nav.batch.integrity import IntegrityConfig, hpl_from_covariance, summarise
+from horizon_nav.cli import main
+from horizon_nav.core.camera import paper_camera
+from horizon_nav.core.camera_uncertainty import DEFAULT_CAMERA_UNCERTAINTY, with_focal_error
+from horizon_nav.core.dem.accuracy import GLD100, SRTM, guess_product, vertical_accuracy
+from horizon_nav.core.horizon.predict import predict_camera_horizon
+from horizon_nav.core.integrity import Integrity
+from horizon_nav.core.locate import LocateFailed, LocateFix
+from horizon_nav.core.pnp import Pose
+
+REGION = (25.4, 25.6, 30.4, 30.6)
+SMALL = {"max_range_m": 30_000.0, "observed_points": 128}
+TIMING = {"elapsed_s", "fit_s"}
+SUMMARY_KEYS = {
+    "runs",
+    "availability",
+    "mi_count",
+    "ambiguous_fraction",
+    "fault_fraction",
+    "median_horizontal_m",
+    "p95_horizontal_m",
+    "median_hpl_m",
+    "nees2_mean",
+    "nees2_bounds",
+}
+RUN_KEYS = {
+    "index",
+    "lat_deg",
+    "lon_deg",
+    "azimuth_deg",
+    "error_en_m",
+    "horizontal_error_m",
+    "covariance_en_m2",
+    "nees2",
+    "status",
+    "hpl_m",
+    "test_statistic",
+    "threshold",
+    "n_hypotheses",
+    "attitude_error_arcsec",
+    "focal_error_ppm",
+    "elapsed_s",
+    "mi",
+    "reason",
+}
+
+
+def _config(dem: Path, **kw: Any) -> IntegrityConfig:
+    base: dict[str, Any] = {"dem": str(dem), "region": REGION, "runs": 2, "seed": 5, **SMALL}
+    base.update(kw)
+    return IntegrityConfig(**base)
+
+
+def _argv(dem: Path, out: Path, *extra: str) -> list[str]:
+    return [
+        "integrity",
+        "--dem",
+        str(dem),
+        "--region",
+        *map(str, REGION),
+        "--json",
+        str(out),
+        "--workers",
+        "1",
+        "--no-progress",
+        "--max-range-m",
+        "30000",
+        *extra,
+    ]
+
+
+def test_cli_contract(gld100_path: Path, tmp_path: Path) -> None:
+    out = tmp_path / "ideal.json"
+    assert main(_argv(gld100_path, out, "--runs", "2", "--ideal", "--seed", "3")) == 0
+    data = json.loads(out.read_text())
+    assert {"config", "summary", "runs"} <= data.keys()
+    assert data["summary"].keys() >= SUMMARY_KEYS
+    assert data["config"]["ideal"] and data["config"]["region"] == list(REGION)
+    assert data["summary"]["runs"] == 2 and len(data["runs"]) == 2
+    lo, hi = data["summary"]["nees2_bounds"]
+    assert lo is None or lo < 2.0 < hi
+    for r in data["runs"]:
+        assert r.keys() >= RUN_KEYS
+        if r["status"] == "ok":
+            assert r["integrity_source"] in ("covariance-only", "fix") and r["hpl_m"] > 0
+            assert len(r["error_en_m"]) == 2 and np.shape(r["covariance_en_m2"]) == (2, 2)
+            assert r["mi"] == (r["horizontal_error_m"] > r["hpl_m"])
+            assert math.isclose(r["horizontal_error_m"], math.hypot(*r["error_en_m"]))
+
+
+def test_a_run_is_drawn_from_seed_and_index_alone(gld100_path: Path) -> None:
+    cfg = _config(gld100_path)
+    truth, _chart, _ = integrity_run.world(cfg)
+    cam = with_focal_error(paper_camera(), 300.0)
+    a = integrity_run.draw_view(truth, cfg, 1, cam)
+    b = integrity_run.draw_view(truth, cfg, 1, cam)
+    c = integrity_run.draw_view(truth, replace(cfg, seed=6), 1, cam)
+    assert np.array_equal(a.uv_px, b.uv_px) and a.lat_deg == b.lat_deg
+    assert a.lat_deg != c.lat_deg
+    # the world is rebuilt the same from the seed (every worker builds its own)
+    integrity_run._WORLDS.clear()
+    again, _, _ = integrity_run.world(cfg)
+    assert np.array_equal(again.layers[0].heights_m, truth.layers[0].heights_m, equal_nan=True)
+    # and a whole run (ideal: fast) is the same record twice
+    ideal = cfg.as_ideal().to_json()
+    r1, r2 = integrity_run.run_one(ideal, 0), integrity_run.run_one(ideal, 0)
+    assert {k: v for k, v in r1.items() if k not in TIMING} == {
+        k: v for k, v in r2.items() if k not in TIMING
+    }
+
+
+def test_realistic_truth_has_the_stated_relief_and_ideal_none(gld100_path: Path) -> None:
+    cfg = _config(gld100_path)
+    truth, chart, info = integrity_run.world(cfg)
+    assert info["product"] == "gld100" and info["random_sigma_m"] == GLD100.random_sigma_m
+    fine = truth.layers[0]
+    rng = np.random.default_rng(0)
+    la0, la1, lo0, lo1 = REGION
+    lat = np.radians(rng.uniform(la0, la1, 4000))
+    lon = np.radians(rng.uniform(lo0, lo1, 4000))
+    d = fine.sample(lat, lon) - chart.layers[0].sample(lat, lon)
+    rms = float(np.sqrt(np.nanmean(d * d)))
+    # 20 m stated; sampling between the coarse band's posts and one realisation: within 25 %
+    assert 0.75 * GLD100.random_sigma_m < rms < 1.25 * GLD100.random_sigma_m, rms
+    assert info["fine_posting_m"] < 0.3 * chart.pixel_size_m and info["craters"] > 0
+    ideal_truth, ideal_chart, _ = integrity_run.world(cfg.as_ideal())
+    assert ideal_truth is ideal_chart
+    # the same pose sees a different horizon on the realistic truth, none on the ideal one
+    view = integrity_run.draw_view(ideal_truth, cfg, 0, paper_camera())
+
+    def horizon(t: Any) -> np.ndarray:
+        hz = predict_camera_horizon(
+            t,
+            p_cam_body=view.p_true_body,
+            R_cam_from_body=view.R_true,
+            camera=paper_camera(),
+            n_points=64,
+            fov_widening=1.0,
+        )
+        return np.asarray(hz.image_px[:, 1])
+
+    dv = horizon(truth) - horizon(chart)
+    assert float(np.sqrt(np.nanmean(dv * dv))) > 0.3
+    assert np.nanmax(np.abs(horizon(ideal_truth) - horizon(ideal_chart))) == 0.0
+
+
+def test_attitude_chain_refactor_leaves_attitude_mc_unchanged(gld100_path: Path) -> None:
+    """Numbers recorded from attitude_mc before the chain moved to batch.attitude_chain
+    (``python -m horizon_nav.batch.attitude_mc --dem GLD100 --runs 8 --records``)."""
+    from horizon_nav.batch.attitude_chain import ChainOptions, draw_attitude_chain
+    from horizon_nav.batch.attitude_mc import run_attitude_mc
+    from horizon_nav.batch.run_one import terrains
+    from horizon_nav.batch.scenario import BatchConfig, draw_scenario
+
+    recorded = {
+        0: ([2.393712856308693, 361.66936237783995, 571.089956956568], 3.7946962332572385),
+        1: ([-280.984015745471, 54.66173229321176, 377.75387726756315], 7.408447174523746),
+        2: ([-582.0907006181939, -148.50382138303576, -402.5001032232516], 4.4558229064023065),
+    }
+    cfg = BatchConfig(
+        dem=str(gld100_path),
+        region=REGION,
+        runs=1,
+        seed=1,
+        max_range_m=40_000.0,
+        observed_points=256,
+        perturb_m=200.0,
+    )
+    truth, _ = terrains(cfg)
+    cam = paper_camera()
+    for i, (err, prior_nees) in recorded.items():
+        sc = draw_scenario(truth, cfg, i, cam)
+        ch = draw_attitude_chain(
+            sc.R_true, sc.p_true_body, np.random.default_rng([1, i, 99]), ChainOptions(), cam
+        )
+        assert not isinstance(ch, str)
+        np.testing.assert_allclose(ch.omega_rad / (math.pi / 648000.0), err, rtol=1e-9)
+        w = ch.omega_rad
+        assert math.isclose(
+            float(w @ np.linalg.solve(ch.prior.covariance_rad2, w)), prior_nees, rel_tol=1e-9
+        )
+    out = run_attitude_mc(cfg)
+    rec = out["records"][0]
+    assert math.isclose(rec["after"]["nees"], 1.9100742119138094, rel_tol=1e-6)
+    assert math.isclose(rec["before"]["nees"], 5.64534791194326, rel_tol=1e-6)
+
+
+def _fix(p: np.ndarray, cov_en: np.ndarray, integrity: Integrity | None) -> LocateFix:
+    cov3 = np.diag([cov_en[0, 0], cov_en[1, 1], 1.0])
+    return LocateFix(
+        pose=Pose.from_camera_position(p, np.eye(3)),
+        position_body_m=p,
+        lat_deg=0.0,
+        lon_deg=0.0,
+        height_m=0.0,
+        covariance_body_m2=cov3,
+        covariance_enu_m2=cov3,
+        rms_px=0.1,
+        steps=(),
+        elapsed_s=0.0,
+        integrity=integrity,
+    )
+
+
+def test_records_with_and_without_the_fit_integrity() -> None:
+    p_true = np.array([1737.4e3, 0.0, 0.0])  # up = x; east = y, north = z
+    view = integrity_run.View(0.0, 0.0, 0.0, p_true, np.eye(3), np.zeros((16, 2)))
+    cov = np.diag([4.0, 1.0])
+    off = np.array([0.0, 10.0, 0.0])  # 10 m east
+    r = integrity_run._evaluate({"index": 0}, _fix(p_true + off, cov, None), view, 0.0)
+    assert r["status"] == "ok" and r["integrity_source"] == "covariance-only"
+    assert math.isclose(r["hpl_m"], 2.0 * math.sqrt(-2.0 * math.log(1e-4)))
+    assert r["mi"] and math.isclose(r["nees2"], 100.0 / 4.0)
+    integ = Integrity(
+        status="ambiguous",
+        hpl_m=50.0,
+        integrity_risk=1e-4,
+        test_statistic=3.0,
+        threshold=9.0,
+        hypotheses=(),
+    )
+    r = integrity_run._evaluate({"index": 1}, _fix(p_true + off, cov, integ), view, 0.0)
+    assert r["status"] == "ambiguous" and r["hpl_m"] == 50.0 and not r["mi"]
+    fault = replace(integ, status="fault")
+    r = integrity_run._evaluate(
+        {"index": 2}, LocateFailed("residual test", integrity=fault), view, 0.0
+    )
+    assert r["status"] == "fault"
+    r = integrity_run._evaluate({"index": 3}, LocateFailed("gate"), view, 0.0)
+    assert r["status"] == "unavailable" and r["reason"] == "gate"
+    s = summarise([r, r, {**r, "status": "fault"}])
+    assert s["availability"] == 0.0 and math.isclose(s["fault_fraction"], 1 / 3)
+    assert hpl_from_covariance(np.diag([9.0, 1.0])) == 3.0 * math.sqrt(-2.0 * math.log(1e-4))
+
+
+def test_accuracy_table_and_camera_uncertainty(tujunga_path: Path) -> None:
+    assert guess_product(tujunga_path).product == "srtm" == SRTM.product
+    assert guess_product("/x/gld100_tile.tif").random_sigma_m == 20.0
+    assert guess_product("/x/unknown.tif", override="cop30").random_sigma_m == 2.4
+    with pytest.raises(ValueError, match="--dem-product"):
+        guess_product("/x/mystery.tif")
+    with pytest.raises(ValueError, match="known"):
+        vertical_accuracy("nope")
+    cu = DEFAULT_CAMERA_UNCERTAINTY
+    draws = [cu.draw_focal_ppm(np.random.default_rng(i), "moon") for i in range(400)]
+    assert abs(np.std(draws) - cu.focal_sigma_ppm("moon")) < 0.15 * cu.focal_sigma_ppm("moon")
+    cam = with_focal_error(paper_camera(), 1000.0)
+    assert math.isclose(cam.fx_px / paper_camera().fx_px, 1.001)
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--runs", "0"], "--runs"),
+        (["--runs", "2", "--body", "earth"], "--body earth"),
+    ],
+)
+def test_bad_inputs_exit_2(
+    gld100_path: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    extra: list[str],
+    message: str,
+) -> None:
+    assert main(_argv(gld100_path, tmp_path / "o.json", *extra)) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_region_outside_the_dem_and_missing_file_exit_2(
+    gld100_path: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = [
+        "integrity",
+        "--dem",
+        str(gld100_path),
+        "--region",
+        "40",
+        "41",
+        "30",
+        "31",
+        "--runs",
+        "2",
+        "--json",
+        str(tmp_path / "o.json"),
+        "--no-progress",
+    ]
+    assert main(argv) == 2
+    assert "not inside" in capsys.readouterr().err
+    argv[2] = str(tmp_path / "nope.tif")
+    assert main(argv) == 2
+    assert "no such file" in capsys.readouterr().err
