@@ -27,7 +27,8 @@ Realistic by default: every error source the device meets is drawn per run:
   pixels    noise of a sigma drawn per run in 0.1-0.3 px; the fit is told that sigma
   prior     the batch's: uniform within +-500 m along the camera's x and z
 --ideal is the source paper's set-up instead: truth = map, exact attitude, exact focal length,
-0.1 px."""
+0.1 px. The fit's own DEM error model (ProfileFitOptions.dem_vertical_sigma_m, when the fit has
+it) is given the map product's figure from the same table."""
 
 EPILOG = """\
 examples:
@@ -88,7 +89,7 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser], formatt
     p.add_argument(
         "--body",
         choices=["moon", "earth"],
-        help="the DEM's body (default: from the DEM; must match it)",
+        help="the DEM's body (None: the DEM's own; given, it must match)",
     )
     p.add_argument(
         "--truth-dem",
@@ -125,7 +126,7 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser], formatt
         "--dem-product",
         metavar="NAME",
         help="the DEM product whose vertical accuracy sets the relief (gld100, lola, "
-        "srtm, cop30, procedural; default: guessed from the file name and tags)",
+        "srtm, cop30, procedural; None: guessed from the file name and tags)",
     )
     p.add_argument("--seed", type=int, default=0, help="random seed (the world and every run)")
     p.add_argument(
