@@ -115,7 +115,7 @@ def integrity_section(
         "## Integrity: protection level against the error",
         "",
         f"- machine: {machine}",
-        "- made by `make bench-integrity`:",
+        "- made by:",
         "",
         "```sh",
         *commands,

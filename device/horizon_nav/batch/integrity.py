@@ -131,8 +131,15 @@ class IntegrityConfig:
         )
 
     def ablation_stage(self, name: str, relief: bool, chain: bool, focal: bool) -> IntegrityConfig:
+        """The realistic set-up with only these sources on (the realistic pixel noise always)."""
         return replace(
-            self, ideal=False, relief=relief, attitude_chain=chain, focal=focal, stage=name
+            self,
+            ideal=False,
+            relief=relief,
+            attitude_chain=chain,
+            focal=focal,
+            pixel_noise_px=default_pixel_range(False),
+            stage=name,
         )
 
 
