@@ -17,6 +17,8 @@ import shutil
 from pathlib import Path
 from typing import Any
 
+from horizon_nav.batch.integrity import attitude_label
+
 DOCS = Path("docs/integrity")
 
 
@@ -54,7 +56,7 @@ def _pct(v: float) -> str:
 
 def _case(d: dict[str, Any]) -> str:
     c = d["config"]
-    parts = [Path(c["dem"]).name, c["stage"], c["body"], f"attitude {c['attitude']} ({c['imu']})"]
+    parts = [Path(c["dem"]).name, c["stage"], c["body"], attitude_label(c)]
     if c.get("map_dem"):
         parts.append(f"map {Path(c['map_dem']).name}")
     if c.get("truth_dem"):

@@ -143,6 +143,13 @@ class IntegrityConfig:
         )
 
 
+def attitude_label(config: dict[str, Any]) -> str:
+    """``attitude stars (mems)``, or ``attitude exact`` when the chain is off (ideal)."""
+    if not config.get("attitude_chain", True):
+        return "attitude exact"
+    return f"attitude {config['attitude']} ({config['imu']})"
+
+
 def default_pixel_range(ideal: bool) -> tuple[float, float]:
     return (0.1, 0.1) if ideal else (0.1, 0.3)
 

@@ -23,6 +23,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from horizon_nav.batch.integrity import attitude_label
 from horizon_nav.batch.plots import _save
 
 ALERT_LIMIT_M = 100.0
@@ -101,7 +102,9 @@ def plot_stanford(result: dict[str, Any], path: Path, alert_limit_m: float = ALE
     ax.set_xlabel("horizontal error (m)")
     ax.set_ylabel("horizontal protection level (m)")
     src = ", ".join(s.get("integrity_sources") or [])
-    ax.set_title(f"Stanford diagram: {_title(result)}\nHPL from {src or 'n/a'}", fontsize=9)
+    ax.set_title(
+        f"Stanford diagram: {_title(result, wrap=True)}\nHPL from {src or 'n/a'}", fontsize=9
+    )
     ax.legend(loc="upper left", bbox_to_anchor=(0.0, 0.9), fontsize=8)
     ax.grid(alpha=0.3, which="both")
     return _save(fig, path)
@@ -111,11 +114,12 @@ def _count(runs: list[dict[str, Any]], status: str) -> int:
     return sum(r["status"] == status for r in runs)
 
 
-def _title(result: dict[str, Any]) -> str:
+def _title(result: dict[str, Any], *, wrap: bool = False) -> str:
     c = result["config"]
+    sep = "\n" if wrap else ", "
     return (
-        f"{Path(c['dem']).name}, {c['stage']}, {c['body']}, attitude {c['attitude']} "
-        f"({c['imu']}), {result['summary']['runs']} runs"
+        f"{Path(c['dem']).name}{sep}{c['stage']}, {c['body']}, {attitude_label(c)}, "
+        f"{result['summary']['runs']} runs"
     )
 
 
@@ -164,6 +168,7 @@ def plot_ablation(result: dict[str, Any], path: Path) -> Path:
 
     fig, axes = plt.subplots(1, 3, figsize=(13, 4.2))
     axes[0].bar(x, vals("median_horizontal_m"), color="tab:blue")
+    axes[0].set_yscale("log")
     axes[0].set_ylabel("median horizontal error (m)")
     axes[1].bar(x, vals("nees2_mean"), color="tab:purple")
     bounds = [v["nees2_bounds"] for v in s if v["nees2_bounds"][0] is not None]

@@ -282,6 +282,8 @@ def _with_bar(args: argparse.Namespace, total: int, desc: str, fn: Any) -> Any:
 
 
 def summary_text(result: dict[str, Any]) -> str:
+    from horizon_nav.batch.integrity import attitude_label
+
     s, c = result["summary"], result["config"]
 
     def m(v: float | None) -> str:
@@ -294,8 +296,7 @@ def summary_text(result: dict[str, Any]) -> str:
     sources = ", ".join(s["integrity_sources"])
     return "\n".join(
         [
-            f"set-up            {c['stage']} ({c['body']}, attitude {c['attitude']}, "
-            f"imu {c['imu']})",
+            f"set-up            {c['stage']} ({c['body']}, {attitude_label(c)})",
             f"runs              {s['runs']}: availability {100 * s['availability']:.1f} %, "
             f"ambiguous {pct['ambiguous']}, fault {pct['fault']}, "
             f"unavailable {pct['unavailable']}",
