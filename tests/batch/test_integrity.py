@@ -304,3 +304,29 @@ def test_region_outside_the_dem_and_missing_file_exit_2(
     argv[2] = str(tmp_path / "nope.tif")
     assert main(argv) == 2
     assert "no such file" in capsys.readouterr().err
+
+
+def test_bench_section_and_region_of(tujunga_path: Path) -> None:
+    from horizon_nav.batch.bench_integrity import integrity_section, region_of
+    from horizon_nav.core.dem.io import open_dem
+
+    la0, la1, lo0, lo1 = region_of(tujunga_path)
+    with open_dem(tujunga_path) as src:
+        assert all(src.contains(la, lo) for la in (la0, la1) for lo in (lo0, lo1))
+    rec = {
+        "status": "ok",
+        "horizontal_error_m": 1.0,
+        "hpl_m": 3.0,
+        "nees2": 1.5,
+        "mi": False,
+        "elapsed_s": 0.5,
+        "integrity_source": "covariance-only",
+    }
+    cfg = {**_config(tujunga_path, body="earth").to_json(), "commit": "abc"}
+    text = integrity_section(
+        [{"config": cfg, "summary": summarise([rec] * 3), "runs": [rec] * 3}],
+        figures=[Path("docs/integrity/x_stanford.png")],
+        commands=["make x"],
+        machine="test",
+    )
+    assert "| 3 | 100.0 % | 0 (0.0 %) |" in text and "x_stanford.png" in text

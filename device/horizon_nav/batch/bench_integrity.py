@@ -104,9 +104,45 @@ def _figures(results: list[dict[str, Any]]) -> list[str]:
         "simulated IMU of the named profile (batch/attitude_chain.py)"
     )
     out.append("- pixels: sigma uniform in 0.1-0.3 px per run, the fit told it; prior ±500 m")
-    if isinstance(acc, dict):
-        out.append(f"- the fit's DEM error model: options set {', '.join(c['fit_options_set'])}")
+    opts = c.get("fit_options_set") or []
+    dem = (
+        f"dem_vertical_sigma_m = {acc['random_sigma_m']:g} m from the table"
+        if "dem_vertical_sigma_m" in opts and isinstance(acc, dict)
+        else "no dem_vertical_sigma_m: this ProfileFitOptions has no DEM error model yet"
+    )
+    out.append(f"- the fit is given: {', '.join(opts)}; {dem}")
     return [*out, ""]
+
+
+def _ablations(results: list[dict[str, Any]]) -> list[str]:
+    """One table per result that holds an ablation (the first one of each set of runs)."""
+    out: list[str] = []
+    seen: set[str] = set()
+    for d in results:
+        ab = d.get("ablation")
+        stats = ("runs", "availability", "mi_count", "median_horizontal_m", "nees2_mean")
+        key = str([[st["summary"][k] for k in stats] for st in ab]) if ab else ""
+        if not ab or key in seen:
+            continue
+        seen.add(key)
+        out += [
+            f"Ablation ({_case(d)}; the error sources switched on one after another, the same "
+            f"{ab[0]['summary']['runs']} runs):",
+            "",
+            "| stage | availability | MI | median horizontal | p95 horizontal | median HPL | "
+            "NEES mean |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for st in ab:
+            v = st["summary"]
+            out.append(
+                f"| {st['stage']} | {_pct(v['availability'])} | {v['mi_count']} | "
+                f"{_fmt(v['median_horizontal_m'], ' m')} | "
+                f"{_fmt(v['p95_horizontal_m'], ' m')} | {_fmt(v['median_hpl_m'], ' m')} | "
+                f"{_fmt(v['nees2_mean'])} |"
+            )
+        out.append("")
+    return out
 
 
 def integrity_section(
@@ -129,7 +165,7 @@ def integrity_section(
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     lines += [row(d) for d in results]
-    lines += ["", *_figures(results)]
+    lines += ["", *_figures(results), *_ablations(results)]
     lines += [
         "Availability: runs with a usable fix (status ok or ambiguous) / runs. MI: a usable "
         "fix whose horizontal error exceeds its HPL. Until the fit reports its own "
@@ -138,7 +174,7 @@ def integrity_section(
         "",
     ]
     for fig in figures:
-        lines.append(f"![{fig.stem}]({fig.as_posix()})")
+        lines += [f"![{fig.stem}]({fig.as_posix()})", ""]
     return "\n".join(lines) + "\n"
 
 
