@@ -105,11 +105,9 @@ def _figures(results: list[dict[str, Any]]) -> list[str]:
     )
     out.append("- pixels: sigma uniform in 0.1-0.3 px per run, the fit told it; prior ±500 m")
     opts = c.get("fit_options_set") or []
-    dem = (
-        f"dem_vertical_sigma_m = {acc['random_sigma_m']:g} m from the table"
-        if "dem_vertical_sigma_m" in opts and isinstance(acc, dict)
-        else "no dem_vertical_sigma_m: this ProfileFitOptions has no DEM error model yet"
-    )
+    dem = "the fit has no DEM height error model yet"
+    if isinstance(acc, dict):
+        dem += f" (the map's figure, {acc['random_sigma_m']:g} m, is recorded for it)"
     out.append(f"- the fit is given: {', '.join(opts)}; {dem}")
     return [*out, ""]
 

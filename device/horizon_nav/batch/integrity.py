@@ -228,7 +228,6 @@ def realism_figures(config: IntegrityConfig) -> dict[str, Any]:
 
     from horizon_nav.core.camera_uncertainty import DEFAULT_CAMERA_UNCERTAINTY as CU
     from horizon_nav.core.dem.accuracy import guess_product
-    from horizon_nav.core.profile_fit import ProfileFitOptions
 
     try:
         acc: dict[str, Any] | str = dataclasses.asdict(
@@ -236,8 +235,6 @@ def realism_figures(config: IntegrityConfig) -> dict[str, Any]:
         )
     except ValueError as exc:
         acc = str(exc)
-    fields = {f.name for f in dataclasses.fields(ProfileFitOptions)}
-    dem_opt = "dem_vertical_sigma_m" in fields and not config.ideal
     return {
         "camera_uncertainty": {
             "focal_ppm": CU.focal_ppm,
@@ -254,8 +251,7 @@ def realism_figures(config: IntegrityConfig) -> dict[str, Any]:
             ["attitude_covariance_rad2", "ambiguity_check", "ambiguity_starts"]
             if config.attitude_chain
             else []
-        )
-        + (["dem_vertical_sigma_m"] if dem_opt else []),
+        ),
     }
 
 

@@ -189,31 +189,12 @@ def _attitude(
     return chain.R_given, attitude_fit_options(chain.prior), fields
 
 
-def fit_options(
-    base: ProfileFitOptions, pixel_sigma_px: float, dem_sigma_m: float | None
-) -> ProfileFitOptions:
-    """``base`` told the pixel sigma. The fit's DEM height error model
-    (``dem_vertical_sigma_m``) is set from the accuracy table when this version of
-    `ProfileFitOptions` has the field."""
-    kw: dict[str, Any] = {"pixel_sigma_px": max(pixel_sigma_px, 0.01)}
-    names = {f.name for f in dataclasses.fields(ProfileFitOptions)}
-    if dem_sigma_m is not None and "dem_vertical_sigma_m" in names:
-        kw["dem_vertical_sigma_m"] = dem_sigma_m
-    return dataclasses.replace(base, **kw)
-
-
-def _map_sigma(config: IntegrityConfig) -> float | None:
-    """The map product's random height error (for the fit's DEM model); None in ideal."""
-    if config.ideal:
-        return None
-    from horizon_nav.core.dem.accuracy import guess_product
-
-    try:
-        return guess_product(
-            config.map_dem or config.dem, override=config.dem_product
-        ).random_sigma_m
-    except ValueError:
-        return None
+def fit_options(base: ProfileFitOptions, pixel_sigma_px: float) -> ProfileFitOptions:
+    """``base`` told the pixel sigma (the extraction's own estimate). The fit has no DEM
+    height error model in this version of `ProfileFitOptions`: when it gains one, set it here
+    from `core.dem.accuracy` (the map's ``random_sigma_m``, recorded in the result's
+    ``config.map_vertical_accuracy``)."""
+    return dataclasses.replace(base, pixel_sigma_px=max(pixel_sigma_px, 0.01))
 
 
 def run_one(config_json: dict[str, Any], index: int) -> dict[str, Any]:
@@ -247,7 +228,7 @@ def run_one(config_json: dict[str, Any], index: int) -> dict[str, Any]:
     rec.update(fields)
     offset, prior_p, prior_cov = _prior(view, R_given, config, index)
     rec["prior_offset_cam_m"] = offset.tolist()
-    fo = fit_options(fo, sigma_px, _map_sigma(config))
+    fo = fit_options(fo, sigma_px)
     t_fit = time.perf_counter()
     try:
         fix = locate_profile(
