@@ -105,9 +105,9 @@ def _figures(results: list[dict[str, Any]]) -> list[str]:
     )
     out.append("- pixels: sigma uniform in 0.1-0.3 px per run, the fit told it; prior ±500 m")
     opts = c.get("fit_options_set") or []
-    dem = "the fit has no DEM height error model yet"
+    dem = "the fit's DEM error: posting x slope / sqrt(12) per point (core/dem/height_error.py)"
     if isinstance(acc, dict):
-        dem += f" (the map's figure, {acc['random_sigma_m']:g} m, is recorded for it)"
+        dem += f" plus the map's stated {acc['random_sigma_m']:g} m"
     out.append(f"- the fit is given: {', '.join(opts)}; {dem}")
     return [*out, ""]
 

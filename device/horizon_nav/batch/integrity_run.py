@@ -189,12 +189,28 @@ def _attitude(
     return chain.R_given, attitude_fit_options(chain.prior), fields
 
 
-def fit_options(base: ProfileFitOptions, pixel_sigma_px: float) -> ProfileFitOptions:
-    """``base`` told the pixel sigma (the extraction's own estimate). The fit has no DEM
-    height error model in this version of `ProfileFitOptions`: when it gains one, set it here
-    from `core.dem.accuracy` (the map's ``random_sigma_m``, recorded in the result's
-    ``config.map_vertical_accuracy``)."""
-    return dataclasses.replace(base, pixel_sigma_px=max(pixel_sigma_px, 0.01))
+def fit_options(base: ProfileFitOptions, pixel_sigma_px: float, config: IntegrityConfig
+                ) -> ProfileFitOptions:  # fmt: skip
+    """``base`` told the pixel sigma (the extraction's own estimate), the map's stated random
+    vertical error (`core.dem.accuracy`, when the truth has relief) and the camera's focal
+    uncertainty (`core.camera_uncertainty`, when the focal length is drawn): what the device
+    knows of its errors, not the draws themselves."""
+    from horizon_nav.core.camera_uncertainty import DEFAULT_CAMERA_UNCERTAINTY as CU
+    from horizon_nav.core.dem.accuracy import guess_product
+    from horizon_nav.core.profile_fit.error_model import FitErrorModel
+
+    vertical = 0.0
+    if config.relief:
+        try:
+            product = guess_product(config.map_dem or config.dem, override=config.dem_product)
+            vertical = product.random_sigma_m
+        except ValueError:
+            vertical = 0.0
+    errors = FitErrorModel(
+        dem_error=not config.ideal, dem_vertical_sigma_m=vertical,
+        focal_sigma_ppm=CU.focal_sigma_ppm(config.body) if config.focal else 0.0,
+    )  # fmt: skip
+    return dataclasses.replace(base, pixel_sigma_px=max(pixel_sigma_px, 0.01), errors=errors)
 
 
 def run_one(config_json: dict[str, Any], index: int) -> dict[str, Any]:
@@ -228,7 +244,7 @@ def run_one(config_json: dict[str, Any], index: int) -> dict[str, Any]:
     rec.update(fields)
     offset, prior_p, prior_cov = _prior(view, R_given, config, index)
     rec["prior_offset_cam_m"] = offset.tolist()
-    fo = fit_options(fo, sigma_px)
+    fo = fit_options(fo, sigma_px, config)
     t_fit = time.perf_counter()
     try:
         fix = locate_profile(

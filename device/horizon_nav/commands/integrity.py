@@ -27,8 +27,9 @@ Realistic by default: every error source the device meets is drawn per run:
   pixels    noise of a sigma drawn per run in 0.1-0.3 px; the fit is told that sigma
   prior     the batch's: uniform within +-500 m along the camera's x and z
 --ideal is the source paper's set-up instead: truth = map, exact attitude, exact focal length,
-0.1 px. The fit has no DEM height error model yet: the map product's figure from the same table
-is recorded in the result (config.map_vertical_accuracy) for when it has one."""
+0.1 px. The fit knows what the device knows: the map product's stated vertical error (the same
+table), the camera's focal uncertainty and the pixel sigma, not the draws themselves; its
+covariance, residual test and HPL come from those (core/integrity)."""
 
 EPILOG = """\
 examples:

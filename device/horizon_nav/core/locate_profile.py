@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
@@ -129,7 +129,7 @@ def locate_profile(
     info = _pair_information(uv, res.r_px, options)[ok]
     R_fit = R if fit.R_cam_from_body is None else fit.R_cam_from_body
     start = Pose.from_camera_position(fit.p_body, R_fit)
-    solved = _solve(camera, X, uvo, info, start, solver, options.gates)
+    solved = _solve(camera, X, uvo, info, start, solver, _gates(fit, options))
     if not solved.ok or solved.pose is None:
         return LocateFailed(
             reason=f"{solved.method} on the fitted horizon: {solved.reason}",
@@ -168,6 +168,18 @@ def locate_profile(
         grid_evaluations=fit.grid_evaluations,
         integrity=integrity,
     )
+
+
+def _gates(fit: ProfileFit, options: ProfileLocateOptions) -> GateOptions:
+    """The solve's gates, its RMS limit widened to 3 x the RMS the error model expects of the
+    residuals (pixel noise plus the DEM's part): where the map cannot draw the horizon to 2 px
+    (a near ridge on a coarse DEM) the residual test, not a fixed limit, judges the fit."""
+    g = options.gates
+    pe, res = fit.point_errors, fit.residuals
+    if pe is None or res is None or not res.ok.any():
+        return g
+    expected = math.sqrt(float(np.mean(options.fit.pixel_sigma_px**2 + pe.dem_var_px2[res.ok])))
+    return replace(g, max_rms_px=max(g.max_rms_px, 3.0 * expected))
 
 
 def _pair_information(uv: F64, r_px: F64, options: ProfileLocateOptions) -> F64:

@@ -1,7 +1,9 @@
-"""Where to point (issue 12): the predicted fix covariance from the horizon's geometry
-(`information`) and the heading advisor (`advise`). Pure: the device imports these; maps,
+"""Where to point: the predicted fix covariance from the horizon's geometry (`information`),
+the heading advisor (`advise`) and the heading that tells an ambiguous fix's hypotheses apart
+(`discriminate`). Pure: the device imports these; maps,
 reports and the Monte Carlo validation live in `horizon_nav.planner`."""
 
+from horizon_nav.core.dem.height_error import terrain_slope
 from horizon_nav.core.planning.advise import HeadingAdvice, advise_heading
 from horizon_nav.core.planning.information import (
     ErrorModel,
@@ -10,7 +12,6 @@ from horizon_nav.core.planning.information import (
     predict_fix,
     predict_view,
     site_geometry,
-    terrain_slope,
 )
 
 __all__ = [

@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from horizon_nav.core.camera import CameraModel
+from horizon_nav.core.dem.height_error import terrain_slope
 from horizon_nav.core.dem.terrain import Terrain
 from horizon_nav.core.frames import R_cam_from_enu
 from horizon_nav.core.horizon.predict import HorizonOptions, horizon_profile, observer_above_ground
@@ -25,7 +26,6 @@ from horizon_nav.core.planning.information import (
     Solver,
     predict_fix,
     site_geometry,
-    terrain_slope,
 )
 
 F64 = NDArray[np.float64]

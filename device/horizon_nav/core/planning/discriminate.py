@@ -50,7 +50,8 @@ def discriminating_heading(
     ll = np.asarray(hypotheses_lat_lon_deg, dtype=np.float64).reshape(-1, 2)
     if ll.shape[0] < 2:
         raise ValueError(f"need at least 2 hypotheses, got {ll.shape[0]}")
-    cand = np.arange(36) * 10.0 if azimuths_deg is None else np.asarray(azimuths_deg, float)
+    default = np.arange(36, dtype=np.float64) * 10.0
+    cand: F64 = default if azimuths_deg is None else np.asarray(azimuths_deg, dtype=np.float64)
     sweep = np.arange(0.0, 360.0, SWEEP_STEP_DEG)
     el = np.empty((ll.shape[0], sweep.size))
     for k, (lat, lon) in enumerate(ll):

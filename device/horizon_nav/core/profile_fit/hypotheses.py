@@ -80,7 +80,7 @@ def fit_covariance(
         H[2:, 2:] += info_att
         meat[2:, 2:] += info_att
     try:
-        H_inv = np.linalg.inv(H)
+        H_inv: F64 = np.asarray(np.linalg.inv(H), dtype=np.float64)
     except np.linalg.LinAlgError:
         return None, None, res_w, pe
     if not np.isfinite(H_inv).all():
