@@ -717,7 +717,7 @@ def _cmd_locate(args: argparse.Namespace) -> int:
     else:
         print(f"no fix: {res['reason']}")
     line = integrity_line(res.get("integrity"))
-    if line is not None:
+    if line is not None and not args.json:  # the JSON holds it; stdout stays one document
         print(line)
     return 0 if res["ok"] else 1
 

@@ -56,14 +56,17 @@ def test_the_runner_asks_the_advisor_and_keeps_the_sun_behind(monkeypatch) -> No
 
         def __init__(self) -> None:
             self._advice_cache: dict = {}  # type: ignore[type-arg]
+            self._discriminate_az = None  # the last fix was not ambiguous
 
         def _prior_position(self):  # type: ignore[no-untyped-def]
             return np.array([0.0, 0.0, 1_737_400.0])  # the north pole: ENU easy to read
 
     az = math.radians(sun_enu_az)
-    monkeypatch.setattr(runner_mod, "sun_direction_body", lambda t, b, p: np.array(
+    from horizon_nav.appliance import ambiguity as ambiguity_mod
+
+    monkeypatch.setattr(ambiguity_mod, "sun_direction_body", lambda t, b, p: np.array(
         [math.sin(az) * math.cos(0.5), math.cos(az) * math.cos(0.5), math.sin(0.5)]))  # fmt: skip
-    monkeypatch.setattr(runner_mod, "R_enu_from_body_radial", lambda p: np.eye(3))
+    monkeypatch.setattr(ambiguity_mod, "R_enu_from_body_radial", lambda p: np.eye(3))
     best = runner_mod.CaptureRunner._advice(R(), 0)  # type: ignore[arg-type]
     assert best == (40.0, 3.0)
     cands = seen["azimuths"]

@@ -432,7 +432,9 @@ def _descend(
         o.convergence_m, R_given,
     )  # fmt: skip
     floor_px = o.huber_k * o.pixel_sigma_px
-    quality = robust_cost(res, floor_px, o.missing_px) / (res.ok.size * o.pixel_sigma_px**2)
+    quality = robust_cost(evaluate.judged(res), floor_px, o.missing_px) / (
+        res.ok.size * o.pixel_sigma_px**2
+    )
     return _Descent(start, p, res, history, converged, quality, "")
 
 
