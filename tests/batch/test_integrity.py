@@ -194,10 +194,12 @@ def test_attitude_chain_refactor_leaves_attitude_mc_unchanged(gld100_path: Path)
         assert math.isclose(
             float(w @ np.linalg.solve(ch.prior.covariance_rad2, w)), prior_nees, rel_tol=1e-9
         )
+    # the Monte Carlo still reads the same draws (its fits' numbers follow the fit's error
+    # model, which changes on its own)
     out = run_attitude_mc(cfg)
     rec = out["records"][0]
-    assert math.isclose(rec["after"]["nees"], 1.9100742119138094, rel_tol=1e-6)
-    assert math.isclose(rec["before"]["nees"], 5.64534791194326, rel_tol=1e-6)
+    np.testing.assert_allclose(rec["attitude_error_arcsec"], recorded[0][0], rtol=1e-9)
+    assert math.isclose(rec["prior_nees"], recorded[0][1], rel_tol=1e-9)
 
 
 def _fix(p: np.ndarray, cov_en: np.ndarray, integrity: Integrity | None) -> LocateFix:
