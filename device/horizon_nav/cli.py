@@ -428,7 +428,15 @@ def _add_locate(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> Non
             "FOV), the gyro carried through the slew, the horizon extracted from the image, "
             "then the horizon-profile fit and the chosen solver. Writes result.json into the "
             "bundle. With --json prints {ok, reason, lat_deg, lon_deg, height_m, "
-            "position_body_m, covariance_enu_m2, stages, elapsed_s}."
+            "position_body_m, covariance_enu_m2, integrity, stages, elapsed_s}. The covariance "
+            "counts pixel noise, the attitude chain, the DEM's height error (posting x slope "
+            "plus the product's stated error) and the camera's calibration. integrity = "
+            "{status: ok | ambiguous | fault, hpl_m (the horizontal protection level: the "
+            "error stays below it but for integrity_risk, 1e-4), test_statistic, threshold "
+            "(the residual chi-square test), hypotheses [{lat_deg, lon_deg, cost, "
+            "covariance_enu_m2}]}. A fault is ok false (the horizon does not match the map: "
+            "retake); ambiguous is ok true with several places kept (press again facing "
+            "another way)."
         ),
     )
     p.add_argument("bundle", type=Path, metavar="DIR", help="capture bundle directory")
