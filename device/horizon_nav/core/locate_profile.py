@@ -136,21 +136,7 @@ def locate_profile(
             steps=steps,
             elapsed_s=elapsed(),
         )
-    pose = solved.pose
-    p = pose.p_cam_body
-    cov = solved.covariance_position_body
-    if solver == "tdlt":
-        # The fit is the translation-only solve itself, on the horizon as the DEM draws it;
-        # the linear solve on its pairs (terrain points held fixed) checks it through the
-        # gates but is less accurate (batch median 0.79 m against 0.39 m): report the fit.
-        p = fit.p_body
-        pose = Pose.from_camera_position(p, pose.R_cam_from_body)
-    if options.surface_sigma_m is not None and cov is not None:
-        p, cov = _fuse_surface_height(terrain, p, cov, options)
-        pose = Pose.from_camera_position(p, pose.R_cam_from_body)
-        if solver == "tdlt" and fit.covariance_horizontal_enu_m2 is not None:
-            cov = _profile_covariance(terrain, p, fit.covariance_horizontal_enu_m2,
-                                      options.surface_sigma_m)  # fmt: skip
+    p, pose, cov = _reported_position(terrain, fit, solved, solver, options)
     lat, lon, h = body_to_geodetic(p, terrain.body)
     R_enu = R_enu_from_body_radial(p)
     return LocateFix(
@@ -168,6 +154,30 @@ def locate_profile(
         grid_evaluations=fit.grid_evaluations,
         integrity=integrity,
     )
+
+
+def _reported_position(
+    terrain: Terrain, fit: ProfileFit, solved: PnPResult, solver: Solver,
+    options: ProfileLocateOptions,
+) -> tuple[F64, Pose, F64 | None]:
+    """(position, pose, covariance body m^2) the fix reports (module docstring, steps 2-4)."""
+    assert solved.pose is not None
+    pose = solved.pose
+    p = pose.p_cam_body
+    cov = solved.covariance_position_body
+    if solver == "tdlt":
+        # The fit is the translation-only solve itself, on the horizon as the DEM draws it;
+        # the linear solve on its pairs (terrain points held fixed) checks it through the
+        # gates but is less accurate (batch median 0.79 m against 0.39 m): report the fit.
+        p = fit.p_body
+        pose = Pose.from_camera_position(p, pose.R_cam_from_body)
+    if options.surface_sigma_m is not None and cov is not None:
+        p, cov = _fuse_surface_height(terrain, p, cov, options)
+        pose = Pose.from_camera_position(p, pose.R_cam_from_body)
+        if solver == "tdlt" and fit.covariance_horizontal_enu_m2 is not None:
+            cov = _profile_covariance(terrain, p, fit.covariance_horizontal_enu_m2,
+                                      options.surface_sigma_m)  # fmt: skip
+    return p, pose, cov
 
 
 def _gates(fit: ProfileFit, options: ProfileLocateOptions) -> GateOptions:
