@@ -40,8 +40,8 @@ def twin_craters() -> tuple[Terrain, float]:
     def crater(cx: float, cy: float, radius: float, rim: float) -> np.ndarray:
         r = np.hypot(X - cx, Y - cy) / radius
         inside = -0.6 * rim * (1.0 - r**2)
-        outside = rim * np.exp(-((r - 1.0) / 0.25) ** 2)
-        return np.where(r < 1.0, inside + rim * np.exp(-((r - 1.0) / 0.15) ** 2), outside)
+        outside = rim * np.exp(-(((r - 1.0) / 0.25) ** 2))
+        return np.where(r < 1.0, inside + rim * np.exp(-(((r - 1.0) / 0.15) ** 2)), outside)
 
     h = crater(-SPACING_M / 2, 0.0, 500.0, 50.0) + crater(SPACING_M / 2, 0.0, 500.0, 50.0)
     h = h + 800.0 * np.exp(-((X - 3000.0) ** 2 + (Y - 3000.0) ** 2) / (2.0 * 600.0**2))

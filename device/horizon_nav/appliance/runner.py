@@ -565,8 +565,9 @@ class CaptureRunner:
             )  # fmt: skip
         except ValueError as exc:
             result = {"ok": False, "reason": f"solve: {exc}"}
-        self._discriminate_az = guide_ambiguous(result, self.setup.terrain,
-                                                self.setup.camera_model, bundle.info.horizon.t_ns)
+        self._discriminate_az = guide_ambiguous(
+            result, self.setup.terrain, self.setup.camera_model, bundle.info.horizon.t_ns
+        )
         result["elapsed_s"] = {**result.get("elapsed_s", {}), "wall": time.perf_counter() - t0}
         if bundle.truth is not None and result.get("ok"):
             result["truth_error_m"] = truth_error(bundle.truth, result)

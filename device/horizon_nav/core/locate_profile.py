@@ -157,7 +157,10 @@ def locate_profile(
 
 
 def _reported_position(
-    terrain: Terrain, fit: ProfileFit, solved: PnPResult, solver: Solver,
+    terrain: Terrain,
+    fit: ProfileFit,
+    solved: PnPResult,
+    solver: Solver,
     options: ProfileLocateOptions,
 ) -> tuple[F64, Pose, F64 | None]:
     """(position, pose, covariance body m^2) the fix reports (module docstring, steps 2-4)."""

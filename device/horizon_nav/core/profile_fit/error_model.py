@@ -161,8 +161,12 @@ def consider_covariance(H_inv: F64, A: F64, w: F64, b: F64, S: F64) -> F64:
 
 
 def dem_variance_scale(
-    res: ProfileResiduals, pe: PointErrors, pixel_sigma_px: float, huber_k: float,
-    n_params: int, floor: float,
+    res: ProfileResiduals,
+    pe: PointErrors,
+    pixel_sigma_px: float,
+    huber_k: float,
+    n_params: int,
+    floor: float,
 ) -> float:
     """The fraction of the modelled DEM variance the residuals support, in [``floor``, 1].
 

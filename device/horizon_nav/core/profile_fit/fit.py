@@ -570,8 +570,11 @@ def _other_valleys(
 
     # a start within one grid spacing of the fit descends back into its valley: skip those
     spacing = _grid_spacing_m(best.p, cov_prior, o, o.grid_points) if cov_prior is not None else 0.0
-    far = [q for q in starts if mahalanobis(q) > 3.0
-           and float(np.linalg.norm(E @ (q - best.p))) > spacing][: o.ambiguity_starts]
+    far = [
+        q
+        for q in starts
+        if mahalanobis(q) > 3.0 and float(np.linalg.norm(E @ (q - best.p))) > spacing
+    ][: o.ambiguity_starts]
     if not far:
         return None, []
     here = evaluate(best.p, True, best.res.R_cam_from_body if best.res else None)

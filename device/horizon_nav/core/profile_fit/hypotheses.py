@@ -66,8 +66,13 @@ def fit_covariance(
     ``res`` must be full-pixel residuals."""
     res_w, pe = evaluate.reweigh(res)
     n_params = 5 if o.refines_attitude else 2
-    scale = dem_variance_scale(res_w, pe, o.pixel_sigma_px, o.huber_k, n_params,
-                               o.errors.dem_variance_floor) if o.errors.dem_error else 1.0
+    scale = (
+        dem_variance_scale(
+            res_w, pe, o.pixel_sigma_px, o.huber_k, n_params, o.errors.dem_variance_floor
+        )
+        if o.errors.dem_error
+        else 1.0
+    )
     threshold = huber_threshold_px(res_w, o.huber_k * o.pixel_sigma_px, o.huber_anneal)
     A, w, _B = design(terrain, res_w, threshold, o)
     # the variance of each residual: pixel noise plus the DEM's part (scaled to what the
