@@ -114,8 +114,9 @@ bench-batch: setup ## the batch analysis (about an hour on 2 cores) -> BENCHMARK
 
 # The integrity benchmark (horizon-nav integrity): realistic by default (truth = DEM + relief,
 # the attitude chain, focal-length error, 0.1-0.3 px). The issue's goal is 10,000 GLD100 runs:
-# make bench-integrity INTEG_RUNS=10000 (a realistic run takes 10-40 s on one core: ~2000 runs
-# are about 6-10 hours on 2 cores). The Earth region is computed from the SRTM file's bounds.
+# make bench-integrity INTEG_RUNS=10000 (a realistic GLD100 run takes about 1-2 s on one core
+# and the report's ablation runs min(N, 200) runs three more times: 2,000 runs are about 40 min
+# on 2 cores; an Earth run is slower). The Earth region is computed from the SRTM file's bounds.
 INTEG_RUNS ?= 2000
 INTEG_EARTH_RUNS ?= 500
 INTEG := $(RUN) horizon-nav integrity --no-progress --workers 2
@@ -123,7 +124,7 @@ INTEG_BENCH := $(RUN) python -m horizon_nav.batch.bench_integrity
 INTEG_CMDS := \
   TUJ_REGION=$$($(INTEG_BENCH) --region-of $(TUJUNGA)); \
   $(INTEG) --dem $(GLD100) --region 25 26 30 31 --runs $(INTEG_RUNS) --json $(B)/integrity_gld100.json --report $(B)/integrity_gld100; \
-  $(INTEG) --dem $(GLD100) --region 25 26 30 31 --runs $(INTEG_RUNS) --ideal --json $(B)/integrity_gld100_ideal.json --report $(B)/integrity_gld100_ideal; \
+  $(INTEG) --dem $(GLD100) --region 25 26 30 31 --runs $(INTEG_RUNS) --ideal --json $(B)/integrity_gld100_ideal.json; \
   for a in stars sun; do $(INTEG) --dem $(TUJUNGA) --body earth --attitude $$a --region $$TUJ_REGION --runs $(INTEG_EARTH_RUNS) --json $(B)/integrity_tujunga_$$a.json --report $(B)/integrity_tujunga_$$a; done
 
 bench-integrity: setup ## integrity: Stanford diagram, MI, availability (GLD100 + Big Tujunga; hours on 2 cores) -> BENCHMARKS.md
@@ -131,7 +132,7 @@ bench-integrity: setup ## integrity: Stanford diagram, MI, availability (GLD100 
 	set -e; $(INTEG_CMDS)
 	$(INTEG_BENCH) --out BENCHMARKS.md \
 	  --results $(B)/integrity_gld100.json $(B)/integrity_gld100_ideal.json $(B)/integrity_tujunga_stars.json $(B)/integrity_tujunga_sun.json \
-	  --reports $(B)/integrity_gld100 $(B)/integrity_gld100_ideal $(B)/integrity_tujunga_stars $(B)/integrity_tujunga_sun \
+	  --reports $(B)/integrity_gld100 $(B)/integrity_tujunga_stars $(B)/integrity_tujunga_sun \
 	  --command "make bench-integrity INTEG_RUNS=$(INTEG_RUNS) INTEG_EARTH_RUNS=$(INTEG_EARTH_RUNS)  # see the Makefile: INTEG_CMDS" \
 	  --command "# e.g. $(subst $(RUN) ,,$(INTEG)) --dem GLD100.tif --region 25 26 30 31 --runs $(INTEG_RUNS) --json integrity_gld100.json --report integrity_gld100"
 
