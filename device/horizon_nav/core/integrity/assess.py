@@ -26,10 +26,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from horizon_nav.core.bodies import Body
-from horizon_nav.core.dem.height_error import residual_test_moments
 from horizon_nav.core.frames import R_enu_from_body_radial, body_to_geodetic
 from horizon_nav.core.integrity.model import Hypothesis, Integrity, Status
-from horizon_nav.core.profile_fit.cost import residual_statistic
+from horizon_nav.core.profile_fit.error_model import residual_test
 from horizon_nav.core.profile_fit.fit import ProfileFit
 
 F64 = NDArray[np.float64]
@@ -50,26 +49,14 @@ class IntegrityOptions:
                 raise ValueError(f"{name} must be in (0, 0.5), got {v}")
 
 
-def residual_test(
+def residual_test_of_fit(
     fit: ProfileFit, huber_k: float, pixel_sigma_px: float, n_params: int, false_alarm: float
 ) -> tuple[float, float, int]:
     """(statistic, threshold, effective dof) of the fit's residual test (module docstring)."""
-    from scipy.stats import chi2
-
-    res, pe = fit.residuals, fit.point_errors
-    if res is None or res.n_ok <= n_params:
+    if fit.residuals is None:
         return math.inf, math.nan, 0
-    ok = res.ok
-    T = residual_statistic(res, huber_k, pixel_sigma_px, None if pe is None else pe.omega)
-    if pe is None:
-        mean, var = float(ok.sum()), 2.0 * float(ok.sum())
-    else:
-        mean, var = residual_test_moments(pixel_sigma_px, pe.dem_var_px2[ok], pe.per_posting[ok])
-    mean_f = max(mean - n_params, 1.0)
-    var_f = var * mean_f / mean
-    c = var_f / (2.0 * mean_f)
-    nu = 2.0 * mean_f**2 / var_f
-    return T, float(c * chi2.isf(false_alarm, nu)), round(nu)
+    return residual_test(fit.residuals, fit.point_errors, pixel_sigma_px, huber_k, n_params,
+                         false_alarm)  # fmt: skip
 
 
 def protection_level(
@@ -99,7 +86,8 @@ def assess_fit(
     options: IntegrityOptions = IntegrityOptions(),
 ) -> Integrity:
     """The `Integrity` of a fit whose reported position is ``p_fix_body``."""
-    T, threshold, dof = residual_test(fit, huber_k, pixel_sigma_px, n_params, options.false_alarm)
+    T, threshold, dof = residual_test_of_fit(fit, huber_k, pixel_sigma_px, n_params,
+                                             options.false_alarm)  # fmt: skip
     hyps = tuple(_hypothesis(h.p_body, h.cost, h.covariance_horizontal_enu_m2, body)
                  for h in fit.hypotheses)  # fmt: skip
     hpl = protection_level(hyps, p_fix_body, options.integrity_risk)

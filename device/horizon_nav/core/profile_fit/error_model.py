@@ -201,3 +201,32 @@ def scaled_point_weights(pe: PointErrors, pixel_sigma_px: float, scale: float) -
     s2 = pixel_sigma_px**2
     out: F64 = s2 / (s2 + scale * pe.per_posting * pe.dem_var_px2)
     return out
+
+
+def residual_test(
+    res: ProfileResiduals,
+    pe: PointErrors | None,
+    pixel_sigma_px: float,
+    huber_k: float,
+    n_params: int,
+    false_alarm: float,
+) -> tuple[float, float, int]:
+    """(statistic, threshold, effective dof) of the residual test (`core.integrity.assess`):
+    ``T`` the Huber-clipped sum of squared residuals normalised by the model's variances, its
+    threshold the ``1 - false_alarm`` quantile of the scaled chi-square with the moments of
+    `residual_test_moments` less the fitted parameters (Satterthwaite)."""  # fmt: skip
+    from scipy.stats import chi2
+
+    if res.n_ok <= n_params:
+        return math.inf, math.nan, 0
+    ok = res.ok
+    T = residual_statistic(res, huber_k, pixel_sigma_px, None if pe is None else pe.omega)
+    if pe is None:
+        mean, var = float(ok.sum()), 2.0 * float(ok.sum())
+    else:
+        mean, var = residual_test_moments(pixel_sigma_px, pe.dem_var_px2[ok], pe.per_posting[ok])
+    mean_f = max(mean - n_params, 1.0)
+    var_f = var * mean_f / mean
+    c = var_f / (2.0 * mean_f)
+    nu = 2.0 * mean_f**2 / var_f
+    return T, float(c * chi2.isf(false_alarm, nu)), round(nu)

@@ -40,7 +40,6 @@ class Evaluator:
         self.uv, self.normals, self.coarse = uv, normals, coarse
         self.horizon, self.pixel_sigma_px, self.errors = horizon, pixel_sigma_px, errors
         self.omega: F64 | None = None  # the point weights the fit's evaluations carry
-        self.omega_model: F64 | None = None  # the error model's, for judging a fit's loss
 
     def __call__(self, p: F64, use_coarse: bool, R_now: F64 | None = None) -> ProfileResiduals:
         R = self.R_given if R_now is None else R_now
@@ -58,12 +57,4 @@ class Evaluator:
         pe = point_errors(self.terrain, res, self.uv, self.camera, self.pixel_sigma_px,
                           self.errors)  # fmt: skip
         self.omega = pe.omega if self.errors.dem_error and self.errors.dem_weights else None
-        self.omega_model = pe.omega if self.errors.dem_error else None
         return replace(res, point_weight=self.omega), pe
-
-    def judged(self, res: ProfileResiduals) -> ProfileResiduals:
-        """``res`` with the error model's point weights, to judge how well a fit explains the
-        horizon (a correct fit's mean loss is 0.5 whatever the DEM's error), full pixels only."""
-        if self.omega_model is None or res.ok.size != self.omega_model.size:
-            return res
-        return replace(res, point_weight=self.omega_model)

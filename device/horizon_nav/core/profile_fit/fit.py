@@ -269,14 +269,14 @@ def fit_position(
             candidates.append(d)
             if best is None or d.quality < best.quality:
                 best = d
-            if best.quality <= o.accept_loss:
+            if _good(best, o):
                 break
-        if best is not None and best.quality <= o.accept_loss:
+        if best is not None and _good(best, o):
             break
     # Still not explained: the right valley may be narrower than the finest grid (a rim 100 m
     # away) but close to the best fit. Search small grids around it.
     for half_width in o.local_search_m:
-        if best is None or best.quality <= o.accept_loss:
+        if best is None or _good(best, o):
             break
         C_local = np.eye(3) * (half_width / o.grid_sigma) ** 2
         starts, n, _ = _grid_starts(terrain, camera, R, uv, normals, best.p, C_local, o,
@@ -371,7 +371,7 @@ def _descend_start(
     Sun-and-gravity capture on Big Tujunga, 130" prior, found none of its starts acceptable);
     held, it cannot, and is refined once the position is close."""
     d = _descend(terrain, evaluate, start, o, timer, R_given)
-    if not o.refines_attitude or not o.coarse_points or d.quality <= o.accept_loss:
+    if not o.refines_attitude or not o.coarse_points or _good(d, o):
         return d
     held = _descend(terrain, evaluate, start, o, timer, R_given, hold=True)
     held.iterations[:0] = d.iterations
@@ -390,6 +390,13 @@ class _Descent:
     converged: bool
     quality: float  # mean Huber loss per observed point (sigma^2), missing points included
     problem: str
+
+
+def _good(d: _Descent, o: ProfileFitOptions) -> bool:
+    """A descent that ends the search: its pixel-noise loss is acceptable. (Ending it once the
+    DEM error model explains the residuals was tried: where the model is pessimistic a wrong
+    valley passes, and the simulated device's fix moved 400 m.)"""
+    return d.quality <= o.accept_loss
 
 
 def _descend(
@@ -432,9 +439,7 @@ def _descend(
         o.convergence_m, R_given,
     )  # fmt: skip
     floor_px = o.huber_k * o.pixel_sigma_px
-    quality = robust_cost(evaluate.judged(res), floor_px, o.missing_px) / (
-        res.ok.size * o.pixel_sigma_px**2
-    )
+    quality = robust_cost(res, floor_px, o.missing_px) / (res.ok.size * o.pixel_sigma_px**2)
     return _Descent(start, p, res, history, converged, quality, "")
 
 
