@@ -24,12 +24,12 @@ from horizon_nav.batch.integrity import (
     IntegrityConfig,
     hpl_from_covariance,
 )
+from horizon_nav.batch.scenario import try_site_view
 from horizon_nav.core.camera import CameraModel, paper_camera
 from horizon_nav.core.camera_uncertainty import DEFAULT_CAMERA_UNCERTAINTY, with_focal_error
 from horizon_nav.core.dem.errors import DemError, DemOutsideCoverage
 from horizon_nav.core.dem.terrain import Terrain
-from horizon_nav.core.frames import R_cam_from_enu, R_enu_from_body_radial
-from horizon_nav.core.horizon.predict import observer_above_ground, predict_camera_horizon
+from horizon_nav.core.frames import R_enu_from_body_radial
 from horizon_nav.core.locate import LocateFailed, LocateFix
 from horizon_nav.core.profile_fit import ProfileFitOptions
 
@@ -112,31 +112,11 @@ def draw_view(truth: Terrain, config: IntegrityConfig, index: int, camera: Camer
     """Site, heading and the horizon the true camera sees; `DemOutsideCoverage` when no site
     in `SITE_ATTEMPTS` tries has a height and a horizon in view."""
     rng = np.random.default_rng([config.seed, index, 0])
-    la0, la1, lo0, lo1 = config.region
     for _ in range(SITE_ATTEMPTS):
-        lat, lon = float(rng.uniform(la0, la1)), float(rng.uniform(lo0, lo1))
-        az = float(rng.uniform(0.0, 360.0))
-        try:
-            obs = observer_above_ground(
-                truth,
-                math.radians(lat),
-                math.radians(lon),
-                height_above_ground_m=config.height_above_ground_m,
-            )
-        except DemOutsideCoverage:
-            continue
-        R = R_cam_from_enu(math.radians(az), 0.0) @ obs.R_enu_from_body
-        hz = predict_camera_horizon(
-            truth,
-            p_cam_body=obs.p_body,
-            R_cam_from_body=R,
-            camera=camera,
-            n_points=config.observed_points,
-            fov_widening=1.0,
-        )
-        uv = hz.image_px[hz.in_image]
-        if uv.shape[0] >= 16:
-            return View(lat, lon, az, obs.p_body, R, uv)
+        v = try_site_view(truth, rng, config.region, config.height_above_ground_m, camera,
+                          config.observed_points)  # fmt: skip
+        if v is not None:
+            return View(v.lat_deg, v.lon_deg, v.azimuth_deg, v.p_body, v.R, v.uv_px)
     raise DemOutsideCoverage(
         f"run {index}: no site with DEM heights and a horizon in view after {SITE_ATTEMPTS} "
         f"draws in region {config.region}; check that the region lies inside the DEM"

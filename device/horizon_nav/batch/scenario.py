@@ -101,6 +101,47 @@ class Scenario:
     prior_covariance_body_m2: F64
 
 
+@dataclass(frozen=True)
+class SiteView:
+    """A level camera at a random site and heading, and the horizon pixels it sees."""
+
+    lat_deg: float
+    lon_deg: float
+    azimuth_deg: float
+    p_body: F64
+    R: F64  # camera from body
+    uv_px: F64
+
+
+def try_site_view(
+    terrain: Terrain,
+    rng: np.random.Generator,
+    region: tuple[float, float, float, float],
+    height_above_ground_m: float,
+    camera: CameraModel,
+    n_points: int,
+) -> SiteView | None:
+    """One draw of a site (uniform in ``region``) and a heading (uniform), from ``rng`` in
+    that order; None when the DEM has no height there or fewer than 16 horizon pixels are in
+    the image (the caller draws again)."""
+    la0, la1, lo0, lo1 = region
+    lat = float(rng.uniform(la0, la1))
+    lon = float(rng.uniform(lo0, lo1))
+    az = float(rng.uniform(0.0, 360.0))
+    try:
+        obs = observer_above_ground(terrain, math.radians(lat), math.radians(lon),
+                                    height_above_ground_m=height_above_ground_m)  # fmt: skip
+    except DemOutsideCoverage:
+        return None
+    R = R_cam_from_enu(math.radians(az), 0.0) @ obs.R_enu_from_body
+    hz = predict_camera_horizon(terrain, p_cam_body=obs.p_body, R_cam_from_body=R, camera=camera,
+                                n_points=n_points, fov_widening=1.0)  # fmt: skip
+    uv = hz.image_px[hz.in_image]
+    if uv.shape[0] < 16:
+        return None
+    return SiteView(lat, lon, az, obs.p_body, R, uv)
+
+
 def draw_scenario(
     terrain: Terrain, config: BatchConfig, index: int, camera: CameraModel | None = None
 ) -> Scenario:
@@ -108,32 +149,12 @@ def draw_scenario(
     ``SITE_ATTEMPTS`` tries has a height and a horizon in view."""
     cam = paper_camera() if camera is None else camera
     rng = np.random.default_rng([config.seed, index])
-    la0, la1, lo0, lo1 = config.region
     for _ in range(SITE_ATTEMPTS):
-        lat = float(rng.uniform(la0, la1))
-        lon = float(rng.uniform(lo0, lo1))
-        az = float(rng.uniform(0.0, 360.0))
-        try:
-            obs = observer_above_ground(
-                terrain,
-                math.radians(lat),
-                math.radians(lon),
-                height_above_ground_m=config.height_above_ground_m,
-            )
-        except DemOutsideCoverage:
+        view = try_site_view(terrain, rng, config.region, config.height_above_ground_m, cam,
+                             config.observed_points)  # fmt: skip
+        if view is None:
             continue
-        R = R_cam_from_enu(math.radians(az), 0.0) @ obs.R_enu_from_body
-        truth = predict_camera_horizon(
-            terrain,
-            p_cam_body=obs.p_body,
-            R_cam_from_body=R,
-            camera=cam,
-            n_points=config.observed_points,
-            fov_widening=1.0,
-        )
-        uv = truth.image_px[truth.in_image]
-        if uv.shape[0] < 16:
-            continue
+        lat, lon, az, R, uv = view.lat_deg, view.lon_deg, view.azimuth_deg, view.R, view.uv_px
         uv = uv + rng.normal(0.0, config.pixel_noise_px, uv.shape)
         omega = rng.normal(0.0, config.attitude_noise_arcsec * ARCSEC, 3)
         R_given = so3_exp(omega) @ R
@@ -150,12 +171,12 @@ def draw_scenario(
             lat_deg=lat,
             lon_deg=lon,
             azimuth_deg=az,
-            p_true_body=obs.p_body,
+            p_true_body=view.p_body,
             R_true=R,
             R_given=R_given,
             uv_observed_px=uv,
             prior_offset_cam_m=offset,
-            prior_body=obs.p_body + R.T @ offset,
+            prior_body=view.p_body + R.T @ offset,
             prior_covariance_body_m2=0.5 * (cov_body + cov_body.T),
         )
     raise DemOutsideCoverage(

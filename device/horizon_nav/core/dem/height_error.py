@@ -75,6 +75,14 @@ def residual_test_moments(
     return mean, var
 
 
+def scaled_chi2(mean: float, var: float, n_params: int) -> tuple[float, float]:
+    """(c, nu) of the scaled chi-square ``c chi2(nu)`` with this mean and variance less
+    ``n_params`` fitted parameters (Satterthwaite): the residual test's distribution."""
+    mean_f = max(mean - n_params, 1.0)
+    var_f = var * mean_f / mean
+    return var_f / (2.0 * mean_f), 2.0 * mean_f**2 / var_f
+
+
 def terrain_slope(
     terrain: Terrain, lat_rad: ArrayLike, lon_rad: ArrayLike, baseline_m: float
 ) -> F64:

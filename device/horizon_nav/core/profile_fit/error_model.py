@@ -31,6 +31,7 @@ from horizon_nav.core.dem.height_error import (
     height_sigma_m,
     points_per_posting,
     residual_test_moments,
+    scaled_chi2,
     terrain_slope,
     weighted_variance,
 )
@@ -187,8 +188,8 @@ def dem_variance_scale(
     s2 = pixel_sigma_px**2
     v = s2 + m * d
     mean, var = residual_test_moments(pixel_sigma_px, d, m)
-    mean_f = max(mean - n_params, 1.0)
-    nu = 2.0 * mean_f**2 / (var * mean_f / mean)
+    c, nu = scaled_chi2(mean, var, n_params)
+    mean_f = c * nu
     T = residual_statistic(res, huber_k, pixel_sigma_px, pe.omega)
     g_up = (T / mean_f) * nu / float(chi2.ppf(0.05, nu))
     P, D = float(np.sum(s2 / v)), float(np.sum(d / v))
@@ -225,8 +226,5 @@ def residual_test(
         mean, var = float(ok.sum()), 2.0 * float(ok.sum())
     else:
         mean, var = residual_test_moments(pixel_sigma_px, pe.dem_var_px2[ok], pe.per_posting[ok])
-    mean_f = max(mean - n_params, 1.0)
-    var_f = var * mean_f / mean
-    c = var_f / (2.0 * mean_f)
-    nu = 2.0 * mean_f**2 / var_f
+    c, nu = scaled_chi2(mean, var, n_params)
     return T, float(c * chi2.isf(false_alarm, nu)), round(nu)
