@@ -4,7 +4,6 @@ synthetic edges, stars and hot pixels, failures, scan directions."""
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -142,19 +141,6 @@ def test_rendered_image_to_a_position_fix(
     e = observer.R_enu_from_body @ (fix.position_body_m - observer.p_body)
     print(f"fix from the rendered image: horizontal error {math.hypot(e[0], e[1]):.2f} m")
     assert math.hypot(e[0], e[1]) < 15.0
-
-
-def test_extraction_time(full_frame: tuple[RenderedHorizon, np.ndarray]) -> None:
-    """One 1024 x 1024 uint16 image on one core (the goal is <= 20 ms)."""
-    img = full_frame[0].image_dn
-    extract_horizon(img)  # warm up (numba cache load)
-    times = []
-    for _ in range(5):
-        t0 = time.perf_counter()
-        extract_horizon(img)
-        times.append(time.perf_counter() - t0)
-    print(f"extraction: best {min(times) * 1e3:.1f} ms, median {np.median(times) * 1e3:.1f} ms")
-    assert min(times) < 0.1  # generous for loaded CI machines; the figure is in the report
 
 
 def test_stars_and_hot_pixels_do_not_fool_it(

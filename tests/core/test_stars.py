@@ -126,21 +126,17 @@ def test_centroids_reject_hot_pixels_and_flag_saturated_stars() -> None:
         assert np.min(np.hypot(cents.uv_px[:, 0] - c, cents.uv_px[:, 1] - r)) > 3.0
 
 
-def test_centroids_are_fast_on_1024_square() -> None:
-    import time
-
+def test_centroids_on_1024_square_find_every_star() -> None:
+    """The full-frame case; its time is measured by `make bench` (not asserted: wall-clock
+    budgets fail on loaded machines)."""
     rng = np.random.default_rng(SEED + 2)
     shape = (1024, 1024)
     uv = _star_positions(rng, 80, shape)
     img = _render_field(rng, shape, uv, rng.uniform(3_000.0, 60_000.0, len(uv)))
-    find_centroids(img)  # warm up (OpenCV import)
-    best = math.inf
-    for _ in range(5):
-        t0 = time.perf_counter()
-        find_centroids(img)
-        best = min(best, time.perf_counter() - t0)
-    print(f"find_centroids 1024x1024, 80 stars: {best * 1e3:.1f} ms")
-    assert best < 0.05
+    cents = find_centroids(img)
+    d = np.linalg.norm(cents.uv_px[:, None, :] - uv[None, :, :], axis=2)
+    assert len(cents.uv_px) == 80
+    assert float(d.min(axis=0).max()) < 0.5
 
 
 _DUMMY_DB = StarDatabase(

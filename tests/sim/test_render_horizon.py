@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -98,25 +97,21 @@ def test_rendered_skyline_matches_the_prediction_and_is_deterministic(
     assert float(np.median(a.image_dn[ground])) > o.bias_dn + 0.3 * o.exposure_e / o.gain_e_per_dn
 
 
-def test_full_frame_render_time(terrain: Terrain, observer: Observer) -> None:
-    """The paper's 1024 x 1024 camera: one core, rays reused (the goal is <= 2 s)."""
+def test_full_frame_render(terrain: Terrain, observer: Observer) -> None:
+    """The paper's 1024 x 1024 camera with rays reused (its time: `make bench-images`)."""
     cam = paper_camera()
     rays = pixel_rays_cam(cam)
-    kw = dict(
+    r = render_horizon(
+        terrain,
+        rng=np.random.default_rng(SEED),
         camera=cam,
         p_cam_body=observer.p_body,
         R_cam_from_body=_pose(observer),
         sun_dir_body=_sun(observer),
         rays_cam=rays,
     )
-    render_horizon(terrain, rng=np.random.default_rng(SEED), **kw)  # compile / warm up
-    t0 = time.perf_counter()
-    r = render_horizon(terrain, rng=np.random.default_rng(SEED), **kw)
-    dt = time.perf_counter() - t0
-    print(f"1024 x 1024 render: {dt:.2f} s")
     assert r.image_dn.shape == (1024, 1024)
     assert np.isfinite(r.skyline_v_px).all()
-    assert dt < 10.0  # generous: shared CI machines; the measured figure is in the report
 
 
 def test_skipping_sky_rays_changes_nothing(terrain: Terrain, observer: Observer) -> None:

@@ -66,6 +66,24 @@ def _time(fn: Callable[[], object], repeats: int) -> list[float]:
     return out
 
 
+def _star_field(rng: np.random.Generator, shape: tuple[int, int], *, stars: int) -> np.ndarray:
+    """A dark frame with ``stars`` Gaussian stars (1.2 px sigma), shot and read noise."""
+    h, w = shape
+    img = np.full(shape, 1000.0)
+    yy, xx = np.mgrid[-6:7, -6:7]
+    for u, v, flux in zip(
+        rng.uniform(10, w - 11, stars),
+        rng.uniform(10, h - 11, stars),
+        rng.uniform(3e3, 6e4, stars),
+        strict=True,
+    ):
+        x0, y0 = round(u), round(v)
+        psf = np.exp(-((xx + x0 - u) ** 2 + (yy + y0 - v) ** 2) / (2 * 1.2**2))
+        img[y0 - 6 : y0 + 7, x0 - 6 : x0 + 7] += flux * psf / psf.sum()
+    noisy = rng.poisson(img) + rng.normal(0.0, 10.0, shape)
+    return np.clip(np.rint(noisy), 0, 65535).astype(np.uint16)
+
+
 def _machine() -> str:
     cpu = platform.processor() or platform.machine()
     try:
@@ -102,7 +120,7 @@ def run(*, data_dir: Path | None, out: Path, repeats: int = 15) -> str:
     if not dem.exists():
         raise FileNotFoundError(f"benchmark DEM {dem} missing; pass --data or set HORIZON_NAV_DATA")
     figures: list[Figure] = []
-    progress = tqdm(total=9, desc="bench", unit="figure")
+    progress = tqdm(total=10, desc="bench", unit="figure")
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     load = _time(
         lambda: load_site_terrain([dem], lat_deg=SITE[0], lon_deg=SITE[1], radius_m=151_000.0),
@@ -181,6 +199,18 @@ def run(*, data_dir: Path | None, out: Path, repeats: int = 15) -> str:
             t_numba,
             None,
             "the kernels' sampling",
+        )
+    )
+    progress.update()
+    from horizon_nav.core.stars import find_centroids
+
+    field = _star_field(np.random.default_rng(1), (1024, 1024), stars=80)
+    figures.append(
+        Figure(
+            "star centroids: 1024 x 1024 uint16, 80 stars",
+            _time(lambda: find_centroids(field), repeats),
+            50e-3,
+            "star attitude budget",
         )
     )
     progress.update()
