@@ -124,20 +124,34 @@ def test_a_run_is_drawn_from_seed_and_index_alone(gld100_path: Path) -> None:
     }
 
 
-def test_realistic_truth_has_the_stated_relief_and_ideal_none(gld100_path: Path) -> None:
-    cfg = _config(gld100_path)
-    truth, chart, info = integrity_run.world(cfg)
-    assert info["product"] == "gld100" and info["random_sigma_m"] == GLD100.random_sigma_m
-    fine = truth.layers[0]
+def _relief_rms(truth: Any, chart: Any) -> float:
+    """RMS of truth minus map at random points of the region (one realisation)."""
     rng = np.random.default_rng(0)
     la0, la1, lo0, lo1 = REGION
     lat = np.radians(rng.uniform(la0, la1, 4000))
     lon = np.radians(rng.uniform(lo0, lo1, 4000))
-    d = fine.sample(lat, lon) - chart.layers[0].sample(lat, lon)
-    rms = float(np.sqrt(np.nanmean(d * d)))
-    # 20 m stated; sampling between the coarse band's posts and one realisation: within 25 %
-    assert 0.75 * GLD100.random_sigma_m < rms < 1.25 * GLD100.random_sigma_m, rms
+    d = truth.layers[0].sample(lat, lon) - chart.layers[0].sample(lat, lon)
+    return float(np.sqrt(np.nanmean(d * d)))
+
+
+def test_realistic_truth_has_the_stated_relief_and_ideal_none(gld100_path: Path) -> None:
+    cfg = _config(gld100_path)
+    truth, chart, info = integrity_run.world(cfg)
+    assert info["product"] == "gld100" and info["random_sigma_m"] == GLD100.random_sigma_m
+    # sub-resolution relief: as rough as the map's own deviogram says, below the stated 20 m
+    sigma = info["relief_sigma_m"]
+    assert (
+        0.5 < sigma < GLD100.random_sigma_m and sigma == info["roughness"]["sub_resolution_sigma_m"]
+    )
+    rms = _relief_rms(truth, chart)
+    expected = math.hypot(sigma, info["crater_rms_m"])
+    assert 0.75 * expected < rms < 1.25 * expected, (rms, expected)
     assert info["fine_posting_m"] < 0.3 * chart.pixel_size_m and info["craters"] > 0
+    # the stress case spreads the stated accuracy into long waves
+    broad_truth, _, broad = integrity_run.world(replace(cfg, relief_band="broadband"))
+    assert broad["relief_sigma_m"] == GLD100.random_sigma_m
+    rms_b = _relief_rms(broad_truth, chart)
+    assert 0.75 * GLD100.random_sigma_m < rms_b < 1.25 * GLD100.random_sigma_m, rms_b
     ideal_truth, ideal_chart, _ = integrity_run.world(cfg.as_ideal())
     assert ideal_truth is ideal_chart
     # the same pose sees a different horizon on the realistic truth, none on the ideal one

@@ -137,3 +137,28 @@ def test_the_protection_level_covers_every_hypothesis() -> None:
     assert one == pytest.approx(2.0 * math.sqrt(-2.0 * math.log(1e-4)))
     two = protection_level((h0, h1), p0, 1e-4)
     assert two == pytest.approx(300.0 + 2.0 * math.sqrt(-2.0 * math.log(0.5e-4)), rel=1e-6)
+
+
+def test_the_polish_stays_in_the_valley_and_its_move_is_in_the_covariance(scene) -> None:  # type: ignore[no-untyped-def]
+    """The DEM-weighted polish after the search: where the map is the truth it moves the fix
+    by less than the fix's own sigma, costs more iterations, and the covariance holds the
+    move."""
+    off = _fit(scene, FitErrorModel(dem_error=True, dem_polish=False))
+    on = _fit(scene, FitErrorModel(dem_error=True, dem_polish=True))
+    moved = float(np.linalg.norm(on.p_body - off.p_body))
+    assert moved < 3.0 * math.sqrt(_trace(off))
+    assert len(on.iterations) > len(off.iterations)
+    assert _trace(on) >= moved**2
+
+
+def test_a_press_tells_the_fit_its_map_camera_and_pixel_errors(scene) -> None:  # type: ignore[no-untyped-def]
+    from horizon_nav.core.camera_uncertainty import DEFAULT_CAMERA_UNCERTAINTY
+    from horizon_nav.core.press_errors import press_fit_options
+
+    terrain = scene[0]
+    opts, info = press_fit_options(ProfileFitOptions(), terrain, lat_deg=25.5, lon_deg=30.5,
+                                   body="moon", pixel_sigma_px=0.2)  # fmt: skip
+    m = info["map_height"]
+    assert m["product"] == "gld100" and 0.5 < m["sigma_m"] < m["stated_sigma_m"] == 20.0
+    assert opts.errors.dem_vertical_sigma_m == m["sigma_m"] and opts.pixel_sigma_px == 0.2
+    assert opts.errors.focal_sigma_ppm == DEFAULT_CAMERA_UNCERTAINTY.focal_sigma_ppm("moon") > 0

@@ -147,13 +147,15 @@ def run(*, data_dir: Path | None, out: Path, repeats: int = 15) -> str:
         ),
         ("bisect", 50e-3, HorizonOptions(method="bisect")),
     )
+
+    def predictor(az: np.ndarray, opts: HorizonOptions) -> Callable[[], object]:
+        return lambda: horizon_profile(terrain, obs, az, opts)
+
     for method, goal, opts in variants:
         samples: list[float] = []
         for c in centres:
             az = np.radians(np.mod(c + np.linspace(-15.0, 15.0, 512), 360.0))
-            samples += _time(
-                lambda az=az, opts=opts: horizon_profile(terrain, obs, az, opts), repeats
-            )
+            samples += _time(predictor(az, opts), repeats)
         figures.append(
             Figure(
                 f"{method}: 512 points across a 30 deg FOV (4 headings)",
@@ -167,9 +169,7 @@ def run(*, data_dir: Path | None, out: Path, repeats: int = 15) -> str:
         figures.append(
             Figure(
                 f"{method}: 512 points all around (360 deg)",
-                _time(
-                    lambda opts=opts, az=az_all: horizon_profile(terrain, obs, az, opts), repeats
-                ),
+                _time(predictor(az_all, opts), repeats),
                 None,
                 "harder: neighbours 0.7 deg apart",
             )

@@ -74,6 +74,7 @@ class IntegrityConfig:
     seed: int = 0
     dem_product: str | None = None
     relief: bool = True
+    relief_band: Literal["sub-resolution", "broadband"] = "sub-resolution"
     attitude_chain: bool = True
     focal: bool = True
     pixel_noise_px: tuple[float, float] = (0.1, 0.3)
@@ -96,6 +97,10 @@ class IntegrityConfig:
             raise ValueError(f"--runs must be >= 1, got {self.runs}")
         if self.body not in ("moon", "earth"):
             raise ValueError(f"--body must be moon or earth, got {self.body!r}")
+        if self.relief_band not in ("sub-resolution", "broadband"):
+            raise ValueError(
+                f"--relief must be sub-resolution or broadband, got {self.relief_band!r}"
+            )
         if self.attitude not in ("stars", "sun"):
             raise ValueError(f"--attitude must be stars or sun, got {self.attitude!r}")
         lo, hi = self.pixel_noise_px

@@ -12,7 +12,7 @@ import dataclasses
 import math
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,6 +32,10 @@ from horizon_nav.core.dem.terrain import Terrain
 from horizon_nav.core.frames import R_enu_from_body_radial
 from horizon_nav.core.locate import LocateFailed, LocateFix
 from horizon_nav.core.profile_fit import ProfileFitOptions
+
+if TYPE_CHECKING:
+    from horizon_nav.core.dem.accuracy import VerticalAccuracy
+    from horizon_nav.core.dem.roughness import Roughness
 
 F64 = NDArray[np.float64]
 ARCSEC = math.pi / (180.0 * 3600.0)
@@ -62,6 +66,7 @@ def world(config: IntegrityConfig) -> tuple[Terrain, Terrain, dict[str, Any]]:
         config.region,
         config.max_range_m,
         config.relief,
+        config.relief_band,
         config.seed,
         config.dem_product,
         config.body,
@@ -84,28 +89,55 @@ def world(config: IntegrityConfig) -> tuple[Terrain, Terrain, dict[str, Any]]:
 
 
 def _relief_truth(dem: Terrain, config: IntegrityConfig) -> tuple[Terrain, dict[str, Any]]:
-    from horizon_nav.core.dem.accuracy import guess_product
     from horizon_nav.core.dem.relief import ReliefOptions, truth_terrain
 
-    acc = guess_product(config.dem, override=config.dem_product)
+    acc, sigma, rough = relief_sigma(dem, config)
     opts = ReliefOptions(
-        sigma_m=acc.random_sigma_m,
+        sigma_m=sigma,
         region=config.region,
         seed=config.seed,
-        effective_resolution_m=acc.resolution_m(dem.pixel_size_m),
+        effective_resolution_m=rough.resolution_m,
         craters=config.body == "moon",
+        band=config.relief_band,
+        hurst=rough.hurst if config.relief_band == "sub-resolution" else 0.8,
     )
     rel = truth_terrain(dem, opts)
     info = {
-        "truth": "the DEM plus sub-posting relief",
+        "truth": f"the DEM plus {config.relief_band} relief",
         "product": acc.product,
         "random_sigma_m": acc.random_sigma_m,
+        "relief_sigma_m": sigma,
         "accuracy_source": acc.source,
+        "roughness": rough.to_json(),
         "hurst": opts.hurst,
         "corner_m": opts.corner_m,
         **rel.to_json(),
     }
     return rel.terrain, info
+
+
+def relief_sigma(
+    dem: Terrain, config: IntegrityConfig
+) -> tuple[VerticalAccuracy, float, Roughness]:
+    """(the map's product, the relief's RMS, the map's roughness round the region): for the
+    sub-resolution band `core.dem.roughness.map_height_error` over the region (the figure the
+    device's fit also uses), for the broadband one the product's stated accuracy."""
+    from horizon_nav.core.dem.accuracy import guess_product
+    from horizon_nav.core.dem.roughness import map_height_error
+
+    acc = guess_product(config.map_dem or config.dem, override=config.dem_product)
+    la0, la1, lo0, lo1 = config.region
+    r = dem.body.mean_radius_m
+    half = 0.5 * math.radians(max(la1 - la0, (lo1 - lo0) * math.cos(math.radians(la0)))) * r
+    centre = (0.5 * (la0 + la1), 0.5 * (lo0 + lo1))
+    err = map_height_error(
+        dem, *centre, radius_m=max(half, 2_000.0), product=acc.product, seed=config.seed
+    )
+    if err.roughness is None:
+        raise ValueError(f"the map's roughness over {config.region}: {err.note}")
+    if config.relief_band == "broadband":
+        return acc, acc.random_sigma_m, err.roughness
+    return acc, err.sigma_m, err.roughness
 
 
 def draw_view(truth: Terrain, config: IntegrityConfig, index: int, camera: CameraModel) -> View:
@@ -171,19 +203,21 @@ def _attitude(
 
 def fit_options(base: ProfileFitOptions, pixel_sigma_px: float, config: IntegrityConfig
                 ) -> ProfileFitOptions:  # fmt: skip
-    """``base`` told the pixel sigma (the extraction's own estimate), the map's stated random
-    vertical error (`core.dem.accuracy`, when the truth has relief) and the camera's focal
-    uncertainty (`core.camera_uncertainty`, when the focal length is drawn): what the device
-    knows of its errors, not the draws themselves."""
+    """``base`` told the pixel sigma (the extraction's own estimate), the map's height error
+    (when the truth is not the map: the relief's RMS that `relief_sigma` takes from the map, or
+    the product's stated accuracy for a --truth-dem) and the camera's focal uncertainty
+    (`core.camera_uncertainty`, when the focal length is drawn): what the device knows of its
+    errors, not the draws themselves."""
     from horizon_nav.core.camera_uncertainty import DEFAULT_CAMERA_UNCERTAINTY as CU
     from horizon_nav.core.dem.accuracy import guess_product
     from horizon_nav.core.profile_fit.error_model import FitErrorModel
 
     vertical = 0.0
-    if config.relief:
+    if config.relief or config.truth_dem is not None:
+        info = world(config)[2]
         try:
-            product = guess_product(config.map_dem or config.dem, override=config.dem_product)
-            vertical = product.random_sigma_m
+            stated = guess_product(config.map_dem or config.dem, override=config.dem_product)
+            vertical = float(info.get("relief_sigma_m", stated.random_sigma_m))
         except ValueError:
             vertical = 0.0
     errors = FitErrorModel(

@@ -129,6 +129,15 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser], formatt
         help="the DEM product whose vertical accuracy sets the relief (gld100, lola, "
         "srtm, cop30, procedural; None: guessed from the file name and tags)",
     )
+    p.add_argument(
+        "--relief",
+        choices=["sub-resolution", "broadband"],
+        default="sub-resolution",
+        help="the truth's relief (core/dem/relief.py): sub-resolution = the waves shorter than "
+        "the DEM's effective resolution, as rough as the DEM's own deviogram implies (at most "
+        "the product's stated accuracy); broadband = the product's stated accuracy spread "
+        "into waves up to ten resolutions long (a stress case: stereo artefacts)",
+    )
     p.add_argument("--seed", type=int, default=0, help="random seed (the world and every run)")
     p.add_argument(
         "--workers",
@@ -208,6 +217,7 @@ def config_from_args(args: argparse.Namespace) -> Any:
         attitude=args.attitude,
         seed=args.seed,
         dem_product=args.dem_product,
+        relief_band=args.relief,
         max_range_m=args.max_range_m,
     )
     return cfg.as_ideal() if args.ideal else cfg

@@ -60,6 +60,7 @@ from horizon_nav.core.imu import (
 from horizon_nav.core.imu.errors import gyro_figures_for_bundle
 from horizon_nav.core.locate import LocateFix
 from horizon_nav.core.locate_profile import ProfileLocateOptions, Solver, locate_profile
+from horizon_nav.core.press_errors import press_fit_options
 from horizon_nav.core.profile_fit import ProfileFitOptions
 from horizon_nav.core.profile_fit.normals import curve_normals
 from horizon_nav.core.profile_fit.residuals import profile_residuals
@@ -194,10 +195,6 @@ def locate_bundle(
     weak = describe_weak_axes(att_prior, sun_cam=None if sun_cam0 is None else M @ sun_cam0)
     stages["attitude_prior"] = {**att_prior.to_json(), "estimated_by_fit": weak,
                                 "imu_profile": figures.name}  # fmt: skip
-    if options_given is None:
-        options = ProfileLocateOptions(fit=attitude_fit_options(att_prior))
-    else:
-        options = options_given
     stages["imu"] = {
         "ok": True,
         "duration_s": slew.duration_s,
@@ -231,6 +228,15 @@ def locate_bundle(
         stages["solve"] = {"ok": False, "reason": "prior outside the DEM"}
         return failed(f"solve: the prior {pr.lat_deg}, {pr.lon_deg} is outside the DEM")
     p_prior = geodetic_to_body(lat, lon, float(g[0]) + 1.7, terrain.body)
+    error_model: dict[str, Any] | None = None
+    if options_given is None:
+        fit_opts, error_model = press_fit_options(
+            attitude_fit_options(att_prior), terrain, lat_deg=pr.lat_deg, lon_deg=pr.lon_deg,
+            body=info.body, pixel_sigma_px=float(np.median(ext.sigma_px)),
+        )  # fmt: skip
+        options = ProfileLocateOptions(fit=fit_opts)
+    else:
+        options = options_given
     fix = locate_profile(
         terrain, camera=cam, uv_observed_px=ext.uv_px, R_cam_from_body=R_cam1,
         prior_position_body_m=p_prior, prior_covariance_body_m2=np.eye(3) * pr.sigma_m**2,
@@ -254,6 +260,7 @@ def locate_bundle(
         if options.fit.attitude_covariance_rad2 is not None
         else ("isotropic" if options.fit.attitude_sigma_rad is not None else "held"),
         "notes": weak if options.fit.refines_attitude else [],
+        "error_model": error_model,
     }
     points.update(_predicted_points(terrain, cam, fix, ext.uv_px, options))
     if timer:

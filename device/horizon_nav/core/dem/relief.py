@@ -2,18 +2,25 @@
 
 A DEM is a smoothed, noisy picture of the ground: below its effective resolution it holds
 nothing, and its heights are off by the product's random error (`core.dem.accuracy`). To
-test a fix against a world that is not its own map, `truth_terrain` adds that relief:
+test a fix against a world that is not its own map, `truth_terrain` adds relief in one of two
+bands (``ReliefOptions.band``):
 
-* **Fractal relief** (both layers): a Gaussian random field with the fractional-Brownian
-  2-D power spectrum ``(k^2 + k0^2)^-(1 + H)``, Hurst exponent ``hurst`` (0.8: the roughness
-  of lunar and terrestrial topography at 100 m-1 km baselines; the project's procedural
-  terrain uses the same), ``k0 = 1 / corner_m`` with the corner at ten times the product's
-  effective resolution (`CORNER_RESOLUTIONS`; the spectrum is flat beyond), and ``sigma_m``
-  RMS in all: most of it in waves of the effective resolution and longer (where the stated
-  accuracy is measured), a few percent below it. It is made in two bands: on the DEM's own
-  grid (wavelengths of four postings and more, out to the far field) and, on a finer grid over
-  the region, the band between two fine postings and four DEM postings; each band's RMS is its
-  share of the spectrum's variance (closed form), so the sum has ``sigma_m``.
+* **"sub-resolution"** (the default): the waves shorter than the effective resolution, which
+  the DEM cannot hold: a Gaussian random field with the fractional-Brownian 2-D power spectrum
+  ``k^-(2 + 2H)`` for ``|k| > 1 / effective_resolution_m``, ``sigma_m`` RMS. The caller takes
+  ``sigma_m`` from the DEM's own roughness (`core.dem.roughness`: the continuation of its
+  deviogram below the resolution, at most the product's stated accuracy), so the truth is as
+  rough as the region, not as a global figure.
+* **"broadband"** (a stress case): ``sigma_m`` (the product's stated accuracy) spread over a
+  spectrum ``(k^2 + k0^2)^-(1 + H)`` with ``k0 = 1 / corner_m``, the corner at ten times the
+  effective resolution (`CORNER_RESOLUTIONS`; flat beyond): most of it in waves of the
+  resolution and longer, as stereo artefacts would be. It is made in two bands: on the DEM's
+  own grid (wavelengths of four postings and more, out to the far field) and on the fine grid
+  (between two fine postings and four DEM postings); each band's RMS is its share of the
+  spectrum's variance (closed form), so the sum has ``sigma_m``.
+
+Both use Hurst exponent ``hurst`` (0.8: lunar and terrestrial topography at 100 m-1 km).
+
 * **Small craters** (the Moon): the fine grid also gets the craters the DEM cannot resolve,
   diameters from ``crater_min_diameter_m`` up to the effective resolution, drawn and stamped
   by `core.dem.procedural` (its SFD, shapes, degradation and erasure of older relief) with the
@@ -23,9 +30,11 @@ test a fix against a world that is not its own map, `truth_terrain` adds that re
 
 The fine grid is a north-up lat/lon grid over the region plus ``margin_m``, at
 ``fine_posting_m`` (default a quarter of the DEM's posting, coarser if the grid would exceed
-``max_side`` pixels), its heights the DEM-plus-coarse-relief resampled (bilinear) plus the fine
-band and the craters, tapered to nothing over the outer ``taper_fraction`` so that it meets the
-coarse layer without a step. The truth `Terrain` stacks it in front of the coarse layer(s).
+``max_side`` pixels), its heights the DEM (plus any coarse band) resampled (bilinear) plus the
+fine band and the craters, tapered to nothing over the outer ``taper_fraction`` so that it
+meets the coarse layer without a step. The truth `Terrain` stacks it in front of the coarse
+layer(s); beyond the fine grid the truth is the map (far ridges, where sub-resolution relief
+moves the horizon least).
 
 Deterministic for ``seed``: every worker of a Monte Carlo builds the same world.
 """
@@ -52,6 +61,8 @@ SPLIT_CYCLES = 0.25
 # A corner at the resolution itself would put 20 m of relief into 300 m waves: 19 deg slopes at
 # 30 m, rougher than any highland.
 CORNER_RESOLUTIONS = 10.0
+PURE_POWER_LAW_CORNERS = 1000.0
+RELIEF_BANDS = ("sub-resolution", "broadband")
 
 
 @dataclass(frozen=True)
@@ -71,6 +82,7 @@ class ReliefOptions:
     craters: bool = False
     crater_density_per_km2: float = MOON_MARE_CRATER_DENSITY
     crater_min_diameter_m: float | None = None  # default 4 fine postings
+    band: str = "sub-resolution"  # or "broadband" (module docstring)
 
     def __post_init__(self) -> None:
         if not self.sigma_m >= 0.0:
@@ -79,9 +91,13 @@ class ReliefOptions:
             raise ValueError(f"hurst must be in (0, 1), got {self.hurst}")
         if not self.effective_resolution_m > 0.0:
             raise ValueError("effective_resolution_m must be > 0")
+        if self.band not in RELIEF_BANDS:
+            raise ValueError(f"relief band must be one of {RELIEF_BANDS}, got {self.band!r}")
 
     @property
     def corner_m(self) -> float:
+        if self.band == "sub-resolution":  # a pure power law: the corner far beyond the band
+            return PURE_POWER_LAW_CORNERS * self.effective_resolution_m
         return CORNER_RESOLUTIONS * self.effective_resolution_m
 
 
@@ -166,11 +182,21 @@ def _band_sigmas(
 ) -> tuple[float, float]:
     """The RMS of the coarse band (wavelengths >= 4 DEM postings) and of the fine band
     (between 2 fine and 4 DEM postings), splitting ``sigma_m`` by the spectrum's variance."""
+    if o.band == "sub-resolution":
+        return 0.0, o.sigma_m
     kw = {"hurst": o.hurst, "corner_m": o.corner_m}
     v_dem = fbm_variance_below(SPLIT_CYCLES / dem_posting_m, **kw)
     v_all = fbm_variance_below(0.5 / fine_posting_m, **kw)
     frac = v_dem / v_all if v_all > 0 else 1.0
     return o.sigma_m * math.sqrt(frac), o.sigma_m * math.sqrt(max(1.0 - frac, 0.0))
+
+
+def _fine_band_start(o: ReliefOptions, dem_posting_m: float) -> float:
+    """Cycles per metre where the fine band begins: the effective resolution for the
+    sub-resolution relief, four DEM postings for the broadband one's short waves."""
+    if o.band == "sub-resolution":
+        return 1.0 / o.effective_resolution_m
+    return SPLIT_CYCLES / dem_posting_m
 
 
 def truth_terrain(dem: Terrain, options: ReliefOptions) -> Relief:
@@ -180,21 +206,7 @@ def truth_terrain(dem: Terrain, options: ReliefOptions) -> Relief:
     posting = dem.pixel_size_m
     fine_posting, shape, grid = _fine_grid(o, dem, posting)
     sig_c, sig_f = _band_sigmas(o, posting, fine_posting)
-    coarse: list[DemLayer] = []
-    coarse_rms = 0.0
-    for layer in dem.layers:
-        field = spectral_field(
-            layer.shape,
-            layer.pixel_size_m,
-            hurst=o.hurst,
-            corner_m=o.corner_m,
-            k_min_cpm=0.0,
-            rng=rng,
-            k_max_cpm=SPLIT_CYCLES / layer.pixel_size_m,
-        )
-        h = (layer.heights_m.astype(np.float64) + sig_c * field).astype(np.float32)
-        coarse_rms = coarse_rms or sig_c * float(np.sqrt(np.mean(field * field)))
-        coarse.append(replace(layer, heights_m=h, pyramid=[], name=f"{layer.name} + relief"))
+    coarse, coarse_rms = _coarse_layers(dem, o, sig_c, rng)
     lat_n, lon_w, dlat, dlon = grid
     lat = np.radians(lat_n - dlat * np.arange(shape[0]))[:, None]
     lon = np.radians(lon_w + dlon * np.arange(shape[1]))[None, :]
@@ -205,7 +217,7 @@ def truth_terrain(dem: Terrain, options: ReliefOptions) -> Relief:
         fine_posting,
         hurst=o.hurst,
         corner_m=o.corner_m,
-        k_min_cpm=SPLIT_CYCLES / posting,
+        k_min_cpm=_fine_band_start(o, posting),
         rng=rng,
     )
     stamped = base + fine
@@ -236,6 +248,31 @@ def truth_terrain(dem: Terrain, options: ReliefOptions) -> Relief:
         fine_shape=shape,
         fine_grid_deg=grid,
     )
+
+
+def _coarse_layers(
+    dem: Terrain, o: ReliefOptions, sigma_m: float, rng: np.random.Generator
+) -> tuple[list[DemLayer], float]:
+    """The DEM's layers with the broadband relief's long waves (none: the layers as given) and
+    that band's RMS as made."""
+    if sigma_m <= 0.0:
+        return list(dem.layers), 0.0
+    out: list[DemLayer] = []
+    rms = 0.0
+    for layer in dem.layers:
+        field = spectral_field(
+            layer.shape,
+            layer.pixel_size_m,
+            hurst=o.hurst,
+            corner_m=o.corner_m,
+            k_min_cpm=0.0,
+            rng=rng,
+            k_max_cpm=SPLIT_CYCLES / layer.pixel_size_m,
+        )
+        h = (layer.heights_m.astype(np.float64) + sigma_m * field).astype(np.float32)
+        rms = rms or sigma_m * float(np.sqrt(np.mean(field * field)))
+        out.append(replace(layer, heights_m=h, pyramid=[], name=f"{layer.name} + relief"))
+    return out, rms
 
 
 def _fine_grid(

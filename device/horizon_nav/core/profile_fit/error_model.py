@@ -50,7 +50,10 @@ class FitErrorModel:
     covariance and the residual test; ``dem_weights`` (False): also weight the fit's points by
     it (the generalised least-squares estimate: efficient when the map's errors are as
     modelled, but the near ridges that put the descent in the right valley lose their pull:
-    on rugged Earth terrain the fit then lands in wrong valleys);
+    on rugged Earth terrain the fit then lands in wrong valleys); ``dem_polish`` (True): once
+    the search (pixel weights) has chosen its valley, descend once more from there weighted by
+    the DEM model, so that near ridges, whose unmapped relief moves them most in the image,
+    no longer pull the position (the covariance stays the pixel-weighted sandwich);
     ``dem_variance_floor`` (0.5): the least fraction of that modelled variance the covariance
     keeps when the residuals show a smaller one (`dem_variance_scale`);
     ``dem_posting_m`` (None: the terrain's finest posting); ``dem_vertical_sigma_m`` (0): the
@@ -59,6 +62,7 @@ class FitErrorModel:
 
     dem_error: bool = True
     dem_weights: bool = False
+    dem_polish: bool = True
     dem_variance_floor: float = 0.1
     dem_posting_m: float | None = None
     dem_vertical_sigma_m: float = 0.0

@@ -22,7 +22,8 @@ class Evaluator:
     given one). `reweigh` computes the DEM's per-point errors at some residuals and, when the
     fit weights by them (``FitErrorModel.dem_weights``), keeps the weights for the full-pixel
     evaluations that follow (the coarse ones stay unweighted: they only bring the descent
-    close)."""
+    close). ``model_weights`` switches those weights on after the search (the fit's polish:
+    `FitErrorModel.dem_polish`)."""
 
     def __init__(
         self,
@@ -40,6 +41,7 @@ class Evaluator:
         self.uv, self.normals, self.coarse = uv, normals, coarse
         self.horizon, self.pixel_sigma_px, self.errors = horizon, pixel_sigma_px, errors
         self.omega: F64 | None = None  # the point weights the fit's evaluations carry
+        self.model_weights = errors.dem_error and errors.dem_weights  # set for the polish
 
     def __call__(self, p: F64, use_coarse: bool, R_now: F64 | None = None) -> ProfileResiduals:
         R = self.R_given if R_now is None else R_now
@@ -56,5 +58,5 @@ class Evaluator:
         per-point errors behind them."""
         pe = point_errors(self.terrain, res, self.uv, self.camera, self.pixel_sigma_px,
                           self.errors)  # fmt: skip
-        self.omega = pe.omega if self.errors.dem_error and self.errors.dem_weights else None
+        self.omega = pe.omega if self.model_weights else None
         return replace(res, point_weight=self.omega), pe

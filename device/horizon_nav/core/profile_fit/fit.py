@@ -325,7 +325,14 @@ def _finish(
                     candidates.append(best)
                     best = d
     assert best.res is not None
+    p_search = best.p
+    if o.errors.dem_error and o.errors.dem_polish and not evaluate.model_weights:
+        best = _polish(terrain, evaluate, best, o, timer, R, history)
+    assert best.res is not None
     cov, cov_pix, res, pe = fit_covariance(terrain, camera, evaluate, best.res, o, R)
+    if cov is not None:  # two estimates of one valley differ by model error: count it
+        moved = R_enu_from_body_radial(best.p)[:2] @ (best.p - p_search)
+        cov = cov + np.outer(moved, moved)
     pool = [(c.p, c.res, c.quality) for c in candidates if c is not best and c.res is not None]
     hyps = keep_hypotheses(terrain, camera, evaluate, (best.p, res, best.quality), cov,
                            pool + others, o, R)  # fmt: skip
@@ -355,6 +362,37 @@ def _finish(
         point_errors=pe,
         covariance_pixel_only_enu_m2=cov_pix,
     )
+
+
+def _polish(
+    terrain: Terrain,
+    evaluate: Evaluator,
+    best: _Descent,
+    o: ProfileFitOptions,
+    timer: Callable[[], float] | None,
+    R_given: F64,
+    history: list[FitIteration],
+) -> _Descent:
+    """One more descent from the chosen minimum with the DEM model's point weights
+    (`FitErrorModel.dem_polish`). The covariance that follows keeps the search's pixel
+    weights: the model-weighted one (its inverse information) was optimistic where unmapped
+    relief near the observer biases the whole near horizon (GLD100 with sub-resolution
+    relief, 40 runs: NEES 16, against 2.5 for the pixel-weighted sandwich at the polished
+    position). The minimum as it was when the polish loses its points."""
+    assert best.res is not None
+    evaluate.model_weights = True
+    res_w = evaluate.reweigh(best.res)[0]
+    p, res, _used, converged = _lm(
+        terrain, lambda q, Rq: evaluate(q, False, Rq), res_w, o, timer, history,
+        o.max_iterations, o.convergence_m, R_given,
+    )  # fmt: skip
+    evaluate.model_weights = False
+    evaluate.omega = None
+    if res.n_ok < o.min_points:
+        return best
+    # The valley's quality stays the search's (hypotheses are compared on one loss).
+    return _Descent(best.start, p, replace(res, point_weight=None), best.iterations,
+                    converged, best.quality, "")  # fmt: skip
 
 
 def _descend_start(

@@ -1,0 +1,52 @@
+"""What the device knows of its own errors at one press, handed to the position fit.
+
+The fit's covariance and its fault test are only as honest as the error model it is given
+(`core.profile_fit.error_model`). At a press the device knows three things besides the
+attitude chain's covariance (`core.imu.attitude_prior`):
+
+* the map's height error round the prior: `core.dem.roughness.map_height_error` (the relief its
+  own deviogram says it lacks, at most the product's stated accuracy; 0 for a procedural map,
+  which is the truth by construction), measured within `ROUGHNESS_RADIUS_M`;
+* the camera's focal-length uncertainty over the body's temperature span
+  (`core.camera_uncertainty`);
+* the extraction's pixel sigma (its median over the horizon points).
+
+The integrity benchmark gives its fits the same three figures (`batch.integrity_run`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+from horizon_nav.core.camera_uncertainty import DEFAULT_CAMERA_UNCERTAINTY
+from horizon_nav.core.dem.roughness import map_height_error
+from horizon_nav.core.dem.terrain import Terrain
+from horizon_nav.core.profile_fit import ProfileFitOptions
+
+ROUGHNESS_RADIUS_M = 10_000.0  # the near field, where a metre of relief moves a horizon most
+ROUGHNESS_SAMPLES = 4_000  # enough for the deviogram to 5 %, a few ms
+MIN_PIXEL_SIGMA_PX = 0.01
+
+
+def press_fit_options(
+    base: ProfileFitOptions,
+    terrain: Terrain,
+    *,
+    lat_deg: float,
+    lon_deg: float,
+    body: str,
+    pixel_sigma_px: float,
+    dem_product: str | None = None,
+) -> tuple[ProfileFitOptions, dict[str, Any]]:
+    """``base`` with the press's error figures (module docstring), and what they were (for the
+    locate JSON's ``stages.solve.error_model``)."""
+    m = map_height_error(terrain, lat_deg, lon_deg, radius_m=ROUGHNESS_RADIUS_M,
+                         product=dem_product, samples=ROUGHNESS_SAMPLES)  # fmt: skip
+    focal = DEFAULT_CAMERA_UNCERTAINTY.focal_sigma_ppm(body)
+    errors = dataclasses.replace(
+        base.errors, dem_error=True, dem_vertical_sigma_m=m.sigma_m, focal_sigma_ppm=focal
+    )
+    sigma = max(float(pixel_sigma_px), MIN_PIXEL_SIGMA_PX)
+    options = dataclasses.replace(base, pixel_sigma_px=sigma, errors=errors)
+    return options, {"map_height": m.to_json(), "focal_sigma_ppm": focal, "pixel_sigma_px": sigma}
