@@ -162,3 +162,20 @@ def test_a_press_tells_the_fit_its_map_camera_and_pixel_errors(scene) -> None:  
     assert m["product"] == "gld100" and 0.5 < m["sigma_m"] < m["stated_sigma_m"] == 20.0
     assert opts.errors.dem_vertical_sigma_m == m["sigma_m"] and opts.pixel_sigma_px == 0.2
     assert opts.errors.focal_sigma_ppm == DEFAULT_CAMERA_UNCERTAINTY.focal_sigma_ppm("moon") > 0
+
+
+def test_a_horizon_raised_by_unmapped_near_ground_is_a_fault_that_says_so(scene) -> None:  # type: ignore[no-untyped-def]
+    """Near ground the map lacks hides the mapped horizon and raises the one seen: a bump of
+    up to 12 px over most of the view. The fix fails and tells the user to face a more
+    distant horizon."""
+    terrain, _obs, cam, R, uv, prior = scene
+    u = (uv[:, 0] - uv[:, 0].min()) / np.ptp(uv[:, 0])
+    bump = 12.0 * np.clip(np.sin(np.pi * (1.2 * u - 0.1)), 0.0, None)
+    raised = uv - np.stack((np.zeros_like(bump), bump), axis=1)
+    o = ProfileLocateOptions(fit=ProfileFitOptions(attitude_sigma_rad=10.0 * ARCSEC))
+    fix = locate_profile(terrain, camera=cam, uv_observed_px=raised, R_cam_from_body=R,
+                         prior_position_body_m=prior, prior_covariance_body_m2=np.eye(3) * 1e4,
+                         options=o)  # fmt: skip
+    assert isinstance(fix, LocateFailed), fix
+    assert fix.integrity is not None and fix.integrity.status == "fault"
+    assert "more distant horizon" in fix.reason, fix.reason
