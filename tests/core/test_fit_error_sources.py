@@ -143,12 +143,16 @@ def test_the_polish_stays_in_the_valley_and_its_move_is_in_the_covariance(scene)
     """The DEM-weighted polish after the search: where the map is the truth it moves the fix
     by less than the fix's own sigma, costs more iterations, and the covariance holds the
     move."""
-    off = _fit(scene, FitErrorModel(dem_error=True, dem_polish=False))
-    on = _fit(scene, FitErrorModel(dem_error=True, dem_polish=True))
+    off = _fit(scene, FitErrorModel(dem_vertical_sigma_m=3.0, dem_polish=False))
+    on = _fit(scene, FitErrorModel(dem_vertical_sigma_m=3.0, dem_polish=True))
     moved = float(np.linalg.norm(on.p_body - off.p_body))
     assert moved < 3.0 * math.sqrt(_trace(off))
     assert len(on.iterations) > len(off.iterations)
     assert _trace(on) >= moved**2
+    # a map taken as the ground between postings (no stated vertical error): no polish
+    exact = _fit(scene, FitErrorModel(dem_polish=True))
+    assert not FitErrorModel().polishes and FitErrorModel(dem_vertical_sigma_m=3.0).polishes
+    assert len(exact.iterations) == len(_fit(scene, FitErrorModel(dem_polish=False)).iterations)
 
 
 def test_a_press_tells_the_fit_its_map_camera_and_pixel_errors(scene) -> None:  # type: ignore[no-untyped-def]
@@ -166,8 +170,9 @@ def test_a_press_tells_the_fit_its_map_camera_and_pixel_errors(scene) -> None:  
 
 def test_a_horizon_raised_by_unmapped_near_ground_is_a_fault_that_says_so(scene) -> None:  # type: ignore[no-untyped-def]
     """Near ground the map lacks hides the mapped horizon and raises the one seen: a bump of
-    up to 12 px over most of the view. The fix fails and tells the user to face a more
-    distant horizon."""
+    up to 12 px over most of the view. The fit can meet it halfway (it moves some 400 m and
+    turns), so the residuals' sign cannot tell this from a tilt; the fix fails, and its reason
+    names both causes and says to face a more distant horizon."""
     terrain, _obs, cam, R, uv, prior = scene
     u = (uv[:, 0] - uv[:, 0].min()) / np.ptp(uv[:, 0])
     bump = 12.0 * np.clip(np.sin(np.pi * (1.2 * u - 0.1)), 0.0, None)

@@ -95,7 +95,7 @@ def assess_fit(
     reason = None
     if not threshold >= T:
         status = "fault"
-        reason = _fault_reason(fit, T, threshold, pixel_sigma_px)
+        reason = _fault_reason(T, threshold)
     elif len(hyps) > 1:
         status = "ambiguous"
         E = R_enu_from_body_radial(p_fix_body)[:2]
@@ -107,30 +107,14 @@ def assess_fit(
                      dof=dof)  # fmt: skip
 
 
-# Over this fraction of the view the seen horizon stands above the map's: unmapped near ground.
-NEAR_GROUND_FRACTION = 0.5
-
-
-def _fault_reason(fit: ProfileFit, T: float, threshold: float, pixel_sigma_px: float) -> str:
-    """What a failed residual test most likely means, and what to do. Ground the map does not
-    hold can only raise the horizon seen (it hides the mapped one): when most of the view is
-    above the map's prediction, that is named first (a tilt between the images looks alike)."""
-    head = (f"the horizon does not match the map at the best position (residual test "
-            f"{T:.0f} > {threshold:.0f})")  # fmt: skip
-    res = fit.residuals
-    high = 0.0
-    if res is not None and res.n_ok:
-        r = res.r_px[res.ok]  # predicted minus observed, up the image
-        high = float(np.mean(r < -3.0 * pixel_sigma_px))
-    if high > NEAR_GROUND_FRACTION:
-        return (f"{head}: the horizon seen stands above the map's over {100 * high:.0f} % of "
-                "the view: ground the map does not hold (a rise, a crater rim or boulders "
-                "within a few hundred metres) hides the mapped horizon, or the camera tilted "
-                "between the images; face a more distant horizon and press again, or retake "
-                "both images")  # fmt: skip
-    return (f"{head}: the attitude may be wrong (a star mismatch, the camera moved between the "
-            "images) or the position is outside the prior; retake both images, or widen the "
-            "prior")  # fmt: skip
+def _fault_reason(T: float, threshold: float) -> str:
+    """What a failed residual test may mean, and what to do about each cause."""
+    return (f"the horizon does not match the map at the best position (residual test {T:.0f} > "
+            f"{threshold:.0f}): the attitude may be wrong (a star mismatch, the camera moved "
+            "between the images), the position may be outside the prior, or ground near the "
+            "camera that the map does not hold (a rise, a rim or rocks within a few hundred "
+            "metres) hides the mapped horizon; face a more distant horizon and press again, "
+            "retake both images, or widen the prior")  # fmt: skip
 
 
 def _hypothesis(p: F64, cost: float, cov: F64, body: Body) -> Hypothesis:

@@ -50,10 +50,11 @@ class FitErrorModel:
     covariance and the residual test; ``dem_weights`` (False): also weight the fit's points by
     it (the generalised least-squares estimate: efficient when the map's errors are as
     modelled, but the near ridges that put the descent in the right valley lose their pull:
-    on rugged Earth terrain the fit then lands in wrong valleys); ``dem_polish`` (True): once
-    the search (pixel weights) has chosen its valley, descend once more from there weighted by
-    the DEM model, so that near ridges, whose unmapped relief moves them most in the image,
-    no longer pull the position (the covariance stays the pixel-weighted sandwich);
+    on rugged Earth terrain the fit then lands in wrong valleys); ``dem_polish`` (True; when:
+    `polishes`): once the search (pixel weights) has chosen its valley, descend once more
+    from there weighted by the DEM model, so that near ridges, whose unmapped relief moves
+    them most in the image, no longer pull the position (the covariance stays the
+    pixel-weighted sandwich);
     ``dem_variance_floor`` (0.5): the least fraction of that modelled variance the covariance
     keeps when the residuals show a smaller one (`dem_variance_scale`);
     ``dem_posting_m`` (None: the terrain's finest posting); ``dem_vertical_sigma_m`` (0): the
@@ -78,6 +79,15 @@ class FitErrorModel:
                 raise ValueError(f"{name} must be a finite number >= 0, got {v}")
         if self.dem_posting_m is not None and not self.dem_posting_m > 0.0:
             raise ValueError(f"dem_posting_m must be > 0 or None, got {self.dem_posting_m}")
+
+    @property
+    def polishes(self) -> bool:
+        """Whether the fit polishes (``dem_polish``): only when the map is known to differ
+        from the ground (a stated vertical error). With the slope term alone the map is the
+        ground between postings, pixel weights are the efficient ones, and the polish only
+        loses accuracy (planner validation on GLD100: 0.84 m Monte Carlo sigma against
+        0.49 m without it)."""
+        return self.dem_error and self.dem_polish and self.dem_vertical_sigma_m > 0.0
 
     @property
     def camera_covariance(self) -> F64:

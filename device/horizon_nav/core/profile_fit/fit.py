@@ -326,7 +326,7 @@ def _finish(
                     best = d
     assert best.res is not None
     p_search = best.p
-    if o.errors.dem_error and o.errors.dem_polish and not evaluate.model_weights:
+    if o.errors.polishes and not evaluate.model_weights:
         best = _polish(terrain, evaluate, best, o, timer, R, history)
     assert best.res is not None
     cov, cov_pix, res, pe = fit_covariance(terrain, camera, evaluate, best.res, o, R)
