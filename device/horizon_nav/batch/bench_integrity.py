@@ -91,12 +91,7 @@ def _figures(results: list[dict[str, Any]]) -> list[str]:
     acc = c.get("map_vertical_accuracy")
     out = ["Realism (default), as drawn:", ""]
     if t.get("product"):
-        out.append(
-            f"- terrain: the DEM plus {t['random_sigma_m']:g} m RMS fractal relief "
-            f"(Hurst {t['hurst']:g}, corner {t['corner_m']:g} m; {t['product']}: "
-            f"{t['accuracy_source']}), made at {t['fine_posting_m']:.3g} m over the region, "
-            f"{t['craters']} craters below the resolution (RMS {t['crater_rms_m']:.2g} m)"
-        )
+        out.append(_terrain_line(t))
     if cam:
         out.append(f"- focal length: {cam['focal_sigma_ppm']:.0f} ppm 1-sigma ({cam['source']})")
     out.append(
@@ -106,10 +101,31 @@ def _figures(results: list[dict[str, Any]]) -> list[str]:
     out.append("- pixels: sigma uniform in 0.1-0.3 px per run, the fit told it; prior ±500 m")
     opts = c.get("fit_options_set") or []
     dem = "the fit's DEM error: posting x slope / sqrt(12) per point (core/dem/height_error.py)"
-    if isinstance(acc, dict):
+    if t.get("relief_sigma_m") is not None:
+        dem += f" plus the map's measured {t['relief_sigma_m']:.2g} m (core/dem/roughness.py)"
+    elif isinstance(acc, dict):
         dem += f" plus the map's stated {acc['random_sigma_m']:g} m"
     out.append(f"- the fit is given: {', '.join(opts)}; {dem}")
     return [*out, ""]
+
+
+def _terrain_line(t: dict[str, Any]) -> str:
+    """The truth terrain as built: the relief's band, RMS and where its figure comes from."""
+    craters = (f"{t['craters']} craters below the resolution (RMS {t['crater_rms_m']:.2g} m)"
+               if t.get("craters") else "no craters")  # fmt: skip
+    rough = t.get("roughness")
+    if rough and "sub-resolution" in str(t.get("truth", "")):
+        dev = ", ".join(f"{v:.0f} m at {lag:.0f} m" for lag, v in
+                        zip(rough["lags_m"], rough["rms_difference_m"], strict=True))  # fmt: skip
+        return (f"- terrain: the DEM plus {t['relief_sigma_m']:.2g} m RMS of relief in waves "
+                f"shorter than its {rough['resolution_m']:g} m effective resolution (the "
+                f"continuation of the map's own deviogram, {dev}: Hurst {rough['hurst']:.2f}; "
+                f"at most {t['product']}'s stated {t['random_sigma_m']:g} m), made at "
+                f"{t['fine_posting_m']:.3g} m over the region, {craters}")  # fmt: skip
+    return (f"- terrain: the DEM plus {t['random_sigma_m']:g} m RMS fractal relief (Hurst "
+            f"{t['hurst']:g}, corner {t['corner_m']:g} m; {t['product']}: "
+            f"{t['accuracy_source']}), made at {t['fine_posting_m']:.3g} m over the region, "
+            f"{craters}")  # fmt: skip
 
 
 def _ablations(results: list[dict[str, Any]]) -> list[str]:

@@ -4,8 +4,9 @@ not its own map? Many runs, each drawn from (seed, index), realistic by default.
 A run (`run_one`):
 
 1. **Truth and map.** The map is the DEM as given (``--map-dem`` replaces it). The truth is the
-   DEM plus the relief it does not hold (`core.dem.relief`: fractal relief of the product's
-   stated random height error, `core.dem.accuracy`; small craters on the Moon), or
+   DEM plus the relief it does not hold (`core.dem.relief`: fractal relief below the DEM's
+   effective resolution, as rough as its own deviogram says, `core.dem.roughness`, at most the
+   product's stated error, `core.dem.accuracy`; small craters on the Moon), or
    ``--truth-dem`` as given. Built once per worker from the seed: one world for every run.
 2. **Site and view** as the batch: uniform in the region, 1.7 m above the truth, a level
    boresight at a uniform azimuth, ``observed_points`` across the image.
@@ -256,7 +257,9 @@ def realism_figures(config: IntegrityConfig) -> dict[str, Any]:
             ["attitude_covariance_rad2", "ambiguity_check", "ambiguity_starts"]
             if config.attitude_chain
             else []
-        ),
+        )
+        + (["errors.dem_vertical_sigma_m"] if config.relief or config.truth_dem else [])
+        + (["errors.focal_sigma_ppm"] if config.focal else []),
     }
 
 

@@ -16,10 +16,13 @@ that is not the fix's own map and count the misleading ones (MI: a usable fix wh
 error exceeds its HPL).
 
 Realistic by default: every error source the device meets is drawn per run:
-  terrain   the truth is the DEM plus the relief it does not hold: fractal relief (Hurst 0.8)
-            of the DEM product's stated random height error (GLD100 20 m, SRTM 4.3 m, ...:
-            core/dem/accuracy.py), made finer than the DEM's posting over the region, and on
-            the Moon small craters below the DEM's resolution; the fit's map is the DEM as given
+  terrain   the truth is the DEM plus the relief it does not hold: fractal relief in waves
+            shorter than the DEM's effective resolution, as rough as the DEM's own deviogram
+            says (core/dem/roughness.py; at most the product's stated error, GLD100 20 m,
+            SRTM 4.3 m, ...: core/dem/accuracy.py), made finer than the DEM's posting over
+            the region, and on the Moon small craters below the resolution (--relief
+            broadband: the stated error in waves up to ten resolutions long, a stress case);
+            the fit's map is the DEM as given
   attitude  the star (or Sun-and-gravity) attitude carried through a 3-5 s slew of 40-70 deg by
             the simulated IMU (--imu); the fit refines it within the prior the device claims
   camera    the horizon is seen through a focal length off by calibration (200 ppm) and
@@ -27,9 +30,10 @@ Realistic by default: every error source the device meets is drawn per run:
   pixels    noise of a sigma drawn per run in 0.1-0.3 px; the fit is told that sigma
   prior     the batch's: uniform within +-500 m along the camera's x and z
 --ideal is the source paper's set-up instead: truth = map, exact attitude, exact focal length,
-0.1 px. The fit knows what the device knows: the map product's stated vertical error (the same
-table), the camera's focal uncertainty and the pixel sigma, not the draws themselves; its
-covariance, residual test and HPL come from those (core/integrity)."""
+0.1 px. The fit knows what the device knows: the map's height error as the device measures it
+from the map (core/press_errors.py, the same figure the truth's relief has), the camera's
+focal uncertainty and the pixel sigma, not the draws themselves; its covariance, residual
+test and HPL come from those (core/integrity)."""
 
 EPILOG = """\
 examples:
@@ -126,8 +130,8 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser], formatt
     p.add_argument(
         "--dem-product",
         metavar="NAME",
-        help="the DEM product whose vertical accuracy sets the relief (gld100, lola, "
-        "srtm, cop30, procedural; None: guessed from the file name and tags)",
+        help="the DEM product whose effective resolution and stated accuracy bound the relief "
+        "(gld100, lola, srtm, cop30, procedural; None: guessed from the file name and tags)",
     )
     p.add_argument(
         "--relief",
