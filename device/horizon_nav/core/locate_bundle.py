@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -89,6 +89,58 @@ class BundlePrior:
     sigma_m: float
 
 
+class _StageFailed(Exception):
+    """A stage's failure: the reason the JSON gives, and the integrity object when the solve
+    failed its residual test."""
+
+    def __init__(self, reason: str, integrity: dict[str, Any] | None = None) -> None:
+        super().__init__(reason)
+        self.reason, self.integrity = reason, integrity
+
+
+@dataclass
+class _Press:
+    """What the stages fill in as they run: their diagnostics, their elapsed seconds (with a
+    ``timer``) and, once the horizon is extracted, its points."""
+
+    timer: Callable[[], float] | None
+    stages: dict[str, Any] = field(default_factory=dict)
+    elapsed: dict[str, float] = field(default_factory=dict)
+    points: dict[str, Any] | None = None
+
+    def now(self) -> float:
+        return self.timer() if self.timer else 0.0
+
+    def lap(self, name: str, t0: float) -> None:
+        if self.timer:
+            self.elapsed[name] = self.timer() - t0
+
+    def fail(self, stage: str, reason: str, **extra: Any) -> _StageFailed:
+        self.stages[stage] = {"ok": False, "reason": reason, **extra}
+        return _StageFailed(f"{stage}: {reason}")
+
+    def failed(self, reason: str, integrity: dict[str, Any] | None, t_all: float) -> dict[str, Any]:
+        self.lap("total", t_all)
+        out = {"ok": False, "reason": reason, "lat_deg": None, "lon_deg": None,
+               "height_m": None, "position_body_m": None, "covariance_enu_m2": None,
+               "integrity": integrity, "stages": self.stages,
+               "elapsed_s": self.elapsed}  # fmt: skip
+        if self.points is not None:
+            out["horizon_points"] = self.points
+        return out
+
+
+@dataclass(frozen=True)
+class _InitialAttitude:
+    """The first image's attitude (camera from body), its covariance and where it came from,
+    and the Sun's direction in that camera (None by night)."""
+
+    R_cam0: F64
+    covariance_rad2: F64
+    source: str
+    sun_cam0: F64 | None
+
+
 def locate_bundle(
     bundle: Bundle,
     terrain: Terrain,
@@ -101,101 +153,102 @@ def locate_bundle(
 ) -> dict[str, Any]:
     """The JSON of `horizon-nav locate` (see its --help): ok, reason, position, covariance,
     per-stage diagnostics and per-stage elapsed seconds."""
-    options_given = options
-    info = bundle.info
-    cam = info.camera
-    stages: dict[str, Any] = {}
-    elapsed: dict[str, float] = {}
-    t_all = timer() if timer else 0.0
+    press = _Press(timer)
+    t_all = press.now()
+    try:
+        first = _initial_attitude(bundle, star_cache_dir, press)
+        R_cam1, att_prior, weak = _slew(bundle, first, press)
+        ext = _horizon(bundle, press)
+        fix, used = _solve(bundle, terrain, ext, R_cam1, att_prior, weak, prior, solver,
+                           options, press)  # fmt: skip
+    except _StageFailed as f:
+        return press.failed(f.reason, f.integrity, t_all)
+    assert press.points is not None
+    press.points.update(_predicted_points(terrain, bundle.info.camera, fix, ext.uv_px, used))
+    press.lap("total", t_all)
+    return _fix_json(fix, bundle.info.camera, press)
 
-    def lap(name: str, t0: float) -> None:
-        if timer:
-            elapsed[name] = timer() - t0
 
-    points: dict[str, Any] | None = None
-
-    def failed(reason: str, integrity: dict[str, Any] | None = None) -> dict[str, Any]:
-        if timer:
-            elapsed["total"] = timer() - t_all
-        out = {"ok": False, "reason": reason, "lat_deg": None, "lon_deg": None,
-               "height_m": None, "position_body_m": None, "covariance_enu_m2": None,
-               "integrity": integrity, "stages": stages, "elapsed_s": elapsed}  # fmt: skip
-        if points is not None:
-            out["horizon_points"] = points
-        return out
-
-    # 1. attitude: the stars (or, on Earth by day, the Sun and gravity)
-    t0 = timer() if timer else 0.0
+def _initial_attitude(bundle: Bundle, star_cache_dir: Path, press: _Press) -> _InitialAttitude:
+    """Stage 1: the stars (or, on Earth by day, the Sun and gravity)."""
+    info, cam = bundle.info, bundle.info.camera
+    t0 = press.now()
     up_prior = R_enu_from_body(math.radians(info.prior.lat_deg),
                                math.radians(info.prior.lon_deg))[2]  # fmt: skip
     if info.attitude_source == "sun":
         sun = _sun_attitude(bundle, up_prior)
-        lap("stars", t0)
+        press.lap("stars", t0)
         if isinstance(sun, str):
-            stages["sun"] = {"ok": False, "reason": sun}
-            return failed(f"sun: {sun}")
-        R_cam0, stages["sun"] = sun
-        C0 = np.asarray(stages["sun"]["covariance_rad2"], dtype=np.float64)
-        C0_source = "the Sun-and-gravity covariance (camera axes at the Sun image)"
-        sun_cam0: F64 | None = np.asarray(stages["sun"]["sun_cam"], dtype=np.float64)
+            raise press.fail("sun", sun)
+        R_cam0, press.stages["sun"] = sun
+        return _InitialAttitude(
+            R_cam0, np.asarray(press.stages["sun"]["covariance_rad2"], dtype=np.float64),
+            "the Sun-and-gravity covariance (camera axes at the Sun image)",
+            np.asarray(press.stages["sun"]["sun_cam"], dtype=np.float64),
+        )  # fmt: skip
+    db = load_star_database(cam, star_cache_dir)
+    att = solve_star_attitude(bundle.star, cam, db)
+    press.lap("stars", t0)
+    if not isinstance(att, StarAttitude):
+        raise press.fail("stars", att.reason)
+    R_body_icrs = R_body_from_icrs(info.star.t_ns, info.body)
+    if info.body == "earth":  # the atmosphere lifts every star: solve against that
+        R_cam0 = refraction_corrected_attitude(att, cam, R_body_icrs, up_prior)
     else:
-        db = load_star_database(cam, star_cache_dir)
-        att = solve_star_attitude(bundle.star, cam, db)
-        lap("stars", t0)
-        if not isinstance(att, StarAttitude):
-            stages["stars"] = {"ok": False, "reason": att.reason}
-            return failed(f"stars: {att.reason}")
-        R_body_icrs = R_body_from_icrs(info.star.t_ns, info.body)
-        if info.body == "earth":  # the atmosphere lifts every star: solve against that
-            R_cam0 = refraction_corrected_attitude(att, cam, R_body_icrs, up_prior)
-        else:
-            R_cam0 = att.R_cam_from_icrs @ R_body_icrs.T
-        C0 = np.asarray(att.covariance_rad2, dtype=np.float64)
-        C0_source = f"the star Wahba covariance ({att.n_used} stars, camera axes at the star image)"
-        sun_cam0 = None
-        stages["stars"] = {
-            "ok": True,
-            "centroids": att.n_centroids,
-            "matched": att.n_matched,
-            "used": att.n_used,
-            "residual_rms_arcsec": att.residual_rms_arcsec,
-            "sigma_arcsec": (np.sqrt(np.diag(att.covariance_rad2)) / ARCSEC).tolist(),
-            "refraction_corrected": info.body == "earth",
-        }
+        R_cam0 = att.R_cam_from_icrs @ R_body_icrs.T
+    press.stages["stars"] = {
+        "ok": True,
+        "centroids": att.n_centroids,
+        "matched": att.n_matched,
+        "used": att.n_used,
+        "residual_rms_arcsec": att.residual_rms_arcsec,
+        "sigma_arcsec": (np.sqrt(np.diag(att.covariance_rad2)) / ARCSEC).tolist(),
+        "refraction_corrected": info.body == "earth",
+    }
+    return _InitialAttitude(
+        R_cam0, np.asarray(att.covariance_rad2, dtype=np.float64),
+        f"the star Wahba covariance ({att.n_used} stars, camera axes at the star image)", None,
+    )  # fmt: skip
 
-    # 2. imu
-    t0 = timer() if timer else 0.0
-    imu = bundle.imu
+
+def _slew(
+    bundle: Bundle, first: _InitialAttitude, press: _Press
+) -> tuple[F64, AttitudePrior, list[str]]:
+    """Stage 2: the gyro carried through the slew; the horizon camera's attitude, the prior the
+    chain produced and the axes too weak to fix through."""
+    info, imu = bundle.info, bundle.imu
+    t0 = press.now()
     still = estimate_gyro_bias(imu, int(imu.t_ns[0]), info.star.t_ns)
     b = still.bias_rad_s if still.still else np.zeros(3)
     spin = np.zeros(3)
     if info.body == "earth":
         # The gyro also reads the Earth's 15 deg/h: part of the still window's mean (not a
         # bias), and turning with the device during the slew: remove it as a body rate.
-        spin = info.R_imu_from_cam @ R_cam0 @ np.array([0.0, 0.0, EARTH_RATE_RAD_S])
+        spin = info.R_imu_from_cam @ first.R_cam0 @ np.array([0.0, 0.0, EARTH_RATE_RAD_S])
         if still.still:
             b = b - spin
     bias = (float(b[0]), float(b[1]), float(b[2]))
     body_rate = (float(spin[0]), float(spin[1]), float(spin[2]))
     slew = integrate_gyro(imu, info.star.t_ns, info.horizon.t_ns,
                           SlewOptions(bias_rad_s=bias, body_rate_rad_s=body_rate))  # fmt: skip
-    lap("imu", t0)
+    press.lap("imu", t0)
     if isinstance(slew, SlewFailed):
-        stages["imu"] = {"ok": False, "reason": slew.reason}
-        return failed(f"imu: {slew.reason}")
-    R_cam1 = propagate_camera_attitude(R_cam0, slew, info.R_imu_from_cam)
+        raise press.fail("imu", slew.reason)
+    R_cam1 = propagate_camera_attitude(first.R_cam0, slew, info.R_imu_from_cam)
     figures, figures_source = gyro_figures_for_bundle(info.imu_sensor, info.config)
-    M = R_cam1 @ R_cam0.T  # horizon camera from star camera
+    M = R_cam1 @ first.R_cam0.T  # horizon camera from star camera
     att_prior = slew_attitude_prior(
-        initial_covariance_rad2=C0, initial_source=C0_source, R_cam1_from_cam0=M, slew=slew,
-        R_imu_from_cam=info.R_imu_from_cam, figures=figures, figures_source=figures_source,
+        initial_covariance_rad2=first.covariance_rad2, initial_source=first.source,
+        R_cam1_from_cam0=M, slew=slew, R_imu_from_cam=info.R_imu_from_cam, figures=figures,
+        figures_source=figures_source,
         bias_sigma_rad_s=still.sigma_rad_s if still.still else None,
         bias_age_s=0.5 * (info.horizon.t_ns - int(imu.t_ns[0])) * 1e-9,
     )  # fmt: skip
-    weak = describe_weak_axes(att_prior, sun_cam=None if sun_cam0 is None else M @ sun_cam0)
-    stages["attitude_prior"] = {**att_prior.to_json(), "estimated_by_fit": weak,
-                                "imu_profile": figures.name}  # fmt: skip
-    stages["imu"] = {
+    sun_cam = None if first.sun_cam0 is None else M @ first.sun_cam0
+    weak = describe_weak_axes(att_prior, sun_cam=sun_cam)
+    press.stages["attitude_prior"] = {**att_prior.to_json(), "estimated_by_fit": weak,
+                                      "imu_profile": figures.name}  # fmt: skip
+    press.stages["imu"] = {
         "ok": True,
         "duration_s": slew.duration_s,
         "rotation_deg": slew.rotation_deg,
@@ -203,30 +256,48 @@ def locate_bundle(
         "bias_removed_deg_h": (np.degrees(np.asarray(bias)) * 3600).tolist(),
         "bias_note": still.reason,
     }
+    return R_cam1, att_prior, weak
 
-    # 3. horizon
-    t0 = timer() if timer else 0.0
-    ext = extract_for_body(bundle.horizon, cam, info.body)
-    lap("horizon", t0)
+
+def _horizon(bundle: Bundle, press: _Press) -> HorizonExtraction:
+    """Stage 3: the horizon extracted from the horizon image."""
+    t0 = press.now()
+    ext = extract_for_body(bundle.horizon, bundle.info.camera, bundle.info.body)
+    press.lap("horizon", t0)
     if not isinstance(ext, HorizonExtraction):
-        stages["horizon"] = {"ok": False, "reason": ext.reason}
-        return failed(f"horizon: {ext.reason}")
-    stages["horizon"] = {
+        raise press.fail("horizon", ext.reason)
+    press.stages["horizon"] = {
         "ok": True,
         "points": ext.n_points,
         "median_sigma_px": float(np.median(ext.sigma_px)),
     }
-    points = {"observed_uv_px": ext.uv_px.tolist(), "sigma_px": ext.sigma_px.tolist()}
+    press.points = {"observed_uv_px": ext.uv_px.tolist(), "sigma_px": ext.sigma_px.tolist()}
+    return ext
 
-    # 4. solve
-    t0 = timer() if timer else 0.0
+
+def _solve(
+    bundle: Bundle,
+    terrain: Terrain,
+    ext: HorizonExtraction,
+    R_cam1: F64,
+    att_prior: AttitudePrior,
+    weak: list[str],
+    prior: BundlePrior | None,
+    solver: Solver,
+    options_given: ProfileLocateOptions | None,
+    press: _Press,
+) -> tuple[LocateFix, ProfileLocateOptions]:
+    """Stage 4: the fit from the prior with the carried attitude, told the press's errors
+    (`core.press_errors`) unless ``options_given``; the fix and the options it used."""
+    info = bundle.info
+    t0 = press.now()
     pr = prior or BundlePrior(info.prior.lat_deg, info.prior.lon_deg,
                               info.prior.sigma_horizontal_m)  # fmt: skip
     lat, lon = math.radians(pr.lat_deg), math.radians(pr.lon_deg)
     g, _ = terrain_heights(terrain, np.array([lat]), np.array([lon]))
     if not math.isfinite(float(g[0])):
-        stages["solve"] = {"ok": False, "reason": "prior outside the DEM"}
-        return failed(f"solve: the prior {pr.lat_deg}, {pr.lon_deg} is outside the DEM")
+        press.stages["solve"] = {"ok": False, "reason": "prior outside the DEM"}
+        raise _StageFailed(f"solve: the prior {pr.lat_deg}, {pr.lon_deg} is outside the DEM")
     p_prior = geodetic_to_body(lat, lon, float(g[0]) + 1.7, terrain.body)
     error_model: dict[str, Any] | None = None
     if options_given is None:
@@ -238,16 +309,16 @@ def locate_bundle(
     else:
         options = options_given
     fix = locate_profile(
-        terrain, camera=cam, uv_observed_px=ext.uv_px, R_cam_from_body=R_cam1,
+        terrain, camera=info.camera, uv_observed_px=ext.uv_px, R_cam_from_body=R_cam1,
         prior_position_body_m=p_prior, prior_covariance_body_m2=np.eye(3) * pr.sigma_m**2,
-        solver=solver, options=options, timer=timer,
+        solver=solver, options=options, timer=press.timer,
     )  # fmt: skip
-    lap("solve", t0)
+    press.lap("solve", t0)
     if not isinstance(fix, LocateFix):
-        stages["solve"] = {"ok": False, "reason": fix.reason, "iterations": fix.iterations}
-        return failed(f"solve: {fix.reason}",
-                      None if fix.integrity is None else fix.integrity.to_json())  # fmt: skip
-    stages["solve"] = {
+        press.stages["solve"] = {"ok": False, "reason": fix.reason, "iterations": fix.iterations}
+        integrity = None if fix.integrity is None else fix.integrity.to_json()
+        raise _StageFailed(f"solve: {fix.reason}", integrity)
+    press.stages["solve"] = {
         "ok": True,
         "method": fix.method,
         "iterations": fix.iterations,
@@ -262,9 +333,11 @@ def locate_bundle(
         "notes": weak if options.fit.refines_attitude else [],
         "error_model": error_model,
     }
-    points.update(_predicted_points(terrain, cam, fix, ext.uv_px, options))
-    if timer:
-        elapsed["total"] = timer() - t_all
+    return fix, options
+
+
+def _fix_json(fix: LocateFix, cam: Any, press: _Press) -> dict[str, Any]:
+    """The JSON of a fix (`locate_bundle`)."""
     return {
         "ok": True,
         "reason": None,
@@ -276,9 +349,9 @@ def locate_bundle(
         if fix.covariance_enu_m2 is None
         else fix.covariance_enu_m2.tolist(),
         "integrity": None if fix.integrity is None else fix.integrity.to_json(),
-        "stages": stages,
-        "elapsed_s": elapsed,
-        "horizon_points": points,
+        "stages": press.stages,
+        "elapsed_s": press.elapsed,
+        "horizon_points": press.points,
         "R_cam_from_body": np.asarray(fix.pose.R_cam_from_body).tolist(),
         "camera": {
             "fx_px": cam.fx_px,
