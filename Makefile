@@ -64,11 +64,13 @@ gui-tools: ## Debian packages the GUI's snapshot tests render with (software Vul
 gui-test: setup gui-tools ## the on-device GUI: one debug build, cargo test (screens, snapshots, vectors, Zenoh loopback)
 	cd gui && CARGO_TARGET_DIR=$(GUI_TARGET) $(CARGO) test -j 2 --locked
 
-gui-check-aarch64: gui-tools ## cargo check for the CM4 (aarch64), when rustup can add the target
-	@if rustup target add aarch64-unknown-linux-gnu >/dev/null 2>&1 && command -v aarch64-linux-gnu-gcc >/dev/null; then \
-	  cd gui && CC_aarch64_unknown_linux_gnu=aarch64-linux-gnu-gcc CARGO_TARGET_AARCH64_UNKNOWN_LINUX_GNU_LINKER=aarch64-linux-gnu-gcc \
-	    CARGO_TARGET_DIR=$(GUI_TARGET) $(CARGO) check -j 2 --locked --target aarch64-unknown-linux-gnu --lib --bins; \
-	else echo "skipping the aarch64 check: needs rustup's aarch64-unknown-linux-gnu target and Debian's gcc-aarch64-linux-gnu"; fi
+gui-check-aarch64: gui-tools ## cargo check for the CM4 (aarch64): fails when the target or the cross linker is missing
+	@rustup target add aarch64-unknown-linux-gnu >/dev/null 2>&1 || { \
+	  echo "gui-check-aarch64: rustup could not add aarch64-unknown-linux-gnu (offline? run 'rustup target add aarch64-unknown-linux-gnu' and retry)" >&2; exit 1; }
+	@command -v aarch64-linux-gnu-gcc >/dev/null || { \
+	  echo "gui-check-aarch64: aarch64-linux-gnu-gcc is missing: install Debian's gcc-aarch64-linux-gnu (make gui-tools)" >&2; exit 1; }
+	cd gui && CC_aarch64_unknown_linux_gnu=aarch64-linux-gnu-gcc CARGO_TARGET_AARCH64_UNKNOWN_LINUX_GNU_LINKER=aarch64-linux-gnu-gcc \
+	  CARGO_TARGET_DIR=$(GUI_TARGET) $(CARGO) check -j 2 --locked --target aarch64-unknown-linux-gnu --lib --bins
 
 firmware-check: setup tools ## overlay, config.txt, units, udev, Zenoh TLS/ACL, install.sh
 	$(RUN) pytest -q -p no:xdist tests/firmware tests/appliance/test_sd_notify.py
