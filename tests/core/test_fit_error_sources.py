@@ -166,6 +166,10 @@ def test_a_press_tells_the_fit_its_map_camera_and_pixel_errors(scene) -> None:  
     assert m["product"] == "gld100" and 0.5 < m["sigma_m"] < m["stated_sigma_m"] == 20.0
     assert opts.errors.dem_vertical_sigma_m == m["sigma_m"] and opts.pixel_sigma_px == 0.2
     assert opts.errors.focal_sigma_ppm == DEFAULT_CAMERA_UNCERTAINTY.focal_sigma_ppm("moon") > 0
+    # a clean image's 0.03 px is below what the prediction holds: the fit's floor
+    clean, _ = press_fit_options(ProfileFitOptions(), terrain, lat_deg=25.5, lon_deg=30.5,
+                                 body="moon", pixel_sigma_px=0.03)  # fmt: skip
+    assert clean.pixel_sigma_px == 0.1
 
 
 def test_a_horizon_raised_by_unmapped_near_ground_is_a_fault_that_says_so(scene) -> None:  # type: ignore[no-untyped-def]

@@ -9,7 +9,8 @@ attitude chain's covariance (`core.imu.attitude_prior`):
   which is the truth by construction), measured within `ROUGHNESS_RADIUS_M`;
 * the camera's focal-length uncertainty over the body's temperature span
   (`core.camera_uncertainty`);
-* the extraction's pixel sigma (its median over the horizon points).
+* the extraction's pixel sigma (its median over the horizon points), at least
+  `MIN_PIXEL_SIGMA_PX`.
 
 The integrity benchmark gives its fits the same three figures (`batch.integrity_run`).
 """
@@ -26,7 +27,11 @@ from horizon_nav.core.profile_fit import ProfileFitOptions
 
 ROUGHNESS_RADIUS_M = 10_000.0  # the near field, where a metre of relief moves a horizon most
 ROUGHNESS_SAMPLES = 4_000  # enough for the deviogram to 5 %, a few ms
-MIN_PIXEL_SIGMA_PX = 0.01
+# The fit's pixel sigma is never below the fit's default: extraction reports 0.03 px on clean
+# images, but the predicted horizon itself is not that exact (interpolation, the sweep's crest
+# search), and told 0.03 px the search never finds a loss it accepts (the demo's press: 9.2 s
+# and HPL 114 m, against 0.5 s and 61 m at 0.1 px).
+MIN_PIXEL_SIGMA_PX = 0.1
 
 
 def press_fit_options(
