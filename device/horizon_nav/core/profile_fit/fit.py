@@ -377,8 +377,9 @@ def _polish(
     (`FitErrorModel.dem_polish`). The covariance that follows keeps the search's pixel
     weights: the model-weighted one (its inverse information) was optimistic where unmapped
     relief near the observer biases the whole near horizon (GLD100 with sub-resolution
-    relief, 40 runs: NEES 16, against 2.5 for the pixel-weighted sandwich at the polished
-    position). The minimum as it was when the polish loses its points."""
+    relief, 40 runs: NEES 16; the pixel-weighted sandwich at the polished position plus the
+    polish's move, 3.4 on those 40 and 1.61 on 200). The minimum as it was when the polish
+    loses its points."""
     assert best.res is not None
     evaluate.model_weights = True
     res_w = evaluate.reweigh(best.res)[0]
