@@ -42,6 +42,13 @@ def _read(rrd: Path) -> dict[str, dict[str, list[Any]]]:
     return out
 
 
+def _jpeg_shape(blob: Any) -> tuple[int, ...]:
+    import cv2
+
+    img = cv2.imdecode(np.frombuffer(bytes(blob), np.uint8), cv2.IMREAD_UNCHANGED)
+    return tuple(img.shape[:2])
+
+
 def _texts(column: list[Any]) -> list[str]:
     return [t for row in column for t in row]
 
@@ -100,7 +107,7 @@ def test_the_bridge_records_a_live_press_and_survives_garbage(tmp_path: Path) ->
     truth = np.asarray(seen["/devices/demo/truth"]["Points3D:positions"][-1][0])
     assert abs(np.hypot(*(fix - truth)[:2]) - summary["error_horizontal_m"]) < 0.5
     image = seen["/devices/demo/camera/image"]
-    assert image["Image:format"][-1][0]["width"] == 1024
+    assert _jpeg_shape(image["EncodedImage:blob"][-1][0]) == (1024, 1024)
     assert image["Pinhole:resolution"][-1] == [[1024.0, 1024.0]]
     result = json.loads((Path(summary["bundle"]) / "result.json").read_text())
     observed = seen["/devices/demo/camera/image/observed"]["Points2D:positions"][-1]

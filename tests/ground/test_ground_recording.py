@@ -42,11 +42,15 @@ def test_from_bundles_writes_terrain_fix_truth_camera_and_points(
     ents = _entities(rrd)
     assert "Mesh3D:vertex_positions" in ents["/terrain"]
     assert "Points3D:positions" in ents["/devices/sim/truth"]
-    assert "Image:buffer" in ents["/devices/sim/camera/image"]
+    assert "EncodedImage:blob" in ents["/devices/sim/camera/image"]
+    assert "Image:buffer" in ents["/map/terrain"] and "Transform3D:scale" in ents["/map/terrain"]
+    assert "Points2D:positions" in ents["/map/devices/sim/truth"]
+    assert "TextDocument:text" in ents["/alarms/status"]
     assert "Pinhole:image_from_camera" in ents["/devices/sim/camera/image"]
     assert "Points2D:positions" in ents["/devices/sim/camera/image/observed"]
     if read_bundle(solved_bundle).result["ok"]:
         assert "Ellipsoids3D:half_sizes" in ents["/devices/sim/fix/ellipsoid"]
+        assert "LineStrips2D:strips" in ents["/map/devices/sim/sigma"]
         assert "Points2D:positions" in ents["/devices/sim/camera/image/predicted"]
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert out["bundles"] == 1 and out["broken"] == []

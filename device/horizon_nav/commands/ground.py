@@ -15,16 +15,26 @@ from typing import Any
 DESCRIPTION = """\
 Watch devices live, or review their captures, in Rerun.
 
-Live (the default): subscribe to horizon_nav/*/** on --connect and draw, per device
-(devices/<id>/...), its fixes with 3-sigma ellipsoids, the EKF track, the truth when
-simulated, the camera at the capture pose with the horizon image and the observed and
-predicted horizon on it, the star image, and time series (sigma, residuals, stars matched,
-IMU rates, guidance, health), with the state machine's states and log lines as text. With
---dem, the terrain around the first fix as a shaded mesh. A late start, or a link that drops
-and comes back, catches up from the devices' cached state.
+Live (the default): subscribe to horizon_nav/*/** on --connect and show, per device:
+- a map (top-down, metres east and north of the first fix; with --dem over the hillshade):
+  the track, the last fix with its 1- and 2-sigma ellipses, the protection level as a
+  circle, the camera's heading and the fix's age; the planner's layer (--plan) and the EVA
+  plan (--traverse) with where each device should be now;
+- the 3-D site (the terrain mesh, fixes with 3-sigma ellipsoids, the camera at its pose);
+- the horizon image with the observed and predicted horizon, and the star image;
+- plots, one per unit: position sigma and HPL (m), fix age (s), plan deviation (m, s),
+  residuals (px), guidance (deg), IMU (deg/s), battery (%), disk (GB), temperature (C);
+- alarms: named limits (--limits) checked on every sample (fix age, HPL, battery, disk,
+  temperature, IMU / camera / link health, integrity, link loss, plan deviation, failed
+  presses), as a status table and an alarm log; acknowledged alarms stay until they clear;
+- events: every command (Locate, Cancel, SetPrior: from whom, its outcome) and every state
+  change, on one timeline, and the command table.
+A late start, or a link that drops and comes back, catches up from the devices' cached state.
+Type in the terminal to acknowledge: "ack" (every alarm), "ack DEVICE", "ack DEVICE LIMIT";
+"alarms" prints the table.
 
-Offline (--from-bundles): the same scene from capture bundles on disk, one per capture on a
-'capture' timeline.
+Offline (--from-bundles): the same scene from capture bundles on disk (a folder of a whole
+day's captures is read one bundle at a time, with a progress bar) on a 'capture' timeline.
 
 Sinks (any combination): --record FILE.rrd; --serve, the web viewer at the printed URL
 (bound to 127.0.0.1 unless --bind); --spawn, the native viewer (needs a display). Live
@@ -41,6 +51,15 @@ examples:
   horizon-nav ground --connect tcp/127.0.0.1:7447 --record live.rrd --duration-s 60
   # review captures on disk, over the terrain
   horizon-nav ground --from-bundles demo_out/captures --dem DEM.tif --record review.rrd
+  # an EVA: the plan beside the tracks, stricter limits, a new file every 500 MB
+  horizon-nav ground --serve --traverse eva.geojson --limits limits.toml --record eva.rrd \
+      --rotate-mb 500
+
+Limits: the shipped set is device/horizon_nav/ground/limits.toml; a --limits file replaces
+limits by name ([limits.hpl] above = { warn = 50.0, alarm = 150.0 }) or switches one off
+(enabled = false). The EVA plan is GeoJSON in the body's lat/lon: Point waypoints with a
+"time" (ISO 8601 UTC) and optional "name" and "device", or one LineString per device with
+"times"; "body": "moon" | "earth" at the top.
 
 The viewers run with Rerun's usage analytics switched off (a private config directory
 under $HORIZON_NAV_CACHE, default ~/.cache/horizon-nav/rerun).
@@ -66,6 +85,16 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser], formatt
         help="the planner's map (`horizon-nav plan --json`) as a layer: sites "
         "coloured by the best predicted sigma, arrows along the best heading",
     )
+    p.add_argument("--traverse", type=Path, metavar="PLAN.geojson",
+                   help="the EVA plan: waypoints with planned times (see below); deviation "
+                   "from the path and the timeline per device, with limits")  # fmt: skip
+    p.add_argument("--limits", type=Path, metavar="FILE.toml",
+                   help="alarm limits over the shipped ones (see below)")  # fmt: skip
+    p.add_argument("--window-min", type=float, default=30.0, metavar="MIN",
+                   help="live: the plots' sliding window (default 30 minutes)")  # fmt: skip
+    p.add_argument("--rotate-mb", type=float, metavar="MB",
+                   help="live --record: start FILE-0001.rrd, -0002, ... whenever the "
+                   "current file passes this size (each one opens on its own)")  # fmt: skip
     p.add_argument("--connect", default="tcp/127.0.0.1:7447", metavar="ENDPOINT",
                    help="live: the Zenoh endpoint of a device or router")  # fmt: skip
     p.add_argument("--record", type=Path, metavar="FILE.rrd", help="write the recording here")
@@ -125,29 +154,51 @@ def _summary(out: dict[str, Any]) -> str:
     return "ground: " + ", ".join(parts)
 
 
-def _offline(args: argparse.Namespace) -> dict[str, Any]:
+def _layers(args: argparse.Namespace, body: Any = None) -> dict[str, Any]:
+    """The planner's map, the EVA plan and the limits the flags name (errors say which file
+    and what to fix, before any viewer starts)."""
+    from horizon_nav.ground.alarms import load_limits
     from horizon_nav.ground.plan_layer import read_plan
-    from horizon_nav.ground.recording import bundles_to_rrd
+    from horizon_nav.ground.traverse import read_traverse
+
+    return {
+        "plan": None if args.plan is None else read_plan(args.plan),
+        "traverse": None if args.traverse is None else read_traverse(args.traverse, body=body),
+        "limits": load_limits(args.limits),
+    }
+
+
+def _offline(args: argparse.Namespace) -> dict[str, Any]:
+    from tqdm import tqdm
+
+    from horizon_nav.core.bodies import EARTH, MOON
+    from horizon_nav.core.bundle.io import check_bundle_files
+    from horizon_nav.ground.recording import bundle_dirs, bundles_to_rrd
 
     if args.record is None:
         raise ValueError("--from-bundles needs --record FILE.rrd (then `rerun FILE.rrd`)")
+    first = next(iter(bundle_dirs(list(args.from_bundles))), None)
+    info = None if first is None else check_bundle_files(first)
     terrain = None
-    if args.dem:
-        from horizon_nav.core.bundle import read_bundle
+    if args.dem and info is not None:
         from horizon_nav.core.dem.site import load_site_terrain
 
-        first = next((d for p in args.from_bundles for d in _bundle_dirs(p)), None)
-        if first is not None:
-            b = read_bundle(first)
-            pr = b.info.prior
-            terrain = load_site_terrain([Path(x) for x in args.dem], lat_deg=pr.lat_deg,
-                                        lon_deg=pr.lon_deg, radius_m=25_000.0)  # fmt: skip
-    plan = None if args.plan is None else read_plan(args.plan)
-    out = bundles_to_rrd(list(args.from_bundles), args.record, terrain=terrain, plan=plan)
+        terrain = load_site_terrain([Path(x) for x in args.dem], lat_deg=info.prior.lat_deg,
+                                    lon_deg=info.prior.lon_deg, radius_m=25_000.0)  # fmt: skip
+    body = None if info is None else MOON if info.body == "moon" else EARTH
+    bar = tqdm(total=0, unit="bundle", desc="bundles", disable=not sys.stderr.isatty())
+
+    def progress(done: int, total: int) -> None:
+        bar.total = total
+        bar.update(done - bar.n)
+
+    with bar:
+        out = bundles_to_rrd(list(args.from_bundles), args.record, terrain=terrain,
+                             progress=progress, **_layers(args, body))  # fmt: skip
     for line in out["broken"]:
         print(f"skipped {line}", file=sys.stderr)
     result = {k: out[k] for k in ("recording", "bundles", "broken", "terrain_triangles",
-                                  "plan_sites")}  # fmt: skip
+                                  "plan_sites", "alarms_showing")}  # fmt: skip
     viewers = _viewers(args, files=(args.record,))
     web = [v for v in viewers if v.web_url]
     result["url"] = web[0].web_url if web else None
@@ -160,12 +211,6 @@ def _offline(args: argparse.Namespace) -> dict[str, Any]:
         for v in web:
             v.close()
     return result
-
-
-def _bundle_dirs(p: Path) -> list[Path]:
-    if (p / "bundle.json").exists():
-        return [p]
-    return sorted(q.parent for q in p.glob("*/bundle.json"))
 
 
 def _terrain_loader(dems: list[str] | None) -> Any:
@@ -191,24 +236,30 @@ def _live(args: argparse.Namespace) -> dict[str, Any]:
     from horizon_nav.appliance.config import ZenohSection
     from horizon_nav.appliance.telemetry import zenoh_config
     from horizon_nav.ground.blueprint import ground_blueprint
-    from horizon_nav.ground.bridge import run_bridge
-    from horizon_nav.ground.plan_layer import read_plan
-    from horizon_nav.ground.sinks import attach
+    from horizon_nav.ground.bridge import Bridge, run_bridge
+    from horizon_nav.ground.sinks import Rotation, attach
 
-    plan = None if args.plan is None else read_plan(args.plan)
+    layers = _layers(args)
+    window_s = args.window_min * 60.0
     viewers = _viewers(args)
     try:
         rec = rr.RecordingStream("horizon-nav-ground")
-        attach(rec, record=args.record, viewers=viewers, blueprint=ground_blueprint())
+        blueprint = ground_blueprint(window_s=window_s)
+        attach(rec, record=args.record, viewers=viewers, blueprint=blueprint)
+        bridge = Bridge(rec, terrain_for=_terrain_loader(args.dem), window_s=window_s, **layers)
+        rotation = None
+        if args.rotate_mb is not None and args.record is not None:
+            rotation = Rotation(rec, args.record, args.rotate_mb * 1e6, viewers, blueprint)
         session = zenoh.open(zenoh_config(ZenohSection(listen=(), connect=(args.connect,))))
         stop, timer = _stop_event(args.duration_s)
+        _start_console(bridge)
         try:
-            bridge = run_bridge(session, rec, stop, terrain_for=_terrain_loader(args.dem),
-                                plan=plan)  # fmt: skip
+            run_bridge(session, rec, stop, bridge=bridge,
+                       on_poll=None if rotation is None else rotation.poll)  # fmt: skip
         finally:
             if timer is not None:
                 timer.cancel()
-            session.close()
+            session.close()  # type: ignore[no-untyped-call]
             rec.flush()
             rec.disconnect()  # finish the file (its footer)
     finally:
@@ -216,6 +267,47 @@ def _live(args: argparse.Namespace) -> dict[str, Any]:
             if v.web_url:  # the web viewer is our server; a native window stays open
                 v.close()
     web = next((v.web_url for v in viewers if v.web_url), None)
-    return {"recording": None if args.record is None else str(args.record), "url": web,
+    files = [str(args.record)] if args.record is not None else []
+    if rotation is not None:
+        files = [str(f) for f in rotation.files]
+    return {"recording": files[-1] if files else None, "files": files, "url": web,
             "received": bridge.received, "malformed": bridge.malformed,
-            "terrain_triangles": bridge.terrain_triangles}  # fmt: skip
+            "terrain_triangles": bridge.terrain_triangles,
+            "alarms_showing": bridge.supervisor.board.active}  # fmt: skip
+
+
+CONSOLE_HELP = ('type "ack" (every alarm), "ack DEVICE", "ack DEVICE LIMIT", "alarms" (the '
+                'table), "help"')  # fmt: skip
+
+
+def console_command(bridge: Any, line: str, *, by: str = "operator") -> str:
+    """One line typed at the ground station's terminal -> the answer to print."""
+    words = line.split()
+    if not words:
+        return ""
+    if words[0] == "ack" and len(words) <= 3:
+        n = bridge.acknowledge(device=words[1] if len(words) > 1 else None,
+                               limit=words[2] if len(words) > 2 else None, by=by)  # fmt: skip
+        return f"acknowledged {n} alarm{'s' if n != 1 else ''}"
+    if words == ["alarms"]:
+        with bridge._lock:
+            return str(bridge.supervisor.board.table_markdown())
+    return f"unknown command {line.strip()!r}: {CONSOLE_HELP}"
+
+
+def _start_console(bridge: Any) -> None:
+    """Read acknowledgements from the terminal (only when there is one)."""
+    import getpass
+
+    if not sys.stdin or not sys.stdin.isatty():
+        return
+    by = getpass.getuser()
+    print(f"ground console: {CONSOLE_HELP}", flush=True)
+
+    def read() -> None:
+        for line in sys.stdin:
+            answer = console_command(bridge, line, by=by)
+            if answer:
+                print(answer, flush=True)
+
+    threading.Thread(target=read, name="ground-console", daemon=True).start()

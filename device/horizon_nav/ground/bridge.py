@@ -1,10 +1,13 @@
 """The live bridge: every device's Zenoh streams into Rerun, as they arrive.
 
-Subscribes to ``horizon_nav/*/**``; each sample is decoded by its key (`msgs.decode_sample`);
-a malformed one is counted, logged as text and dropped, never fatal. Whenever the link comes
-up (at start, and again after it dropped and Zenoh reconnected) it queries the devices'
-caches, so a bridge that starts late, or lost the link for a while, shows the current state,
-fix and track at once.
+Subscribes to ``horizon_nav/*/**``; each sample is decoded by its key (`msgs.decode_sample`;
+commands by their stream alone, as their header names the sender); a malformed one is
+counted, logged as text and dropped, never fatal. Whenever the link comes up (at start, and
+again after it dropped and Zenoh reconnected) it queries the devices' caches, so a bridge that
+starts late, or lost the link for a while, shows the current state, fix and track at once.
+
+Every entry is on two timelines: ``device_time`` (the message's header) and ``bridge_time``
+(the ground's clock when it arrived), so a live session and its recording read the same.
 
 Entities, per device (``devices/<id>/...``), in the local ENU frame anchored at the first
 position seen (as in `recording`):
@@ -12,13 +15,17 @@ position seen (as in `recording`):
 - ``fix`` (+ ``/ellipsoid``, 3 sigma; ``/hpl``, the protection level's circle, and
   ``/hypotheses`` of an ambiguous fix: `integrity_layer`), ``truth`` (simulated devices),
   ``track`` (the EKF);
-- ``camera`` at the capture pose, ``camera/image`` its pinhole and horizon image, with
+- ``camera`` at the capture pose, ``camera/image`` its pinhole and horizon image (JPEG), with
   ``camera/image/observed`` and ``camera/image/predicted`` horizon points; the star image
   under ``star_images/<id>``;
 - time series: ``sigma_horizontal_m``, ``hpl_m``, ``ekf_sigma_m``, ``stars_matched``,
-  ``residual_rms_px``, ``imu/gyro_dps``, ``guidance/*``, ``health/*``; ``log`` (states,
-  failures, each fix's integrity at its level, log records) and ``config`` as text. The
-  bridge's own counters and link events are under ``bridge/``.
+  ``residual_rms_px``, ``imu/gyro_dps`` (thinned to ``imu_plot_hz``), ``guidance/*``,
+  ``health/*``; ``log`` (states, failures, each fix's integrity at its level, log records)
+  and ``config`` as text.
+
+The map (``map/...``: `map_layer`), the alarms, events, commands and the EVA plan
+(`supervision`) are drawn from the same messages. The bridge's own counters and link events
+are under ``bridge/``.
 """
 
 from __future__ import annotations
@@ -33,12 +40,22 @@ from typing import Any
 import numpy as np
 
 from horizon_nav.core.dem.terrain import Terrain
-from horizon_nav.ground.integrity_layer import hypotheses_enu, log_integrity
-from horizon_nav.ground.recording import Origin, _ellipsoid, log_terrain
+from horizon_nav.ground.alarms import Limit
+from horizon_nav.ground.integrity_layer import STATUS_COLOURS, hypotheses_enu, log_integrity
+from horizon_nav.ground.map_layer import (
+    camera_azimuth_deg,
+    log_fix_on_map,
+    log_map_terrain,
+    log_track_on_map,
+    log_truth_on_map,
+)
+from horizon_nav.ground.scene import Origin, ellipsoid_axes, log_terrain
+from horizon_nav.ground.supervision import Supervisor
+from horizon_nav.ground.traverse import Traverse
 from horizon_nav.msgs import convert
-from horizon_nav.msgs.encoding import decode_sample
+from horizon_nav.msgs.encoding import Received, decode, decode_sample
 from horizon_nav.msgs.errors import MalformedMessage
-from horizon_nav.msgs.keys import Stream
+from horizon_nav.msgs.keys import COMMAND_STREAMS, STREAM_MESSAGE, InvalidKey, Stream, parse_key
 from horizon_nav.msgs.v1 import messages_pb2 as pb
 
 log = logging.getLogger(__name__)
@@ -54,14 +71,30 @@ FIX_GREEN, TRUTH_RED, OBSERVED, PREDICTED = (
     [255, 200, 0],
     [0, 190, 255],
 )
+TRACK_POINTS_KEPT = 5_000  # per device: 4 h of presses every 3 s
+COMMAND_NAMES = {Stream.CMD_LOCATE: "locate", Stream.CMD_CANCEL: "cancel",
+                 Stream.CMD_SET_PRIOR: "set_prior"}  # fmt: skip
+
+
+def _status(h: Any) -> str | None:
+    """A DeviceHealth's status as the limits name it ("ok", "degraded", ...), None unset."""
+    if h.status == pb.DEVICE_STATUS_UNSPECIFIED:
+        return None
+    return str(pb.DeviceStatus.Name(h.status)).removeprefix("DEVICE_STATUS_").lower()
 
 
 class Bridge:
     """Logs decoded messages to ``rec`` (a `rerun.RecordingStream`). ``terrain_for``: loads
-    the DEM around the first fix, drawn once as a static mesh."""
+    the DEM around the first fix, drawn once as a static mesh and as the map's hillshade;
+    ``plan``: the planner's sites; ``limits``: the alarm limits (None: the shipped ones);
+    ``traverse``: the EVA plan; ``clock``: the ground's clock (UNIX s); ``window_s``: the
+    plots' sliding window (None: all time)."""
 
     def __init__(self, rec: Any, *, terrain_for: TerrainFor | None = None,
-                 plan: list[dict[str, Any]] | None = None) -> None:  # fmt: skip
+                 plan: list[dict[str, Any]] | None = None, limits: list[Limit] | None = None,
+                 traverse: Traverse | None = None, imu_plot_hz: float = 20.0,
+                 clock: Callable[[], float] = time.time,
+                 window_s: float | None = 1800.0) -> None:  # fmt: skip
         self.rec = rec
         self._plan = plan
         self.origin: Origin | None = None
@@ -69,17 +102,23 @@ class Bridge:
         self.received = 0
         self.terrain_triangles = 0
         self._terrain_for = terrain_for
+        self._imu_plot_hz = imu_plot_hz
+        self._window_s = window_s
+        self._clock = clock
         self._lock = threading.Lock()
         self._track: dict[str, list[Any]] = {}
         self._t = 0.0  # the message being drawn: its header time, s
+        self._wall = 0.0  # and the ground's clock when it arrived
         self.devices: list[str] = []
+        self.supervisor = Supervisor(self._rr, limits=limits, traverse=traverse)
+        self._terrain: tuple[Terrain, float, float] | None = None  # and its site's lat, lon
 
     # -- input ---------------------------------------------------------------------------
 
     def on_sample(self, sample: Any) -> None:
         key = str(sample.key_expr)
         try:
-            got = decode_sample(key, sample.payload.to_bytes(), sample.encoding)
+            got = _decode(key, sample.payload.to_bytes(), sample.encoding)
         except MalformedMessage as exc:
             with self._lock:
                 self.malformed += 1
@@ -99,19 +138,63 @@ class Bridge:
         import rerun as rr
 
         self.rec.reset_time()
-        self.rec.set_time("bridge_time", timestamp=time.time())
+        self.rec.set_time("bridge_time", timestamp=self._clock())
         rr.log("bridge/log", rr.TextLog(text, level=level), recording=self.rec)
         (log.warning if level == "WARN" else log.info)("bridge: %s", text)
+
+    def acknowledge(self, *, device: str | None = None, limit: str | None = None,
+                    by: str = "operator") -> int:  # fmt: skip
+        """Acknowledge alarms (None: all); returns how many. On the ground's clock."""
+        with self._lock:
+            self._wall = self._clock()
+            self._t = self._wall
+            return self.supervisor.acknowledge(self._wall, device=device, limit=limit, by=by)
+
+    def tick(self) -> None:
+        """What grows with time alone: link and fix ages, per device on its own clock."""
+        with self._lock:
+            now = self._clock()
+            for device in list(self.supervisor.heard):
+                self._wall = now
+                self._t = self.supervisor.device_clock(device, now)
+                self.supervisor.tick_device(device, now)
+
+    def restate(self) -> None:
+        """Everything a new recording file needs to stand alone (after a rotation): the
+        layout, the terrain and the layers, the alarm and command tables."""
+        from horizon_nav.ground.blueprint import ground_blueprint
+        from horizon_nav.ground.plan_layer import body_of_position, log_plan
+
+        with self._lock:
+            self.rec.send_blueprint(ground_blueprint(self.devices, window_s=self._window_s))
+            if self.origin is None:
+                return
+            if self._terrain is not None:
+                terrain, lat, lon = self._terrain
+                log_terrain(self.rec, terrain, self.origin, lat_deg=lat, lon_deg=lon)
+                log_map_terrain(self.rec, terrain, self.origin)
+            if self._plan:
+                log_plan(self.rec, self._plan, self.origin, body_of_position(self.origin.p0))
+            self._wall = self._clock()
+            self._t = self._wall
+            self.supervisor.restate(self.origin)
 
     # -- output --------------------------------------------------------------------------
 
     def log(self, device: str, stream: Stream, msg: Any) -> None:
         self._t = msg.header.t_ns * 1e-9
+        self._wall = self._clock()
         if device not in self.devices:  # a new device: the layout gets its image views
             from horizon_nav.ground.blueprint import ground_blueprint
 
             self.devices.append(device)
-            self.rec.send_blueprint(ground_blueprint(self.devices))
+            self.rec.send_blueprint(ground_blueprint(self.devices, window_s=self._window_s))
+        if stream in COMMAND_STREAMS:  # the target's clock is not the sender's
+            self._t = self.supervisor.device_clock(device, self._wall) if (
+                device in self.supervisor.heard) else self._wall  # fmt: skip
+            self.supervisor.command(device, COMMAND_NAMES[stream], msg, self._wall)
+            return
+        self.supervisor.heard_from(device, self._t, self._wall)
         handler = _HANDLERS.get(stream)
         if handler is not None:
             handler(self, f"devices/{device}", msg)
@@ -119,9 +202,9 @@ class Bridge:
     def _rr(self, entity: str, archetype: Any, *, static: bool = False) -> None:
         import rerun as rr
 
-        # On the device's clock only (a note in between may have set the bridge's).
         self.rec.reset_time()
         self.rec.set_time("device_time", timestamp=self._t)
+        self.rec.set_time("bridge_time", timestamp=self._wall)
         rr.log(entity, archetype, recording=self.rec, static=static)
 
     def _scalar(self, entity: str, value: float) -> None:
@@ -154,6 +237,8 @@ class Bridge:
         level = "WARN" if msg.state == pb.CAPTURE_STATE_FAILED else "INFO"
         if not msg.HasField("guidance"):  # guidance repeats the state 5 times a second
             self._rr(f"{dev}/log", rr.TextLog(f"{name}: {msg.message}", level=level))
+            self.supervisor.state(dev.removeprefix("devices/"), name, msg.message,
+                                  msg.request_id, self._t, self._wall)  # fmt: skip
         if msg.HasField("stars_matched"):
             self._scalar(f"{dev}/stars_matched", float(msg.stars_matched))
         if msg.HasField("remaining_s"):
@@ -166,51 +251,84 @@ class Bridge:
     def _fix(self, dev: str, msg: pb.Fix) -> None:
         import rerun as rr
 
+        device = dev.removeprefix("devices/")
+        has = msg.HasField("integrity")
+        g = convert.integrity_json_from_message(msg.integrity) if has else None
+        self.supervisor.quantity(device, "integrity_status", None if g is None else g["status"],
+                                 self._t)  # fmt: skip
         if not msg.ok:
             title = f"no fix ({msg.bundle_id}): {msg.reason}"
-            if msg.HasField("integrity"):  # a fault: one entry, at its level
-                log_integrity(self._rr, dev, convert.integrity_json_from_message(msg.integrity),
-                              title=title)  # fmt: skip
+            if g is not None:  # a fault: one entry, at its level
+                log_integrity(self._rr, dev, g, title=title)
             else:
                 self._rr(f"{dev}/log", rr.TextLog(title, level="WARN"))
+            self.supervisor.fix(device, ok=False, request_id=msg.request_id,
+                                bundle_id=msg.bundle_id, t_s=self._t, wall_s=self._wall,
+                                summary=f"no fix: {msg.reason}")  # fmt: skip
             return
         p = self._enu(msg.position_body_m)
-        self._integrity(dev, msg, p)
+        self._integrity(dev, msg, p, g)
         self._rr(f"{dev}/fix", rr.Points3D([p], radii=[2.0], colors=[FIX_GREEN],
                                            labels=[msg.bundle_id]))  # fmt: skip
+        cov = None
         if len(msg.covariance_enu_m2) == 9:
             cov = np.asarray(msg.covariance_enu_m2, dtype=np.float64).reshape(3, 3)
-            half, q = _ellipsoid(cov)
+            half, q = ellipsoid_axes(cov)
             self._rr(f"{dev}/fix/ellipsoid", rr.Ellipsoids3D(
                 centers=[p], half_sizes=[half], quaternions=[q], colors=[FIX_GREEN]))  # fmt: skip
             self._scalar(f"{dev}/sigma_horizontal_m", math.sqrt(max(np.trace(cov[:2, :2]), 0.0)))
         if msg.HasField("rms_px"):
             self._scalar(f"{dev}/fix_rms_px", msg.rms_px)
-        if msg.HasField("truth_error"):
-            self._scalar(f"{dev}/truth_error_horizontal_m", msg.truth_error.horizontal_m)
-            if len(msg.truth_error.truth_position_body_m) == 3:
-                t = self._enu(msg.truth_error.truth_position_body_m)
-                self._rr(f"{dev}/truth", rr.Points3D([t], radii=[2.0], colors=[TRUTH_RED]))
+        self._truth(dev, msg)
+        heading = self._camera(dev, msg, p)
+        hpl = None if g is None else g.get("hpl_m")
+        log_fix_on_map(self._rr, dev, p, cov_enu=cov, label=f"{device}: {msg.bundle_id}",
+                       hpl_m=hpl, hpl_colour=STATUS_COLOURS.get(str(g and g["status"])),
+                       heading_deg=heading)  # fmt: skip
+        sigma = "" if cov is None else f", sigma {math.sqrt(max(np.trace(cov[:2, :2]), 0.0)):.1f} m"
+        self.supervisor.fix(device, ok=True, request_id=msg.request_id, bundle_id=msg.bundle_id,
+                            t_s=self._t, wall_s=self._wall, summary=f"fix{sigma}")  # fmt: skip
+        assert self.origin is not None
+        self.supervisor.deviation(device, self.origin, p, msg.t_ns * 1e-9)
+
+    def _truth(self, dev: str, msg: pb.Fix) -> None:
+        import rerun as rr
+
+        if not msg.HasField("truth_error"):
+            return
+        self._scalar(f"{dev}/truth_error_horizontal_m", msg.truth_error.horizontal_m)
+        if len(msg.truth_error.truth_position_body_m) == 3:
+            t = self._enu(msg.truth_error.truth_position_body_m)
+            self._rr(f"{dev}/truth", rr.Points3D([t], radii=[2.0], colors=[TRUTH_RED]))
+            log_truth_on_map(self._rr, dev, t)
+
+    def _camera(self, dev: str, msg: pb.Fix, p: Any) -> float | None:
+        """The camera at the fix; returns its azimuth (None when the attitude is unknown)."""
+        import rerun as rr
+
+        heading = None
         if len(msg.r_cam_from_body) == 9 and self.origin is not None:
             R_cb = np.asarray(msg.r_cam_from_body, dtype=np.float64).reshape(3, 3)
             self._rr(f"{dev}/camera", rr.Transform3D(translation=p, mat3x3=self.origin.R @ R_cb.T))
+            heading = camera_azimuth_deg(R_cb, self.origin)
         if msg.HasField("camera"):
             k = msg.camera
             self._rr(f"{dev}/camera/image", rr.Pinhole(
                 focal_length=[k.fx_px, k.fy_px], principal_point=[k.cx_px, k.cy_px],
                 width=k.width_px, height=k.height_px, image_plane_distance=50.0))  # fmt: skip
+        return heading
 
-    def _integrity(self, dev: str, msg: pb.Fix, p: Any) -> None:
+    def _integrity(self, dev: str, msg: pb.Fix, p: Any, g: dict[str, Any] | None) -> None:
         """The fix's integrity: status in the log, HPL series and circle, hypotheses."""
         from horizon_nav.ground.plan_layer import body_of_position
 
-        has = msg.HasField("integrity")
-        g = convert.integrity_json_from_message(msg.integrity) if has else None
         hyps = None
         if g is not None and g["hypotheses"] and self.origin is not None:
             hyps = hypotheses_enu(g, self.origin, body_of_position(self.origin.p0), msg.height_m)
         log_integrity(self._rr, dev, g, title=f"fix ({msg.bundle_id})", centre_enu=p,
                       hypotheses=hyps)  # fmt: skip
+        hpl = None if g is None else g.get("hpl_m")
+        self.supervisor.quantity(dev.removeprefix("devices/"), "hpl_m", hpl, self._t)
 
     def _draw_terrain(self, lat_deg: float, lon_deg: float) -> None:
         assert self._terrain_for is not None and self.origin is not None
@@ -221,6 +339,8 @@ class Bridge:
                 return
             self.terrain_triangles = log_terrain(self.rec, terrain, self.origin,
                                                  lat_deg=lat_deg, lon_deg=lon_deg)  # fmt: skip
+            log_map_terrain(self.rec, terrain, self.origin)
+            self._terrain = (terrain, lat_deg, lon_deg)
         except (OSError, ValueError) as exc:  # a DEM problem never stops the bridge
             self.note(f"terrain mesh skipped: {exc}", "WARN")
 
@@ -231,7 +351,9 @@ class Bridge:
         p = self._enu(state.position_body_m)
         pts = self._track.setdefault(dev, [])
         pts.append(p)
+        del pts[:-TRACK_POINTS_KEPT]
         self._rr(f"{dev}/track", rr.LineStrips3D([np.asarray(pts)], colors=[[255, 255, 255]]))
+        log_track_on_map(self._rr, dev, pts)
         self._scalar(f"{dev}/ekf_sigma_m", math.sqrt(max(float(np.trace(state.P[:2, :2])), 0.0)))
 
     def _image(self, dev: str, msg: pb.Image) -> None:
@@ -241,10 +363,12 @@ class Bridge:
         if img.dtype == np.uint16:
             scale = float(np.percentile(img, 99.5)) or 1.0
             img = (np.clip(img / scale, 0, 1) * 255).astype(np.uint8)
+        # JPEG: a press's two 1-Mpx frames are 2 MB raw, about a tenth of that compressed.
+        frame = rr.Image(img).compress(jpeg_quality=90)
         if msg.kind == pb.IMAGE_KIND_HORIZON:
-            self._rr(f"{dev}/camera/image", rr.Image(img))
+            self._rr(f"{dev}/camera/image", frame)
         else:  # its own tree, so the camera view shows the horizon image alone
-            self._rr(f"star_images/{dev.removeprefix('devices/')}", rr.Image(img))
+            self._rr(f"star_images/{dev.removeprefix('devices/')}", frame)
 
     def _points(self, dev: str, msg: pb.HorizonPoints) -> None:
         import rerun as rr
@@ -266,25 +390,40 @@ class Bridge:
         s = convert.imu_samples_from_batch(msg)
         if len(s) == 0:
             return
+        t = np.asarray(s.t_ns) * 1e-9
+        # A plot needs no 200 Hz: one sample per 1/imu_plot_hz slot keeps the recording small.
+        _slots, keep = np.unique(np.floor(t * self._imu_plot_hz), return_index=True)
         rr.send_columns(
             f"{dev}/imu/gyro_dps",
-            indexes=[rr.TimeColumn("device_time", timestamp=np.asarray(s.t_ns) * 1e-9)],
-            columns=rr.Scalars.columns(scalars=np.degrees(np.asarray(s.gyro_rad_s))),
+            indexes=[rr.TimeColumn("device_time", timestamp=t[keep])],
+            columns=rr.Scalars.columns(scalars=np.degrees(np.asarray(s.gyro_rad_s)[keep])),
             recording=self.rec,
         )
 
     def _health(self, dev: str, msg: pb.Health) -> None:
         import rerun as rr
 
-        self._scalar(f"{dev}/health/disk_free_gb", msg.disk_free_bytes / 1e9)
+        device = dev.removeprefix("devices/")
+        disk_gb = msg.disk_free_bytes / 1e9
+        self._scalar(f"{dev}/health/disk_free_gb", disk_gb)
         self._scalar(f"{dev}/health/malformed_received", float(msg.counters.malformed_received))
         self._scalar(f"{dev}/health/imu_errors", float(msg.imu.errors))
+        q = self.supervisor.quantity
+        if msg.disk_total_bytes:
+            q(device, "disk_free_gb", disk_gb, self._t)
+        if msg.HasField("battery") and msg.battery.HasField("charge_fraction"):
+            self._scalar(f"{dev}/health/battery_percent", 100.0 * msg.battery.charge_fraction)
+            q(device, "battery_fraction", msg.battery.charge_fraction, self._t)
+        if msg.HasField("cpu_temperature_c"):
+            self._scalar(f"{dev}/health/cpu_temperature_c", msg.cpu_temperature_c)
+            q(device, "cpu_temperature_c", msg.cpu_temperature_c, self._t)
+        for name in ("camera", "imu", "link"):
+            q(device, f"{name}_status", _status(getattr(msg, name)), self._t)
         bad = [(n, getattr(msg, n)) for n in ("camera", "imu", "link", "gnss")
                if getattr(msg, n).status not in (pb.DEVICE_STATUS_OK,
                                                   pb.DEVICE_STATUS_UNSPECIFIED)]  # fmt: skip
         for name, h in bad:
-            status = pb.DeviceStatus.Name(h.status).removeprefix("DEVICE_STATUS_").lower()
-            self._rr(f"{dev}/log", rr.TextLog(f"health: {name} {status} {h.detail}".rstrip(),
+            self._rr(f"{dev}/log", rr.TextLog(f"health: {name} {_status(h)} {h.detail}".rstrip(),
                                               level="WARN"))  # fmt: skip
 
     def _log_record(self, dev: str, msg: pb.Log) -> None:
@@ -298,6 +437,18 @@ class Bridge:
 
         self._rr(f"{dev}/config", rr.TextDocument(convert.toml_from_config(msg),
                                                   media_type="text/plain"))  # fmt: skip
+
+
+def _decode(key: str, payload: bytes, encoding: Any) -> Received:
+    """A device stream by `decode_sample`; a command by its stream's type only (its header
+    names the sender: a GUI or a ground station, not the device in the key)."""
+    try:
+        device, stream = parse_key(key)
+    except InvalidKey as exc:
+        raise MalformedMessage(str(exc)) from None
+    if stream in COMMAND_STREAMS:
+        return Received(device, stream, decode(payload, encoding, STREAM_MESSAGE[stream]))
+    return decode_sample(key, payload, encoding)
 
 
 _HANDLERS: dict[Stream, Callable[[Bridge, str, Any], None]] = {
@@ -322,13 +473,15 @@ def _peers(session: Any) -> int:
 
 
 def run_bridge(session: Any, rec: Any, stop: threading.Event, *, catch_up: bool = True,
-               terrain_for: TerrainFor | None = None, poll_s: float = 0.5,
-               plan: list[dict[str, Any]] | None = None) -> Bridge:  # fmt: skip
-    """Subscribe until ``stop``; on every link-up ask the devices' caches (``catch_up``).
-    Returns the bridge (its counts)."""
+               poll_s: float = 0.5, bridge: Bridge | None = None,
+               on_poll: Callable[[Bridge], None] | None = None, **kw: Any) -> Bridge:  # fmt: skip
+    """Subscribe until ``stop``; on every link-up ask the devices' caches (``catch_up``);
+    every ``poll_s`` the ages against their limits, then ``on_poll`` (a file rotation).
+    ``bridge``: one made by the caller (to acknowledge alarms from another thread), else one
+    made of ``kw`` (`Bridge`'s options). Returns the bridge (its counts)."""
     import rerun as rr
 
-    bridge = Bridge(rec, terrain_for=terrain_for, plan=plan)
+    bridge = bridge if bridge is not None else Bridge(rec, **kw)
     sub = session.declare_subscriber("horizon_nav/*/**", bridge.on_sample)
     up = False
     try:
@@ -343,6 +496,9 @@ def run_bridge(session: Any, rec: Any, stop: threading.Event, *, catch_up: bool 
             elif up and not n:
                 bridge.note("link down: waiting for the device (Zenoh reconnects)", "WARN")
             up = bool(n)
+            bridge.tick()
+            if on_poll is not None:
+                on_poll(bridge)
             with bridge._lock:
                 rec.reset_time()
                 rec.set_time("bridge_time", timestamp=time.time())

@@ -27,7 +27,7 @@ from horizon_nav.core.frames import geodetic_to_body
 from horizon_nav.core.integrity.summary import integrity_line
 
 if TYPE_CHECKING:
-    from horizon_nav.ground.recording import Origin
+    from horizon_nav.ground.scene import Origin
 
 F64 = NDArray[np.float64]
 Emit = Callable[[str, Any], None]

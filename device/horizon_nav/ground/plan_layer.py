@@ -16,7 +16,7 @@ from horizon_nav.core.bodies import Body
 from horizon_nav.core.dem.terrain import Terrain
 from horizon_nav.core.frames import geodetic_to_body
 from horizon_nav.core.raytrace import terrain_heights
-from horizon_nav.ground.recording import Origin
+from horizon_nav.ground.scene import Origin
 
 
 def read_plan(path: Path) -> list[dict[str, Any]]:

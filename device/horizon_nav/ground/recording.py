@@ -1,204 +1,120 @@
 """Capture bundles (and the terrain around them) into a Rerun recording, for ground teams.
 
-Everything is drawn in one local metric frame: east-north-up in metres at ``origin`` (the
-first bundle's fix or prior), so the DEM mesh, the fixes with their 3-sigma ellipsoids, the
-truth and the camera share an axis system Rerun can orbit. Per bundle, on the ``capture``
-timeline (UTC): the fix, the truth when simulated, the camera (a pinhole at the capture pose
-when the attitude is known) with its horizon image, and on it the observed horizon and the
-one predicted at the fix (from the bundle's result; extracted here when the bundle was never
-solved). Devices are told apart by entity path (``devices/<device_id>/...``).
+The same scene as live: each bundle's result goes through the bridge as the Fix the device
+would have published (so the map, the alarms, the EVA plan and the integrity layers are the
+live ones), and the bundle adds what only it holds: the truth when simulated, the camera at
+the capture pose with its horizon image, the star image, and on the image the observed
+horizon and the one predicted at the fix (extracted here when the bundle was never solved).
+Everything is on the ``device_time`` timeline (the horizon image's time), in the local ENU
+frame at the first bundle's fix, truth or prior (`scene.Origin`). Devices are told apart by
+entity path (``devices/<device_id>/...``).
+
+A day of captures is read one bundle at a time (bundle.json first, to order them), so memory
+stays that of one bundle; unreadable bundles are listed, not fatal.
 """
 
 from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from horizon_nav.core.bundle import Bundle, BundleError, read_bundle
+from horizon_nav.core.bundle.io import check_bundle_files
 from horizon_nav.core.dem.terrain import Terrain
-from horizon_nav.core.frames import R_enu_from_body_radial, geodetic_to_body
-from horizon_nav.core.raytrace import terrain_heights
+from horizon_nav.core.frames import geodetic_to_body
+from horizon_nav.ground.alarms import Limit
+from horizon_nav.ground.bridge import Bridge
+from horizon_nav.ground.map_layer import log_map_terrain, log_truth_on_map
+from horizon_nav.ground.scene import Origin, log_terrain
+from horizon_nav.ground.traverse import Traverse
+from horizon_nav.msgs import convert
+from horizon_nav.msgs.keys import Stream
 
 log = logging.getLogger(__name__)
-F64 = NDArray[np.float64]
+Progress = Callable[[int, int], None]
+"""(bundles done, bundles in all)."""
 
 
-class Origin:
-    """The local ENU frame: ``enu(p_body)`` -> metres east, north, up of ``p0``."""
-
-    def __init__(self, p0_body: F64) -> None:
-        self.p0 = np.asarray(p0_body, dtype=np.float64)
-        self.R = R_enu_from_body_radial(self.p0)
-
-    def enu(self, p_body: Any) -> F64:
-        out: F64 = (np.asarray(p_body, dtype=np.float64) - self.p0) @ self.R.T
-        return out
-
-
-def log_terrain(
-    rec: Any,
-    terrain: Terrain,
-    origin: Origin,
-    *,
-    lat_deg: float,
-    lon_deg: float,
-    radius_m: float = 20_000.0,
-    cells: int = 160,
-) -> int:
-    """A decimated, hill-shaded mesh of the DEM around the site (static). Returns the number
-    of triangles."""
-    import rerun as rr
-
-    r = float(terrain.body.mean_radius_m)
-    d_lat = math.degrees(radius_m / r)
-    d_lon = d_lat / max(math.cos(math.radians(lat_deg)), 1e-6)
-    lat = np.radians(np.linspace(lat_deg - d_lat, lat_deg + d_lat, cells))
-    lon = np.radians(np.linspace(lon_deg - d_lon, lon_deg + d_lon, cells))
-    LAT, LON = np.meshgrid(lat, lon, indexing="ij")
-    h, covered = terrain_heights(terrain, LAT.ravel(), LON.ravel())
-    h = np.where(covered & np.isfinite(h), h, np.nan)
-    if not np.isfinite(h).any():
-        raise ValueError("the DEM has no heights around the bundles' site")
-    h = np.where(np.isfinite(h), h, np.nanmin(h))
-    p = np.stack(
-        [
-            geodetic_to_body(a, b, c, terrain.body)
-            for a, b, c in zip(LAT.ravel(), LON.ravel(), h, strict=True)
-        ]
-    )
-    v = origin.enu(p)
-    k = np.arange(cells * cells).reshape(cells, cells)
-    a, b, c, d = k[:-1, :-1].ravel(), k[:-1, 1:].ravel(), k[1:, :-1].ravel(), k[1:, 1:].ravel()
-    tri = np.concatenate([np.stack([a, c, b], 1), np.stack([b, c, d], 1)])
-    z = v[:, 2].reshape(cells, cells)
-    gy, gx = np.gradient(z, 2 * radius_m / cells)
-    shade = np.clip(0.5 + 0.5 * (-(gx - gy) / np.sqrt(1 + gx**2 + gy**2)), 0.0, 1.0).ravel()
-    colors = (np.stack([shade, shade, shade * 0.95], 1) * 255).astype(np.uint8)
-    rr.log(
-        "terrain",
-        rr.Mesh3D(
-            vertex_positions=v.astype(np.float32), triangle_indices=tri, vertex_colors=colors
-        ),
-        static=True,
-        recording=rec,
-    )
-    return int(tri.shape[0])
-
-
-def _ellipsoid(cov_enu: F64) -> tuple[F64, F64]:
-    """(half sizes at 3 sigma, xyzw quaternion of the principal axes)."""
-    from scipy.spatial.transform import Rotation
-
-    w, V = np.linalg.eigh(0.5 * (cov_enu + cov_enu.T))
-    if np.linalg.det(V) < 0:
-        V[:, 0] *= -1
-    q = Rotation.from_matrix(V).as_quat()
-    return 3.0 * np.sqrt(np.maximum(w, 0.0)), q
-
-
-def _log_result(rec: Any, bundle: Bundle, origin: Origin, logged: dict[str, Any]) -> None:
-    """The bundle's result: the fix with its ellipsoid, sigma, stars matched and integrity
-    (`integrity_layer`), or why there is none; the fix's ENU goes into ``logged``."""
-    import rerun as rr
-
-    from horizon_nav.core.bodies import EARTH, MOON
-    from horizon_nav.ground.integrity_layer import hypotheses_enu, log_integrity
-
-    info, res = bundle.info, bundle.result or {}
-    dev = f"devices/{info.device_id}"
-
-    def emit(entity: str, archetype: Any) -> None:
-        rr.log(entity, archetype, recording=rec)
-
-    integrity = res.get("integrity")
-    if not res.get("ok"):
-        title = f"{info.bundle_id}: no fix: {res.get('reason')}"
-        if integrity is not None:
-            log_integrity(emit, dev, integrity, title=title)
-        else:
-            emit(f"{dev}/log", rr.TextLog(title))
+def _log_result(bridge: Bridge, bundle: Bundle, seq: int, logged: dict[str, Any]) -> None:
+    """The bundle's result as its Fix, through the bridge (fix, ellipsoid, integrity, map,
+    alarms, plan); the fix's ENU goes into ``logged``."""
+    info, res = bundle.info, bundle.result
+    if res is None:
         return
-    p = origin.enu(res["position_body_m"])
-    emit(f"{dev}/fix", rr.Points3D([p], radii=[2.0], colors=[[40, 200, 80]],
-                                   labels=[info.bundle_id]))  # fmt: skip
-    cov = res.get("covariance_enu_m2")
-    if cov is not None:
-        half, q = _ellipsoid(np.asarray(cov, dtype=np.float64))
-        emit(f"{dev}/fix/ellipsoid", rr.Ellipsoids3D(
-            centers=[p], half_sizes=[half], quaternions=[q], colors=[[40, 200, 80]]))  # fmt: skip
-        sigma = math.sqrt(max(float(np.trace(np.asarray(cov)[:2, :2])), 0.0))
-        emit(f"{dev}/sigma_horizontal_m", rr.Scalars(sigma))
-    stars = (res.get("stages") or {}).get("stars") or {}
-    if "matched" in stars:
-        emit(f"{dev}/stars_matched", rr.Scalars(float(stars["matched"])))
-    hyps = None
-    if integrity is not None and integrity.get("hypotheses") and res.get("height_m") is not None:
-        body = MOON if info.body == "moon" else EARTH
-        hyps = hypotheses_enu(integrity, origin, body, float(res["height_m"]))
-    log_integrity(emit, dev, integrity, title=f"{info.bundle_id}: fix", centre_enu=p,
-                  hypotheses=hyps)  # fmt: skip
-    logged["fix_enu_m"] = p
+    t_ns = info.horizon.t_ns
+    header = convert.make_header(info.device_id, seq, t_ns)
+    fix = convert.fix_from_locate_result(res, header=header, t_ns=t_ns, bundle_id=info.bundle_id)
+    bridge.log(info.device_id, Stream.FIX, fix)
+    if res.get("ok") and bridge.origin is not None:
+        logged["fix_enu_m"] = bridge.origin.enu(res["position_body_m"])
 
 
-def log_bundle(rec: Any, bundle: Bundle, origin: Origin) -> dict[str, Any]:
-    """One capture on the ``capture`` timeline; returns what was logged (for the caller)."""
+def log_bundle(rec: Any, bundle: Bundle, origin: Origin, bridge: Bridge | None = None,
+               seq: int = 0) -> dict[str, Any]:  # fmt: skip
+    """One capture at its horizon image's time; returns what was logged (for the caller).
+    ``bridge``: draws the result (module doc); None draws only what the bundle holds."""
     import rerun as rr
-
-    from horizon_nav.core.horizon.extract import HorizonExtraction, extract_horizon
 
     info = bundle.info
     dev = f"devices/{info.device_id}"
-    rec.set_time("capture", timestamp=info.horizon.t_ns * 1e-9)
     logged: dict[str, Any] = {"bundle": info.bundle_id}
-    res = bundle.result or {}
-    _log_result(rec, bundle, origin, logged)
+    if bridge is not None:
+        _log_result(bridge, bundle, seq, logged)
+    rec.reset_time()
+    rec.set_time("device_time", timestamp=info.horizon.t_ns * 1e-9)
     truth = bundle.truth or {}
     cam_pos = None
     if "p_body_m" in truth:
         t = origin.enu(truth["p_body_m"])
         rr.log(f"{dev}/truth", rr.Points3D([t], radii=[2.0], colors=[[230, 60, 60]]), recording=rec)
+        log_truth_on_map(lambda e, a: rr.log(e, a, recording=rec), dev, t)
         logged["truth_enu_m"] = t
         cam_pos = t
     elif "fix_enu_m" in logged:
         cam_pos = logged["fix_enu_m"]
-    cam = info.camera
     if cam_pos is not None:
-        R_cb = truth.get("R_cam_from_body_horizon") or res.get("R_cam_from_body")
-        if R_cb is not None:
-            R_enu_cam = origin.R @ np.asarray(R_cb, dtype=np.float64).T  # cam axes in ENU
-            rr.log(
-                f"{dev}/camera",
-                rr.Transform3D(translation=cam_pos, mat3x3=R_enu_cam),
-                recording=rec,
-            )
-        else:
-            rr.log(f"{dev}/camera", rr.Transform3D(translation=cam_pos), recording=rec)
-        rr.log(
-            f"{dev}/camera/image",
-            rr.Pinhole(
-                focal_length=[cam.fx_px, cam.fy_px],
-                principal_point=[cam.cx_px, cam.cy_px],
-                width=cam.width_px,
-                height=cam.height_px,
-            ),
-            recording=rec,
-        )
-    star = bundle.star
-    s_scale = float(np.percentile(star, 99.9)) or 1.0
-    star8 = (np.clip(star / s_scale, 0, 1) * 255).astype(np.uint8)
-    rr.log(f"star_images/{info.device_id}", rr.Image(star8), recording=rec)
-    img = bundle.horizon
-    scale = float(np.percentile(img, 99.5)) or 1.0
-    rr.log(
-        f"{dev}/camera/image",
-        rr.Image((np.clip(img / scale, 0, 1) * 255).astype(np.uint8)),
-        recording=rec,
-    )
+        _log_camera(rec, bundle, origin, cam_pos)
+    _log_images(rec, bundle, logged)
+    return logged
+
+
+def _log_camera(rec: Any, bundle: Bundle, origin: Origin, cam_pos: Any) -> None:
+    import rerun as rr
+
+    dev, cam = f"devices/{bundle.info.device_id}", bundle.info.camera
+    R_cb = (bundle.truth or {}).get("R_cam_from_body_horizon") or (bundle.result or {}).get(
+        "R_cam_from_body")  # fmt: skip
+    if R_cb is not None:
+        R_enu_cam = origin.R @ np.asarray(R_cb, dtype=np.float64).T  # cam axes in ENU
+        rr.log(f"{dev}/camera", rr.Transform3D(translation=cam_pos, mat3x3=R_enu_cam),
+               recording=rec)  # fmt: skip
+    else:
+        rr.log(f"{dev}/camera", rr.Transform3D(translation=cam_pos), recording=rec)
+    rr.log(f"{dev}/camera/image", rr.Pinhole(
+        focal_length=[cam.fx_px, cam.fy_px], principal_point=[cam.cx_px, cam.cy_px],
+        width=cam.width_px, height=cam.height_px), recording=rec)  # fmt: skip
+
+
+def _log_images(rec: Any, bundle: Bundle, logged: dict[str, Any]) -> None:
+    """The star and horizon images (JPEG) and the horizon points on the latter."""
+    import rerun as rr
+
+    from horizon_nav.core.horizon.extract import HorizonExtraction, extract_horizon
+
+    info, res = bundle.info, bundle.result or {}
+    dev = f"devices/{info.device_id}"
+
+    def u8(img: Any, pct: float) -> Any:
+        scale = float(np.percentile(img, pct)) or 1.0
+        return rr.Image((np.clip(img / scale, 0, 1) * 255).astype(np.uint8)).compress(90)
+
+    rr.log(f"star_images/{info.device_id}", u8(bundle.star, 99.9), recording=rec)
+    rr.log(f"{dev}/camera/image", u8(bundle.horizon, 99.5), recording=rec)
     hp = res.get("horizon_points")
     if hp is not None:  # what the solve saw, and its prediction at the fix
         uv = np.asarray(hp["observed_uv_px"], dtype=np.float32).reshape(-1, 2)
@@ -210,17 +126,64 @@ def log_bundle(rec: Any, bundle: Bundle, origin: Origin) -> dict[str, Any]:
                    recording=rec)  # fmt: skip
             logged["predicted_points"] = int(pred.shape[0])
     else:  # an unsolved bundle: extract here
-        ext = extract_horizon(img, camera=cam)
+        ext = extract_horizon(bundle.horizon, camera=info.camera)
         uv = (np.asarray(ext.uv_px, dtype=np.float32) if isinstance(ext, HorizonExtraction)
               else np.zeros((0, 2), np.float32))  # fmt: skip
     if uv.size:
-        rr.log(
-            f"{dev}/camera/image/observed",
-            rr.Points2D(uv, radii=[1.0], colors=[[255, 200, 0]]),
-            recording=rec,
-        )
+        rr.log(f"{dev}/camera/image/observed", rr.Points2D(uv, radii=[1.0],
+                                                           colors=[[255, 200, 0]]),
+               recording=rec)  # fmt: skip
         logged["observed_points"] = int(uv.shape[0])
-    return logged
+
+
+def bundle_dirs(paths: list[Path]) -> list[Path]:
+    """Bundle directories, given as themselves or as folders holding them."""
+    dirs: list[Path] = []
+    for p in map(Path, paths):
+        if (p / "bundle.json").exists():
+            dirs.append(p)
+        elif p.is_dir():
+            dirs.extend(sorted(q for q in p.iterdir() if (q / "bundle.json").exists()))
+        else:
+            raise FileNotFoundError(f"{p}: not a bundle or a folder of bundles")
+    return dirs
+
+
+def _anchor(first: Bundle, terrain: Terrain | None) -> Origin:
+    """The scene's frame: the first bundle's fix, else its truth, else its prior."""
+    from horizon_nav.core.bodies import EARTH, MOON
+
+    anchor = (first.result or {}).get("position_body_m") or (first.truth or {}).get("p_body_m")
+    if anchor is None:
+        pr = first.info.prior
+        body = terrain.body if terrain is not None else MOON if first.info.body == "moon" else EARTH
+        anchor = geodetic_to_body(math.radians(pr.lat_deg), math.radians(pr.lon_deg), 0.0, body)
+    return Origin(np.asarray(anchor, dtype=np.float64))
+
+
+def _ordered(paths: list[Path], broken: list[str]) -> list[tuple[int, Path]]:
+    """(horizon time, directory) of every bundle whose bundle.json reads, oldest first."""
+    found = []
+    for d in bundle_dirs(paths):
+        try:
+            found.append((check_bundle_files(d).horizon.t_ns, d))
+        except BundleError as exc:
+            broken.append(f"{d}: {exc}")
+    return sorted(found)
+
+
+def _static_layers(rec: Any, origin: Origin, first: Bundle, terrain: Terrain | None,
+                   plan: list[dict[str, Any]] | None) -> tuple[int, int]:  # fmt: skip
+    """Terrain mesh, map hillshade and planner layer; (triangles, plan sites)."""
+    from horizon_nav.ground.plan_layer import body_of_position, log_plan
+
+    triangles = 0
+    if terrain is not None:
+        pr = first.info.prior
+        triangles = log_terrain(rec, terrain, origin, lat_deg=pr.lat_deg, lon_deg=pr.lon_deg)
+        log_map_terrain(rec, terrain, origin)
+    sites = 0 if not plan else log_plan(rec, plan, origin, body_of_position(origin.p0), terrain)
+    return triangles, sites
 
 
 def bundles_to_rrd(
@@ -230,66 +193,49 @@ def bundles_to_rrd(
     terrain: Terrain | None = None,
     application_id: str = "horizon-nav-ground",
     plan: list[dict[str, Any]] | None = None,
+    limits: list[Limit] | None = None,
+    traverse: Traverse | None = None,
+    progress: Progress | None = None,
 ) -> dict[str, Any]:
     """Read every bundle under ``paths`` (bundle directories or folders of them), write the
     recording to ``out``. Unreadable bundles are listed in the result, not fatal."""
     import rerun as rr
 
-    dirs: list[Path] = []
-    for p in paths:
-        p = Path(p)
-        if (p / "bundle.json").exists():
-            dirs.append(p)
-        elif p.is_dir():
-            dirs.extend(sorted(q for q in p.iterdir() if (q / "bundle.json").exists()))
-        else:
-            raise FileNotFoundError(f"{p}: not a bundle or a folder of bundles")
-    bundles, broken = [], []
-    for d in dirs:
-        try:
-            bundles.append(read_bundle(d))
-        except BundleError as exc:
-            broken.append(f"{d}: {exc}")
-    if not bundles:
-        raise BundleError(
-            f"no readable capture bundle in {', '.join(map(str, paths))}"
-            + (f" ({len(broken)} broken)" if broken else "")
-        )
-    bundles.sort(key=lambda b: b.info.horizon.t_ns)
-    first = bundles[0]
-    anchor = (first.result or {}).get("position_body_m") or (first.truth or {}).get("p_body_m")
-    if anchor is None:
-        pr = first.info.prior
-        body = terrain.body if terrain is not None else None
-        if body is None:
-            from horizon_nav.core.bodies import EARTH, MOON
-
-            body = MOON if first.info.body == "moon" else EARTH
-        anchor = geodetic_to_body(math.radians(pr.lat_deg), math.radians(pr.lon_deg), 0.0, body)
-    origin = Origin(np.asarray(anchor, dtype=np.float64))
     from horizon_nav.ground.blueprint import ground_blueprint
 
+    broken: list[str] = []
+    ordered = _ordered(paths, broken)
+    first = None
+    while ordered and first is None:  # the first bundle that reads whole anchors the scene
+        try:
+            first = read_bundle(ordered[0][1])
+        except BundleError as exc:
+            broken.append(f"{ordered.pop(0)[1]}: {exc}")
+    if first is None:
+        raise BundleError(f"no readable capture bundle in {', '.join(map(str, paths))}"
+                          + (f" ({len(broken)} broken)" if broken else ""))  # fmt: skip
+    origin = _anchor(first, terrain)
     rec = rr.RecordingStream(application_id)
     out.parent.mkdir(parents=True, exist_ok=True)
-    devices = list(dict.fromkeys(b.info.device_id for b in bundles))
-    rec.save(str(out), default_blueprint=ground_blueprint(devices, timeline="capture"))
-    triangles = 0
-    if terrain is not None:
-        pr = first.info.prior
-        triangles = log_terrain(rec, terrain, origin, lat_deg=pr.lat_deg, lon_deg=pr.lon_deg)
-    plan_sites = 0
-    if plan:
-        from horizon_nav.ground.plan_layer import body_of_position, log_plan
-
-        plan_sites = log_plan(rec, plan, origin, body_of_position(origin.p0), terrain)
-    logged = [log_bundle(rec, b, origin) for b in bundles]
+    rec.save(str(out), default_blueprint=ground_blueprint(window_s=None))
+    triangles, plan_sites = _static_layers(rec, origin, first, terrain, plan)
+    now = [0.0]
+    bridge = Bridge(rec, limits=limits, traverse=traverse, clock=lambda: now[0], window_s=None)
+    bridge.origin = origin
+    logged = []
+    for k, (t_ns, d) in enumerate(ordered):
+        try:
+            b = first if k == 0 else read_bundle(d)
+        except BundleError as exc:
+            broken.append(f"{d}: {exc}")
+            continue
+        now[0] = t_ns * 1e-9  # the ground "hears" each capture at its time
+        logged.append(log_bundle(rec, b, origin, bridge, seq=k))
+        bridge.tick()
+        if progress is not None:
+            progress(k + 1, len(ordered))
     rec.flush()
     rec.disconnect()  # finish the file
-    return {
-        "recording": str(out),
-        "bundles": len(logged),
-        "broken": broken,
-        "terrain_triangles": triangles,
-        "plan_sites": plan_sites,
-        "logged": logged,
-    }
+    return {"recording": str(out), "bundles": len(logged), "broken": broken,
+            "terrain_triangles": triangles, "plan_sites": plan_sites, "logged": logged,
+            "alarms_showing": bridge.supervisor.board.active}  # fmt: skip

@@ -43,7 +43,7 @@ class Viewer:
 
 
 def rerun_executable() -> Path:
-    import rerun_cli
+    import rerun_cli  # type: ignore[import-untyped]
 
     exe = Path(rerun_cli.__file__).parent / "rerun"
     if not exe.exists():
@@ -140,3 +140,39 @@ def attach(rec: Any, *, record: Path | None, viewers: list[Viewer], blueprint: A
     if not sinks:
         raise SinkError("nowhere to send the recording: give --record, --serve or --spawn")
     rec.set_sinks(*sinks, default_blueprint=blueprint)
+
+
+class Rotation:
+    """``--rotate-mb``: whenever the current file passes ``max_bytes``, the recording goes on
+    in ``NAME-0001.rrd``, ``NAME-0002.rrd``, ... (the viewers keep their streams). Each new
+    file is made to stand alone by the bridge's `restate` (layout, terrain, layers, tables)."""
+
+    def __init__(self, rec: Any, first: Path, max_bytes: float, viewers: list[Viewer],
+                 blueprint: Any) -> None:  # fmt: skip
+        if max_bytes < 1e6:
+            raise SinkError(f"--rotate-mb {max_bytes / 1e6:g}: give at least 1 MB per file")
+        self.rec, self.max_bytes, self.viewers, self.blueprint = rec, max_bytes, viewers, blueprint
+        self.files = [first]
+
+    def due(self) -> bool:
+        try:
+            return self.files[-1].stat().st_size > self.max_bytes
+        except FileNotFoundError:  # not written yet
+            return False
+
+    def rotate(self) -> Path:
+        import rerun as rr
+
+        first = self.files[0]
+        nxt = first.with_name(f"{first.stem}-{len(self.files):04d}{first.suffix}")
+        sinks = [rr.FileSink(str(nxt)), *(rr.GrpcSink(v.grpc_url) for v in self.viewers)]
+        self.rec.set_sinks(*sinks, default_blueprint=self.blueprint)
+        self.files.append(nxt)
+        return nxt
+
+    def poll(self, bridge: Any) -> None:
+        """On the bridge's poll: rotate when due, then restate the scene in the new file."""
+        if self.due():
+            nxt = self.rotate()
+            bridge.restate()
+            bridge.note(f"recording continues in {nxt} ({self.max_bytes / 1e6:g} MB per file)")
