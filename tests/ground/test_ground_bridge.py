@@ -255,3 +255,50 @@ def test_each_fix_logs_its_integrity_status_hpl_and_circle(tmp_path: Path) -> No
     assert len(hyp) == 1 and hyp[0].shape == (1, 3)
     assert 170.0 < hyp[0][0][1] - centre[1] < 190.0 and abs(hyp[0][0][0] - centre[0]) < 1.0
     assert bridge.malformed == 0
+
+
+def _wrong_plan(tmp_path: Path) -> Path:
+    """An EVA plan 0.2 deg (6 km) north of the demo's site, for every device."""
+    feats = [{"type": "Feature", "geometry": {"type": "Point", "coordinates": [lon, 25.7]},
+              "properties": {"name": n, "time": t}}
+             for n, lon, t in (("a", 30.5, "2027-01-14T18:00:00Z"),
+                               ("b", 30.55, "2027-01-14T19:00:00Z"))]  # fmt: skip
+    path = tmp_path / "wrong.geojson"
+    path.write_text(json.dumps({"type": "FeatureCollection", "body": "moon", "features": feats}))
+    return path
+
+
+@pytest.mark.usefixtures("builtin_cache")
+def test_a_live_demo_with_planted_faults_raises_their_alarms(tmp_path: Path) -> None:
+    from horizon_nav.ground.traverse import read_traverse
+
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    rrd = tmp_path / "faults.rrd"
+    _, finish = _bridge_thread(endpoint, rrd, traverse=read_traverse(_wrong_plan(tmp_path)))
+    t_fault = 1_800_000_000_000_000_000
+    try:
+        assert main(["demo", "--out", str(tmp_path / "demo"), "--zenoh-listen", endpoint,
+                     "--no-terrain-plots"]) == 0  # fmt: skip
+        # A second device on the same link: a battery about to die, then an integrity fault.
+        tel = Telemetry(ZenohSection(listen=(endpoint,)), "rover-2")
+        ok = pb.DeviceHealth(status=pb.DEVICE_STATUS_OK)
+        tel.publish(Stream.HEALTH, pb.Health(
+            header=convert.make_header("rover-2", 0, t_fault - 10**9), camera=ok, imu=ok,
+            battery=pb.Battery(charge_fraction=0.06)))  # fmt: skip
+        fault = _fix(1, 0.0, _integrity("fault", [], hpl_m=None, test_statistic=4e3,
+                                        reason="the camera moved"), ok=False)  # fmt: skip
+        fault.header.CopyFrom(convert.make_header("rover-2", 1, t_fault))
+        tel.publish(Stream.FIX, fault)
+        time.sleep(1.0)
+        tel.close()
+    finally:
+        finish()
+    seen = _read(rrd)
+    alarms = _texts(seen["/alarms/log"]["TextLog:text"])
+    assert any(a.startswith("demo path_deviation ALARM") for a in alarms), alarms
+    assert any(a.startswith("rover-2 battery ALARM") for a in alarms), alarms
+    assert any(a.startswith("rover-2 integrity ALARM") for a in alarms), alarms
+    table = seen["/alarms/status"]["TextDocument:text"][-1][0]
+    assert "rover-2" in table and "demo" in table
+    assert "Points2D:positions" in seen["/map/devices/demo/fix"]
+    assert "LineStrips2D:strips" in seen["/map/traverse/all/path"]
