@@ -5,7 +5,7 @@ UV ?= $(shell command -v uv 2>/dev/null || echo $(HOME)/.local/bin/uv)
 RUN := $(UV) run --frozen
 export HORIZON_NAV_DATA ?= $(abspath ../shared/data)
 
-.PHONY: bench-cold-start soak bench-plan bench-integrity help setup tools kicad gui-tools gui-test gui-check-aarch64 board-check board firmware-check demo test lint typecheck pytest bench bench-batch bench-filter bench-images proto clean
+.PHONY: bench-ground bench-cold-start soak bench-plan bench-integrity help setup tools kicad gui-tools gui-test gui-check-aarch64 board-check board firmware-check demo test lint typecheck pytest bench bench-batch bench-filter bench-images proto clean
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
@@ -155,6 +155,9 @@ soak: setup ## 1000 presses in one device process (replayed hardware): leaks, lo
 
 bench-device: setup ## presses on the sim device: per-stage compute, idle CPU/memory -> BENCHMARKS.md
 	$(RUN) horizon-nav bench --device --out BENCHMARKS.md
+
+bench-ground: setup ## ground station: a 4-hour 3-device EVA (memory, .rrd size), loopback latency (about 5 min) -> BENCHMARKS.md
+	$(RUN) python -m horizon_nav.ground.bench_ground --out BENCHMARKS.md --workdir $(B)/ground
 
 FILTER := $(RUN) horizon-nav filter-mc --no-progress --workers 2 --dem $(GLD100) --region 25 26 30 31 --runs 1000
 FILTER_CMDS := \

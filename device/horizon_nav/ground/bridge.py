@@ -72,6 +72,7 @@ FIX_GREEN, TRUTH_RED, OBSERVED, PREDICTED = (
     [0, 190, 255],
 )
 TRACK_POINTS_KEPT = 5_000  # per device: 4 h of presses every 3 s
+IMU_CHUNK_S = 2.0  # the IMU plot's samples go out in chunks of this much device time
 COMMAND_NAMES = {Stream.CMD_LOCATE: "locate", Stream.CMD_CANCEL: "cancel",
                  Stream.CMD_SET_PRIOR: "set_prior"}  # fmt: skip
 
@@ -107,6 +108,7 @@ class Bridge:
         self._clock = clock
         self._lock = threading.Lock()
         self._track: dict[str, list[Any]] = {}
+        self._imu_buf: dict[str, list[tuple[Any, Any, float]]] = {}  # (t, gyro, ground clock)
         self._t = 0.0  # the message being drawn: its header time, s
         self._wall = 0.0  # and the ground's clock when it arrived
         self.devices: list[str] = []
@@ -154,6 +156,7 @@ class Bridge:
         """What grows with time alone: link and fix ages, per device on its own clock."""
         with self._lock:
             now = self._clock()
+            self.flush_imu(older_than_s=1.0)  # a device that stopped sending
             for device in list(self.supervisor.heard):
                 self._wall = now
                 self._t = self.supervisor.device_clock(device, now)
@@ -385,20 +388,37 @@ class Bridge:
             self._scalar(f"{dev}/residual_rms_px", float(np.sqrt(np.mean(r**2))))
 
     def _imu(self, dev: str, msg: pb.ImuBatch) -> None:
-        import rerun as rr
-
         s = convert.imu_samples_from_batch(msg)
         if len(s) == 0:
             return
         t = np.asarray(s.t_ns) * 1e-9
         # A plot needs no 200 Hz: one sample per 1/imu_plot_hz slot keeps the recording small.
         _slots, keep = np.unique(np.floor(t * self._imu_plot_hz), return_index=True)
+        buf = self._imu_buf.setdefault(dev, [])
+        buf.append((t[keep], np.degrees(np.asarray(s.gyro_rad_s)[keep]), self._wall))
+        # Batches of 10 a second, sent as one column chunk every IMU_CHUNK_S: a chunk per
+        # batch would make its framing outweigh its samples in the file.
+        if buf[-1][0][-1] - buf[0][0][0] >= IMU_CHUNK_S:
+            self._send_imu(dev)
+
+    def _send_imu(self, dev: str) -> None:
+        import rerun as rr
+
+        buf = self._imu_buf.pop(dev, [])
+        if not buf:
+            return
         rr.send_columns(
             f"{dev}/imu/gyro_dps",
-            indexes=[rr.TimeColumn("device_time", timestamp=t[keep])],
-            columns=rr.Scalars.columns(scalars=np.degrees(np.asarray(s.gyro_rad_s)[keep])),
+            indexes=[rr.TimeColumn("device_time", timestamp=np.concatenate([b[0] for b in buf]))],
+            columns=rr.Scalars.columns(scalars=np.concatenate([b[1] for b in buf])),
             recording=self.rec,
         )
+
+    def flush_imu(self, older_than_s: float = 0.0) -> None:
+        """Send the IMU samples held back (those last added more than ``older_than_s`` ago)."""
+        now = self._clock()
+        for dev in [d for d, b in self._imu_buf.items() if now - b[-1][2] >= older_than_s]:
+            self._send_imu(dev)
 
     def _health(self, dev: str, msg: pb.Health) -> None:
         import rerun as rr
@@ -506,4 +526,6 @@ def run_bridge(session: Any, rec: Any, stop: threading.Event, *, catch_up: bool 
             stop.wait(poll_s)
     finally:
         sub.undeclare()
+        with bridge._lock:
+            bridge.flush_imu()
     return bridge
