@@ -79,7 +79,7 @@ lint: setup ## ruff (style, imports, the core layer's banned imports)
 	$(RUN) ruff check device tests
 	$(RUN) ruff format --check device tests
 
-typecheck: setup ## mypy --strict on horizon_nav.core, the capture machine, warm-up, health, IMU recorder
+typecheck: setup ## mypy --strict on horizon_nav.core, the capture machine, the ground station, warm-up, health, IMU recorder, integrity
 	$(RUN) mypy
 
 pytest: setup ## the test suite (real data from $$HORIZON_NAV_DATA)

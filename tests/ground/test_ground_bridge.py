@@ -53,17 +53,20 @@ def _texts(column: list[Any]) -> list[str]:
     return [t for row in column for t in row]
 
 
-def _bridge_thread(endpoint: str, rrd: Path, **kw: Any) -> tuple[Any, ...]:
+def _bridge_thread(endpoint: str, rrd: Path, *, poll_s: float = 0.5, also: tuple[str, ...] = (),
+                   **kw: Any) -> tuple[Any, ...]:  # fmt: skip
+    """(session, finish, bridge): the bridge running in a thread; finish() stops it."""
     import rerun as rr
 
-    from horizon_nav.ground.bridge import run_bridge
+    from horizon_nav.ground.bridge import Bridge, run_bridge
 
     rec = rr.RecordingStream("test-ground")
     rec.save(str(rrd))
-    session = zenoh.open(zenoh_config(ZenohSection(listen=(), connect=(endpoint,))))
+    session = zenoh.open(zenoh_config(ZenohSection(listen=(), connect=(endpoint, *also))))
     stop = threading.Event()
-    result: dict[str, Any] = {}
-    t = threading.Thread(target=lambda: result.update(bridge=run_bridge(session, rec, stop, **kw)))
+    bridge = Bridge(rec, **kw)
+    t = threading.Thread(target=run_bridge, args=(session, rec, stop),
+                         kwargs={"bridge": bridge, "poll_s": poll_s})  # fmt: skip
     t.start()
 
     def finish() -> Any:
@@ -72,16 +75,23 @@ def _bridge_thread(endpoint: str, rrd: Path, **kw: Any) -> tuple[Any, ...]:
         session.close()
         rec.flush()
         rec.disconnect()  # finish the file (its footer)
-        return result["bridge"]
+        return bridge
 
-    return session, finish
+    return session, finish, bridge
+
+
+def _wait_for(condition: Any, timeout_s: float = 15.0) -> None:
+    """Until ``condition()`` (the bridge has heard something): links come up in their time."""
+    deadline = time.monotonic() + timeout_s
+    while not condition() and time.monotonic() < deadline:
+        time.sleep(0.1)
 
 
 @pytest.mark.usefixtures("builtin_cache")
 def test_the_bridge_records_a_live_press_and_survives_garbage(tmp_path: Path) -> None:
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
     rrd = tmp_path / "live.rrd"
-    session, finish = _bridge_thread(endpoint, rrd)
+    session, finish, _bridge = _bridge_thread(endpoint, rrd)
     try:
         code = main(["demo", "--out", str(tmp_path / "demo"), "--zenoh-listen", endpoint,
                      "--no-terrain-plots"])  # fmt: skip
@@ -122,7 +132,7 @@ def test_the_bridge_records_a_live_press_and_survives_garbage(tmp_path: Path) ->
 def test_a_dropped_link_comes_back_and_catches_up(tmp_path: Path) -> None:
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
     rrd = tmp_path / "reconnect.rrd"
-    _session, finish = _bridge_thread(endpoint, rrd, poll_s=0.1)
+    _session, finish, _bridge = _bridge_thread(endpoint, rrd, poll_s=0.1)
 
     def device_session(message: str) -> Telemetry:
         tel = Telemetry(ZenohSection(listen=(endpoint,)), "dev-1")
@@ -272,15 +282,16 @@ def _wrong_plan(tmp_path: Path) -> Path:
 def test_a_live_demo_with_planted_faults_raises_their_alarms(tmp_path: Path) -> None:
     from horizon_nav.ground.traverse import read_traverse
 
-    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    endpoint, rover = (f"tcp/127.0.0.1:{_free_port()}" for _ in range(2))
     rrd = tmp_path / "faults.rrd"
-    _, finish = _bridge_thread(endpoint, rrd, traverse=read_traverse(_wrong_plan(tmp_path)))
+    # A second device, on its own listener: a battery about to die, then an integrity fault.
+    tel = Telemetry(ZenohSection(listen=(rover,)), "rover-2")
+    _, finish, bridge = _bridge_thread(endpoint, rrd, also=(rover,),
+                                       traverse=read_traverse(_wrong_plan(tmp_path)))  # fmt: skip
     t_fault = 1_800_000_000_000_000_000
     try:
         assert main(["demo", "--out", str(tmp_path / "demo"), "--zenoh-listen", endpoint,
                      "--no-terrain-plots"]) == 0  # fmt: skip
-        # A second device on the same link: a battery about to die, then an integrity fault.
-        tel = Telemetry(ZenohSection(listen=(endpoint,)), "rover-2")
         ok = pb.DeviceHealth(status=pb.DEVICE_STATUS_OK)
         tel.publish(Stream.HEALTH, pb.Health(
             header=convert.make_header("rover-2", 0, t_fault - 10**9), camera=ok, imu=ok,
@@ -289,10 +300,11 @@ def test_a_live_demo_with_planted_faults_raises_their_alarms(tmp_path: Path) -> 
                                         reason="the camera moved"), ok=False)  # fmt: skip
         fault.header.CopyFrom(convert.make_header("rover-2", 1, t_fault))
         tel.publish(Stream.FIX, fault)
-        time.sleep(1.0)
-        tel.close()
+        _wait_for(lambda: {r.limit for r in bridge.supervisor.board.rows()
+                           if r.device == "rover-2"} >= {"battery", "integrity"})  # fmt: skip
     finally:
         finish()
+        tel.close()
     seen = _read(rrd)
     alarms = _texts(seen["/alarms/log"]["TextLog:text"])
     assert any(a.startswith("demo path_deviation ALARM") for a in alarms), alarms

@@ -335,3 +335,22 @@ def test_an_earth_path_against_haversine(tmp_path: Path) -> None:
     assert d.planned_t_s == pytest.approx(t, abs=0.005 * LEG_S)
     planned = _dest(*pts[2], _bearing(*pts[2], *pts[3]), 0.25 * legs[2], r)
     assert d.from_planned_m == pytest.approx(_haversine(lat, lon, *planned, r), rel=0.005)
+
+
+def test_a_route_that_comes_back_along_itself_follows_the_device() -> None:
+    """Out 2 km north and back: at the same place, going out and coming back are told apart
+    by the device's progress along the route, or by the clock when there is none."""
+    pts = [SQUARE[0], SQUARE[1], SQUARE[0]]
+    g = PathGeometry(_waypoints(pts), _origin(LAT0, LON0, MOON), MOON)
+    halfway = 0.5 * (g.enu_m[0] + g.enu_m[1])  # 1 km out, on both legs
+    t = T0.timestamp()
+    out, back = t + 0.5 * LEG_S, t + 1.5 * LEG_S
+    assert g.deviation(halfway, out).leg == 0 and g.deviation(halfway, back).leg == 1
+    assert g.deviation(halfway, back).schedule_s == pytest.approx(0.0, abs=0.01)
+    # Progress: a device seen at the turn-around is on its way back, even running late.
+    late = g.deviation(halfway, back + 900.0, after_along_m=2000.0)
+    assert late.leg == 1 and late.along_track_m == pytest.approx(3000.0, abs=0.01)
+    assert late.schedule_s == pytest.approx(900.0, abs=0.01)
+    # ... and one last seen 500 m out is still going out, however late the clock says it is.
+    slow = g.deviation(halfway, back, after_along_m=500.0)
+    assert slow.leg == 0 and slow.schedule_s == pytest.approx(LEG_S, abs=0.01)

@@ -34,7 +34,7 @@ Type in the terminal to acknowledge: "ack" (every alarm), "ack DEVICE", "ack DEV
 "alarms" prints the table.
 
 Offline (--from-bundles): the same scene from capture bundles on disk (a folder of a whole
-day's captures is read one bundle at a time, with a progress bar) on a 'capture' timeline.
+day's captures is read one bundle at a time, with a progress bar) at the captures' times.
 
 Sinks (any combination): --record FILE.rrd; --serve, the web viewer at the printed URL
 (bound to 127.0.0.1 unless --bind); --spawn, the native viewer (needs a display). Live
@@ -51,9 +51,9 @@ examples:
   horizon-nav ground --connect tcp/127.0.0.1:7447 --record live.rrd --duration-s 60
   # review captures on disk, over the terrain
   horizon-nav ground --from-bundles demo_out/captures --dem DEM.tif --record review.rrd
-  # an EVA: the plan beside the tracks, stricter limits, a new file every 500 MB
+  # an EVA: the plan beside the tracks, stricter limits, a new file every 200 MB
   horizon-nav ground --serve --traverse eva.geojson --limits limits.toml --record eva.rrd \
-      --rotate-mb 500
+      --rotate-mb 200
 
 Limits: the shipped set is device/horizon_nav/ground/limits.toml; a --limits file replaces
 limits by name ([limits.hpl] above = { warn = 50.0, alarm = 150.0 }) or switches one off
@@ -91,10 +91,11 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser], formatt
     p.add_argument("--limits", type=Path, metavar="FILE.toml",
                    help="alarm limits over the shipped ones (see below)")  # fmt: skip
     p.add_argument("--window-min", type=float, default=30.0, metavar="MIN",
-                   help="live: the plots' sliding window (default 30 minutes)")  # fmt: skip
-    p.add_argument("--rotate-mb", type=float, metavar="MB",
-                   help="live --record: start FILE-0001.rrd, -0002, ... whenever the "
-                   "current file passes this size (each one opens on its own)")  # fmt: skip
+                   help="live: the plots' sliding window, minutes")  # fmt: skip
+    p.add_argument("--rotate-mb", type=float, default=100.0, metavar="MB",
+                   help="live --record: start FILE-0001.rrd, -0002, ... whenever the current "
+                   "file passes this size, each one opening on its own (Rerun's file sink "
+                   "holds some memory per chunk until its file closes); 0: one file")  # fmt: skip
     p.add_argument("--connect", default="tcp/127.0.0.1:7447", metavar="ENDPOINT",
                    help="live: the Zenoh endpoint of a device or router")  # fmt: skip
     p.add_argument("--record", type=Path, metavar="FILE.rrd", help="write the recording here")
@@ -248,7 +249,7 @@ def _live(args: argparse.Namespace) -> dict[str, Any]:
         attach(rec, record=args.record, viewers=viewers, blueprint=blueprint)
         bridge = Bridge(rec, terrain_for=_terrain_loader(args.dem), window_s=window_s, **layers)
         rotation = None
-        if args.rotate_mb is not None and args.record is not None:
+        if args.rotate_mb and args.record is not None:
             rotation = Rotation(rec, args.record, args.rotate_mb * 1e6, viewers, blueprint)
         session = zenoh.open(zenoh_config(ZenohSection(listen=(), connect=(args.connect,))))
         stop, timer = _stop_event(args.duration_s)

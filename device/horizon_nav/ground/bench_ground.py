@@ -37,6 +37,7 @@ from horizon_nav.core.ekf.filter import FilterState
 from horizon_nav.core.frames import geodetic_to_body
 from horizon_nav.core.imu.samples import ImuSamples
 from horizon_nav.ground.bridge import Bridge
+from horizon_nav.ground.sinks import Rotation
 from horizon_nav.ground.traverse import Traverse, Waypoint
 from horizon_nav.msgs import convert
 from horizon_nav.msgs.keys import Stream
@@ -262,8 +263,11 @@ def run_eva(
     devices: int = 3,
     press_every_s: float = 120.0,
     progress: bool = True,
+    terrain_for: Any = None,
+    rotate_mb: float | None = None,
 ) -> dict[str, Any]:
-    """The long-EVA benchmark (module doc); the recording is written to ``out``."""
+    """The long-EVA benchmark (module doc); the recording is written to ``out``.
+    ``terrain_for``: as `Bridge`'s (the terrain under the map; None: no DEM)."""
     import rerun as rr
     from tqdm import tqdm
 
@@ -271,7 +275,8 @@ def run_eva(
     rec.save(str(out))
     now = [T0]
     traverse = eva_traverse(devices, hours)
-    bridge = Bridge(rec, traverse=traverse, clock=lambda: now[0])
+    bridge = Bridge(rec, traverse=traverse, clock=lambda: now[0], terrain_for=terrain_for)
+    rotation = None if rotate_mb is None else Rotation(rec, out, rotate_mb * 1e6, [], None)
     eva = _Eva(bridge, traverse, devices)
     rss = [(0.0, _rss_mb())]
     started = time.perf_counter()
@@ -288,14 +293,18 @@ def run_eva(
                 eva.press(dev, t, (step - 400 * k) // int(press_every_s * 10))
         if step % 5 == 0:
             bridge.tick()
-        if step % 600 == 0:
-            # The sink keeps up in real time; fed 50x faster the writer's queue would grow.
+        if step % 2 == 0:
+            # Rerun's batcher cuts its chunks every 200 ms in real time: cut them at the same
+            # device-time rate, so the file has as many chunks as a live session's would.
             rec.flush()
+        if step % 600 == 0 and rotation is not None:
+            rotation.poll(bridge)
         if step % 6000 == 0 and step:
             rss.append(((t - T0) / 3600, _rss_mb()))
     rec.flush()
     rec.disconnect()
     wall = time.perf_counter() - started
+    files = [out] if rotation is None else rotation.files
     rss.append((hours, _rss_mb()))
     return {
         "hours": hours,
@@ -304,7 +313,9 @@ def run_eva(
         "messages": eva.messages,
         "wall_s": wall,
         "wall_s_per_hour": wall / hours,
-        "rrd_mb": out.stat().st_size / 1e6,
+        "rrd_mb": sum(f.stat().st_size for f in files) / 1e6,
+        "files": len(files),
+        "rotate_mb": rotate_mb,
         "rss_mb": rss,
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3,
         "alarms_showing": bridge.supervisor.board.active,
@@ -379,25 +390,36 @@ def run_latency(workdir: Path, *, fixes: int = 40, every_s: float = 0.25) -> dic
     }
 
 
-def ground_section(eva: dict[str, Any], latency: dict[str, Any], command: str) -> str:
+def _eva_rows(eva: dict[str, Any], label: str) -> list[str]:
     rss = eva["rss_mb"]
-    hours = [h for h, _ in rss]
+    mid = rss[len(rss) // 2]
+    return [
+        f"| {label}: bridge memory (RSS) at start / {mid[0]:.0f} h / end of the EVA | "
+        f"{rss[0][1]:.0f} / {mid[1]:.0f} / {rss[-2][1]:.0f} MB | < 500 MB |",
+        f"| {label}: bridge peak RSS (whole run, closing the file included) | "
+        f"{eva['peak_rss_mb']:.0f} MB | < 500 MB |",
+        f"| {label}: recording | {eva['rrd_mb']:.0f} MB in {eva['files']} file(s) "
+        f"({eva['rrd_mb'] / eva['hours']:.0f} MB/h) | report |",
+    ]
+
+
+def ground_section(evas: dict[str, dict[str, Any]], latency: dict[str, Any], command: str) -> str:
+    eva = evas["rotated"]
     lines = [
         "## Ground station: a long EVA, and the latency to the ground",
         "",
-        f"Measured {datetime.now(UTC):%Y-%m-%d} with `{command}` (one process, this machine;",
-        "messages made by the benchmark at the device's rates, fed as fast as the bridge takes",
-        "them; the device's own compute per press is in the Device section).",
+        f"Measured {datetime.now(UTC):%Y-%m-%d} with `{command}` (this machine; the messages are",
+        "made by the benchmark at the device's rates and fed as fast as the bridge takes them,",
+        "with Rerun's chunks cut every 200 ms of device time as its batcher does live; the",
+        "device's own compute per press is in the Device section). Each EVA runs in its own",
+        "process.",
         "",
         "| figure | value | goal |",
         "|---|---|---|",
         f"| EVA | {eva['devices']} devices, {eva['hours']:g} h, a press every "
         f"{eva['press_every_s']:g} s, {eva['messages']:,} messages | 4 h, 3 devices |",
-        f"| bridge memory (RSS) at start / {hours[len(hours) // 2]:.0f} h / end | "
-        f"{rss[0][1]:.0f} / {rss[len(rss) // 2][1]:.0f} / {rss[-1][1]:.0f} MB | < 500 MB |",
-        f"| bridge peak RSS | {eva['peak_rss_mb']:.0f} MB | < 500 MB |",
-        f"| recording (.rrd) | {eva['rrd_mb']:.0f} MB ({eva['rrd_mb'] / eva['hours']:.0f} MB/h) | "
-        "report |",
+        *_eva_rows(eva, f"rotated at {eva['rotate_mb']:g} MB (the default)"),
+        *_eva_rows(evas["one file"], "one file (`--rotate-mb 0`)"),
         f"| bridge time per EVA hour | {eva['wall_s_per_hour']:.0f} s | well under 3,600 s |",
         f"| alarms showing at the end | {eva['alarms_showing']}: "
         f"{'; '.join(eva['alarm_rows']) or 'none'} | the planted ones |",
@@ -405,11 +427,40 @@ def ground_section(eva: dict[str, Any], latency: dict[str, Any], command: str) -
         f"{latency['fixes']} fixes, half of them faults) | median {latency['median_ms']:.1f} ms, "
         f"p95 {latency['p95_ms']:.1f} ms, max {latency['max_ms']:.1f} ms | <= 1 s |",
         "",
-        "The recording holds the images as JPEG (quality 90) and the IMU plots thinned to",
-        "20 Hz; the track keeps its last 5,000 points per device. `horizon-nav ground",
-        "--rotate-mb N` starts a new file whenever one passes N MB, each one standing alone.",
+        "Planted: one press in twenty an integrity fault (cleared by the next fix, so it stays",
+        'as "cleared, unacknowledged" until someone acknowledges it), crew-3\'s battery drained',
+        "to 5 %. The crews walk 20 m off their planned lanes, 3 minutes late (within limits).",
+        "Rerun's file sink keeps some memory per chunk until its file is closed (the footer's",
+        "index), so one file grows the bridge by tens of MB an hour and spikes as it closes;",
+        "rotation bounds it. The recording holds the images as JPEG (quality 90) and the IMU",
+        "plots at 20 Hz; the track keeps its last 5,000 points per device.",
     ]
     return "\n".join(lines)
+
+
+def _eva_in_child(out: Path, hours: float, devices: int, rotate_mb: float | None) -> dict[str, Any]:
+    """One EVA in a fresh process (its RSS is the bridge's own, not the latency run's)."""
+    import subprocess
+
+    res = out.with_suffix(".json")
+    cmd = [
+        sys.executable,
+        "-m",
+        "horizon_nav.ground.bench_ground",
+        "--eva-child",
+        str(out),
+        "--hours",
+        str(hours),
+        "--devices",
+        str(devices),
+        "--json",
+        str(res),
+        "--rotate-mb",
+        str(rotate_mb or 0),
+    ]
+    subprocess.run(cmd, check=True)
+    eva: dict[str, Any] = json.loads(res.read_text())
+    return eva
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -420,27 +471,71 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--hours", type=float, default=4.0)
     ap.add_argument("--devices", type=int, default=3)
+    ap.add_argument(
+        "--rotate-mb",
+        type=float,
+        default=100.0,
+        help="the rotated EVA's file size (as `horizon-nav ground`'s default)",
+    )
     ap.add_argument("--workdir", type=Path, default=Path("bench_out/ground"))
     ap.add_argument("--out", type=Path, help="BENCHMARKS.md to rewrite the section of")
     ap.add_argument("--json", type=Path, help="write the figures here too")
     ap.add_argument("--command", default="make bench-ground")
+    ap.add_argument(
+        "--eva-child",
+        type=Path,
+        metavar="FILE.rrd",
+        help="run one EVA into FILE.rrd (its figures to --json) and stop",
+    )
+    ap.add_argument("--dem", type=Path, help="--eva-child: the DEM under the map")
     a = ap.parse_args(argv)
+    if a.eva_child is not None:
+        return _child(a)
     a.workdir.mkdir(parents=True, exist_ok=True)
     latency = run_latency(a.workdir)
     print(f"latency: median {latency['median_ms']:.1f} ms, max {latency['max_ms']:.1f} ms")
-    eva = run_eva(
-        a.workdir / "eva.rrd", hours=a.hours, devices=a.devices, progress=sys.stderr.isatty()
-    )
-    print(
-        f"EVA: {eva['messages']:,} messages, peak RSS {eva['peak_rss_mb']:.0f} MB, "
-        f"rrd {eva['rrd_mb']:.0f} MB, {eva['wall_s']:.0f} s"
-    )
+    evas = {}
+    for label, rotate, name in (
+        ("rotated", a.rotate_mb, "eva_rotated"),
+        ("one file", None, "eva_one_file"),
+    ):
+        d = a.workdir / name
+        d.mkdir(exist_ok=True)
+        for old in d.glob("*.rrd"):
+            old.unlink()
+        evas[label] = _eva_in_child(d / "eva.rrd", a.hours, a.devices, rotate)
+        e = evas[label]
+        print(
+            f"EVA {label}: {e['messages']:,} messages, peak RSS {e['peak_rss_mb']:.0f} MB, "
+            f"rrd {e['rrd_mb']:.0f} MB in {e['files']} files, {e['wall_s']:.0f} s"
+        )
     if a.json is not None:
-        a.json.write_text(json.dumps({"eva": eva, "latency": latency}, indent=1))
+        a.json.write_text(json.dumps({"eva": evas, "latency": latency}, indent=1))
     if a.out is not None:
         from horizon_nav.batch.bench_batch import replace_section
 
-        a.out.write_text(replace_section(a.out, "ground", ground_section(eva, latency, a.command)))
+        a.out.write_text(replace_section(a.out, "ground", ground_section(evas, latency, a.command)))
+    return 0
+
+
+def _child(a: argparse.Namespace) -> int:
+    from horizon_nav.core.dem.site import load_site_terrain
+
+    def terrain_for(lat: float, lon: float) -> Any:
+        if a.dem is None:
+            return None
+        return load_site_terrain([a.dem], lat_deg=lat, lon_deg=lon, radius_m=25_000.0)
+
+    eva = run_eva(
+        a.eva_child,
+        hours=a.hours,
+        devices=a.devices,
+        terrain_for=terrain_for,
+        rotate_mb=a.rotate_mb if a.rotate_mb else None,
+        progress=sys.stderr.isatty(),
+    )
+    if a.json is not None:
+        a.json.write_text(json.dumps(eva))
     return 0
 
 

@@ -116,8 +116,10 @@ def start_native_viewer(*, files: tuple[Path, ...] = (), timeout_s: float = 30.0
         raise SinkError("no display for the native viewer: use --serve (a browser) or "
                         "--record FILE.rrd (open it later with `rerun FILE.rrd`)")  # fmt: skip
     port = free_port()
+    # A viewer left open through a long EVA keeps at most a quarter of the memory (it drops
+    # the oldest data beyond that).
     cmd = [str(rerun_executable()), "--bind", "127.0.0.1", "--port", str(port),
-           "--expect-data-soon", *map(str, files)]  # fmt: skip
+           "--expect-data-soon", "--memory-limit", "25%", *map(str, files)]  # fmt: skip
     proc = subprocess.Popen(cmd, env=viewer_env(), stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE)  # fmt: skip
     try:

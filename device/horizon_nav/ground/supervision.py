@@ -46,6 +46,7 @@ class Supervisor:
         self._state: dict[str, str] = {}
         self._paths: dict[str, PathGeometry | None] = {}
         self._age_logged: dict[str, float] = {}
+        self._along: dict[str, float] = {}  # device -> along its route at the last fix, m
 
     # -- limits and alarms ---------------------------------------------------------------
 
@@ -175,7 +176,8 @@ class Supervisor:
         geom = self.path(device, origin)
         if geom is None:
             return
-        d = geom.deviation(p_enu, t_s)
+        d = geom.deviation(p_enu, t_s, after_along_m=self._along.get(device))
+        self._along[device] = d.along_track_m
         dev = f"devices/{device}"
         self._emit(f"{dev}/traverse/path_deviation_m", rr.Scalars(d.cross_track_m))
         self._emit(f"{dev}/traverse/schedule_deviation_s", rr.Scalars(d.schedule_s))

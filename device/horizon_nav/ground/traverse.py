@@ -58,6 +58,10 @@ EVERY_DEVICE = "*"
 _TIME_EXAMPLE = '"2027-03-01T10:00:00Z"'
 # A corner lies on both of its legs; its two distances differ by rounding only.
 _TIE_M = 1e-6
+# Legs within this of the nearest are the same place (a route that comes back along itself,
+# or crosses itself): the device's progress, or failing that the clock, picks between them.
+RETRACE_M = 50.0
+BACKTRACK_M = 100.0  # how far back along the route a device may be seen (fix noise)
 
 _Point = tuple[float, float, float, str | None]
 """A waypoint before assembly: (t_s, lat_deg, lon_deg, name or None)."""
@@ -142,9 +146,12 @@ class PathGeometry:
         # A zero-length leg (a wait at a waypoint) projects everything onto its start.
         self._inv_d2 = np.where(d2 > 0, 1.0 / np.where(d2 > 0, d2, 1.0), 0.0)
 
-    def deviation(self, p_enu: ArrayLike, t_s: float) -> Deviation:
+    def deviation(self, p_enu: ArrayLike, t_s: float, *,
+                  after_along_m: float | None = None) -> Deviation:  # fmt: skip
         """How far the device at ``p_enu`` (the origin's ENU; east / north used) at ``t_s``
-        (UNIX s) is off the plan, in place and in time."""
+        (UNIX s) is off the plan, in place and in time. ``after_along_m``: where along the
+        route the device was last seen (`Deviation.along_track_m`), so that on a route that
+        retraces itself the device is placed on the next pass, not an earlier one."""
         p = np.asarray(p_enu, dtype=np.float64).reshape(-1)
         if p.size not in (2, 3) or not np.all(np.isfinite(p)) or not math.isfinite(t_s):
             raise ValueError(f"need a finite ENU position (east, north[, up]) and time, got "
@@ -153,8 +160,7 @@ class PathGeometry:
         u = np.clip(np.einsum("ij,ij->i", rel, self._d) * self._inv_d2, 0.0, 1.0)
         off = rel - u[:, None] * self._d
         dist = np.hypot(off[:, 0], off[:, 1])
-        # Ties go to the earlier leg: a device standing at a waypoint is at its arrival.
-        leg = int(np.flatnonzero(dist <= dist.min() + _TIE_M)[0])
+        leg = self._pick(dist, u, t_s, after_along_m)
         f = float(u[leg])
         planned_t = float(self.t_s[leg] + f * (self.t_s[leg + 1] - self.t_s[leg]))
         planned = self.planned_at(t_s)
@@ -167,6 +173,21 @@ class PathGeometry:
             from_planned_m=float(np.hypot(*(p[:2] - planned[:2]))),
             leg=leg,
         )
+
+    def _pick(self, dist: F64, u: F64, t_s: float, after_along_m: float | None) -> int:
+        """The leg the device is on. Ties go to the earlier leg (a device standing at a
+        waypoint is at its arrival); legs retracing the nearest one are told apart by the
+        device's progress along the route, else by the plan's time nearest ``t_s``."""
+        near = np.flatnonzero(dist <= dist.min() + RETRACE_M)
+        along = self.along_m[near] + u[near] * self.leg_m[near]
+        planned = self.t_s[near] + u[near] * (self.t_s[near + 1] - self.t_s[near])
+        if near.size == 1 or np.ptp(along) <= 2 * RETRACE_M:  # one place on the route
+            return int(np.flatnonzero(dist <= dist.min() + _TIE_M)[0])
+        if after_along_m is not None:
+            ahead = along >= after_along_m - BACKTRACK_M
+            if ahead.any():  # the first pass at or after the last place seen
+                return int(near[ahead][np.argmin(along[ahead])])
+        return int(near[np.argmin(np.abs(planned - t_s))])
 
     def planned_at(self, t_s: float) -> F64:
         """(3,) ENU where the plan puts the device at ``t_s``; held at the ends."""
