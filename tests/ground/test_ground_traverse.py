@@ -354,3 +354,18 @@ def test_a_route_that_comes_back_along_itself_follows_the_device() -> None:
     # ... and one last seen 500 m out is still going out, however late the clock says it is.
     slow = g.deviation(halfway, back, after_along_m=500.0)
     assert slow.leg == 0 and slow.schedule_s == pytest.approx(LEG_S, abs=0.01)
+
+
+def test_a_device_walking_an_out_and_back_route_stays_on_schedule() -> None:
+    """Fixes every 100 m out and back, 3 minutes late: never put on the wrong pass."""
+    pts = [SQUARE[0], SQUARE[1], SQUARE[0]]
+    g = PathGeometry(_waypoints(pts), _origin(LAT0, LON0, MOON), MOON)
+    t0, along = T0.timestamp(), None
+    for k in range(41):
+        s = 100.0 * k  # along the route, m
+        leg, f = (0, s / 2000.0) if s <= 2000.0 else (1, (s - 2000.0) / 2000.0)
+        p = g.enu_m[leg] + f * (g.enu_m[leg + 1] - g.enu_m[leg]) + np.array([3.0, 0.0, 0.0])
+        d = g.deviation(p, t0 + s / 2.0 + 180.0, after_along_m=along)
+        along = d.along_track_m
+        assert d.along_track_m == pytest.approx(s, abs=0.5), k
+        assert d.schedule_s == pytest.approx(180.0, abs=1.0), k

@@ -92,7 +92,7 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser], formatt
                    help="alarm limits over the shipped ones (see below)")  # fmt: skip
     p.add_argument("--window-min", type=float, default=30.0, metavar="MIN",
                    help="live: the plots' sliding window, minutes")  # fmt: skip
-    p.add_argument("--rotate-mb", type=float, default=100.0, metavar="MB",
+    p.add_argument("--rotate-mb", type=float, default=50.0, metavar="MB",
                    help="live --record: start FILE-0001.rrd, -0002, ... whenever the current "
                    "file passes this size, each one opening on its own (Rerun's file sink "
                    "holds some memory per chunk until its file closes); 0: one file")  # fmt: skip

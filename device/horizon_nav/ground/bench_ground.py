@@ -430,10 +430,11 @@ def ground_section(evas: dict[str, dict[str, Any]], latency: dict[str, Any], com
         "Planted: one press in twenty an integrity fault (cleared by the next fix, so it stays",
         'as "cleared, unacknowledged" until someone acknowledges it), crew-3\'s battery drained',
         "to 5 %. The crews walk 20 m off their planned lanes, 3 minutes late (within limits).",
-        "Rerun's file sink keeps some memory per chunk until its file is closed (the footer's",
-        "index), so one file grows the bridge by tens of MB an hour and spikes as it closes;",
-        "rotation bounds it. The recording holds the images as JPEG (quality 90) and the IMU",
-        "plots at 20 Hz; the track keeps its last 5,000 points per device.",
+        "Rerun's file sink keeps memory per chunk until its file is closed (about 10 kB a",
+        "chunk here), so one file grows the bridge by about 50 MB an hour and spikes as it",
+        "closes; rotation bounds it, and the bridge cuts chunks: health figures are logged",
+        "when they move (or once a minute), IMU plot samples in 2 s columns. Images are JPEG",
+        "(quality 90), the IMU plots at 20 Hz, the track its last 5,000 points per device.",
     ]
     return "\n".join(lines)
 
@@ -474,7 +475,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--rotate-mb",
         type=float,
-        default=100.0,
+        default=50.0,
         help="the rotated EVA's file size (as `horizon-nav ground`'s default)",
     )
     ap.add_argument("--workdir", type=Path, default=Path("bench_out/ground"))
@@ -522,15 +523,13 @@ def _child(a: argparse.Namespace) -> int:
     from horizon_nav.core.dem.site import load_site_terrain
 
     def terrain_for(lat: float, lon: float) -> Any:
-        if a.dem is None:
-            return None
         return load_site_terrain([a.dem], lat_deg=lat, lon_deg=lon, radius_m=25_000.0)
 
     eva = run_eva(
         a.eva_child,
         hours=a.hours,
         devices=a.devices,
-        terrain_for=terrain_for,
+        terrain_for=None if a.dem is None else terrain_for,
         rotate_mb=a.rotate_mb if a.rotate_mb else None,
         progress=sys.stderr.isatty(),
     )

@@ -35,26 +35,33 @@ PLOTS: tuple[tuple[str, tuple[float, float] | None, tuple[str, ...]], ...] = (
 
 def _plots(devices: Sequence[str], timeline: str, window_s: float | None) -> Any:
     import rerun.blueprint as rrb
+    import rerun.encodings as enc
 
-    ranges = None
+    ranges = axis_x = None
     if window_s is not None:
-        ranges = rrb.VisibleTimeRange(
-            timeline, start=rrb.TimeRangeBoundary.cursor_relative(seconds=-window_s),
-            end=rrb.TimeRangeBoundary.cursor_relative())  # fmt: skip
+        start = rrb.TimeRangeBoundary.cursor_relative(seconds=-window_s)
+        end = rrb.TimeRangeBoundary.cursor_relative()
+        ranges = rrb.VisibleTimeRange(timeline, start=start, end=end)
+        # The x axis spans the whole window, not only the span of the data in it.
+        axis_x = rrb.TimeAxis(view_range=enc.TimeRange(start=start, end=end))
     views = []
     for name, y_range, series in PLOTS:
         contents = [f"/devices/{d}/{s}" for d in devices for s in series] or ["/devices/**"]
         axis = None if y_range is None else rrb.ScalarAxis(range=y_range)
-        views.append(rrb.TimeSeriesView(origin="/devices", contents=contents, name=name,
-                                        axis_y=axis, time_ranges=ranges))  # fmt: skip
+        views.append(rrb.TimeSeriesView(
+            origin="/devices", contents=contents, name=name, axis_x=axis_x, axis_y=axis,
+            time_ranges=ranges))  # fmt: skip
     return rrb.Tabs(*views, name="plots")
 
 
-def _left(devices: Sequence[str]) -> Any:
+def _left(devices: Sequence[str], map_half_width_m: float) -> Any:
     import rerun.blueprint as rrb
 
+    # Opens on the first few km round the origin (an EVA's span), the hillshade goes further.
+    h = map_half_width_m
+    bounds = rrb.VisualBounds2D(x_range=(-h, h), y_range=(-h, h))
     tabs: list[Any] = [
-        rrb.Spatial2DView(origin="/map", name="map (east, north, m)"),
+        rrb.Spatial2DView(origin="/map", name="map (east, north, m)", visual_bounds=bounds),
         rrb.Spatial3DView(origin="/", name="3-D site",
                           contents=["+ /**", "- /star_images/**", "- /map/**"]),
     ]  # fmt: skip
@@ -68,8 +75,10 @@ def _left(devices: Sequence[str]) -> Any:
 
 
 def ground_blueprint(devices: Sequence[str] = (), *, timeline: str = "device_time",
-                     window_s: float | None = 1800.0) -> Any:  # fmt: skip
-    """The layout (module doc); ``window_s`` None: the plots show all time (a review)."""
+                     window_s: float | None = 1800.0,
+                     map_half_width_m: float = 3000.0) -> Any:  # fmt: skip
+    """The layout (module doc); ``window_s`` None: the plots show all time (a review);
+    ``map_half_width_m``: how much of the map the view opens on."""
     import rerun.blueprint as rrb
 
     alarms = rrb.Horizontal(
@@ -85,7 +94,7 @@ def ground_blueprint(devices: Sequence[str] = (), *, timeline: str = "device_tim
     right = rrb.Vertical(alarms, _plots(devices, timeline, window_s), logs,
                          row_shares=[2, 3, 2])  # fmt: skip
     return rrb.Blueprint(
-        rrb.Horizontal(_left(devices), right, column_shares=[3, 2]),
+        rrb.Horizontal(_left(devices, map_half_width_m), right, column_shares=[3, 2]),
         # Follow the newest data (live, the bridge's own events are on "bridge_time").
         rrb.TimePanel(timeline=timeline, play_state="following"),
         collapse_panels=True,

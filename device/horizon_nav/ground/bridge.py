@@ -109,6 +109,7 @@ class Bridge:
         self._lock = threading.Lock()
         self._track: dict[str, list[Any]] = {}
         self._imu_buf: dict[str, list[tuple[Any, Any, float]]] = {}  # (t, gyro, ground clock)
+        self._slow: dict[str, tuple[float, float]] = {}  # entity -> (last value, its time)
         self._t = 0.0  # the message being drawn: its header time, s
         self._wall = 0.0  # and the ground's clock when it arrived
         self.devices: list[str] = []
@@ -215,6 +216,15 @@ class Bridge:
 
         if math.isfinite(value):
             self._rr(entity, rr.Scalars(value))
+
+    def _slow_scalar(self, entity: str, value: float, deadband: float) -> None:
+        """A slowly changing health figure: logged when it moved by ``deadband`` or a minute
+        has passed (the plot stays continuous). A row per health message would make most of a
+        long session's chunks, and the file sink keeps memory per chunk."""
+        last = self._slow.get(entity)
+        if last is None or abs(value - last[0]) >= deadband or self._t - last[1] >= 60.0:
+            self._slow[entity] = (value, self._t)
+            self._scalar(entity, value)
 
     def _enu(self, p_body: Any) -> Any:
         if self.origin is None:
@@ -425,17 +435,19 @@ class Bridge:
 
         device = dev.removeprefix("devices/")
         disk_gb = msg.disk_free_bytes / 1e9
-        self._scalar(f"{dev}/health/disk_free_gb", disk_gb)
-        self._scalar(f"{dev}/health/malformed_received", float(msg.counters.malformed_received))
-        self._scalar(f"{dev}/health/imu_errors", float(msg.imu.errors))
+        self._slow_scalar(f"{dev}/health/disk_free_gb", disk_gb, 0.01)
+        self._slow_scalar(f"{dev}/health/malformed_received",
+                          float(msg.counters.malformed_received), 0.5)  # fmt: skip
+        self._slow_scalar(f"{dev}/health/imu_errors", float(msg.imu.errors), 0.5)
         q = self.supervisor.quantity
         if msg.disk_total_bytes:
             q(device, "disk_free_gb", disk_gb, self._t)
         if msg.HasField("battery") and msg.battery.HasField("charge_fraction"):
-            self._scalar(f"{dev}/health/battery_percent", 100.0 * msg.battery.charge_fraction)
+            self._slow_scalar(f"{dev}/health/battery_percent",
+                              100.0 * msg.battery.charge_fraction, 0.5)  # fmt: skip
             q(device, "battery_fraction", msg.battery.charge_fraction, self._t)
         if msg.HasField("cpu_temperature_c"):
-            self._scalar(f"{dev}/health/cpu_temperature_c", msg.cpu_temperature_c)
+            self._slow_scalar(f"{dev}/health/cpu_temperature_c", msg.cpu_temperature_c, 0.5)
             q(device, "cpu_temperature_c", msg.cpu_temperature_c, self._t)
         for name in ("camera", "imu", "link"):
             q(device, f"{name}_status", _status(getattr(msg, name)), self._t)

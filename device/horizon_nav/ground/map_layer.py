@@ -49,9 +49,11 @@ def to_map(p_enu: ArrayLike) -> F64:
 
 
 def hillshade(height_m: F64, cell_m: float, *, azimuth_deg: float = 315.0,
-              altitude_deg: float = 45.0) -> NDArray[np.uint8]:  # fmt: skip
-    """RGB hillshade of a north-up grid (row 0 north), lit from ``azimuth_deg``; holes grey."""
-    z = np.where(np.isfinite(height_m), height_m, np.nanmean(height_m))
+              altitude_deg: float = 45.0,
+              exaggeration: float = 3.0) -> NDArray[np.uint8]:  # fmt: skip
+    """RGB hillshade of a north-up grid (row 0 north), lit from ``azimuth_deg``, slopes
+    exaggerated (mare plains are gentle); holes grey."""
+    z = exaggeration * np.where(np.isfinite(height_m), height_m, np.nanmean(height_m))
     dz_dn, dz_de = np.gradient(z, cell_m)
     dz_dn = -dz_dn  # rows run southward
     az, alt = math.radians(azimuth_deg), math.radians(altitude_deg)

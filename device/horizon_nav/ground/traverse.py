@@ -61,7 +61,7 @@ _TIE_M = 1e-6
 # Legs within this of the nearest are the same place (a route that comes back along itself,
 # or crosses itself): the device's progress, or failing that the clock, picks between them.
 RETRACE_M = 50.0
-BACKTRACK_M = 100.0  # how far back along the route a device may be seen (fix noise)
+BACKWARD_COST = 3.0  # a move back along the route counts this many times a move forward
 
 _Point = tuple[float, float, float, str | None]
 """A waypoint before assembly: (t_s, lat_deg, lon_deg, name or None)."""
@@ -184,9 +184,11 @@ class PathGeometry:
         if near.size == 1 or np.ptp(along) <= 2 * RETRACE_M:  # one place on the route
             return int(np.flatnonzero(dist <= dist.min() + _TIE_M)[0])
         if after_along_m is not None:
-            ahead = along >= after_along_m - BACKTRACK_M
-            if ahead.any():  # the first pass at or after the last place seen
-                return int(near[ahead][np.argmin(along[ahead])])
+            # The pass nearest the last place seen, a crew walking its route forward: fix
+            # noise moves it metres back and forth, the next pass is kilometres on.
+            step = along - after_along_m
+            cost = np.where(step >= 0.0, step, -BACKWARD_COST * step)
+            return int(near[np.argmin(cost)])
         return int(near[np.argmin(np.abs(planned - t_s))])
 
     def planned_at(self, t_s: float) -> F64:
