@@ -5,7 +5,7 @@ UV ?= $(shell command -v uv 2>/dev/null || echo $(HOME)/.local/bin/uv)
 RUN := $(UV) run --frozen
 export HORIZON_NAV_DATA ?= $(abspath ../shared/data)
 
-.PHONY: bench-ground bench-cold-start soak bench-plan bench-integrity help setup tools kicad gui-tools gui-test gui-check-aarch64 board-check board firmware-check demo test lint typecheck pytest bench bench-batch bench-filter bench-images proto clean
+.PHONY: ground-screenshot bench-ground bench-cold-start soak bench-plan bench-integrity help setup tools kicad gui-tools gui-test gui-check-aarch64 board-check board firmware-check demo test lint typecheck pytest bench bench-batch bench-filter bench-images proto clean
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
@@ -155,6 +155,13 @@ soak: setup ## 1000 presses in one device process (replayed hardware): leaks, lo
 
 bench-device: setup ## presses on the sim device: per-stage compute, idle CPU/memory -> BENCHMARKS.md
 	$(RUN) horizon-nav bench --device --out BENCHMARKS.md
+
+# The README's picture of the ground station: a 90-minute EVA over GLD100 in the native viewer,
+# under Xvfb (Debian's xvfb; the screen is larger than the window so the pointer is off it).
+ground-screenshot: setup ## docs/ground_station.png: the ground station's viewer on a simulated EVA (needs xvfb)
+	xvfb-run -a -s "-screen 0 3840x2400x24" $(RUN) python -m horizon_nav.ground.bench_ground \
+	  --eva-child $(B)/ground/screenshot.rrd --hours 1.5 --plan-hours 4 --rotate-mb 0 --dem $(GLD100) \
+	  --screenshot docs/ground_station.png
 
 bench-ground: setup ## ground station: a 4-hour 3-device EVA (memory, .rrd size), loopback latency (about 5 min) -> BENCHMARKS.md
 	$(RUN) python -m horizon_nav.ground.bench_ground --out BENCHMARKS.md --workdir $(B)/ground

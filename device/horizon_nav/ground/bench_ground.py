@@ -265,6 +265,7 @@ def run_eva(
     progress: bool = True,
     terrain_for: Any = None,
     rotate_mb: float | None = None,
+    plan_hours: float | None = None,
 ) -> dict[str, Any]:
     """The long-EVA benchmark (module doc); the recording is written to ``out``.
     ``terrain_for``: as `Bridge`'s (the terrain under the map; None: no DEM)."""
@@ -274,7 +275,7 @@ def run_eva(
     rec = rr.RecordingStream("horizon-nav-ground-eva")
     rec.save(str(out))
     now = [T0]
-    traverse = eva_traverse(devices, hours)
+    traverse = eva_traverse(devices, plan_hours or hours)
     bridge = Bridge(rec, traverse=traverse, clock=lambda: now[0], terrain_for=terrain_for)
     rotation = None if rotate_mb is None else Rotation(rec, out, rotate_mb * 1e6, [], None)
     eva = _Eva(bridge, traverse, devices)
@@ -489,6 +490,17 @@ def main(argv: list[str] | None = None) -> int:
         help="run one EVA into FILE.rrd (its figures to --json) and stop",
     )
     ap.add_argument("--dem", type=Path, help="--eva-child: the DEM under the map")
+    ap.add_argument(
+        "--plan-hours",
+        type=float,
+        help="--eva-child: the planned traverse's length (default: --hours)",
+    )
+    ap.add_argument(
+        "--screenshot",
+        type=Path,
+        metavar="PNG",
+        help="--eva-child: then the native viewer's picture of it (needs a display)",
+    )
     a = ap.parse_args(argv)
     if a.eva_child is not None:
         return _child(a)
@@ -532,9 +544,14 @@ def _child(a: argparse.Namespace) -> int:
         terrain_for=None if a.dem is None else terrain_for,
         rotate_mb=a.rotate_mb if a.rotate_mb else None,
         progress=sys.stderr.isatty(),
+        plan_hours=a.plan_hours,
     )
     if a.json is not None:
         a.json.write_text(json.dumps(eva))
+    if a.screenshot is not None:
+        from horizon_nav.ground.sinks import screenshot
+
+        screenshot(a.eva_child, a.screenshot)
     return 0
 
 

@@ -44,6 +44,7 @@ from horizon_nav.ground.alarms import Limit
 from horizon_nav.ground.integrity_layer import STATUS_COLOURS, hypotheses_enu, log_integrity
 from horizon_nav.ground.map_layer import (
     camera_azimuth_deg,
+    device_colour,
     log_fix_on_map,
     log_map_terrain,
     log_track_on_map,
@@ -217,6 +218,9 @@ class Bridge:
         if math.isfinite(value):
             self._rr(entity, rr.Scalars(value))
 
+    def _colour(self, device: str) -> list[int]:
+        return device_colour(self.devices.index(device) if device in self.devices else 0)
+
     def _slow_scalar(self, entity: str, value: float, deadband: float) -> None:
         """A slowly changing health figure: logged when it moved by ``deadband`` or a minute
         has passed (the plot stays continuous). A row per health message would make most of a
@@ -295,9 +299,9 @@ class Bridge:
         self._truth(dev, msg)
         heading = self._camera(dev, msg, p)
         hpl = None if g is None else g.get("hpl_m")
-        log_fix_on_map(self._rr, dev, p, cov_enu=cov, label=f"{device}: {msg.bundle_id}",
-                       hpl_m=hpl, hpl_colour=STATUS_COLOURS.get(str(g and g["status"])),
-                       heading_deg=heading)  # fmt: skip
+        log_fix_on_map(self._rr, dev, p, cov_enu=cov, label=device, hpl_m=hpl,
+                       hpl_colour=STATUS_COLOURS.get(str(g and g["status"])),
+                       heading_deg=heading, colour=self._colour(device))  # fmt: skip
         sigma = "" if cov is None else f", sigma {math.sqrt(max(np.trace(cov[:2, :2]), 0.0)):.1f} m"
         self.supervisor.fix(device, ok=True, request_id=msg.request_id, bundle_id=msg.bundle_id,
                             t_s=self._t, wall_s=self._wall, summary=f"fix{sigma}")  # fmt: skip
@@ -366,7 +370,7 @@ class Bridge:
         pts.append(p)
         del pts[:-TRACK_POINTS_KEPT]
         self._rr(f"{dev}/track", rr.LineStrips3D([np.asarray(pts)], colors=[[255, 255, 255]]))
-        log_track_on_map(self._rr, dev, pts)
+        log_track_on_map(self._rr, dev, pts, colour=self._colour(dev.removeprefix("devices/")))
         self._scalar(f"{dev}/ekf_sigma_m", math.sqrt(max(float(np.trace(state.P[:2, :2])), 0.0)))
 
     def _image(self, dev: str, msg: pb.Image) -> None:

@@ -37,6 +37,17 @@ Emit = Callable[[str, Any], None]
 
 FIX_GREEN, TRUTH_RED, TRACK_WHITE = [40, 200, 80], [230, 60, 60], [255, 255, 255]
 HEADING_BLUE = [0, 190, 255]
+# One colour per device (track, fix, ellipses), in the order the ground first hears them.
+DEVICE_COLOURS = ([255, 170, 40], [80, 200, 255], [230, 110, 255], [120, 240, 120],
+                  [255, 110, 110], [250, 250, 120])  # fmt: skip
+# Negative radii are screen points: a line stays visible however far the map is zoomed out.
+LINE_PX, POINT_PX = [-1.5], [-5.0]
+
+
+def device_colour(index: int) -> list[int]:
+    return list(DEVICE_COLOURS[index % len(DEVICE_COLOURS)])
+
+
 # Draw order: the hillshade below the layers, the fix above its ellipses.
 ORDER_TERRAIN, ORDER_LAYER, ORDER_DEVICE, ORDER_FIX = -10.0, 0.0, 5.0, 10.0
 
@@ -60,7 +71,7 @@ def hillshade(height_m: F64, cell_m: float, *, azimuth_deg: float = 315.0,
     light = np.array([math.sin(az) * math.cos(alt), math.cos(az) * math.cos(alt), math.sin(alt)])
     norm = np.sqrt(1.0 + dz_de**2 + dz_dn**2)
     shade = np.clip((-dz_de * light[0] - dz_dn * light[1] + light[2]) / norm, 0.0, 1.0)
-    grey = (40 + 200 * shade).astype(np.uint8)
+    grey = (30 + 160 * shade).astype(np.uint8)  # mid-grey: light tracks and labels stand out
     rgb = np.stack([grey, grey, (grey * 0.95).astype(np.uint8)], axis=-1)
     rgb[~np.isfinite(height_m)] = 90
     return rgb
@@ -105,7 +116,7 @@ def log_scale_bar(rec: Any, radius_m: float) -> None:
     length *= 5 if 5 * length <= 0.4 * radius_m else 2 if 2 * length <= 0.4 * radius_m else 1
     x0, y0 = -0.9 * radius_m, 0.9 * radius_m
     label = f"{length / 1000:g} km" if length >= 1000 else f"{length:g} m"
-    rr.log("map/scale", rr.LineStrips2D([[[x0, y0], [x0 + length, y0]]], radii=[radius_m / 400],
+    rr.log("map/scale", rr.LineStrips2D([[[x0, y0], [x0 + length, y0]]], radii=[-2.0],
                                         colors=[[255, 255, 255]], labels=[label],
                                         draw_order=ORDER_FIX), static=True,
            recording=rec)  # fmt: skip
@@ -131,19 +142,19 @@ def camera_azimuth_deg(R_cam_from_body: ArrayLike, origin: Origin) -> float:
 
 def log_fix_on_map(emit: Emit, dev: str, p_enu: ArrayLike, *, cov_enu: ArrayLike | None,
                    label: str, hpl_m: float | None = None, hpl_colour: Any = None,
-                   heading_deg: float | None = None) -> None:  # fmt: skip
+                   heading_deg: float | None = None, colour: Any = None) -> None:  # fmt: skip
     """A fix: its point and label, 1- and 2-sigma ellipses, HPL circle and heading arrow.
     A part without data is cleared, so nothing of an older fix stays standing."""
     import rerun as rr
 
     base = f"map/devices/{dev.removeprefix('devices/')}"
+    c = colour or FIX_GREEN
     p = np.asarray(p_enu, dtype=np.float64)
-    emit(f"{base}/fix", rr.Points2D(to_map(p[None]), radii=[4.0], colors=[FIX_GREEN],
-                                    labels=[label], draw_order=ORDER_FIX))  # fmt: skip
+    emit(f"{base}/fix", rr.Points2D(to_map(p[None]), radii=POINT_PX, colors=[c], labels=[label],
+                                    draw_order=ORDER_FIX))  # fmt: skip
     if cov_enu is not None:
         rings = [to_map(ellipse(p, cov_enu, k)) for k in (1.0, 2.0)]
-        emit(f"{base}/sigma", rr.LineStrips2D(rings, colors=[FIX_GREEN, [40, 140, 60]],
-                                              labels=["1 sigma", "2 sigma"],
+        emit(f"{base}/sigma", rr.LineStrips2D(rings, colors=[c, c], radii=LINE_PX,
                                               draw_order=ORDER_DEVICE))  # fmt: skip
     else:
         emit(f"{base}/sigma", rr.Clear(recursive=False))
@@ -152,16 +163,15 @@ def log_fix_on_map(emit: Emit, dev: str, p_enu: ArrayLike, *, cov_enu: ArrayLike
         ring = p[:2] + hpl_m * np.stack([np.sin(t), np.cos(t)], axis=1)
         ring[-1] = ring[0]
         emit(f"{base}/hpl", rr.LineStrips2D([to_map(ring)], colors=[hpl_colour or FIX_GREEN],
-                                            labels=[f"HPL {hpl_m:.0f} m"],
-                                            draw_order=ORDER_DEVICE))  # fmt: skip
+                                            radii=LINE_PX, draw_order=ORDER_DEVICE))  # fmt: skip
     else:
         emit(f"{base}/hpl", rr.Clear(recursive=False))
     if heading_deg is not None:
         a = math.radians(heading_deg)
-        length = max(50.0, 3.0 * (hpl_m or 0.0))
+        length = max(150.0, 3.0 * (hpl_m or 0.0))
         vec = [[length * math.sin(a), -length * math.cos(a)]]  # map y is south
         arrow = rr.Arrows2D(origins=to_map(p[None]), vectors=vec, colors=[HEADING_BLUE],
-                            draw_order=ORDER_DEVICE)  # fmt: skip
+                            radii=LINE_PX, draw_order=ORDER_DEVICE)  # fmt: skip
         emit(f"{base}/heading", arrow)
 
 
@@ -173,12 +183,13 @@ def log_fix_label(emit: Emit, dev: str, label: str) -> None:
     emit(f"{base}/fix", rr.Points2D.from_fields(labels=[label]))
 
 
-def log_track_on_map(emit: Emit, dev: str, track_enu: ArrayLike) -> None:
+def log_track_on_map(emit: Emit, dev: str, track_enu: ArrayLike, colour: Any = None) -> None:
     import rerun as rr
 
     pts = to_map(np.asarray(track_enu, dtype=np.float64).reshape(-1, 3))
     emit(f"map/devices/{dev.removeprefix('devices/')}/track",
-         rr.LineStrips2D([pts], colors=[TRACK_WHITE], draw_order=ORDER_DEVICE))  # fmt: skip
+         rr.LineStrips2D([pts], colors=[colour or TRACK_WHITE], radii=LINE_PX,
+                         draw_order=ORDER_DEVICE))  # fmt: skip
 
 
 def log_truth_on_map(emit: Emit, dev: str, p_enu: ArrayLike) -> None:
@@ -186,7 +197,7 @@ def log_truth_on_map(emit: Emit, dev: str, p_enu: ArrayLike) -> None:
 
     p = np.asarray(p_enu, dtype=np.float64)[None]
     emit(f"map/devices/{dev.removeprefix('devices/')}/truth",
-         rr.Points2D(to_map(p), radii=[3.0], colors=[TRUTH_RED], labels=["truth"],
+         rr.Points2D(to_map(p), radii=POINT_PX, colors=[TRUTH_RED], labels=["truth"],
                      draw_order=ORDER_FIX))  # fmt: skip
 
 

@@ -1,7 +1,8 @@
 """The planner's map (`horizon-nav plan --json`) as a layer of the ground station's scene:
 one point per site, coloured by the best predicted horizontal sigma (green: good, red:
-poor, on a log scale from 1 to 100 m), with an arrow along the best heading. Static: it is
-the map the teams plan the traverse on."""
+poor, on a log scale from 1 to 100 m), with an arrow along the best heading, in the 3-D
+scene (``plan/``) and on the map (``map/plan/``). Static: it is the map the teams plan the
+traverse on."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from horizon_nav.core.bodies import Body
 from horizon_nav.core.dem.terrain import Terrain
 from horizon_nav.core.frames import geodetic_to_body
 from horizon_nav.core.raytrace import terrain_heights
+from horizon_nav.ground.map_layer import ORDER_LAYER, to_map
 from horizon_nav.ground.scene import Origin
 
 
@@ -63,6 +65,9 @@ def log_plan(rec: Any, sites: list[dict[str, Any]], origin: Origin, body: Body,
               for s, sg, a in zip(sites, sigma, az, strict=True)]  # fmt: skip
     rr.log("plan/sites", rr.Points3D(p, colors=sigma_colors(sigma), radii=[25.0],
                                      labels=labels), static=True, recording=rec)  # fmt: skip
+    rr.log("map/plan/sites", rr.Points2D(to_map(p), colors=sigma_colors(sigma), radii=[-4.0],
+                                         labels=labels, draw_order=ORDER_LAYER), static=True,
+           recording=rec)  # fmt: skip
     ok = np.isfinite(az)
     if ok.any():
         a = np.radians(az[ok])
@@ -70,6 +75,9 @@ def log_plan(rec: Any, sites: list[dict[str, Any]], origin: Origin, body: Body,
         rr.log("plan/best_heading", rr.Arrows3D(origins=p[ok], vectors=vec,
                                                 colors=sigma_colors(sigma[ok])),
                static=True, recording=rec)  # fmt: skip
+        rr.log("map/plan/best_heading", rr.Arrows2D(
+            origins=to_map(p[ok]), vectors=to_map(vec), colors=sigma_colors(sigma[ok]),
+            radii=[-1.5], draw_order=ORDER_LAYER), static=True, recording=rec)  # fmt: skip
     return int(lat.size)
 
 

@@ -178,3 +178,19 @@ class Rotation:
             nxt = self.rotate()
             bridge.restate()
             bridge.note(f"recording continues in {nxt} ({self.max_bytes / 1e6:g} MB per file)")
+
+
+def screenshot(recording: Path, png: Path, *, window: str = "1600x1000",
+               timeout_s: float = 300.0) -> None:  # fmt: skip
+    """A PNG of the native viewer showing ``recording`` (Rerun's own ``--screenshot-to``;
+    needs a display: under Xvfb, software Vulkan does it)."""
+    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise SinkError("a screenshot needs a display: run under xvfb-run (Debian's xvfb)")
+    png.parent.mkdir(parents=True, exist_ok=True)
+    cmd = [str(rerun_executable()), "--window-size", window, "--screenshot-to", str(png),
+           str(recording)]  # fmt: skip
+    done = subprocess.run(cmd, env={**viewer_env(), "XDG_RUNTIME_DIR": str(png.parent)},
+                          capture_output=True, timeout=timeout_s, check=False)  # fmt: skip
+    if done.returncode != 0 or not png.exists():
+        err = done.stderr.decode(errors="replace")[-600:].strip()
+        raise SinkError(f"the viewer took no screenshot (exit {done.returncode}): {err}")

@@ -162,12 +162,12 @@ class Supervisor:
         import rerun as rr
 
         pts = to_map(geom.enu_m)
-        labels = [f"{n} {datetime.fromtimestamp(t, UTC):%H:%M}".strip()
+        labels = [f"{n} {datetime.fromtimestamp(t, UTC):%H:%M}"
                   for n, t in zip(names, times, strict=True)]  # fmt: skip
-        path = rr.LineStrips2D([pts], colors=[PLAN_GREY], labels=[f"plan: {key}"])
+        path = rr.LineStrips2D([pts], colors=[PLAN_GREY], radii=[-1.0], labels=[f"plan: {key}"])
         self._emit(f"map/traverse/{key}/path", path)
         self._emit(f"map/traverse/{key}/waypoints",
-                   rr.Points2D(pts, radii=[3.0], colors=[PLAN_GREY], labels=labels))  # fmt: skip
+                   rr.Points2D(pts, radii=[-3.0], colors=[PLAN_GREY], labels=labels))  # fmt: skip
 
     def deviation(self, device: str, origin: Origin, p_enu: Any, t_s: float) -> None:
         """A fix against the plan: plots, the map's planned point, the two limits."""
@@ -183,8 +183,7 @@ class Supervisor:
         self._emit(f"{dev}/traverse/schedule_deviation_s", rr.Scalars(d.schedule_s))
         planned = to_map(np.asarray(d.planned_enu_m)[None])
         self._emit(f"map/devices/{device}/planned",
-                   rr.Points2D(planned, radii=[3.0], colors=[PLANNED_CYAN],
-                               labels=[f"{device}: planned now"]))  # fmt: skip
+                   rr.Points2D(planned, radii=[-4.0], colors=[PLANNED_CYAN]))  # fmt: skip
         self.quantity(device, "path_deviation_m", d.cross_track_m, t_s)
         self.quantity(device, "schedule_deviation_abs_s", abs(d.schedule_s), t_s)
 
@@ -210,4 +209,4 @@ class Supervisor:
         if wall_now - self._age_logged.get(device, -math.inf) >= self._age_every_s:
             self._age_logged[device] = wall_now
             self._emit(f"devices/{device}/fix_age_s", rr.Scalars(age))
-            log_fix_label(self._emit, device, f"{device}: {fix[1]}, {age_text(age)}")
+            log_fix_label(self._emit, device, f"{device} {age_text(age)}")
