@@ -238,3 +238,21 @@ def test_shipped_limits_name_every_quantity_the_bridge_feeds() -> None:
            "imu_status", "camera_status", "link_status", "integrity_status", "link_age_s",
            "path_deviation_m", "schedule_deviation_abs_s", "capture_state"}  # fmt: skip
     assert {lim.quantity for lim in load_limits()} == fed
+
+
+def test_a_command_on_the_wire_names_its_target_and_its_sender() -> None:
+    """Commands carry the sender in their header (a GUI, the ground), the target in the key:
+    the bridge takes them as they are, where a device stream must name its own device."""
+    from horizon_nav.ground.bridge import _decode
+    from horizon_nav.msgs.encoding import encode
+    from horizon_nav.msgs.errors import MalformedMessage
+
+    locate = pb.Locate(header=convert.make_header("gui-7", 1, int(T0 * 1e9)), request_id="r-1")
+    payload, encoding = encode(locate)
+    got = _decode(f"horizon_nav/{DEV}/cmd/locate", payload, encoding)
+    assert got.device_id == DEV and got.stream is Stream.CMD_LOCATE
+    assert got.message.header.device_id == "gui-7"
+    fix = _fix(1, T0, 0.0, 0.0)
+    payload, encoding = encode(fix)
+    with pytest.raises(MalformedMessage, match="says it is from device"):
+        _decode("horizon_nav/other-device/fix", payload, encoding)
