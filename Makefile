@@ -18,7 +18,11 @@ setup: ## install uv (if missing), the locked Python environment, and compile th
 	    else sudo apt-get install -y -qq python3-pip; fi; }; \
 	  python3 -m pip install --user --quiet uv 2>/dev/null || \
 	  python3 -m pip install --user --quiet --break-system-packages uv; }
-	$(UV) sync --frozen
+	@# Bytecode compiled here, once: where PYTHONDONTWRITEBYTECODE is set (containers, CI) every
+	@# process would otherwise recompile numba's and scipy's sources on their first use (a fresh
+	@# locate: 13 s -> 10 s wall, star solve 0.67 -> 0.21 s, extraction 0.63 -> 0.3 s).
+	$(UV) sync --frozen --compile-bytecode
+	$(RUN) python -m compileall -q -j 2 device/horizon_nav >/dev/null
 	$(RUN) horizon-nav warm-up --sim  # compile once here, never inside a press (seconds when cached)
 
 demo: setup ## the main job: press to locate on simulated hardware (built-in terrain) -> demo_out/
