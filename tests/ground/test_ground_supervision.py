@@ -256,3 +256,18 @@ def test_a_command_on_the_wire_names_its_target_and_its_sender() -> None:
     payload, encoding = encode(fix)
     with pytest.raises(MalformedMessage, match="says it is from device"):
         _decode("horizon_nav/other-device/fix", payload, encoding)
+
+
+@pytest.mark.parametrize(("args", "says"), [
+    (["--window-min", "0"], "--window-min 0: give the plots' window in minutes"),
+    (["--rotate-mb", "0.5"], "--rotate-mb 0.5: give at least 1 MB per file"),
+    (["--traverse", "missing.geojson"], "missing.geojson: not a readable JSON file"),
+    (["--limits", "missing.toml"], "missing.toml: cannot read the limits file"),
+])  # fmt: skip
+def test_bad_ground_options_say_what_to_fix(
+    args: list[str], says: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from horizon_nav.cli import main
+
+    code = main(["ground", *args, "--record", str(tmp_path / "x.rrd"), "--duration-s", "1"])
+    assert code == 2 and says in capsys.readouterr().err

@@ -118,6 +118,9 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser], formatt
 
 
 def run(args: argparse.Namespace) -> int:
+    if not args.window_min > 0:
+        raise ValueError(f"--window-min {args.window_min:g}: give the plots' window in minutes, "
+                         "more than 0 (30 by default)")  # fmt: skip
     out = _offline(args) if args.from_bundles else _live(args)
     print(json.dumps(out) if args.json else _summary(out), flush=True)
     return 0
@@ -173,13 +176,11 @@ def _offline(args: argparse.Namespace) -> dict[str, Any]:
     from tqdm import tqdm
 
     from horizon_nav.core.bodies import EARTH, MOON
-    from horizon_nav.core.bundle.io import check_bundle_files
     from horizon_nav.ground.recording import bundle_dirs, bundles_to_rrd
 
     if args.record is None:
         raise ValueError("--from-bundles needs --record FILE.rrd (then `rerun FILE.rrd`)")
-    first = next(iter(bundle_dirs(list(args.from_bundles))), None)
-    info = None if first is None else check_bundle_files(first)
+    info = _first_info(bundle_dirs(list(args.from_bundles)))
     terrain = None
     if args.dem and info is not None:
         from horizon_nav.core.dem.site import load_site_terrain
@@ -212,6 +213,20 @@ def _offline(args: argparse.Namespace) -> dict[str, Any]:
         for v in web:
             v.close()
     return result
+
+
+def _first_info(dirs: list[Path]) -> Any:
+    """The first bundle.json that reads (its prior and body choose the terrain and the plan's
+    body); None when none does (`bundles_to_rrd` then says which are broken)."""
+    from horizon_nav.core.bundle import BundleError
+    from horizon_nav.core.bundle.io import check_bundle_files
+
+    for d in dirs:
+        try:
+            return check_bundle_files(d)
+        except BundleError:
+            continue
+    return None
 
 
 def _terrain_loader(dems: list[str] | None) -> Any:
@@ -291,8 +306,7 @@ def console_command(bridge: Any, line: str, *, by: str = "operator") -> str:
                                limit=words[2] if len(words) > 2 else None, by=by)  # fmt: skip
         return f"acknowledged {n} alarm{'s' if n != 1 else ''}"
     if words == ["alarms"]:
-        with bridge._lock:
-            return str(bridge.supervisor.board.table_markdown())
+        return str(bridge.alarm_table())
     return f"unknown command {line.strip()!r}: {CONSOLE_HELP}"
 
 

@@ -154,6 +154,11 @@ class Bridge:
             self._t = self._wall
             return self.supervisor.acknowledge(self._wall, device=device, limit=limit, by=by)
 
+    def alarm_table(self) -> str:
+        """The alarm status table (markdown), as the viewer shows it."""
+        with self._lock:
+            return self.supervisor.board.table_markdown()
+
     def tick(self) -> None:
         """What grows with time alone: link and fix ages, per device on its own clock."""
         with self._lock:
@@ -374,14 +379,8 @@ class Bridge:
         self._scalar(f"{dev}/ekf_sigma_m", math.sqrt(max(float(np.trace(state.P[:2, :2])), 0.0)))
 
     def _image(self, dev: str, msg: pb.Image) -> None:
-        import rerun as rr
 
-        img = convert.array_from_image(msg)
-        if img.dtype == np.uint16:
-            scale = float(np.percentile(img, 99.5)) or 1.0
-            img = (np.clip(img / scale, 0, 1) * 255).astype(np.uint8)
-        # JPEG: a press's two 1-Mpx frames are 2 MB raw, about a tenth of that compressed.
-        frame = rr.Image(img).compress(jpeg_quality=90)
+        frame = display_jpeg(convert.array_from_image(msg))
         if msg.kind == pb.IMAGE_KIND_HORIZON:
             self._rr(f"{dev}/camera/image", frame)
         else:  # its own tree, so the camera view shows the horizon image alone
@@ -473,6 +472,18 @@ class Bridge:
 
         self._rr(f"{dev}/config", rr.TextDocument(convert.toml_from_config(msg),
                                                   media_type="text/plain"))  # fmt: skip
+
+
+def display_jpeg(img: Any, percentile: float = 99.5) -> Any:
+    """A frame for the viewer: 16-bit scaled to 8 at ``percentile`` (the sky's stars and the
+    sunlit ground both show), as JPEG: a press's two 1-Mpx frames are 2 MB raw, about a tenth
+    of that compressed."""
+    import rerun as rr
+
+    if img.dtype == np.uint16:
+        scale = float(np.percentile(img, percentile)) or 1.0
+        img = (np.clip(img / scale, 0, 1) * 255).astype(np.uint8)
+    return rr.Image(img).compress(jpeg_quality=90)
 
 
 def _decode(key: str, payload: bytes, encoding: Any) -> Received:

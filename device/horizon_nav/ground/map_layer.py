@@ -27,6 +27,7 @@ from horizon_nav.core.bodies import Body
 from horizon_nav.core.dem.terrain import Terrain
 from horizon_nav.core.frames import body_to_geodetic
 from horizon_nav.core.raytrace import terrain_heights
+from horizon_nav.ground.integrity_layer import hpl_ring
 
 if TYPE_CHECKING:
     from horizon_nav.ground.scene import Origin
@@ -159,9 +160,7 @@ def log_fix_on_map(emit: Emit, dev: str, p_enu: ArrayLike, *, cov_enu: ArrayLike
     else:
         emit(f"{base}/sigma", rr.Clear(recursive=False))
     if hpl_m is not None and math.isfinite(hpl_m):
-        t = np.linspace(0.0, 2.0 * math.pi, 73)
-        ring = p[:2] + hpl_m * np.stack([np.sin(t), np.cos(t)], axis=1)
-        ring[-1] = ring[0]
+        ring = hpl_ring(p, hpl_m)
         emit(f"{base}/hpl", rr.LineStrips2D([to_map(ring)], colors=[hpl_colour or FIX_GREEN],
                                             radii=LINE_PX, draw_order=ORDER_DEVICE))  # fmt: skip
     else:

@@ -28,7 +28,7 @@ from horizon_nav.core.bundle.io import check_bundle_files
 from horizon_nav.core.dem.terrain import Terrain
 from horizon_nav.core.frames import geodetic_to_body
 from horizon_nav.ground.alarms import Limit
-from horizon_nav.ground.bridge import Bridge
+from horizon_nav.ground.bridge import Bridge, display_jpeg
 from horizon_nav.ground.map_layer import log_map_terrain, log_truth_on_map
 from horizon_nav.ground.scene import Origin, log_terrain
 from horizon_nav.ground.traverse import Traverse
@@ -109,12 +109,8 @@ def _log_images(rec: Any, bundle: Bundle, logged: dict[str, Any]) -> None:
     info, res = bundle.info, bundle.result or {}
     dev = f"devices/{info.device_id}"
 
-    def u8(img: Any, pct: float) -> Any:
-        scale = float(np.percentile(img, pct)) or 1.0
-        return rr.Image((np.clip(img / scale, 0, 1) * 255).astype(np.uint8)).compress(90)
-
-    rr.log(f"star_images/{info.device_id}", u8(bundle.star, 99.9), recording=rec)
-    rr.log(f"{dev}/camera/image", u8(bundle.horizon, 99.5), recording=rec)
+    rr.log(f"star_images/{info.device_id}", display_jpeg(bundle.star, 99.9), recording=rec)
+    rr.log(f"{dev}/camera/image", display_jpeg(bundle.horizon, 99.5), recording=rec)
     hp = res.get("horizon_points")
     if hp is not None:  # what the solve saw, and its prediction at the fix
         uv = np.asarray(hp["observed_uv_px"], dtype=np.float32).reshape(-1, 2)

@@ -88,7 +88,7 @@ class Supervisor:
                                             level=level))  # fmt: skip
         self.quantity(device, "capture_state", name, t_s)
         if name in ENDING_STATES:
-            self._answered(device, request_id, name if name != "fix" else "fix", wall_s)
+            self._answered(device, request_id, name, wall_s)
 
     def fix(self, device: str, *, ok: bool, request_id: str, bundle_id: str, t_s: float,
             wall_s: float, summary: str) -> None:  # fmt: skip

@@ -240,7 +240,7 @@ def _plan_body(doc: dict[str, Any], path: Path, body: Body | None) -> Body:
     if name is None:
         if body is None:
             raise TraverseError(f'{path}: the plan names no body: add "body": "moon" or '
-                                '"earth" at its top level, or give the body')  # fmt: skip
+                                '"earth" at its top level')  # fmt: skip
         return body
     found = BODIES.get(name.strip().lower()) if isinstance(name, str) else None
     if found is None:
