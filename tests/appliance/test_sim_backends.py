@@ -281,9 +281,10 @@ def test_exposure_and_gain_scale_signal_noise_and_saturation(
 def _expected_slew_error_rad(
     model: ImuErrorModel, *, angle_rad: float, slew_s: float, still_s: float
 ) -> float:
-    """1-sigma size of the integrated attitude error: scale factor on the angle, angle random
-    walk, the still-window bias estimate's error and the bias drift over the slew."""
-    sf = model.gyro_scale_factor * angle_rad
+    """1-sigma size of the integrated attitude error: scale factor and the two cross-axis
+    couplings onto the turn on the angle, angle random walk, the still-window bias estimate's
+    error and the bias drift over the slew."""
+    sf = math.sqrt(model.gyro_scale_factor**2 + 2.0 * model.gyro_cross_axis**2) * angle_rad
     arw = model.gyro_noise_density * math.sqrt(slew_s)
     bias = model.gyro_noise_density / math.sqrt(still_s) * slew_s
     drift = model.gyro_bias_instability * slew_s

@@ -26,7 +26,8 @@ from horizon_nav.sim.imu import MEMS_ICM42688, TACTICAL_LN200, SlewTrajectory
 R_IMU_FROM_CAM = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 NONE = replace(MEMS_ICM42688_GYRO, angle_random_walk=0.0, turn_on_bias_rad_s=0.0,
                bias_instability_rad_s=0.0, scale_factor=0.0, misalignment_rad=0.0,
-               mount_sigma_rad=0.0)  # fmt: skip
+               mount_sigma_rad=0.0, nonlinearity=0.0, g_sensitivity=0.0, scale_tc_per_k=0.0,
+               bias_tc_rad_s_per_k=0.0)  # fmt: skip
 RATE_HZ = 200.0
 ZERO3 = np.zeros(3)
 

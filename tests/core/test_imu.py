@@ -72,8 +72,8 @@ def test_attitude_error_grows_as_theory_says(model) -> None:  # type: ignore[no-
     has sigma ARW * sqrt(T); 200 seeded runs agree within 20 %."""
     from dataclasses import replace
 
-    white = replace(model, gyro_turn_on_bias=0.0, gyro_bias_instability=0.0,
-                    gyro_scale_factor=0.0, gyro_lsb=0.0)  # fmt: skip
+    white = replace(model.without_unit_errors(), gyro_turn_on_bias=0.0,
+                    gyro_bias_instability=0.0, gyro_lsb=0.0)  # fmt: skip
     T = 8.0
     errs = []
     for seed in range(200):

@@ -66,6 +66,9 @@ class ImuSection:
     baud: int = 921600
     rate_hz: float = 200.0
     sim_profile: str = "mems"  # mems | tactical
+    # The sky calibration (horizon-nav calibrate-imu --out FILE); "" for none: the press then
+    # takes the part's uncalibrated datasheet figures (a weak prior for the MEMS part).
+    calibration_file: str = ""
 
     def validate(self) -> None:
         _choice("imu.backend", self.backend, ("icm42688", "serial", "depthai", "sim", "replay"))

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -25,7 +26,9 @@ from horizon_nav.appliance.hal.sim_world import SimWorld, SimWorldOptions
 from horizon_nav.appliance.runner import Devices, RunnerSetup
 from horizon_nav.core.camera import CameraModel, paper_camera
 from horizon_nav.core.dem.terrain import Terrain
+from horizon_nav.core.imu.calibration import ImuCalibration
 from horizon_nav.core.locate_bundle import BundlePrior
+from horizon_nav.sim.imu import PROFILES, ImuUnitErrors
 from horizon_nav.sim.scenario import sunlit_time_ns
 
 DEFAULT_SEARCH_START_NS = 1_798_761_600_000_000_000  # 2027-01-01T00:00Z
@@ -38,9 +41,12 @@ class SimDeviceOptions:
     moves only when the runner steps it, so a seed gives the same press at any machine load:
     run the runner with ``imu_thread=False``); ``prior_offset_m``: how
     far off the prior the device is told is (random bearing); ``seed``; ``gnss``: a simulated
-    GNSS receiver at the truth (None: no receiver)."""
+    GNSS receiver at the truth (None: no receiver); ``calibration``: the device's sky
+    calibration of its IMU (None: uncalibrated; the unit is `ImuUnitErrors.for_device` of the
+    seed, so a session simulated with that seed calibrates this very part); ``temperature_c``:
+    the IMU's temperature."""
 
-    imu_profile: str = "tactical"
+    imu_profile: str = "mems"
     slew_s: float = 3.0
     speed: float | None = 1.0
     prior_offset_m: float = 300.0
@@ -48,6 +54,8 @@ class SimDeviceOptions:
     star_elevation_deg: float = 60.0
     seed: int = 0
     gnss: SimGnssOptions | None = None
+    calibration: ImuCalibration | None = None
+    temperature_c: float = 20.0
 
 
 @dataclass
@@ -90,13 +98,24 @@ def build_sim_device(
                      cache_dir=cache_dir)  # fmt: skip
     sun_az, _sun_el = probe.sun_azimuth_elevation_rad(start)
     away = math.degrees(sun_az + math.pi) % 360.0
+    unit = ImuUnitErrors.for_device(PROFILES[options.imu_profile], options.seed)
+    mu = unit.mount_error_rad
     world = SimWorld(
         terrain, lat_deg=lat_deg, lon_deg=lon_deg, clock=clock, camera=cam, cache_dir=cache_dir,
         options=SimWorldOptions(start_azimuth_deg=away,
-                                start_elevation_deg=options.star_elevation_deg),
+                                start_elevation_deg=options.star_elevation_deg,
+                                mount_error_rad=(float(mu[0]), float(mu[1]), float(mu[2]))),
     )  # fmt: skip
     camera_dev = SimCamera(world, options=SimCameraOptions(seed=options.seed))
-    imu = SimImu(world, options=SimImuOptions(profile=options.imu_profile, seed=options.seed))
+    imu = SimImu(
+        world,
+        options=SimImuOptions(
+            profile=options.imu_profile,
+            seed=options.seed,
+            unit=unit,
+            temperature_c=options.temperature_c,
+        ),
+    )
     button = SimButton(clock=clock)
     indicator = SimIndicator(clock=clock)
     gnss = None if options.gnss is None else SimGnss(world, options.gnss)
@@ -113,9 +132,14 @@ def build_sim_device(
     def user_slews(azimuth_rad: float) -> None:
         world.slew_to(azimuth_rad, None, duration_s=options.slew_s)
 
+    cal = options.calibration
+    snapshot: dict[str, Any] = {"imu": {"temperature_c": options.temperature_c}}
+    if cal is not None:
+        snapshot["imu_calibration"] = cal.to_json()
     setup = RunnerSetup(
-        terrain=terrain, camera_model=cam, R_imu_from_cam=world.R_imu_from_cam,
-        device_id="sim", prior=prior, star_cache_dir=cache_dir,
+        terrain=terrain, camera_model=cam,
+        R_imu_from_cam=world.R_imu_from_cam_nominal if cal is None else cal.R_imu_from_cam,
+        device_id="sim", prior=prior, star_cache_dir=cache_dir, config_snapshot=snapshot,
         imu_sensor=f"sim {options.imu_profile}", sim_user=user_slews,
         truth=lambda t0, t1: world.truth_json(star_t_ns=t0, horizon_t_ns=t1),
         options=sim_capture_options(options.speed),

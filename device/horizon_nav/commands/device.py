@@ -19,6 +19,7 @@ from horizon_nav.appliance.telemetry import Telemetry
 from horizon_nav.commands.terrain_source import cache_dir, choose_terrain
 from horizon_nav.core.camera import paper_camera
 from horizon_nav.core.dem.site import load_site_terrain
+from horizon_nav.core.imu.calibration import ImuCalibration, load_calibration
 from horizon_nav.core.locate_bundle import BundlePrior
 
 log = logging.getLogger(__name__)
@@ -51,6 +52,7 @@ def build_service(
     )
     cam = paper_camera()
     sim_device = None
+    calibration = _imu_calibration(config)
     if sim:
         from horizon_nav.appliance.hal.gnss_sim import SimGnssOptions
         from horizon_nav.appliance.sim_device import SimDeviceOptions, build_sim_device
@@ -71,6 +73,7 @@ def build_service(
             options=SimDeviceOptions(
                 imu_profile=config.imu.sim_profile,
                 seed=config.sim.seed,
+                calibration=calibration,
                 speed=sim_speed,
                 gnss=SimGnssOptions(
                     sigma_horizontal_m=config.gnss.sim_sigma_horizontal_m,
@@ -94,7 +97,7 @@ def build_service(
             setup,
             device_id=config.device.id,
             solver=config.solver.solver,
-            config_snapshot=config.to_dict(),
+            config_snapshot={**config.to_dict(), **setup.config_snapshot},
             advise_heading=config.solver.advise_heading,
         )
     else:
@@ -125,15 +128,20 @@ def build_service(
             indicator=factory.open_indicator(config),
             gnss=factory.open_gnss(config),
         )
+        snapshot = config.to_dict()
+        R_imu_from_cam = np.asarray(R_IMU_FROM_CAM_DEFAULT, dtype=np.float64)
+        if calibration is not None:
+            R_imu_from_cam = calibration.R_imu_from_cam
+            snapshot["imu_calibration"] = calibration.to_json()
         setup = RunnerSetup(
             terrain=terrain,
             camera_model=cam,
-            R_imu_from_cam=np.asarray(R_IMU_FROM_CAM_DEFAULT, dtype=np.float64),
+            R_imu_from_cam=R_imu_from_cam,
             device_id=config.device.id,
             prior=BundlePrior(s.prior_lat_deg, s.prior_lon_deg, s.prior_sigma_m),
             star_cache_dir=cache_dir(),
             solver=s.solver,
-            config_snapshot=config.to_dict(),
+            config_snapshot=snapshot,
             imu_sensor=config.imu.backend,
             advise_heading=s.advise_heading,
         )
@@ -160,6 +168,19 @@ def imu_self_test_at_start(imu: Any) -> Any:
                     "restart, or run `horizon-nav device --self-test`", name,
                     result.reason)  # fmt: skip
     return result
+
+
+def _imu_calibration(config: DeviceConfig) -> ImuCalibration | None:
+    """The sky calibration ``imu.calibration_file`` names (None when it names none); a
+    missing or bad file is a `CalibrationError` saying what to do."""
+    if not config.imu.calibration_file:
+        log.warning("no IMU calibration (imu.calibration_file): presses use the part's "
+                    "uncalibrated figures; run horizon-nav calibrate-imu")  # fmt: skip
+        return None
+    cal = load_calibration(Path(config.imu.calibration_file))
+    log.info("IMU calibration %s (%s, %d images)", config.imu.calibration_file,
+             cal.created_utc, cal.n_images)  # fmt: skip
+    return cal
 
 
 def run(config: DeviceConfig, *, sim: bool) -> int:

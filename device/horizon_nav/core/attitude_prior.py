@@ -19,6 +19,17 @@ convention), is the sum of independent terms, each mapped into that frame:
 * ``mount``: the camera-to-IMU mounting error ``mu`` (camera axes): it turns the horizon
   attitude by ``(M - I) mu``, zero without a slew and up to ``2 mu`` for a half turn.
 * ``rate_random_walk``: ``RRW^2 T^3 / 3`` (0 for both shipped profiles).
+* ``nonlinearity``: the scale change with the rate (``nl |w| / full scale``), as a scale error
+  at the slew's peak rate; ``temperature``: the scale drift since the calibration (or the
+  reference) at the scale-factor temperature coefficient; ``g_sensitivity``: the gyro reads
+  ``G f``, and the still window removed ``G f`` as it was before the slew, so what is left is
+  ``G (f(t) - f_still)``, about ``sigma_G |g| T theta / 2`` per axis.
+
+With a sky calibration (`core.imu.calibration.ImuCalibration`) the ``scale_factor`` and
+``misalignment`` terms become one ``gyro_calibration`` term from the calibration's covariance of
+its matrix, and the ``mount`` and ``g_sensitivity`` terms take the calibration's sigmas; without
+one they are the part's uncalibrated datasheet figures (a weak prior for the MEMS part: about
+0.75 deg over a 60 deg slew from the cross-axis alone).
 
 Figures come from `core.imu.errors` (per profile). A principal axis of the prior whose sigma
 exceeds ``WEAK_AXIS_SIGMA_RAD`` is one the attitude chain does not really know (the Sun line by
@@ -34,7 +45,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from horizon_nav.core.imu.errors import GyroErrorFigures
+from horizon_nav.core.imu.calibration import ImuCalibration
+from horizon_nav.core.imu.errors import OPERATING_SPAN_K, GyroErrorFigures
 from horizon_nav.core.imu.integrate import Slew
 
 F64 = NDArray[np.float64]
@@ -94,6 +106,9 @@ def slew_attitude_prior(
     figures_source: str,
     bias_sigma_rad_s: ArrayLike | None,
     bias_age_s: float = 0.0,
+    calibration: ImuCalibration | None = None,
+    temperature_c: float | None = None,
+    gravity_m_s2: float = 0.0,
 ) -> AttitudePrior:
     """The horizon image's `AttitudePrior` (module docstring).
 
@@ -102,7 +117,10 @@ def slew_attitude_prior(
     ``slew`` from `integrate_gyro` (its sensitivities); ``R_imu_from_cam`` the mounting;
     ``bias_sigma_rad_s`` (3,) the standard error of the still-window bias estimate (None: no
     estimate, the turn-on bias is left in); ``bias_age_s``: from the still window's middle to
-    the slew's middle (the bias drifts meanwhile).
+    the slew's middle (the bias drifts meanwhile); ``calibration``: the sky calibration the
+    samples were corrected with (None: uncalibrated); ``temperature_c``: the IMU's temperature
+    at the press (None: unknown, `OPERATING_SPAN_K` from the reference assumed);
+    ``gravity_m_s2``: the body's gravity (for the g-sensitivity term; 0 leaves it out).
     """
     M = np.asarray(R_cam1_from_cam0, dtype=np.float64).reshape(3, 3)
     R_ic = np.asarray(R_imu_from_cam, dtype=np.float64).reshape(3, 3)
@@ -139,31 +157,69 @@ def slew_attitude_prior(
     G = slew.rate_sensitivity
     if G is None:  # no sensitivities: the worst case, the whole angle about every axis
         G = np.stack([np.eye(3) * math.radians(slew.rotation_deg)] * 3)
-    sf = np.zeros((3, 3))
-    mis = np.zeros((3, 3))
-    for j in range(3):
-        for i in range(3):
-            u = A @ G[j][:, i]
-            if i == j:
-                sf += np.outer(u, u)
-            else:
-                mis += np.outer(u, u)
-    terms["scale_factor"] = sf * f.scale_factor**2
-    sources["scale_factor"] = (
-        f"scale factor {f.scale_factor * 1e6:.0f} ppm x the {slew.rotation_deg:.1f} deg turned, "
-        f"{figures_source}"
+    # J (3, 9): the horizon camera's turn per entry D_ij of a rate error matrix (row-major).
+    J = np.stack([A @ G[j][:, i] for i in range(3) for j in range(3)], axis=1)
+    turned = f"the {slew.rotation_deg:.1f} deg turned"
+    if calibration is None:
+        diag = np.array([1.0 if i == j else 0.0 for i in range(3) for j in range(3)])
+        terms["scale_factor"] = (J * diag) @ J.T * f.scale_factor**2
+        sources["scale_factor"] = (
+            f"scale factor {f.scale_factor * 1e6:.0f} ppm (uncalibrated) x {turned}, "
+            f"{figures_source}"
+        )
+        terms["misalignment"] = (J * (1.0 - diag)) @ J.T * f.misalignment_rad**2
+        sources["misalignment"] = (
+            f"cross-axis {f.misalignment_rad * 1e3:.3g} mrad (uncalibrated) x {turned}, "
+            f"{figures_source}"
+        )
+    else:
+        terms["gyro_calibration"] = J @ calibration.gyro_matrix_covariance @ J.T
+        sk = math.sqrt(float(np.max(np.diag(calibration.gyro_matrix_covariance))))
+        sources["gyro_calibration"] = (
+            f"sky calibration of {calibration.created_utc} ({calibration.n_images} images): "
+            f"matrix sigma up to {sk * 1e6:.0f} ppm x {turned}"
+        )
+    Jd = J[:, [0, 4, 8]]  # the diagonal entries: scale errors
+    ref_c = (
+        20.0
+        if calibration is None or calibration.temperature_c is None
+        else (calibration.temperature_c)
     )
-    terms["misalignment"] = mis * f.misalignment_rad**2
-    sources["misalignment"] = (
-        f"misalignment {f.misalignment_rad * 1e3:.2g} mrad x the {slew.rotation_deg:.1f} deg "
-        f"turned, {figures_source}"
-    )
+    dT = OPERATING_SPAN_K if temperature_c is None else abs(temperature_c - ref_c)
+    if f.scale_tc_per_k > 0.0:
+        terms["temperature"] = Jd @ Jd.T * (f.scale_tc_per_k * dT) ** 2
+        sources["temperature"] = (
+            f"scale {f.scale_tc_per_k * 1e6:.0f} ppm/K x {dT:.0f} K from "
+            + ("the calibration" if calibration is not None else "the reference")
+            + (" (temperature not recorded: the operating span)" if temperature_c is None else "")
+        )
+    peak = 0.5 * math.pi * math.radians(slew.rotation_deg) / T if T > 0 else 0.0
+    if f.nonlinearity > 0.0 and peak > 0.0:
+        nl = f.nonlinearity * peak / f.full_scale_rad_s
+        terms["nonlinearity"] = Jd @ Jd.T * nl**2
+        sources["nonlinearity"] = (
+            f"non-linearity {f.nonlinearity * 100:.2g} % of reading at full scale x peak rate "
+            f"{math.degrees(peak):.0f} deg/s: {nl * 1e6:.0f} ppm"
+        )
+    sg = f.g_sensitivity
+    if calibration is not None:
+        sg = math.sqrt(float(np.max(np.diag(calibration.g_sensitivity_covariance))))
+    if sg > 0.0 and gravity_m_s2 > 0.0:
+        s_e = sg * gravity_m_s2 * T * 0.5 * math.radians(slew.rotation_deg)
+        terms["g_sensitivity"] = np.eye(3) * s_e**2
+        sources["g_sensitivity"] = (
+            f"g-sensitivity {math.degrees(sg) * 9.80665 * 1e3:.2g} mdps/g "
+            + ("(calibrated) " if calibration is not None else "(uncalibrated) ")
+            + f"x the change of gravity in IMU axes over {T:.2f} s"
+        )
     D = M - np.eye(3)
-    terms["mount"] = D @ D.T * f.mount_sigma_rad**2
-    sources["mount"] = (
-        f'camera-to-IMU mount {f.mount_sigma_rad / ARCSEC:.0f}" x |M - I| '
-        f"({np.linalg.norm(D, 2):.2f}), {figures_source}"
-    )
+    if calibration is None:
+        terms["mount"] = D @ D.T * f.mount_sigma_rad**2
+        mount_txt = f'{f.mount_sigma_rad / ARCSEC:.0f}" (uncalibrated), {figures_source}'
+    else:
+        terms["mount"] = D @ calibration.mount_covariance_rad2 @ D.T
+        mount_txt = f'{float(calibration.mount_sigma_arcsec.max()):.1f}" (sky calibration)'
+    sources["mount"] = f"camera-to-IMU mount {mount_txt} x |M - I| ({np.linalg.norm(D, 2):.2f})"
     if f.rate_random_walk > 0.0:
         terms["rate_random_walk"] = np.eye(3) * f.rate_random_walk**2 * T**3 / 3.0
         sources["rate_random_walk"] = f"RRW x {T:.2f} s^1.5, {figures_source}"

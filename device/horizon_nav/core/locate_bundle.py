@@ -1,5 +1,8 @@
 """`locate_bundle`: a fix from a capture bundle, every stage with its diagnostics.
 
+0. **imu_calibration**: the IMU's sky calibration the bundle was taken under (its config
+   snapshot's ``imu_calibration``, `core.imu.calibration`) corrects the samples and states the
+   mount; without one the prior takes the part's uncalibrated figures, and the stage says so.
 1. **stars**: lost-in-space attitude of the star image (`core.stars`), turned into the body
    frame at the star image's time (`R_body_from_icrs`).
 2. **imu**: the gyro bias from the still window before the star image (when it is still), the
@@ -27,6 +30,7 @@ ground station overlay on the image.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -57,7 +61,17 @@ from horizon_nav.core.imu import (
     integrate_gyro,
     propagate_camera_attitude,
 )
-from horizon_nav.core.imu.errors import gyro_figures_for_bundle
+from horizon_nav.core.imu.calibration import (
+    CalibrationError,
+    ImuCalibration,
+    calibration_from_config,
+)
+from horizon_nav.core.imu.errors import (
+    G0,
+    OPERATING_SPAN_K,
+    accel_figures_for_bundle,
+    gyro_figures_for_bundle,
+)
 from horizon_nav.core.locate import LocateFix
 from horizon_nav.core.locate_profile import ProfileLocateOptions, Solver, locate_profile
 from horizon_nav.core.press_errors import press_fit_options
@@ -80,6 +94,7 @@ from horizon_nav.core.sun.disc import SUN_RADIUS_RAD
 F64 = NDArray[np.float64]
 ARCSEC = math.pi / (180.0 * 3600.0)
 EARTH_RATE_RAD_S = 7.2921159e-5  # sidereal, about the ITRS z axis
+GRAVITY_M_S2 = {"moon": 1.62, "earth": 9.80665}
 
 
 @dataclass(frozen=True)
@@ -104,6 +119,7 @@ class _Press:
     ``timer``) and, once the horizon is extracted, its points."""
 
     timer: Callable[[], float] | None
+    calibration: ImuCalibration | None = None
     stages: dict[str, Any] = field(default_factory=dict)
     elapsed: dict[str, float] = field(default_factory=dict)
     points: dict[str, Any] | None = None
@@ -156,6 +172,7 @@ def locate_bundle(
     press = _Press(timer)
     t_all = press.now()
     try:
+        bundle = _calibrated(bundle, press)
         first = _initial_attitude(bundle, star_cache_dir, press)
         R_cam1, att_prior, weak = _slew(bundle, first, press)
         ext = _horizon(bundle, press)
@@ -169,6 +186,28 @@ def locate_bundle(
     return _fix_json(fix, bundle.info.camera, press)
 
 
+def _calibrated(bundle: Bundle, press: _Press) -> Bundle:
+    """Stage 0: the IMU's sky calibration the bundle was taken under (its config snapshot's
+    ``imu_calibration``) applied to the samples; the bundle as it is without one."""
+    try:
+        cal = calibration_from_config(bundle.info.config)
+    except CalibrationError as exc:
+        hint = "locate with it removed from bundle.json, or recalibrate (horizon-nav calibrate-imu)"
+        raise press.fail("imu", f"{exc}; {hint}") from None
+    press.calibration = cal
+    if cal is None:
+        press.stages["imu_calibration"] = {
+            "applied": False,
+            "note": "uncalibrated IMU: the datasheet's scale, cross-axis and mount figures "
+            "(a weak attitude prior for a MEMS part); run horizon-nav calibrate-imu",
+        }
+        return bundle
+    press.stages["imu_calibration"] = {"applied": True, **cal.summary(),
+                                       "created_utc": cal.created_utc}  # fmt: skip
+    info = dataclasses.replace(bundle.info, R_imu_from_cam=cal.R_imu_from_cam)
+    return dataclasses.replace(bundle, info=info, imu=cal.correct(bundle.imu))
+
+
 def _initial_attitude(bundle: Bundle, star_cache_dir: Path, press: _Press) -> _InitialAttitude:
     """Stage 1: the stars (or, on Earth by day, the Sun and gravity)."""
     info, cam = bundle.info, bundle.info.camera
@@ -176,7 +215,7 @@ def _initial_attitude(bundle: Bundle, star_cache_dir: Path, press: _Press) -> _I
     up_prior = R_enu_from_body(math.radians(info.prior.lat_deg),
                                math.radians(info.prior.lon_deg))[2]  # fmt: skip
     if info.attitude_source == "sun":
-        sun = _sun_attitude(bundle, up_prior)
+        sun = _sun_attitude(bundle, up_prior, press)
         press.lap("stars", t0)
         if isinstance(sun, str):
             raise press.fail("sun", sun)
@@ -243,6 +282,8 @@ def _slew(
         figures_source=figures_source,
         bias_sigma_rad_s=still.sigma_rad_s if still.still else None,
         bias_age_s=0.5 * (info.horizon.t_ns - int(imu.t_ns[0])) * 1e-9,
+        calibration=press.calibration, temperature_c=_imu_temperature_c(info.config),
+        gravity_m_s2=GRAVITY_M_S2.get(info.body, 1.62),
     )  # fmt: skip
     sun_cam = None if first.sun_cam0 is None else M @ first.sun_cam0
     weak = describe_weak_axes(att_prior, sun_cam=sun_cam)
@@ -377,7 +418,29 @@ def attitude_fit_options(prior: AttitudePrior) -> ProfileFitOptions:
                              ambiguity_starts=4 if weak else 3)  # fmt: skip
 
 
-def _sun_attitude(bundle: Bundle, up_body: F64) -> tuple[F64, dict[str, Any]] | str:
+def _imu_temperature_c(config: dict[str, Any]) -> float | None:
+    """The IMU's temperature the bundle recorded (``imu.temperature_c``), or None."""
+    t = (config.get("imu") or {}).get("temperature_c")
+    return None if t is None else float(t)
+
+
+def _accel_bias_g(bundle: Bundle, cal: ImuCalibration | None) -> float:
+    """The accelerometer bias left in the samples (1 sigma, g): the config's figure when it
+    states one, else the calibration's with the part's power-on repeatability and its drift
+    with temperature since the calibration, else the part's uncalibrated datasheet figure."""
+    stated = (bundle.info.config.get("imu") or {}).get("accel_bias_g")
+    if stated is not None:
+        return float(stated)
+    fig = accel_figures_for_bundle(bundle.info.imu_sensor)
+    if cal is None:
+        return fig.bias_m_s2 / G0
+    t = _imu_temperature_c(bundle.info.config)
+    dT = OPERATING_SPAN_K if t is None or cal.temperature_c is None else abs(t - cal.temperature_c)
+    return math.hypot(cal.accel_bias_sigma_m_s2, fig.repeatability_m_s2,
+                      fig.bias_tc_m_s2_per_k * dT) / G0  # fmt: skip
+
+
+def _sun_attitude(bundle: Bundle, up_body: F64, press: _Press) -> tuple[F64, dict[str, Any]] | str:
     """The Sun image's attitude from the Sun's disc and the still window's gravity, or why
     not."""
     info, cam = bundle.info, bundle.info.camera
@@ -397,7 +460,7 @@ def _sun_attitude(bundle: Bundle, up_body: F64) -> tuple[F64, dict[str, Any]] | 
     # bias (the sensor's class, configured; 300 ug for a tactical unit by default).
     g = float(np.linalg.norm(accel.mean(axis=0)))
     scatter = float(np.linalg.norm(accel.std(axis=0))) / math.sqrt(len(accel)) / g
-    bias_g = float(info.config.get("imu", {}).get("accel_bias_g", 300e-6))
+    bias_g = _accel_bias_g(bundle, press.calibration)
     sigma_g = math.hypot(scatter, bias_g * 9.80665 / g)
     p_obs = geodetic_to_body(math.radians(info.prior.lat_deg), math.radians(info.prior.lon_deg),
                              0.0, body_by_name(info.body))  # fmt: skip

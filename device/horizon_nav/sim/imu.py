@@ -1,15 +1,16 @@
 """A simulated IMU and a slew trajectory with an analytic angular rate.
 
-`ImuErrorModel` carries the usual error terms: white rate noise (angle random walk), a turn-on
-bias plus a first-order Gauss–Markov bias (bias instability), rate random walk, scale factor,
-quantisation; for the accelerometer white noise, bias and quantisation. Two profiles, their
-gyro terms from `core.imu.errors` (the table the fix's attitude prior is built from):
+`ImuErrorModel` carries the part's error terms as its datasheet describes them (one table with
+the fix's attitude prior: `core.imu.errors`). Per power-on: white rate noise (angle random
+walk), a turn-on bias plus a first-order Gauss–Markov bias (bias instability), rate random walk,
+the accelerometer's bias repeatability and noise, quantisation. Per unit (`ImuUnitErrors`, drawn
+once for a device and kept: what a calibration can measure): the gyro's scale factor and
+cross-axis couplings, scale non-linearity, g-sensitivity and temperature coefficients; the
+accelerometer's bias, scale, cross-axis, non-linearity and temperature coefficients; the
+camera-to-IMU mounting error. Two profiles:
 
-* `MEMS_ICM42688`: TDK ICM-42688-P class (datasheet: gyro noise 2.8 mdps/sqrt(Hz), zero-rate
-  offset +-0.5 dps, sensitivity error +-0.5 %, 16 bit at +-250 dps; accel 70 ug/sqrt(Hz)); bias
-  instability is not in the datasheet, 5 deg/h is typical for the class.
-* `TACTICAL_LN200`: Northrop LN-200S class (ARW 0.07 deg/sqrt(h), bias 1 deg/h, scale factor
-  100 ppm; accel 50 ug/sqrt(Hz), bias 300 ug).
+* `MEMS_ICM42688`: the BOM's TDK ICM-42688-P.
+* `TACTICAL_LN200`: Northrop LN-200S class (a named option; not in the BOM).
 
 `SlewTrajectory` turns the device from the star pointing to the horizon by two smooth
 rotations about different axes (so the rate axis moves: the integrator's coning error shows);
@@ -17,8 +18,8 @@ its rate is analytic, so the integrator is tested against exact truth.
 
 `simulate_imu` draws a whole precomputed trajectory at once; `ImuErrorProcess` applies the same
 error terms to samples produced chunk by chunk (an IMU read as a clock advances, the appliance's
-``imu_sim`` backend), its state (biases, scale factor, Gauss–Markov and random-walk parts)
-carried from one chunk to the next.
+``imu_sim`` backend), its state (biases, Gauss–Markov and random-walk parts) carried from one
+chunk to the next. Either takes a fixed ``unit`` (a device's own errors) or draws one.
 """
 
 from __future__ import annotations
@@ -27,10 +28,17 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from horizon_nav.core.imu import ImuSamples
-from horizon_nav.core.imu.errors import MEMS_ICM42688_GYRO, TACTICAL_LN200_GYRO, GyroErrorFigures
+from horizon_nav.core.imu.errors import (
+    MEMS_ICM42688_ACCEL,
+    MEMS_ICM42688_GYRO,
+    TACTICAL_LN200_ACCEL,
+    TACTICAL_LN200_GYRO,
+    AccelErrorFigures,
+    GyroErrorFigures,
+)
 from horizon_nav.core.pnp import so3_exp
 
 F64 = NDArray[np.float64]
@@ -49,38 +57,169 @@ class ImuErrorModel:
     gyro_scale_factor: float  # 1 sigma, fraction
     gyro_lsb: float  # rad/s per count (0: no quantisation)
     accel_noise_density: float  # m/s^2/sqrt(Hz)
-    accel_bias: float  # m/s^2, 1 sigma
+    accel_bias: float  # m/s^2, 1 sigma (the unit's)
     accel_lsb: float  # m/s^2 per count
+    # The datasheet's further terms (1 sigma; core.imu.errors). 0: left out.
+    gyro_cross_axis: float = 0.0  # each of six couplings
+    gyro_nonlinearity: float = 0.0  # scale change at gyro_full_scale
+    gyro_full_scale: float = 250.0 * DEG  # rad/s
+    gyro_g_sensitivity: float = 0.0  # rad/s per m/s^2, each of nine terms
+    gyro_scale_tc: float = 0.0  # per K
+    gyro_bias_tc: float = 0.0  # rad/s per K
+    accel_repeatability: float = 0.0  # m/s^2, power-on to power-on
+    accel_scale_factor: float = 0.0
+    accel_cross_axis: float = 0.0
+    accel_nonlinearity: float = 0.0  # scale change at accel_full_scale
+    accel_full_scale: float = 2.0 * G0  # m/s^2
+    accel_bias_tc: float = 0.0  # m/s^2 per K
+    accel_scale_tc: float = 0.0  # per K
+    mount_sigma: float = 0.0  # rad per axis: camera-to-IMU mounting error
+
+    def without_unit_errors(self) -> ImuErrorModel:
+        """This model with every per-unit term (scale, cross-axis, non-linearity,
+        g-sensitivity, temperature, accelerometer bias, mount) at zero: noise and biases only."""
+        from dataclasses import replace
+
+        return replace(
+            self, gyro_scale_factor=0.0, gyro_cross_axis=0.0, gyro_nonlinearity=0.0,
+            gyro_g_sensitivity=0.0, gyro_scale_tc=0.0, gyro_bias_tc=0.0, accel_bias=0.0,
+            accel_scale_factor=0.0, accel_cross_axis=0.0, accel_nonlinearity=0.0,
+            accel_bias_tc=0.0, accel_scale_tc=0.0, mount_sigma=0.0,
+        )  # fmt: skip
 
 
-def _gyro(f: GyroErrorFigures) -> dict[str, float | str]:
-    """The gyro terms of an `ImuErrorModel` from core's figures (one table for both)."""
-    return {
-        "name": f.name,
-        "gyro_noise_density": f.angle_random_walk,
-        "gyro_turn_on_bias": f.turn_on_bias_rad_s,
-        "gyro_bias_instability": f.bias_instability_rad_s,
-        "gyro_bias_tau_s": f.bias_tau_s,
-        "gyro_rate_random_walk": f.rate_random_walk,
-        "gyro_scale_factor": f.scale_factor,
-    }
+def model_from_figures(
+    g: GyroErrorFigures, a: AccelErrorFigures, *, gyro_lsb: float, accel_lsb: float
+) -> ImuErrorModel:
+    """An `ImuErrorModel` from core's figures (one table for the sim and the prior)."""
+    return ImuErrorModel(
+        name=g.name,
+        gyro_noise_density=g.angle_random_walk,
+        gyro_turn_on_bias=g.turn_on_bias_rad_s,
+        gyro_bias_instability=g.bias_instability_rad_s,
+        gyro_bias_tau_s=g.bias_tau_s,
+        gyro_rate_random_walk=g.rate_random_walk,
+        gyro_scale_factor=g.scale_factor,
+        gyro_lsb=gyro_lsb,
+        accel_noise_density=a.noise_density,
+        accel_bias=a.bias_m_s2,
+        accel_lsb=accel_lsb,
+        gyro_cross_axis=g.misalignment_rad,
+        gyro_nonlinearity=g.nonlinearity,
+        gyro_full_scale=g.full_scale_rad_s,
+        gyro_g_sensitivity=g.g_sensitivity,
+        gyro_scale_tc=g.scale_tc_per_k,
+        gyro_bias_tc=g.bias_tc_rad_s_per_k,
+        accel_repeatability=a.repeatability_m_s2,
+        accel_scale_factor=a.scale_factor,
+        accel_cross_axis=a.cross_axis,
+        accel_nonlinearity=a.nonlinearity,
+        accel_full_scale=a.full_scale_m_s2,
+        accel_bias_tc=a.bias_tc_m_s2_per_k,
+        accel_scale_tc=a.scale_tc_per_k,
+        mount_sigma=g.mount_sigma_rad,
+    )
 
 
-MEMS_ICM42688 = ImuErrorModel(
-    **_gyro(MEMS_ICM42688_GYRO),  # type: ignore[arg-type]
-    gyro_lsb=DEG / 131.0,
-    accel_noise_density=70e-6 * G0,
-    accel_bias=20e-3 * G0,
-    accel_lsb=G0 / 16384.0,
+MEMS_ICM42688 = model_from_figures(
+    MEMS_ICM42688_GYRO, MEMS_ICM42688_ACCEL, gyro_lsb=DEG / 131.0, accel_lsb=G0 / 16384.0
 )
-TACTICAL_LN200 = ImuErrorModel(
-    **_gyro(TACTICAL_LN200_GYRO),  # type: ignore[arg-type]
-    gyro_lsb=0.0,
-    accel_noise_density=50e-6 * G0,
-    accel_bias=300e-6 * G0,
-    accel_lsb=0.0,
+TACTICAL_LN200 = model_from_figures(
+    TACTICAL_LN200_GYRO, TACTICAL_LN200_ACCEL, gyro_lsb=0.0, accel_lsb=0.0
 )
 PROFILES = {"mems": MEMS_ICM42688, "tactical": TACTICAL_LN200}
+REFERENCE_TEMPERATURE_C = 20.0  # where the temperature coefficients are zero
+# The nominal mounting (the drawing's): IMU x along the boresight, y left, z up in the image.
+R_IMU_FROM_CAM_NOMINAL: F64 = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+
+
+def _coupling(rng: np.random.Generator, scale: float, cross: float) -> F64:
+    """I + per-axis scale errors on the diagonal + cross-axis couplings off it."""
+    out: F64 = np.eye(3) + np.diag(rng.normal(0.0, scale, 3))
+    off = ~np.eye(3, dtype=bool)
+    out[off] += rng.normal(0.0, cross, 6)
+    return out
+
+
+@dataclass(frozen=True)
+class ImuUnitErrors:
+    """One unit's own errors, fixed for its life (what a calibration measures; module text).
+
+    ``gyro_matrix`` K (measured = K true, before the bias), ``gyro_nonlinearity`` (3,) the scale
+    change at ``gyro_full_scale`` (rad/s), ``g_sensitivity`` (3, 3) rad/s per m/s^2,
+    ``gyro_scale_tc`` (3,) per K and ``gyro_bias_tc`` (3,) rad/s per K; ``accel_matrix`` A,
+    ``accel_bias`` (3,) m/s^2, ``accel_nonlinearity`` (3,), ``accel_full_scale``,
+    ``accel_bias_tc`` (3,) m/s^2 per K, ``accel_scale_tc`` (3,) per K; ``mount_error_rad`` (3,):
+    the true mounting is ``R_imu_from_cam_nominal @ exp([mount_error]x)`` (camera axes).
+    Temperatures are counted from `REFERENCE_TEMPERATURE_C`.
+    """
+
+    gyro_matrix: F64
+    gyro_nonlinearity: F64
+    gyro_full_scale: float
+    g_sensitivity: F64
+    gyro_scale_tc: F64
+    gyro_bias_tc: F64
+    accel_matrix: F64
+    accel_bias: F64
+    accel_nonlinearity: F64
+    accel_full_scale: float
+    accel_bias_tc: F64
+    accel_scale_tc: F64
+    mount_error_rad: F64
+
+    @classmethod
+    def draw(cls, model: ImuErrorModel, rng: np.random.Generator) -> ImuUnitErrors:
+        """A unit of ``model``'s kind, its errors drawn from the 1-sigma figures."""
+        m = model
+        return cls(
+            gyro_matrix=_coupling(rng, m.gyro_scale_factor, m.gyro_cross_axis),
+            gyro_nonlinearity=rng.normal(0.0, m.gyro_nonlinearity, 3),
+            gyro_full_scale=m.gyro_full_scale,
+            g_sensitivity=rng.normal(0.0, m.gyro_g_sensitivity, (3, 3)),
+            gyro_scale_tc=rng.normal(0.0, m.gyro_scale_tc, 3),
+            gyro_bias_tc=rng.normal(0.0, m.gyro_bias_tc, 3),
+            accel_matrix=_coupling(rng, m.accel_scale_factor, m.accel_cross_axis),
+            accel_bias=rng.normal(0.0, m.accel_bias, 3),
+            accel_nonlinearity=rng.normal(0.0, m.accel_nonlinearity, 3),
+            accel_full_scale=m.accel_full_scale,
+            accel_bias_tc=rng.normal(0.0, m.accel_bias_tc, 3),
+            accel_scale_tc=rng.normal(0.0, m.accel_scale_tc, 3),
+            mount_error_rad=rng.normal(0.0, m.mount_sigma, 3),
+        )
+
+    @classmethod
+    def for_device(cls, model: ImuErrorModel, seed: int) -> ImuUnitErrors:
+        """The unit in the simulated device ``seed`` (the same part in every bundle, session
+        and press made with that seed)."""
+        return cls.draw(model, np.random.default_rng([int(seed), 1]))
+
+    @classmethod
+    def perfect(cls) -> ImuUnitErrors:
+        """A unit without any of these errors."""
+        z = np.zeros(3)
+        return cls(np.eye(3), z, 1.0, np.zeros((3, 3)), z, z, np.eye(3), z, z, 1.0, z, z, z)
+
+    def R_imu_from_cam(self, nominal: ArrayLike) -> F64:
+        """The true mounting for the ``nominal`` one."""
+        out: F64 = np.asarray(nominal, dtype=np.float64) @ so3_exp(self.mount_error_rad)
+        return out
+
+    def measure(
+        self, gyro_true: F64, accel_true: F64, temperature_c: float = REFERENCE_TEMPERATURE_C
+    ) -> tuple[F64, F64]:
+        """(gyro, accel) (N, 3) as this unit reads the true (N, 3) rates and specific forces at
+        ``temperature_c``, before the per-power-on terms (gyro bias, noise, quantisation)."""
+        dT = float(temperature_c) - REFERENCE_TEMPERATURE_C
+        K = self.gyro_matrix + np.diag(self.gyro_scale_tc * dT)
+        w = gyro_true @ K.T
+        w = w * (1.0 + self.gyro_nonlinearity * np.abs(w) / self.gyro_full_scale)
+        w = w + accel_true @ self.g_sensitivity.T + self.gyro_bias_tc * dT
+        A = self.accel_matrix + np.diag(self.accel_scale_tc * dT)
+        f = accel_true @ A.T
+        f = f * (1.0 + self.accel_nonlinearity * np.abs(f) / self.accel_full_scale)
+        f = f + self.accel_bias + self.accel_bias_tc * dT
+        return w, f
 
 
 def _smooth(t: F64, T: float) -> tuple[F64, F64]:
@@ -162,6 +301,8 @@ def simulate_imu(
     rng: np.random.Generator,
     ideal: bool = False,
     body_rate_imu0_rad_s: F64 | None = None,
+    unit: ImuUnitErrors | None = None,
+    temperature_c: float = REFERENCE_TEMPERATURE_C,
 ) -> ImuSamples:
     """Gyro and accelerometer samples from ``t0_ns`` for ``duration_s`` at ``rate_hz``.
 
@@ -169,6 +310,9 @@ def simulate_imu(
     ``+g up`` at rest: hand accelerations are neglected). ``ideal`` leaves out every error.
     ``body_rate_imu0_rad_s``: the body's own rotation relative to inertial space, IMU axes at
     the start (the Earth's 15 deg/h, which a gyro senses on top of the slew); None: none.
+    ``unit``: the device's own errors (None: a unit drawn from ``rng``), read at
+    ``temperature_c``. The trajectory is the IMU's: mount errors are the caller's (see
+    `ImuUnitErrors.R_imu_from_cam`).
     """
     n = math.floor(duration_s * rate_hz) + 1
     t_s = np.arange(n) / rate_hz
@@ -181,7 +325,9 @@ def simulate_imu(
         w = w + np.einsum("nji,j->ni", R_many, np.asarray(body_rate_imu0_rad_s, np.float64))
     if not ideal:
         dt = 1.0 / rate_hz
-        sf = 1.0 + rng.normal(0.0, model.gyro_scale_factor, 3)
+        if unit is None:
+            unit = ImuUnitErrors.draw(model, rng)
+        w, f = unit.measure(w, f, temperature_c)
         bias = rng.normal(0.0, model.gyro_turn_on_bias, 3)
         phi = math.exp(-dt / model.gyro_bias_tau_s)
         from scipy.signal import lfilter
@@ -192,8 +338,8 @@ def simulate_imu(
         gm = lfilter([1.0], [1.0, -phi], drive, axis=0)  # first-order Gauss-Markov
         rrw = np.cumsum(rng.normal(0.0, model.gyro_rate_random_walk * math.sqrt(dt), (n, 3)), 0)
         white = rng.normal(0.0, model.gyro_noise_density * math.sqrt(rate_hz), (n, 3))
-        w = w * sf + bias + gm + rrw + white
-        f = f + rng.normal(0.0, model.accel_bias, 3)
+        w = w + bias + gm + rrw + white
+        f = f + rng.normal(0.0, model.accel_repeatability, 3)
         f = f + rng.normal(0.0, model.accel_noise_density * math.sqrt(rate_hz), (n, 3))
         w = _quantise(w, model.gyro_lsb)
         f = _quantise(f, model.accel_lsb)
@@ -218,9 +364,10 @@ def _quantise(x: F64, lsb: float) -> F64:
 class ImuErrorProcess:
     """`ImuErrorModel` errors applied to true samples delivered in chunks (streaming).
 
-    The same terms as `simulate_imu` (scale factor, turn-on bias, first-order Gauss–Markov bias
-    started from its stationary distribution, rate random walk, white noise, accelerometer bias
-    and noise, quantisation), with the per-capture draws made at construction and the
+    The same terms as `simulate_imu` (the unit's errors, ``unit`` or drawn from ``rng``, read at
+    ``temperature_c``; turn-on bias, first-order Gauss–Markov bias started from its stationary
+    distribution, rate random walk, white noise, accelerometer repeatability and noise,
+    quantisation), with the per-power-on draws made at construction and the
     time-correlated parts carried across `apply` calls, so any split of a sample stream into
     chunks gives statistically the same errors (not the same random numbers as
     `simulate_imu`). `skip` advances the state over samples that are never delivered (a
@@ -235,6 +382,8 @@ class ImuErrorProcess:
         rate_hz: float,
         rng: np.random.Generator,
         ideal: bool = False,
+        unit: ImuUnitErrors | None = None,
+        temperature_c: float = REFERENCE_TEMPERATURE_C,
     ) -> None:
         if not (math.isfinite(rate_hz) and rate_hz > 0.0):
             raise ValueError(f"rate_hz must be finite and > 0, got {rate_hz!r}")
@@ -245,9 +394,10 @@ class ImuErrorProcess:
         dt = 1.0 / self.rate_hz
         self._phi = math.exp(-dt / model.gyro_bias_tau_s)
         self._q = _gauss_markov_drive_sigma(model, self._phi)
-        self.scale_factor = 1.0 + rng.normal(0.0, model.gyro_scale_factor, 3)
+        self.unit = ImuUnitErrors.draw(model, rng) if unit is None else unit
+        self.temperature_c = float(temperature_c)
         self.turn_on_bias_rad_s = rng.normal(0.0, model.gyro_turn_on_bias, 3)
-        self.accel_bias_m_s2 = rng.normal(0.0, model.accel_bias, 3)
+        self.accel_repeat_m_s2 = rng.normal(0.0, model.accel_repeatability, 3)
         self._gm = rng.normal(0.0, model.gyro_bias_instability, 3)  # stationary start
         self._rrw = np.zeros(3)
 
@@ -278,8 +428,9 @@ class ImuErrorProcess:
         rrw = self._rrw + np.cumsum(steps, axis=0)
         self._rrw = rrw[-1].copy()
         white = rng.normal(0.0, m.gyro_noise_density * math.sqrt(self.rate_hz), (n, 3))
-        w = w * self.scale_factor + self.turn_on_bias_rad_s + gm + rrw + white
-        f = f + self.accel_bias_m_s2
+        w, f = self.unit.measure(w, f, self.temperature_c)
+        w = w + self.turn_on_bias_rad_s + gm + rrw + white
+        f = f + self.accel_repeat_m_s2
         f = f + rng.normal(0.0, m.accel_noise_density * math.sqrt(self.rate_hz), (n, 3))
         return _quantise(w, m.gyro_lsb), _quantise(f, m.accel_lsb)
 

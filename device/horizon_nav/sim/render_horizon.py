@@ -31,9 +31,13 @@ Pipeline (`render_horizon`):
    in the image is the one a continuous Gaussian blur of the true silhouette gives, not a
    staircase of whole pixels. ``psf_sigma_px=0`` gives plain box coverage of the split cells.
 6. **Sensor.** Electrons (``exposure_e`` per unit radiance), Poisson shot noise, Gaussian read
-   noise, full well, gain and bias to DN, rounding and clipping to uint16. Point sources
-   (stars) are added as PSF spots integrated over the pixels before the noise. All randomness
-   comes from the ``rng`` passed in.
+   noise, full well, gain and bias to DN, rounding and clipping to uint16 (`read_out`). Point
+   sources (stars) are added as PSF spots integrated over the pixels before the noise. All
+   randomness comes from the ``rng`` passed in.
+7. **Glare** (``glare``, off by default; `sim.render_glare`): a lens's veiling glare and the
+   wide wing of its PSF scatter the lit terrain's light into the sky, added to the signal after
+   the PSF and before the stars. The long star exposure at the horizon
+   (`render_glare.render_long_exposure`) turns it on.
 
 The Sun is a body-frame unit vector (from the Moon towards the Sun); `sun_direction_body`
 computes it from a UTC time with astropy and lunarsky (MCMF = the MOON_ME frame of GLD100/LOLA).
@@ -43,7 +47,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -56,8 +60,12 @@ from horizon_nav.core.horizon.predict import HorizonOptions, horizon_profile, ob
 from horizon_nav.core.raytrace import RayMarchOptions
 from horizon_nav.sim import render_kernels as _rk
 
+if TYPE_CHECKING:
+    from horizon_nav.sim.render_glare import GlareOptions
+
 F64 = NDArray[np.float64]
 F32 = NDArray[np.float32]
+U16 = NDArray[np.uint16]
 
 Reflectance = Literal["lunar_lambert", "lommel_seeliger"]
 Sky = Literal["black", "bright"]
@@ -84,6 +92,8 @@ class HorizonRenderOptions:
     read_noise_e: Gaussian read noise (electrons RMS). full_well_e: saturation.
     gain_e_per_dn, bias_dn: electrons -> DN. noise: False gives the noise-free image (still
     rounded to DN). march: the rays' `RayMarchOptions` (the prediction's defaults).
+    glare: `render_glare.GlareOptions` (veiling glare and the PSF's wide wing, scattered from
+    the scene into the whole image), or None (default: no glare, the short horizon exposure).
     """
 
     reflectance: Reflectance = "lunar_lambert"
@@ -108,6 +118,7 @@ class HorizonRenderOptions:
     bias_dn: float = 100.0
     noise: bool = True
     march: RayMarchOptions = field(default_factory=RayMarchOptions)
+    glare: GlareOptions | None = None
 
     def __post_init__(self) -> None:
         if self.reflectance not in ("lunar_lambert", "lommel_seeliger"):
@@ -197,8 +208,9 @@ def first_skyline(status: NDArray[np.int8], edges: F64) -> F64:
     return out
 
 
-def _add_stars(signal: F64, stars: F64, sigma_px: float) -> None:
-    """Add point sources (u, v, electrons) as Gaussian spots integrated over the pixels."""
+def add_point_sources(signal: F64, stars: F64, sigma_px: float) -> None:
+    """Add point sources (N, 3: u, v, electrons) to ``signal`` in place, as Gaussian spots of
+    ``sigma_px`` (at least 0.3 px) integrated over the pixels."""
     h, w = signal.shape
     s = max(sigma_px, 0.3)
     r = max(3, math.ceil(5.0 * s))
@@ -386,15 +398,14 @@ def render_horizon(
         signal = _rk.blur_rows(blurred, o.psf_sigma_px, radius) * o.exposure_e
     else:
         signal = _rk.antialias_columns(radiance, status, edges, sky) * o.exposure_e
+    if o.glare is not None:
+        from horizon_nav.sim.render_glare import add_glare
+
+        signal = add_glare(signal, camera, o.glare)
     if stars_px_e is not None:
         stars = np.asarray(stars_px_e, dtype=np.float64).reshape(-1, 3)
-        _add_stars(signal, stars, o.psf_sigma_px)
-    electrons = signal
-    if o.noise:
-        electrons = rng.poisson(np.maximum(signal, 0.0)).astype(np.float64)
-        electrons += rng.normal(0.0, o.read_noise_e, size=signal.shape)
-    electrons = np.minimum(electrons, o.full_well_e)
-    dn = np.clip(np.rint(electrons / o.gain_e_per_dn + o.bias_dn), 0, 65535).astype(np.uint16)
+        add_point_sources(signal, stars, o.psf_sigma_px)
+    dn = read_out(signal, o, rng)
     skyline = first_skyline(status, edges) if o.antialias else np.full(w, np.nan)
     return RenderedHorizon(
         image_dn=dn,
@@ -406,6 +417,22 @@ def render_horizon(
         sun_cam=R @ sun,
         options=o,
     )
+
+
+def read_out(signal_e: F64, options: HorizonRenderOptions, rng: np.random.Generator) -> U16:
+    """The sensor (step 6 of the module doc): ``signal_e`` (H, W) noise-free electrons ->
+    Poisson shot noise and Gaussian read noise (when ``options.noise``), the full well, gain
+    and bias, rounded and clipped to uint16 DN."""
+    o = options
+    electrons = signal_e
+    if o.noise:
+        electrons = rng.poisson(np.maximum(signal_e, 0.0)).astype(np.float64)
+        electrons += rng.normal(0.0, o.read_noise_e, size=signal_e.shape)
+    electrons = np.minimum(electrons, o.full_well_e)
+    dn: U16 = np.clip(np.rint(electrons / o.gain_e_per_dn + o.bias_dn), 0, 65535).astype(
+        np.uint16
+    )
+    return dn
 
 
 def sun_direction_body(t_ns: int, body: str = "moon", observer_body_m: F64 | None = None) -> F64:

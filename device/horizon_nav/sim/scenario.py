@@ -31,8 +31,15 @@ from horizon_nav.core.frames import (
     body_to_geodetic,
 )
 from horizon_nav.core.horizon.predict import HorizonOptions, horizon_profile, observer_above_ground
+from horizon_nav.core.imu.calibration import ImuCalibration
 from horizon_nav.core.stars.frames import R_body_from_icrs
-from horizon_nav.sim.imu import PROFILES, SlewTrajectory, simulate_imu
+from horizon_nav.sim.imu import (
+    PROFILES,
+    R_IMU_FROM_CAM_NOMINAL,
+    ImuUnitErrors,
+    SlewTrajectory,
+    simulate_imu,
+)
 from horizon_nav.sim.render_horizon import HorizonRenderOptions, render_horizon, sun_direction_body
 from horizon_nav.sim.render_stars import StarFieldOptions, render_star_field
 from horizon_nav.sim.star_catalog import load_hipparcos
@@ -63,6 +70,7 @@ class ScenarioOptions:
     # "stars" or "sun" (Earth by day: a Sun image through the ND filter, then gravity);
     # None: stars on the Moon; on the Earth the Sun by day, the stars by night.
     attitude: str | None = None
+    temperature_c: float = 20.0  # the IMU's, recorded in the bundle
 
 
 def _so3_log(R: F64) -> F64:
@@ -81,8 +89,14 @@ def simulate_capture(
     options: ScenarioOptions,
     cache_dir: Path | None = None,
     camera: CameraModel | None = None,
+    unit: ImuUnitErrors | None = None,
+    calibration: ImuCalibration | None = None,
 ) -> Path:
-    """Render and write the capture bundle (see module docstring); returns its path."""
+    """Render and write the capture bundle (see module docstring); returns its path.
+
+    ``unit``: the device's own IMU errors (None: a unit drawn from the seed, an unknown part);
+    ``calibration``: the device's sky calibration of that unit, recorded in the bundle (its
+    mount is the one the bundle states; None: uncalibrated, the nominal mount)."""
     o = options
     if o.imu_profile not in PROFILES:
         raise ScenarioError(f"--imu must be one of {sorted(PROFILES)}, got {o.imu_profile!r}")
@@ -141,7 +155,12 @@ def simulate_capture(
                                 rng.normal(0, math.radians(3.0))) @ obs.R_enu_from_body  # fmt: skip
 
     # The slew: one smooth rotation from the star pointing to the horizon pointing.
-    R_imu_from_cam = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+    model = PROFILES[o.imu_profile]
+    if unit is None:
+        unit = ImuUnitErrors.for_device(model, o.seed)
+    # The IMU turns as the true mount says; the bundle states the calibrated (or nominal) one.
+    R_imu_from_cam = unit.R_imu_from_cam(R_IMU_FROM_CAM_NOMINAL)
+    R_imu_stated = R_IMU_FROM_CAM_NOMINAL if calibration is None else calibration.R_imu_from_cam
     R_imu0_from_imu1 = R_imu_from_cam @ R_cam0 @ R_cam1.T @ R_imu_from_cam.T
     phi = _so3_log(R_imu0_from_imu1)
     angle = float(np.linalg.norm(phi))
@@ -158,8 +177,8 @@ def simulate_capture(
         spin = R_imu_from_cam @ R_cam0 @ np.array([0.0, 0.0, EARTH_RATE_RAD_S])
     imu = simulate_imu(
         trajectory, t0_ns=t_imu0, duration_s=o.slew_s + 3.0 + 2.0 + 1.0, rate_hz=o.imu_rate_hz,
-        model=PROFILES[o.imu_profile], up_imu0=up_imu0, gravity_m_s2=GRAVITY_M_S2.get(body, 1.62),
-        rng=rng, body_rate_imu0_rad_s=spin,
+        model=model, up_imu0=up_imu0, gravity_m_s2=GRAVITY_M_S2.get(body, 1.62),
+        rng=rng, body_rate_imu0_rad_s=spin, unit=unit, temperature_c=o.temperature_c,
     )  # fmt: skip
 
     catalog = load_hipparcos(cache_dir)
@@ -199,7 +218,7 @@ def simulate_capture(
         created_t_ns=t_horizon,
         body=body,
         camera=cam,
-        R_imu_from_cam=R_imu_from_cam,
+        R_imu_from_cam=R_imu_stated,
         star=Exposure("star.png", t_star, 0.2 if attitude == "stars" else 0.001),
         horizon=Exposure("horizon.png", t_horizon, 0.01),
         imu_file="imu.csv",
@@ -207,7 +226,8 @@ def simulate_capture(
         prior=Prior(math.degrees(float(lat_p)), math.degrees(float(lon_p)), None, o.prior_sigma_m),
         config={
             "scenario": {k: getattr(o, k) for k in o.__dataclass_fields__},
-            "imu": {"accel_bias_g": PROFILES[o.imu_profile].accel_bias / 9.80665},
+            "imu": {"temperature_c": o.temperature_c},
+            **({} if calibration is None else {"imu_calibration": calibration.to_json()}),
         },
         attitude_source=attitude,
     )

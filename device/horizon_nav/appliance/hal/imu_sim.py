@@ -25,7 +25,13 @@ import numpy as np
 from horizon_nav.appliance.hal.base import HalError, SelfTestResult
 from horizon_nav.appliance.hal.sim_world import SimWorld
 from horizon_nav.core.imu.samples import ImuSamples
-from horizon_nav.sim.imu import PROFILES, ImuErrorModel, ImuErrorProcess
+from horizon_nav.sim.imu import (
+    PROFILES,
+    REFERENCE_TEMPERATURE_C,
+    ImuErrorModel,
+    ImuErrorProcess,
+    ImuUnitErrors,
+)
 
 log = logging.getLogger(__name__)
 
@@ -35,7 +41,9 @@ class SimImuOptions:
     """``profile`` ("mems" or "tactical", see `sim.imu.PROFILES`) or an explicit ``model``
     (overrides it); ``rate_hz`` (200); ``seed`` of the sensor's errors; ``ideal`` (False): no
     errors at all; ``dropouts_ns``: ``(start_ns, end_ns)`` UTC windows without samples;
-    ``max_backlog_s`` (60): the most a single read returns; ``fail_self_test`` (False)."""
+    ``max_backlog_s`` (60): the most a single read returns; ``fail_self_test`` (False);
+    ``unit``: the part's own errors (None: a unit drawn from ``seed``, as
+    `ImuUnitErrors.for_device`), read at ``temperature_c``."""
 
     profile: str = "mems"
     model: ImuErrorModel | None = None
@@ -45,6 +53,8 @@ class SimImuOptions:
     dropouts_ns: tuple[tuple[int, int], ...] = ()
     max_backlog_s: float = 60.0
     fail_self_test: bool = False
+    unit: ImuUnitErrors | None = None
+    temperature_c: float = REFERENCE_TEMPERATURE_C
 
     def __post_init__(self) -> None:
         if self.model is None and self.profile not in PROFILES:
@@ -71,8 +81,10 @@ class SimImu:
         self.model = options.error_model
         self.rate_hz = float(options.rate_hz)
         self.name = f"sim {self.model.name}"
+        unit = options.unit or ImuUnitErrors.for_device(self.model, options.seed)
         self._errors = ImuErrorProcess(self.model, rate_hz=self.rate_hz, ideal=options.ideal,
-                                       rng=np.random.default_rng(options.seed))  # fmt: skip
+                                       rng=np.random.default_rng(options.seed), unit=unit,
+                                       temperature_c=options.temperature_c)  # fmt: skip
         self._lock = threading.Lock()
         self._t_open_ns = world.clock.now_ns()
         self._next_k = 0

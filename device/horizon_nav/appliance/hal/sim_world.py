@@ -50,8 +50,9 @@ from horizon_nav.core.horizon.predict import (
     horizon_profile,
     observer_above_ground,
 )
+from horizon_nav.core.pnp import so3_exp
 from horizon_nav.core.stars.frames import R_body_from_icrs
-from horizon_nav.sim.imu import SlewTrajectory
+from horizon_nav.sim.imu import R_IMU_FROM_CAM_NOMINAL, SlewTrajectory
 from horizon_nav.sim.render_horizon import sun_direction_body
 from horizon_nav.sim.star_catalog import StarCatalog, load_hipparcos
 
@@ -61,7 +62,9 @@ F64 = NDArray[np.float64]
 GRAVITY_M_S2 = {"moon": 1.62, "earth": 9.80665}
 BODY_RATE_RAD_S = {"moon": 2.6617e-6, "earth": 7.2921159e-5}  # about the body frame's z axis
 # The IMU mounting of sim.scenario: IMU x along the boresight, y left, z up in the image.
-R_IMU_FROM_CAM_DEFAULT = ((0.0, 0.0, 1.0), (-1.0, 0.0, 0.0), (0.0, -1.0, 0.0))
+R_IMU_FROM_CAM_DEFAULT = tuple(
+    (float(r[0]), float(r[1]), float(r[2])) for r in R_IMU_FROM_CAM_NOMINAL
+)
 
 
 @dataclass(frozen=True)
@@ -76,7 +79,9 @@ class SimWorldOptions:
     time moves this far from the last computation (it moves 0.5 deg/h across the lunar sky).
     ``horizon_step_deg`` (0.25): azimuth step of the cached 360 deg horizon used to decide
     whether a view holds any terrain. ``gyro_senses_body_rotation`` (False): add the body's
-    rotation to the gyro rates (see the module docstring).
+    rotation to the gyro rates (see the module docstring). ``mount_error_rad``: the unit's
+    mounting error (camera axes): the IMU turns with ``R_imu_from_cam @ exp([mu]x)``, while
+    the device is told ``R_imu_from_cam`` (or what its calibration measured).
     """
 
     height_above_ground_m: float = 1.7
@@ -87,6 +92,7 @@ class SimWorldOptions:
     sun_update_s: float = 60.0
     horizon_step_deg: float = 0.25
     gyro_senses_body_rotation: bool = False
+    mount_error_rad: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.height_above_ground_m) and self.height_above_ground_m >= 0):
@@ -200,7 +206,11 @@ class SimWorld:
             math.radians(lon_deg),
             height_above_ground_m=options.height_above_ground_m,
         )
-        self.R_imu_from_cam: F64 = np.asarray(options.R_imu_from_cam, dtype=np.float64)
+        # The true mounting (physics); the nominal one is what an uncalibrated device assumes.
+        self.R_imu_from_cam_nominal: F64 = np.asarray(options.R_imu_from_cam, dtype=np.float64)
+        self.R_imu_from_cam: F64 = self.R_imu_from_cam_nominal @ so3_exp(
+            np.asarray(options.mount_error_rad, dtype=np.float64)
+        )
         self.gravity_m_s2 = GRAVITY_M_S2.get(self.body, 1.62)
         self._catalog = catalog
         self._cache_dir = cache_dir
