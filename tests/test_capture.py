@@ -36,7 +36,9 @@ def test_locates_a_simulated_capture(capture: Path, gld100_path: Path, capsys) -
     assert truth["stars_in_horizon_sky"] > 0  # stars above the skyline must not fool extraction
     code, res = _locate(capture, gld100_path, capsys)
     assert code == 0 and res["ok"], res["reason"]
-    assert set(res["stages"]) == {"stars", "imu", "attitude_prior", "horizon", "solve"}
+    assert set(res["stages"]) == {"imu_calibration", "stars", "imu", "attitude_prior", "horizon",
+                                  "solve"}  # fmt: skip
+    assert res["stages"]["imu_calibration"]["applied"]  # the simulated device's sky session
     assert res["stages"]["stars"]["matched"] >= 10
     assert res["stages"]["horizon"]["points"] > 500
     assert res["truth_error_m"]["horizontal"] < 10.0, res["truth_error_m"]

@@ -401,6 +401,12 @@ def _add_simulate(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> N
     p.add_argument("--seed", type=int, default=0, help="noise seed")
     p.add_argument("--imu", choices=["mems", "tactical"], default="mems", help="IMU model")
     p.add_argument(
+        "--uncalibrated",
+        action="store_true",
+        help="the IMU without its sky calibration (default: calibrated by a simulated "
+        "10-image session of the seed's unit, cached; the bundle records it)",
+    )
+    p.add_argument(
         "--body",
         choices=["moon", "earth"],
         help="the body (default: the one the DEM's CRS names); checked against it",
@@ -497,6 +503,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     hw_cmd.add_parser(sub, _Formatter)
     calibrate_cmd.add_parser(sub, _Formatter)
+    from horizon_nav.commands import calibrate_imu as calibrate_imu_cmd
+
+    calibrate_imu_cmd.add_parser(sub, _Formatter)
     from horizon_nav.commands import warm_up as warm_up_cmd
 
     warm_up_cmd.add_parser(sub, _Formatter)
@@ -686,6 +695,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         body=args.body,
         attitude=None if args.attitude == "auto" else args.attitude,
         gnss_sigma_m=args.gnss_sigma_m,
+        calibrated=not args.uncalibrated,
     )
     print(f"bundle   {info['bundle']}\nutc      {info['utc']}\nrendered {info['elapsed_s']:.1f} s")
     sun_az, sun_el = info["sun_azimuth_deg"], info["sun_elevation_deg"]
@@ -739,6 +749,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     from horizon_nav.appliance.hal.base import HalError
     from horizon_nav.commands import calibrate as calibrate_cmd
+    from horizon_nav.commands import calibrate_imu as calibrate_imu_cmd
     from horizon_nav.commands import hw as hw_cmd
     from horizon_nav.commands import plan as plan_cmd
     from horizon_nav.commands import soak as soak_cmd
@@ -765,6 +776,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "locate": _cmd_locate,
         "hw": hw_cmd.run,
         "calibrate": calibrate_cmd.run,
+        "calibrate-imu": calibrate_imu_cmd.run,
         "warm-up": warm_up_cmd.run,
         "soak": soak_cmd.run,
         "stars": stars_cmd.run,

@@ -177,6 +177,9 @@ class SimSection:
     lon_deg: float = 30.5
     utc: str = ""  # empty: the first sunlit time at the site
     seed: int = 0
+    # The simulated device's IMU comes calibrated by a simulated sky session of its own unit
+    # (as a real device is before use) unless imu.calibration_file names one; false: none.
+    imu_calibrated: bool = True
 
 
 @dataclass(frozen=True)

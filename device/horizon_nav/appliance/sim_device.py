@@ -42,9 +42,11 @@ class SimDeviceOptions:
     run the runner with ``imu_thread=False``); ``prior_offset_m``: how
     far off the prior the device is told is (random bearing); ``seed``; ``gnss``: a simulated
     GNSS receiver at the truth (None: no receiver); ``calibration``: the device's sky
-    calibration of its IMU (None: uncalibrated; the unit is `ImuUnitErrors.for_device` of the
-    seed, so a session simulated with that seed calibrates this very part); ``temperature_c``:
-    the IMU's temperature."""
+    calibration of its IMU (the unit is `ImuUnitErrors.for_device` of the seed, so a session
+    simulated with that seed calibrates this very part); None: with ``calibrated`` the
+    simulated 10-image sky session of this unit (`sim.device_calibration`, cached), without
+    it none (the part's uncalibrated datasheet figures); ``temperature_c``: the IMU's
+    temperature."""
 
     imu_profile: str = "mems"
     slew_s: float = 3.0
@@ -55,7 +57,20 @@ class SimDeviceOptions:
     seed: int = 0
     gnss: SimGnssOptions | None = None
     calibration: ImuCalibration | None = None
+    calibrated: bool = True
     temperature_c: float = 20.0
+
+    def resolved_calibration(self, body: str, cache_dir: Path | None) -> ImuCalibration | None:
+        """The calibration the device runs with (the class docstring)."""
+        if self.calibration is not None or not self.calibrated:
+            return self.calibration
+        from horizon_nav.sim.device_calibration import (
+            SimCalibrationRequest,
+            sim_device_calibration,
+        )
+
+        request = SimCalibrationRequest(profile=self.imu_profile, seed=self.seed, body=body)
+        return sim_device_calibration(request, cache_dir)
 
 
 @dataclass
@@ -132,7 +147,7 @@ def build_sim_device(
     def user_slews(azimuth_rad: float) -> None:
         world.slew_to(azimuth_rad, None, duration_s=options.slew_s)
 
-    cal = options.calibration
+    cal = options.resolved_calibration(terrain.body.name, cache_dir)
     snapshot: dict[str, Any] = {"imu": {"temperature_c": options.temperature_c}}
     if cal is not None:
         snapshot["imu_calibration"] = cal.to_json()

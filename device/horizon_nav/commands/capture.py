@@ -41,7 +41,11 @@ def simulate(
     body: str | None = None,
     attitude: str | None = None,
     gnss_sigma_m: float | None = None,
+    calibrated: bool = True,
 ) -> dict[str, Any]:
+    """Render one press's bundle; ``calibrated``: the IMU carries its simulated sky calibration
+    (`sim.device_calibration`), else none."""
+    from horizon_nav.sim.device_calibration import SimCalibrationRequest, sim_device_calibration
     from horizon_nav.sim.scenario import ScenarioOptions, simulate_capture, sunlit_time_ns
 
     if not dem.is_file():
@@ -54,12 +58,16 @@ def simulate(
         t_ns = sunlit_time_ns(terrain, lat_deg, lon_deg, start_ns=DEFAULT_SEARCH_START_NS)
     else:
         t_ns = parse_utc_ns(utc)
+    calibration = None
+    if calibrated:
+        request = SimCalibrationRequest(profile=imu, seed=seed, body=terrain.body.name)
+        calibration = sim_device_calibration(request, cache_dir())
     t0 = time.perf_counter()
     path = simulate_capture(
         terrain, lat_deg=lat_deg, lon_deg=lon_deg, out_dir=out,
         options=ScenarioOptions(azimuth_deg=azimuth_deg, t_ns=t_ns, seed=seed, imu_profile=imu,
                                 attitude=attitude, gnss_sigma_m=gnss_sigma_m),
-        cache_dir=cache_dir(),
+        cache_dir=cache_dir(), calibration=calibration,
     )  # fmt: skip
     utc_text = datetime.fromtimestamp(t_ns / 1e9, tz=UTC).isoformat()
     truth = json.loads((path / "truth.json").read_text())

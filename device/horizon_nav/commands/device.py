@@ -52,7 +52,7 @@ def build_service(
     )
     cam = paper_camera()
     sim_device = None
-    calibration = _imu_calibration(config)
+    calibration = _imu_calibration(config, sim)
     if sim:
         from horizon_nav.appliance.hal.gnss_sim import SimGnssOptions
         from horizon_nav.appliance.sim_device import SimDeviceOptions, build_sim_device
@@ -74,6 +74,7 @@ def build_service(
                 imu_profile=config.imu.sim_profile,
                 seed=config.sim.seed,
                 calibration=calibration,
+                calibrated=config.sim.imu_calibrated,
                 speed=sim_speed,
                 gnss=SimGnssOptions(
                     sigma_horizontal_m=config.gnss.sim_sigma_horizontal_m,
@@ -170,9 +171,13 @@ def imu_self_test_at_start(imu: Any) -> Any:
     return result
 
 
-def _imu_calibration(config: DeviceConfig) -> ImuCalibration | None:
+def _imu_calibration(config: DeviceConfig, sim: bool = False) -> ImuCalibration | None:
     """The sky calibration ``imu.calibration_file`` names (None when it names none); a
     missing or bad file is a `CalibrationError` saying what to do."""
+    if not config.imu.calibration_file and sim:
+        log.info("sim: the IMU calibrated by a simulated sky session of its unit"
+                 if config.sim.imu_calibrated else "sim: the IMU uncalibrated")  # fmt: skip
+        return None
     if not config.imu.calibration_file:
         log.warning("no IMU calibration (imu.calibration_file): presses use the part's "
                     "uncalibrated figures; run horizon-nav calibrate-imu")  # fmt: skip
@@ -249,7 +254,7 @@ def _sim_self_test_openers(config: DeviceConfig) -> list[DeviceOpener]:
     sim_device, _ = build_sim_device(
         terrain, lat_deg=lat, lon_deg=lon, cache_dir=cache_dir(), camera=paper_camera(),
         options=SimDeviceOptions(imu_profile=config.imu.sim_profile, seed=config.sim.seed,
-                                 gnss=gnss),
+                                 gnss=gnss, calibrated=False),  # the backends only
     )  # fmt: skip
     d = sim_device.devices
     if config.gnss.backend == "nmea":  # a real receiver on the bench, as `device --sim` does

@@ -50,16 +50,17 @@ from horizon_nav.core.imu.sky_session import (
     calibration_plan,
 )
 from horizon_nav.core.pnp import so3_exp, so3_exp_batch
-from horizon_nav.sim.imu import PROFILES, REFERENCE_TEMPERATURE_C, ImuErrorProcess, ImuUnitErrors
+from horizon_nav.sim.imu import (
+    PROFILES,
+    R_IMU_FROM_CAM_NOMINAL,
+    REFERENCE_TEMPERATURE_C,
+    ImuErrorProcess,
+    ImuUnitErrors,
+)
 
 F64 = NDArray[np.float64]
 DEG = math.pi / 180.0
 ARCSEC = DEG / 3600.0
-# The nominal mounting (appliance/hal/sim_world.R_IMU_FROM_CAM_DEFAULT): IMU x along the
-# boresight, y to the camera's left, z up the image.
-R_IMU_FROM_CAM_NOMINAL: F64 = np.array(
-    [[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]], dtype=np.float64
-)
 DEFAULT_START_NS = 1_772_334_000_000_000_000  # 2026-03-01T03:00:00 UTC
 SITES = {"moon": (25.5, 30.5, 0.0), "earth": (34.3, -118.2, 700.0)}
 
@@ -264,19 +265,12 @@ def simulate_calibration_session(
     n = math.floor(t_end * o.rate_hz) + 1
     ts = np.arange(n) / o.rate_hz
     Bt = np.empty((n, 3, 3))
+    Bt[:] = M_true @ R_cb[0]
     w_rel = np.zeros((n, 3))
-    # Rest orientation at each time: the B at the start of the next segment, or the last one.
-    B_rest = B
-    Bt[:] = B_rest
-    for seg in reversed(segments):
-        m = ts >= seg.t0
-        Bt[m & (ts >= seg.t0 + seg.T)] = Bt[m & (ts >= seg.t0 + seg.T)]
-        Bt[ts < seg.t0] = seg.B0
-    for seg in segments:
+    for seg in segments:  # in time order: each one's end holds until the next moves
+        Bt[ts > seg.t0 + seg.T] = so3_exp(seg.phi).T @ seg.B0
         m = (ts >= seg.t0) & (ts <= seg.t0 + seg.T)
-        Bm, wm = _segment_motion(seg, ts[m])
-        Bt[m] = Bm
-        w_rel[m] = wm
+        Bt[m], w_rel[m] = _segment_motion(seg, ts[m])
     gyro_true = w_rel + Bt @ w_body
     accel_true = g * (Bt @ up_body)
     proc = ImuErrorProcess(model, rate_hz=o.rate_hz, rng=rng, unit=unit,
@@ -347,7 +341,9 @@ class _RenderSolver:
 
         self.camera = camera
         self.catalog = load_hipparcos(cache_dir)
-        self.database = load_star_database(camera, cache_dir)  # type: ignore[arg-type]
+        if cache_dir is None:
+            raise ValueError("stars='render' needs cache_dir (the star pattern database)")
+        self.database = load_star_database(camera, cache_dir)
         self.body = body
         self.up_body = up_body
 

@@ -45,13 +45,13 @@ by ``max(1, chi2 / dof)``.
 
 **Rejections** (`SkyCalibrationFailed`, the reason says what to do): fewer than
 ``min_images`` usable star images or still windows; orientations that do not span (the data,
-without the datasheet prior, must shrink every combination of K, the mount, A and b_a below
+without the datasheet prior, must shrink every combination of K and the mount below
 ``1 / min_span_gain`` of its datasheet spread: the smallest eigenvalue of the scaled
-information); and after the outliers went, too little left. Outliers are dropped and named in
-the notes: a still window where the device moved (its rates' spread, or its residual failing
-the chi-square gate), a slew whose rotation disagrees with the stars (a knock, an IMU
-dropout), a star image whose attitude disagrees with both its slews (a wrong
-identification).
+information; the same test on A and b_a only adds a note); and after the outliers went, too
+little left. Outliers are dropped and named in the notes: a still window where the device
+moved (its rates' spread, or its residual failing the chi-square gate), a slew whose rotation
+disagrees with the stars (a knock, an IMU dropout), a star image whose attitude disagrees with
+both its slews (a wrong identification).
 
 **Refinement** (`refine_with_press`): every press's star attitude and its fit's horizon
 attitude bound the slew's rotation error; a Kalman update of K and the mount (the joint
@@ -60,6 +60,7 @@ covariance with the rest carried along) behind a chi-square gate.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, replace
 
@@ -155,6 +156,11 @@ def _prefix_products(E: F64) -> F64:
 # Options and results
 
 
+# The least spread the span test measures a session's gain against (K's terms, the mount).
+SPAN_REFERENCE_K = 1e-3
+SPAN_REFERENCE_MOUNT_RAD = 0.6e-3
+
+
 @dataclass(frozen=True)
 class SkyCalibrationOptions:
     """Options of `calibrate_on_sky`.
@@ -164,7 +170,10 @@ class SkyCalibrationOptions:
     usable star images, and fewest still windows. ``gate_probability`` (1e-4): per
     observation group (a slew, a still's gyro, a still's accel; 3 dof), a residual less
     probable than this is an outlier. ``min_span_gain`` (5): the data alone must shrink every
-    combination of K, the mount, A and b_a to at most 1/5 of its datasheet spread.
+    combination of K and the mount to at most 1/5 of its datasheet spread (or of 1000 ppm and
+    124 arcsec where the datasheet's is smaller) (A and b_a below
+    that get a note: on the Moon, with the boresight always above the horizon, the
+    accelerometer's boresight scale and bias are weakly separated).
     ``bias_node_spacing_s`` (1 s): the Gauss–Markov bias's nodes (0: no drift modelled).
     ``max_still_rate_std_rad_s``: a still window whose rates spread more is not still (None:
     twice the gyro's per-sample noise plus 0.01 deg/s). ``gross_slew_error_rad`` (3 deg): a
@@ -251,7 +260,7 @@ class _Eval:
     r: F64  # unwhitened data residuals then (whitened) prior rows
     J: F64
     n_data: int
-    slew_P: list[F64]  # per slew: (L, 3, 3) sample sensitivities @ K^-1
+    slew_cov: list[F64]  # per slew: (L, 3, 3) sample sensitivities @ K^-1
     slew_res: F64  # (n_slews, 3)
 
 
@@ -313,7 +322,7 @@ class _Problem:
             self.node_a = np.zeros(self.t_s.size)
         # Slews between consecutive used images (less the dropped ones).
         self.slews: list[_SlewLayout] = []
-        for a, b in zip(used_images, used_images[1:], strict=False):
+        for a, b in itertools.pairwise(used_images):
             if (a, b) in dropped_slews:
                 continue
             self.slews.append(self._layout(a, b))
@@ -417,9 +426,9 @@ class _Problem:
     def bias_at(self, beta: F64) -> F64:
         if self.n_nodes == 0:
             return np.zeros((self.t_s.size, 3))
-        out: F64 = (1.0 - self.node_a)[:, None] * beta[self.node_k] + self.node_a[
-            :, None
-        ] * beta[self.node_k + 1]
+        out: F64 = (1.0 - self.node_a)[:, None] * beta[self.node_k] + self.node_a[:, None] * beta[
+            self.node_k + 1
+        ]
         return out
 
     # -- evaluation -----------------------------------------------------------------------
@@ -468,7 +477,7 @@ class _Problem:
         n_rows_data = 3 * (len(self.slews) + 2 * len(self.stills))
         rows: list[F64] = []
         jac: list[F64] = []
-        slew_P: list[F64] = []
+        slew_cov: list[F64] = []
         slew_res = np.zeros((len(self.slews), 3))
         nn = self.n_nodes
         for j, sl in enumerate(self.slews):
@@ -479,7 +488,7 @@ class _Problem:
             r = so3_log(Rh @ Rstar.T)
             slew_res[j] = r
             P = S @ Kinv
-            slew_P.append(P)
+            slew_cov.append(P)
             loc = slice(sl.first, sl.last + 1)
             Jrow = np.zeros((3, self.n_par))
             Jk = -np.einsum("naj,nk->ajk", P, w[loc]).reshape(3, 9)
@@ -523,15 +532,13 @@ class _Problem:
             Jrow[:, self.i_A] = -np.kron(np.eye(3), fi[None, :])
             Jrow[:, self.i_ba] = -np.eye(3)
             Jrow[:, self.i_mu] = self.g * A @ M @ skew(Ru) @ Jr
-            Jrow[:, self.i_e.start + 3 * k : self.i_e.start + 3 * k + 3] = (
-                self.g * A @ M @ skew(Ru)
-            )
+            Jrow[:, self.i_e.start + 3 * k : self.i_e.start + 3 * k + 3] = self.g * A @ M @ skew(Ru)
             jac.append(Jrow)
         r_data = np.concatenate(rows) if rows else np.zeros(0)
         J_data = np.vstack(jac) if jac else np.zeros((0, self.n_par))
         assert r_data.size == n_rows_data
         pr, pj = self._priors(x)
-        ev = _Eval(np.concatenate((r_data, pr)), np.vstack((J_data, pj)), n_rows_data, slew_P,
+        ev = _Eval(np.concatenate((r_data, pr)), np.vstack((J_data, pj)), n_rows_data, slew_cov,
                    slew_res)  # fmt: skip
         self._cache = (key, ev)
         return ev
@@ -590,7 +597,7 @@ class _Problem:
         C = np.zeros((n, n))
         s2 = self.fig.sample_sigma_gyro**2
         a2 = self.fig.sample_sigma_accel**2
-        for j, P in enumerate(ev.slew_P):
+        for j, P in enumerate(ev.slew_cov):
             C[3 * j : 3 * j + 3, 3 * j : 3 * j + 3] = s2 * np.einsum("nab,ncb->ac", P, P)
             sl = self.slews[j]
             for i, s in enumerate(self.stills):
@@ -757,24 +764,33 @@ def _precheck(
     return images, stills, dropped
 
 
-def _span(problem: _Problem, x: F64) -> tuple[float, str]:
-    """(gain, the weakest combination's leading terms): the data's information on (k, mu, A,
-    b_a), marginal over the rest (G and the nuisances with their priors), scaled by the
-    datasheet sigmas; gain = sqrt of its smallest eigenvalue."""
-    r, J = problem.whitened(x)
+def _span(problem: _Problem, x: F64, accel: bool = False) -> tuple[float, str]:
+    """(gain, the weakest combination's leading terms): the data's information on (k, mu) (or
+    on (A, b_a) with ``accel``), marginal over everything else (G and the nuisances with their
+    priors, the other terms without), scaled by the datasheet sigmas; gain = the square root of
+    its smallest eigenvalue: how much the data alone shrink the worst combination."""
+    _r, J = problem.whitened(x)
     n_cal_prior = 6 + 3 + 9 + 3 if problem.opts.use_prior else 0
     nd = problem.evaluate(x).n_data
     keep = np.r_[np.arange(nd), np.arange(nd + n_cal_prior, J.shape[0])]
     Jd = J[keep]
-    info = Jd.T @ Jd
-    t = np.r_[np.arange(0, 9), np.arange(18, 30)]
+    info = Jd.T @ Jd + np.eye(problem.n_par) * 1e-12
+    if accel:
+        t = np.arange(18, 30)
+        D = np.concatenate((problem.sig_A, problem.sig_ba))
+        names: tuple[str, ...] = (*_A_NAMES, *_BA_NAMES)
+    else:
+        t = np.arange(0, 9)
+        # Against at least a reference spread: the test is of the geometry, and a tactical
+        # part's small datasheet spread would otherwise fail any session.
+        D = np.concatenate((np.maximum(problem.sig_k, SPAN_REFERENCE_K),
+                            np.maximum(problem.sig_mu, SPAN_REFERENCE_MOUNT_RAD)))  # fmt: skip
+        names = (*_K_NAMES, *_MOUNT_NAMES)
     o = np.setdiff1d(np.arange(problem.n_par), t)
     Itt, Ito, Ioo = info[np.ix_(t, t)], info[np.ix_(t, o)], info[np.ix_(o, o)]
     Im = Itt - Ito @ np.linalg.solve(Ioo, Ito.T)
-    D = np.concatenate((problem.sig_k, problem.sig_mu, problem.sig_A, problem.sig_ba))
     L = D[:, None] * Im * D[None, :]
     w, V = np.linalg.eigh(0.5 * (L + L.T))
-    names = (*_K_NAMES, *_MOUNT_NAMES, *_A_NAMES, *_BA_NAMES)
     v = V[:, 0]
     lead = np.argsort(-np.abs(v))[:3]
     what = ", ".join(names[i] for i in lead if abs(v[i]) > 0.3) or names[int(lead[0])]
@@ -832,7 +848,8 @@ def calibrate_on_sky(
         if len(prob.slews) < options.min_images - 1:
             return SkyCalibrationFailed(
                 f"only {len(prob.slews)} usable slews (need {options.min_images - 1}): "
-                + "; ".join(dropped) + ". Repeat the session",
+                + "; ".join(dropped)
+                + ". Repeat the session",
                 tuple(dropped),
             )
         x = _fit(prob, prob.initial())
@@ -883,6 +900,12 @@ def calibrate_on_sky(
                 "readings left out"
             )
     gain, weakest = _span(prob, x)
+    gain_a, weakest_a = _span(prob, x, accel=True)
+    if gain_a < options.min_span_gain:
+        dropped.append(
+            f"accelerometer weakly determined: {weakest_a} (the data shrink its datasheet "
+            f"spread {gain_a:.1f}x; gravity was seen from too few directions)"
+        )
     if gain < options.min_span_gain:
         return SkyCalibrationFailed(
             f"the orientations do not span the rotation axes: {weakest} barely determined (the "
@@ -892,6 +915,19 @@ def calibrate_on_sky(
             tuple(dropped),
         )
     return _result(prob, x, P, r, dropped, stills, gain, evaluations, created_utc)
+
+
+def _nonlinearity_scale(session: SkySession, gyro: GyroErrorFigures) -> F64:
+    """(3,) the scale error the unmodelled non-linearity leaves in K's diagonal: its
+    datasheet figure at the slews' rms rate about each axis (K holds the non-linearity's mean
+    over the session's rates; a press at rest, or faster, sees a different scale)."""
+    w = np.abs(session.imu.gyro_rad_s)
+    moving = w[np.linalg.norm(w, axis=1) > 5.0 * DEG]
+    if gyro.nonlinearity <= 0.0 or moving.size == 0:
+        return np.zeros(3)
+    rms = np.sqrt(np.mean(moving**2, axis=0))
+    out: F64 = gyro.nonlinearity * rms / gyro.full_scale_rad_s
+    return out
 
 
 def _result(
@@ -922,6 +958,7 @@ def _result(
     T[30:33, 27:30] = np.eye(3)
     joint = T @ Ps[:30, :30] @ T.T
     joint[30:, 30:] += np.eye(3) * fig.accel.repeatability_m_s2**2
+    joint[[0, 4, 8], [0, 4, 8]] += _nonlinearity_scale(session, fig.gyro) ** 2
     joint = 0.5 * (joint + joint.T)
     ev = prob.evaluate(x)
     res = ev.slew_res
@@ -943,8 +980,10 @@ def _result(
             f"(gravity {session.gravity_m_s2:g} m/s^2)"
         )
     if fig.gyro.nonlinearity > 0:
-        notes.append("gyro scale non-linearity not modelled (its mean over the slews' rates "
-                     "is in K)")  # fmt: skip
+        notes.append(
+            "gyro scale non-linearity not modelled (its mean over the slews' rates is in K; "
+            "its datasheet figure at those rates is in K's covariance)"
+        )
     if session.temperature_c is not None:
         notes.append(f"K and A hold at {session.temperature_c:g} C (the session's temperature)")
     notes += dropped
@@ -1091,11 +1130,16 @@ def refine_with_press(
     gate = float(chi2_dist.isf(options.gate_probability, 3))
     sig = np.sqrt(np.diag(S))
     if chi2 > gate:
-        return cal, False, (
-            f'press rejected: the slew\'s rotation disagrees with the star and horizon '
-            f'attitudes by {np.linalg.norm(r) / ARCSEC:.0f}" (chi2 {chi2:.1f} > gate {gate:.1f}, '
-            f'expected spread {np.linalg.norm(sig) / ARCSEC:.0f}"): a knock, a wrong star or '
-            "horizon attitude; the calibration is unchanged"
+        return (
+            cal,
+            False,
+            (
+                f"press rejected: the slew's rotation disagrees with the star and horizon "
+                f'attitudes by {np.linalg.norm(r) / ARCSEC:.0f}" '
+                f"(chi2 {chi2:.1f} > gate {gate:.1f}, "
+                f'expected spread {np.linalg.norm(sig) / ARCSEC:.0f}"): a knock, a wrong star or '
+                "horizon attitude; the calibration is unchanged"
+            ),
         )
     Kg = P @ H.T @ np.linalg.inv(S)
     dx = Kg @ r
@@ -1124,9 +1168,13 @@ def refine_with_press(
         notes=tuple(notes),
         joint_covariance=Pn,
     )
-    return new, True, (
-        f'press accepted: residual {np.linalg.norm(r) / ARCSEC:.0f}" (chi2 {chi2:.1f}, gate '
-        f"{gate:.1f})"
+    return (
+        new,
+        True,
+        (
+            f'press accepted: residual {np.linalg.norm(r) / ARCSEC:.0f}" (chi2 {chi2:.1f}, gate '
+            f"{gate:.1f})"
+        ),
     )
 
 

@@ -1,0 +1,243 @@
+"""``horizon-nav calibrate-imu``: the IMU's sky calibration (gyro matrix, g-sensitivity, camera
+mount, accelerometer) from a session of star images with slews between them, written as the
+file the device config names (``imu.calibration_file``). The parser lives here, to keep cli.py a
+table of contents."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+EPILOG = """\
+the procedure (about 2 minutes, one power-on, a clear night sky or the lunar sky):
+  1. horizon-nav calibrate-imu --plan             # the orientations, in order
+  2. on the device: power on, let it warm up a minute, then for each planned orientation
+     point, hold still 2 s while the star image is taken, slew (3-5 s) to the next; the
+     device records session.json, imu.csv and star_NN.png into one directory
+  3. horizon-nav calibrate-imu --session DIR --out imu_cal.json
+  4. set [imu] calibration_file = "imu_cal.json" in the device config; every press uses it
+     (bundles record it, so a bundle is located with the calibration it was taken under)
+Recalibrate after a knock, a remount of the camera, or a temperature far from the session's.
+
+examples:
+  horizon-nav calibrate-imu --plan --images 10
+  horizon-nav calibrate-imu --session sessions/2027-01-05 --out imu_cal.json
+  horizon-nav calibrate-imu --sim --seed 3 --out /tmp/imu_cal.json    # a simulated session,
+                                                                      # compared with its truth
+  horizon-nav calibrate-imu --sim --body earth --stars render --save-session /tmp/sess --json
+
+exit status: 0 calibrated, 1 the session was rejected (the reason says what to do), 2 an
+input error (unreadable session, bad arguments).
+"""
+
+
+def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser], formatter: Any) -> None:
+    p = sub.add_parser(
+        "calibrate-imu",
+        help="calibrate the IMU on the sky: gyro matrix, mount, accelerometer -> the device's file",
+        formatter_class=formatter,
+        description="Solve a calibration session: star images at >= 6 orientations with "
+        "slews between them and still windows at each. A least-squares fit of the gyro's "
+        "3 x 3 scale-and-misalignment matrix, its g-sensitivity, the camera-IMU rotation and "
+        "the accelerometer's scale, cross-axis and bias against the star attitudes (gravity "
+        "is known in the star frame from the site and the time). Prints the figures with "
+        "their 1-sigma, what was left out and why; writes the calibration (JSON) with --out.",
+        epilog=EPILOG,
+    )
+    what = p.add_mutually_exclusive_group(required=True)
+    what.add_argument("--session", type=Path, metavar="DIR", help="a recorded session directory")
+    what.add_argument("--sim", action="store_true", help="simulate a session of a sim unit")
+    what.add_argument("--plan", action="store_true", help="print the orientations to visit")
+    p.add_argument("--images", type=int, default=10, help="orientations (>= 6; --plan, --sim)")
+    p.add_argument("--out", type=Path, metavar="FILE", help="write the calibration here (JSON)")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    s = p.add_argument_group("simulated sessions (--sim)")
+    s.add_argument("--seed", type=int, default=0, help="the sim device (its IMU unit)")
+    s.add_argument("--imu", choices=["mems", "tactical"], default="mems", help="IMU model")
+    s.add_argument("--body", choices=["moon", "earth"], default="moon")
+    s.add_argument("--temperature-c", type=float, default=20.0, help="the IMU's temperature")
+    s.add_argument(
+        "--stars",
+        choices=["fast", "render"],
+        default="fast",
+        help="fast: star attitudes drawn with the Wahba covariance; render: rendered star "
+        "fields solved by the star pipeline (slower, the real chain)",
+    )
+    s.add_argument("--save-session", type=Path, metavar="DIR", help="write the session here")
+
+
+def _plan(n_images: int) -> dict[str, Any]:
+    from horizon_nav.core.imu.sky_session import HOLD_S, SLEW_S, calibration_plan
+
+    plan = calibration_plan(n_images)
+    return {
+        "hold_s": HOLD_S,
+        "slew_s": list(SLEW_S),
+        "orientations": [
+            {
+                "image": o.index + 1,
+                "azimuth_deg": o.azimuth_deg,
+                "elevation_deg": o.elevation_deg,
+                "roll_deg": o.roll_deg,
+                "instruction": o.instruction(),
+            }
+            for o in plan
+        ],
+    }
+
+
+def _solve_star_images(session: Any, directory: Path) -> Any:
+    """Star attitudes for images recorded without one (the session's ``camera`` file and the
+    star pipeline); images that fail keep their reason."""
+    import dataclasses
+
+    from horizon_nav.commands.stars import read_grey_image
+    from horizon_nav.commands.terrain_source import cache_dir
+    from horizon_nav.core.camera import CameraModel
+    from horizon_nav.core.stars import StarAttitude, load_star_database, solve_star_attitude
+
+    todo = [i for i, im in enumerate(session.images)
+            if not im.ok and im.failure is None and im.image_file]  # fmt: skip
+    if not todo:
+        return session
+    if not session.camera_file:
+        raise ValueError(f"{directory}: images to solve but session.json names no camera file")
+    camera = CameraModel.load(directory / session.camera_file)
+    database = load_star_database(camera, cache_dir())
+    images = list(session.images)
+    for i in todo:
+        im = images[i]
+        out = solve_star_attitude(read_grey_image(directory / im.image_file), camera, database)
+        if isinstance(out, StarAttitude):
+            images[i] = dataclasses.replace(im, R_cam_from_icrs=out.R_cam_from_icrs,
+                                            covariance_rad2=out.covariance_rad2)  # fmt: skip
+        else:
+            images[i] = dataclasses.replace(im, failure=f"stars: {out.reason}")
+    return dataclasses.replace(session, images=tuple(images))
+
+
+def _simulated(args: argparse.Namespace) -> tuple[Any, dict[str, Any] | None, Any]:
+    """(session, None, truth) of a simulated session of the sim device ``--seed``."""
+    from horizon_nav.commands.terrain_source import cache_dir
+    from horizon_nav.core.imu.sky_session import write_session
+    from horizon_nav.sim.imu import PROFILES, ImuUnitErrors
+    from horizon_nav.sim.imu_calibration_session import (
+        SessionSimOptions,
+        simulate_calibration_session,
+    )
+
+    options = SessionSimOptions(n_images=args.images, imu_profile=args.imu, body=args.body,
+                                temperature_c=args.temperature_c, stars=args.stars)  # fmt: skip
+    unit = ImuUnitErrors.for_device(PROFILES[args.imu], args.seed)
+    sim = simulate_calibration_session(options, rng=np.random.default_rng([args.seed, 2]),
+                                       unit=unit, cache_dir=cache_dir())  # fmt: skip
+    if args.save_session is not None:
+        write_session(args.save_session, sim.session)
+        for i, img in enumerate(sim.star_images):
+            import cv2
+
+            cv2.imwrite(str(args.save_session / f"star_{i + 1:02d}.png"), img)
+    return sim.session, None, sim.truth
+
+
+def calibrate(args: argparse.Namespace) -> dict[str, Any]:
+    """The command's JSON object: ``ok``, ``reason``, ``summary``, ``dropped``, ``fit``, and for
+    simulated sessions ``truth_errors``; ``calibration_file`` when written."""
+    from horizon_nav.core.imu.sky_calibration import SkyCalibration, calibrate_on_sky
+    from horizon_nav.core.imu.sky_session import read_session
+
+    truth = None
+    if args.sim:
+        session, _, truth = _simulated(args)
+    else:
+        session = _solve_star_images(read_session(args.session), args.session)
+    created = datetime.now(UTC).isoformat(timespec="seconds")
+    out = calibrate_on_sky(session, created_utc=created)
+    if not isinstance(out, SkyCalibration):
+        return {"ok": False, "reason": out.reason, "dropped": list(out.dropped)}
+    res: dict[str, Any] = {
+        "ok": True,
+        "reason": None,
+        "summary": out.calibration.summary(),
+        "dropped": list(out.dropped),
+        "fit": {
+            "chi2": out.chi2,
+            "dof": out.dof,
+            "covariance_scale": out.covariance_scale,
+            "images_used": len(out.images_used),
+            "stills_used": len(out.stills_used),
+            "span_gain": out.span_gain,
+        },
+    }
+    if truth is not None:
+        from horizon_nav.sim.imu_calibration_session import calibration_errors
+
+        res["truth_errors"] = calibration_errors(out.calibration, truth)
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        out.calibration.save(args.out)
+        res["calibration_file"] = str(args.out)
+    return res
+
+
+def _text(res: dict[str, Any]) -> str:
+    """A readable report of a successful `calibrate` result."""
+    s, f = res["summary"], res["fit"]
+
+    def three(v: list[float], fmt: str = "{:+.0f}") -> str:
+        return " / ".join(fmt.format(x) for x in v)
+
+    lines = [
+        f"gyro scale      {three(s['gyro_scale_ppm'])} ppm (x / y / z); "
+        f"every matrix term to {s['gyro_matrix_sigma_ppm_max']:.0f} ppm (1 sigma)",
+        f"gyro cross-axis {three(s['gyro_cross_axis_ppm'])} ppm",
+        f"camera mount    to {three(s['mount_sigma_arcsec'], '{:.1f}')} arcsec (1 sigma, "
+        "camera x / y / z)",
+        f"accel bias      {three(s['accel_bias_mg'], '{:+.2f}')} mg "
+        f"(1 sigma {s['accel_bias_sigma_mg']:.2f} mg)",
+        f"accel scale     {three(s['accel_scale_ppm'])} ppm",
+        f"fit             {f['images_used']} images, {f['stills_used']} still windows, "
+        f"chi2/dof {f['chi2']:.0f}/{f['dof']}, slew residual rms "
+        f"{s['residual_rms_arcsec']:.1f} arcsec, geometry gain {f['span_gain']:.0f}x",
+    ]
+    lines += [f"left out        {d}" for d in res["dropped"]]
+    if "truth_errors" in res:
+        e = res["truth_errors"]
+        lines.append(
+            f"vs truth        gyro matrix {e['gyro_matrix_error_max_ppm']:.0f} ppm worst term, "
+            f"mount {three(e['mount_error_arcsec'], '{:+.1f}')} arcsec, accel bias "
+            f"{three(e['accel_bias_error_unit_mg'], '{:+.2f}')} mg"
+        )
+    if "calibration_file" in res:
+        lines.append(f"written         {res['calibration_file']}: set [imu] calibration_file to it")
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    from horizon_nav.core.imu.sky_session import SessionError
+
+    try:
+        if args.plan:
+            plan = _plan(args.images)
+            print(json.dumps(plan) if args.json else "\n".join(
+                o["instruction"] for o in plan["orientations"]))  # fmt: skip
+            return 0
+        res = calibrate(args)
+    except SessionError as exc:
+        print(f"horizon-nav calibrate-imu: error: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(res))
+    elif res["ok"]:
+        print(_text(res))
+    else:
+        print(f"horizon-nav calibrate-imu: rejected: {res['reason']}", file=sys.stderr)
+        for d in res["dropped"]:
+            print(f"  left out: {d}", file=sys.stderr)
+    return 0 if res["ok"] else 1
