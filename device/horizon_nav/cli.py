@@ -113,7 +113,17 @@ def _add_demo(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="where the device's Zenoh session listens",
     )
     p.add_argument(
-        "--imu", choices=["tactical", "mems"], default="tactical", help="simulated IMU class"
+        "--imu",
+        choices=["mems", "tactical"],
+        default="mems",
+        help="simulated IMU: mems = the BOM's TDK ICM-42688-P (shipped), tactical = an "
+        "LN-200S-class option",
+    )
+    p.add_argument(
+        "--uncalibrated",
+        action="store_true",
+        help="the IMU without its sky calibration (default: calibrated, as a device is before "
+        "use, by a simulated 10-image session of its unit; cached)",
     )
     p.add_argument(
         "--no-terrain-plots", action="store_true", help="only the press (skip the terrain plots)"
@@ -555,6 +565,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         lon_deg=args.lon,
         zenoh_listen=args.zenoh_listen,
         imu=args.imu,
+        imu_calibrated=not args.uncalibrated,
         terrain_plots=not args.no_terrain_plots,
         wait_for_press=args.wait_for_press,
         stay_s=args.stay_s,

@@ -7,19 +7,23 @@ body) and the true position, a draw is:
 1. **The slew** from the star (or Sun) pointing down to the horizon: a pitch of ``pitch_deg``
    (uniform) and a turn in azimuth of up to ``±turn_deg`` (uniform), over ``slew_s`` seconds
    (uniform in the range; a single value draws nothing), starting 2.5 s after the IMU starts
-   (`sim.imu.SlewTrajectory`). The camera-to-IMU mount error (``mount_sigma_rad`` of the
-   profile, `core.imu.errors`) sets the true mounting; the first image's true camera follows
-   from the horizon camera through the slew.
+   (`sim.imu.SlewTrajectory`). A unit is drawn (`ImuUnitErrors.draw`: the datasheet's
+   scale, cross-axis, non-linearity, g-sensitivity, temperature and accelerometer errors and
+   the camera-to-IMU mount error); its mount sets the true mounting; the first image's true
+   camera follows from the horizon camera through the slew. With ``calibrated`` (the
+   default: the device as shipped) the unit's sky calibration is drawn from a solved
+   session's covariance (`sim.calibration_draw`) and applied as a press applies it.
 2. **The first image's attitude.** ``stars``: the true one turned by a draw from a typical
    Wahba covariance (`STAR_SIGMA_ARCSEC`: pointing 5", roll 40"). ``sun`` (Earth by day): the
    Sun put near the first image's boresight; its disc centroid drawn with ``sun_sigma_px``;
    "up" read from the simulated accelerometer over the still window (its bias, drawn from
-   the profile's ``accel_bias``, tilts it, and so does the mount error); the attitude and its
-   covariance from `core.sun.sun_gravity_attitude`, with the gravity sigma that
-   `core.locate_bundle` uses (still-window scatter and the profile's accelerometer bias).
+   the unit's, less what the calibration removed, tilts it, and so does the mount error);
+   the attitude and its covariance from `core.sun.sun_gravity_attitude`, with the gravity
+   sigma that `core.locate_bundle` uses (still-window scatter and
+   `residual_accel_bias_m_s2`).
 3. **The IMU** (`sim.imu.simulate_imu`, the chosen profile: ``mems`` = the BOM's TDK
    ICM-42688-P, ``tactical`` = LN-200S class) over a 2 s still window, the slew and 0.5 s
-   after, plus what the simulator does not draw: the gyro's six misalignment couplings.
+   after, read by the drawn unit at ``temperature_c``.
 4. **The pipeline's steps**: the gyro bias from the still window (`estimate_gyro_bias`), the
    slew integrated (`integrate_gyro`), the first attitude carried to the horizon image
    (`propagate_camera_attitude`) and the prior the device would claim
@@ -34,6 +38,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Literal
 
 import numpy as np
@@ -50,14 +55,21 @@ from horizon_nav.core.imu import (
     integrate_gyro,
     propagate_camera_attitude,
 )
-from horizon_nav.core.imu.errors import GYRO_PROFILES
+from horizon_nav.core.imu.calibration import ImuCalibration, residual_accel_bias_m_s2
+from horizon_nav.core.imu.errors import ACCEL_PROFILES, GYRO_PROFILES
 from horizon_nav.core.pnp import so3_exp
 from horizon_nav.core.sun import SunGravityFailed, sun_gravity_attitude
 from horizon_nav.core.sun.attitude import gravity_up_cam
-from horizon_nav.sim.imu import G0, PROFILES, SlewTrajectory, simulate_imu
+from horizon_nav.sim.calibration_draw import draw_calibration, template_calibration
+from horizon_nav.sim.imu import (
+    PROFILES,
+    R_IMU_FROM_CAM_NOMINAL,
+    ImuUnitErrors,
+    SlewTrajectory,
+    simulate_imu,
+)
 
 F64 = NDArray[np.float64]
-R_IMU_FROM_CAM = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 STAR_SIGMA_ARCSEC = (5.0, 5.0, 40.0)  # a typical Wahba fit: pointing 5", roll 40"
 RATE_HZ = 200.0
 STILL_S = 2.0  # the still window before the first image
@@ -71,7 +83,11 @@ class ChainOptions:
     (lo == hi: fixed, nothing drawn); ``pitch_deg`` the range of the pitch from the first image
     down to the horizon, ``turn_deg`` of the azimuth turn (uniform, either sign); ``source``
     the first image's attitude (stars | sun); ``gravity_m_s2`` what the accelerometer reads at
-    rest; ``sun_sigma_px`` the Sun disc centroid's 1-sigma per axis."""
+    rest (it names the body: 1.62 the Moon, else the Earth); ``sun_sigma_px`` the Sun disc
+    centroid's 1-sigma per axis; ``calibrated``: the unit sky-calibrated (False: the
+    uncalibrated datasheet figures); ``temperature_c`` the IMU's at the press (the
+    calibration's session was at 20 C); ``cache_dir`` where the template session is cached
+    (None: the user cache)."""
 
     imu: str = "mems"
     slew_s: tuple[float, float] = (3.0, 3.0)
@@ -80,6 +96,13 @@ class ChainOptions:
     source: Literal["stars", "sun"] = "stars"
     gravity_m_s2: float = 1.62
     sun_sigma_px: float = 0.05
+    calibrated: bool = True
+    temperature_c: float = 20.0
+    cache_dir: Path | None = None
+
+    @property
+    def body(self) -> str:
+        return "moon" if self.gravity_m_s2 < 5.0 else "earth"
 
     def __post_init__(self) -> None:
         if self.imu not in PROFILES:
@@ -112,6 +135,7 @@ class ChainDraw:
 @dataclass(frozen=True)
 class _Truth:
     traj: SlewTrajectory
+    unit: ImuUnitErrors
     R_ic: F64  # true mounting (IMU from camera)
     R_cam0: F64  # true first-image camera from body
     t_star_s: float
@@ -119,8 +143,7 @@ class _Truth:
 
 
 def _draw_truth(R_true: F64, rng: np.random.Generator, o: ChainOptions) -> _Truth:
-    """The slew, the mount and the first image's true camera (module doc, step 1)."""
-    fig = GYRO_PROFILES[o.imu]
+    """The slew, the unit and the first image's true camera (module doc, step 1)."""
     pitch = math.radians(rng.uniform(*o.pitch_deg))
     turn = math.radians(rng.uniform(-o.turn_deg, o.turn_deg))
     slew_s = o.slew_s[0] if o.slew_s[0] == o.slew_s[1] else float(rng.uniform(*o.slew_s))
@@ -132,17 +155,17 @@ def _draw_truth(R_true: F64, rng: np.random.Generator, o: ChainOptions) -> _Trut
         duration_s=slew_s,
         start_s=SLEW_START_S,
     )
-    mu = rng.normal(0.0, fig.mount_sigma_rad, 3)
-    R_ic = R_IMU_FROM_CAM @ so3_exp(mu)
+    unit = ImuUnitErrors.draw(PROFILES[o.imu], rng)
+    R_ic = unit.R_imu_from_cam(R_IMU_FROM_CAM_NOMINAL)
     t_star_s, t_hor_s = STILL_S, SLEW_START_S + slew_s + 0.5
     S = traj.R_imu0_from_imu(t_hor_s) @ traj.R_imu0_from_imu(t_star_s).T
     R_cam0 = R_ic.T @ S @ R_ic @ R_true
-    return _Truth(traj=traj, R_ic=R_ic, R_cam0=R_cam0, t_star_s=t_star_s, t_hor_s=t_hor_s)
+    return _Truth(traj=traj, unit=unit, R_ic=R_ic, R_cam0=R_cam0, t_star_s=t_star_s,
+                  t_hor_s=t_hor_s)  # fmt: skip
 
 
 def _simulate(t: _Truth, up_body: F64, rng: np.random.Generator, o: ChainOptions) -> ImuSamples:
-    """The IMU's samples with the misalignment the simulator leaves out (step 3)."""
-    fig = GYRO_PROFILES[o.imu]
+    """The IMU's samples as the drawn unit reads them (step 3)."""
     up_imu0 = t.R_ic @ t.R_cam0 @ up_body
     imu = simulate_imu(
         t.traj,
@@ -153,10 +176,22 @@ def _simulate(t: _Truth, up_body: F64, rng: np.random.Generator, o: ChainOptions
         up_imu0=up_imu0,
         gravity_m_s2=o.gravity_m_s2,
         rng=rng,
+        unit=t.unit,
+        temperature_c=o.temperature_c,
     )
-    D = np.zeros((3, 3))
-    D[~np.eye(3, dtype=bool)] = rng.normal(0.0, fig.misalignment_rad, 6)
-    return ImuSamples.from_arrays(imu.t_ns, imu.gyro_rad_s @ (np.eye(3) + D).T, imu.accel_m_s2)
+    return imu
+
+
+def _calibration(t: _Truth, rng: np.random.Generator, o: ChainOptions) -> ImuCalibration | None:
+    """The unit's sky calibration as a session would give it (None: uncalibrated)."""
+    if not o.calibrated:
+        return None
+    cache = o.cache_dir
+    if cache is None:
+        from horizon_nav.commands.terrain_source import cache_dir
+
+        cache = cache_dir()
+    return draw_calibration(t.unit, template_calibration(o.imu, o.body, cache), rng)
 
 
 def _star_start(t: _Truth, rng: np.random.Generator) -> tuple[F64, F64, str]:
@@ -173,6 +208,7 @@ def _sun_start(
     rng: np.random.Generator,
     o: ChainOptions,
     camera: CameraModel,
+    cal: ImuCalibration | None,
 ) -> tuple[F64, F64, str] | str:
     """The first image's Sun-and-gravity attitude, as `core.locate_bundle` makes it."""
     off = rng.uniform(-SUN_OFFSET_RAD, SUN_OFFSET_RAD, 2)
@@ -181,14 +217,15 @@ def _sun_start(
     uv = camera.project(s_cam[None, :])[0] + rng.normal(0.0, o.sun_sigma_px, 2)
     still = imu.t_ns <= int(t.t_star_s * 1e9)
     accel = np.asarray(imu.accel_m_s2)[still]
+    R_ic = R_IMU_FROM_CAM_NOMINAL if cal is None else cal.R_imu_from_cam
     try:
-        up_cam = gravity_up_cam(accel, R_IMU_FROM_CAM)
+        up_cam = gravity_up_cam(accel, R_ic)
     except ValueError as exc:
         return str(exc)
     g = float(np.linalg.norm(accel.mean(axis=0)))
     scatter = float(np.linalg.norm(accel.std(axis=0))) / math.sqrt(len(accel)) / g
-    bias_g = PROFILES[o.imu].accel_bias / G0
-    sigma_g = math.hypot(scatter, bias_g * G0 / g)
+    bias = residual_accel_bias_m_s2(ACCEL_PROFILES[o.imu], cal, o.temperature_c)
+    sigma_g = math.hypot(scatter, bias / g)
     att = sun_gravity_attitude(
         uv,
         sun_sigma_px=o.sun_sigma_px,
@@ -217,12 +254,17 @@ def draw_attitude_chain(
     o = options
     up = p_true_body / np.linalg.norm(p_true_body) if up_body is None else up_body
     t = _draw_truth(R_true, rng, o)
+    cal = _calibration(t, rng, o)
+    R_ic = R_IMU_FROM_CAM_NOMINAL if cal is None else cal.R_imu_from_cam
     if o.source == "stars":
         R_cam0, C0, C0_source = _star_start(t, rng)
         imu = _simulate(t, up, rng, o)
     else:
         imu = _simulate(t, up, rng, o)
-        sun = _sun_start(t, imu, up, rng, o, camera)
+    if cal is not None:
+        imu = cal.correct(imu)
+    if o.source == "sun":
+        sun = _sun_start(t, imu, up, rng, o, camera, cal)
         if isinstance(sun, str):
             return f"sun: {sun}"
         R_cam0, C0, C0_source = sun
@@ -234,17 +276,20 @@ def draw_attitude_chain(
     )
     if not isinstance(slew, Slew):
         return f"imu: {slew.reason}"
-    R_given = propagate_camera_attitude(R_cam0, slew, R_IMU_FROM_CAM)
+    R_given = propagate_camera_attitude(R_cam0, slew, R_ic)
     prior = slew_attitude_prior(
         initial_covariance_rad2=C0,
         initial_source=C0_source,
         slew=slew,
         R_cam1_from_cam0=R_given @ R_cam0.T,
-        R_imu_from_cam=R_IMU_FROM_CAM,
+        R_imu_from_cam=R_ic,
         figures=GYRO_PROFILES[o.imu],
         figures_source=o.imu,
         bias_sigma_rad_s=still.sigma_rad_s if still.still else None,
         bias_age_s=0.5 * t.t_hor_s,
+        calibration=cal,
+        temperature_c=o.temperature_c,
+        gravity_m_s2=o.gravity_m_s2,
     )
     from scipy.spatial.transform import Rotation
 

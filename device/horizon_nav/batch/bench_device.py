@@ -1,5 +1,6 @@
 """The device section of BENCHMARKS.md (issue 6): press-to-fix compute per stage on the sim
-device (built-in terrain, paper camera, tactical IMU), and the service's idle CPU and memory.
+device (built-in terrain, paper camera, the BOM's MEMS IMU sky-calibrated), and the service's
+idle CPU and memory.
 
 Compute times are the solve's own stage timings (`locate_bundle`: stars, imu, horizon, solve)
 and the wall time of a whole press (which also holds the simulated user's slew, the 0.5 s
@@ -45,7 +46,7 @@ def run_device_section(*, out: Path, presses: int = 5, idle_s: float = 20.0) -> 
             f'storage.root="{tmp}"',
             "storage.min_free_bytes=0",
             "zenoh.listen=[]",
-            'imu.sim_profile="tactical"',
+            'imu.sim_profile="mems"',  # the shipped part, calibrated (sim.imu_calibrated)
         ],
     )
     service = build_service(config, sim=True, telemetry=False, sim_speed=4.0)
@@ -121,7 +122,7 @@ def _format(
         "- made by `make bench-device` (`horizon-nav bench --device`)",
         "",
         f"{len(ok)}/{len(rows)} presses gave a fix (built-in terrain, paper camera 1024 px / 30 "
-        f"deg, tactical IMU, prior 300 m off); median error "
+        f"deg, the BOM's MEMS IMU sky-calibrated, prior 300 m off); median error "
         f"{statistics.median(errs):.2f} m."
         if errs
         else "no fix",

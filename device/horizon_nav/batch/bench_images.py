@@ -3,8 +3,10 @@ star identification on rendered fields, horizon-extraction accuracy, render time
 
 Each site: a random point in 25-26 N 30-31 E on GLD100, a time with the Sun 20-45 deg up, the
 horizon image taken with the Sun behind the camera (+-40 deg), a prior 400 m off (the paper's
-single-image set-up), the tactical and the MEMS IMU. `locate_bundle` solves each; its LM
-positions give the error after each iteration.
+single-image set-up; the map is the truth here), and three IMUs (`VARIANTS`): the BOM's MEMS
+part sky-calibrated (the device as shipped: a simulated 10-image session of each site's unit,
+`sim.device_calibration`), the same part uncalibrated, and the tactical LN-200S class (a named
+option). `locate_bundle` solves each; its LM positions give the error after each iteration.
 """
 
 from __future__ import annotations
@@ -27,6 +29,13 @@ from horizon_nav.core.horizon.predict import observer_above_ground
 
 START_NS = 1_798_761_600_000_000_000  # 2027-01-01
 STAGES = ("stars", "imu", "horizon", "solve", "total")
+# (row label, IMU profile, sky-calibrated); the first is the shipped device.
+VARIANTS = (
+    ("mems, sky-calibrated (shipped)", "mems", True),
+    ("mems, uncalibrated", "mems", False),
+    ("tactical (option), sky-calibrated", "tactical", True),
+)
+SHIPPED = VARIANTS[0][0]
 ITER_COLUMNS = (0, 1, 2, 3, 5, 10, 20)  # 0: the prior
 
 
@@ -39,6 +48,7 @@ def _single_image(terrain: Any, cache: Path, n_sites: int, rng: np.random.Genera
                   progress: tqdm) -> list[dict[str, Any]]:  # fmt: skip
     from horizon_nav.core.bundle import read_bundle
     from horizon_nav.core.locate_bundle import BundlePrior, locate_bundle
+    from horizon_nav.sim.device_calibration import SimCalibrationRequest, sim_device_calibration
     from horizon_nav.sim.render_horizon import sun_direction_body
     from horizon_nav.sim.scenario import ScenarioOptions, simulate_capture, sunlit_time_ns
 
@@ -49,12 +59,16 @@ def _single_image(terrain: Any, cache: Path, n_sites: int, rng: np.random.Genera
         t = sunlit_time_ns(terrain, lat, lon, start_ns=START_NS + int(rng.uniform(0, 20) * 86400e9))
         obs = observer_above_ground(terrain, math.radians(lat), math.radians(lon))
         az = math.degrees(_sun_azimuth(obs, sun_direction_body(t))) + 180 + rng.uniform(-40, 40)
-        for imu in ("tactical", "mems"):
-            out = tmp / f"s{i}_{imu}"
+        for k, (label, imu, calibrated) in enumerate(VARIANTS):
+            out = tmp / f"s{i}_{k}"
+            cal = None
+            if calibrated:
+                cal = sim_device_calibration(SimCalibrationRequest(profile=imu, seed=i), cache)
             simulate_capture(terrain, lat_deg=lat, lon_deg=lon, out_dir=out, cache_dir=cache,
                              options=ScenarioOptions(azimuth_deg=az, t_ns=t, seed=i,
                                                      imu_profile=imu, prior_offset_m=400.0,
-                                                     prior_sigma_m=400.0))  # fmt: skip
+                                                     prior_sigma_m=400.0),
+                             calibration=cal)  # fmt: skip
             b = read_bundle(out)
             t0 = time.perf_counter()
             prior = BundlePrior(b.info.prior.lat_deg, b.info.prior.lon_deg, 400.0)
@@ -73,7 +87,7 @@ def _single_image(terrain: Any, cache: Path, n_sites: int, rng: np.random.Genera
                 for q in [solve["prior_body_m"], *solve["track_body_m"]]:
                     e = E @ (np.asarray(q) - p_true)
                     track.append(math.hypot(e[0], e[1]))
-            rows.append({"site": i, "imu": imu, "lat": lat, "lon": lon, "az": az % 360,
+            rows.append({"site": i, "imu": label, "lat": lat, "lon": lon, "az": az % 360,
                          "ok": res["ok"], "reason": res["reason"], "error_m": err,
                          "elapsed": res["elapsed_s"], "wall_s": wall, "track": track})  # fmt: skip
             progress.update()
@@ -159,7 +173,7 @@ def run_images_section(*, data_dir: Path | None, out: Path, cache: Path, sites: 
         raise FileNotFoundError(f"benchmark DEM {dem} missing; pass --data or set HORIZON_NAV_DATA")
     terrain = load_site_terrain([dem], lat_deg=25.5, lon_deg=30.5, radius_m=175_000.0)
     rng = np.random.default_rng(2027)
-    progress = tqdm(total=2 * sites + 2, desc="bench images", unit="step")
+    progress = tqdm(total=len(VARIANTS) * sites + 2, desc="bench images", unit="step")
     single = _single_image(terrain, cache, sites, rng, progress)
     stars = _star_id(cache, star_fields, rng, progress)
     ext = _extraction(terrain, extraction_images, rng, progress)
@@ -182,13 +196,13 @@ def _format(single: list[dict[str, Any]], stars: dict[str, Any], ext: dict[str, 
         "- made by `make bench-images` (`horizon-nav bench --images`)",
         "",
         f"### The paper's single-image experiment ({sites} sites in 25-26 N 30-31 E on GLD100, "
-        "prior 400 m off, rendered images, Sun behind the camera)",
+        "prior 400 m off, rendered images, Sun behind the camera; the map is the truth)",
         "",
         "| IMU | fixes | median horizontal | max horizontal | failed | median stars / imu / "
         "horizon / solve / total (ms) |",
         "|---|---|---|---|---|---|",
     ]
-    for imu in ("tactical", "mems"):
+    for imu, _profile, _cal in VARIANTS:
         rs = [r for r in single if r["imu"] == imu]
         ok = [r for r in rs if r["ok"] and r["error_m"] is not None]
         e = [r["error_m"] for r in ok]
@@ -200,17 +214,18 @@ def _format(single: list[dict[str, Any]], stars: dict[str, Any], ext: dict[str, 
             + " / ".join(f"{st.get(k, math.nan):.0f}" for k in STAGES)
             + " |"
         )
-    lines += ["", "Error after each iteration (median over the tactical sites; an iteration is one "
-              "prediction + solve of the fit, the coarse grid comes before iteration 1):", "",
+    lines += ["", f"Error after each iteration (median over the {SHIPPED} sites; an iteration "
+              "is one prediction + solve of the fit, the coarse grid comes before iteration "
+              "1):", "",
               "| iteration | " + " | ".join(str(k) for k in ITER_COLUMNS) + " | final |",
               "|---|" + "---|" * (len(ITER_COLUMNS) + 1)]  # fmt: skip
-    tracks = [r["track"] for r in single if r["imu"] == "tactical" and r["track"]]
+    tracks = [r["track"] for r in single if r["imu"] == SHIPPED and r["track"]]
     if tracks:
         cells = []
         for k in ITER_COLUMNS:
             vals = [t[min(k, len(t) - 1)] for t in tracks]
             cells.append(f"{statistics.median(vals):.1f} m")
-        done = [r["error_m"] for r in single if r["imu"] == "tactical" and r["error_m"] is not None]
+        done = [r["error_m"] for r in single if r["imu"] == SHIPPED and r["error_m"] is not None]
         final = statistics.median(done)
         lines.append("| median horizontal error | " + " | ".join(cells) + f" | {final:.2f} m |")
     reasons = [r["reason"] for r in single if not r["ok"]]
@@ -218,9 +233,10 @@ def _format(single: list[dict[str, Any]], stars: dict[str, Any], ext: dict[str, 
         lines += ["", "Failures: " + "; ".join(sorted(set(x[:100] for x in reasons)))]
     lines += [
         "",
-        "The paper: 400 m -> 73 m after 20 iterations (SQPnP, one rendered image). Goals: <= 10 "
-        "m with TDLT; the whole press-to-fix computation <= 250 ms on one core (the `total` "
-        "column: star attitude with the database loaded, gyro integration, extraction, fit).",
+        "The paper: 400 m -> 73 m after 20 iterations (SQPnP, one rendered image). Goals: the "
+        "shipped part 10/10 fixes, median <= 2 m, max <= 15 m; the whole press-to-fix "
+        "computation <= 250 ms on one core (the `total` column: star attitude with the "
+        "database loaded, gyro integration, extraction, fit).",
         "",
         f"### Star identification on {n_fields} rendered Hipparcos fields (random attitudes, "
         "30 deg FOV, mag <= 7.5, noise and hot pixels)",

@@ -40,6 +40,7 @@ def _config(
     lon: float | None,
     zenoh_listen: str,
     imu: str,
+    imu_calibrated: bool = True,
 ) -> DeviceConfig:
     root = json.dumps(str(out_dir / "captures"))
     sets = [
@@ -48,6 +49,7 @@ def _config(
         f"storage.root={root}",
         f"zenoh.listen=[{json.dumps(zenoh_listen)}]",
         f'imu.sim_profile="{imu}"',
+        f"sim.imu_calibrated={'true' if imu_calibrated else 'false'}",
         "storage.min_free_bytes=0",
     ]
     if dem_paths:
@@ -100,6 +102,18 @@ def _stage_lines(result: dict[str, Any]) -> list[str]:
         return "" if v is None else f" ({v * 1e3:.0f} ms)"
 
     lines = []
+    c = st.get("imu_calibration") or {}
+    if c:
+        lines.append(
+            f"imu cal       sky calibration of {c.get('n_images')} images: gyro matrix to "
+            f"{c.get('gyro_matrix_sigma_ppm_max', float('nan')):.0f} ppm, mount to "
+            f'{max(c.get("mount_sigma_arcsec") or [float("nan")]):.0f}" (1 sigma)'
+            if c.get("applied")
+            else "imu cal       none: the datasheet's scale, cross-axis and mount figures"
+        )
+    sun = st.get("sun") or {}
+    if sun.get("advice"):
+        lines.append(f"sun           {sun['advice']}")
     s = st.get("stars") or {}
     if s:
         lines.append(
@@ -145,7 +159,8 @@ def run(
     lat_deg: float | None = None,
     lon_deg: float | None = None,
     zenoh_listen: str = DEFAULT_LISTEN,
-    imu: str = "tactical",
+    imu: str = "mems",
+    imu_calibrated: bool = True,
     terrain_plots: bool = True,
     wait_for_press: bool = False,
     stay_s: float = 0.0,
@@ -156,7 +171,7 @@ def run(
     out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     startup_s = float("nan")
-    config = _config(out_dir, dem_paths, lat_deg, lon_deg, zenoh_listen, imu)
+    config = _config(out_dir, dem_paths, lat_deg, lon_deg, zenoh_listen, imu, imu_calibrated)
     service = build_service(config, sim=True)
     stop = threading.Event()
     loop = threading.Thread(target=serve, name="device-loop", daemon=True,

@@ -21,13 +21,25 @@ from horizon_nav.instrument.budget import (
     batch_validation,
     error_budget,
 )
-from horizon_nav.instrument.optics import Optics, StarBudget
+from horizon_nav.instrument.optics import (
+    FULL_WELL_E_PER_UM2,
+    GlareModel,
+    Optics,
+    StarBudget,
+    glare_limited_magnitude,
+    rectangular_solid_angle,
+    stars_brighter_than,
+    surface_brightness_mag_arcsec2,
+)
+
+HORIZON_STAR_ANGLES_DEG = (2.0, 5.0, 10.0)
 
 EPILOG = """\
 examples:
   horizon-nav hw optics                          # the paper's pick: RPi HQ + Fujinon 12.5 mm
   horizon-nav hw optics --lens fujinon_hf35ha_1b --exposure-s 0.5 --json
   horizon-nav hw optics --sky-mag-arcsec2 21 --pointing-arcsec 5   # Earth night, dark site
+  horizon-nav hw optics --long-exposure-s 2 --veiling-glare 0.005   # stars above the skyline
   horizon-nav hw bom                             # the BOM and its total (checked)
   horizon-nav hw bom --write-total               # after editing hw/bom.csv
   horizon-nav hw tradestudy                      # Tables 3-7, every camera x lens, boards ranked
@@ -92,6 +104,39 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser], formatt
     o.add_argument("--points", type=int, default=512, help="horizon points per image")
     o.add_argument(
         "--dem-resolution-m", type=float, default=118.0, help="map post spacing (0: map = truth)"
+    )
+    g = o.add_argument_group(
+        "stars above a sunlit skyline",
+        "the long exposure at the horizon pointing: the lens's glare from the sunlit terrain "
+        "in the field lights the sky (instrument/optics.py: glare_limited_magnitude)",
+    )
+    g.add_argument("--long-exposure-s", type=float, default=1.0, help="the long exposure")
+    g.add_argument(
+        "--terrain-i-over-f",
+        type=float,
+        default=0.08,
+        help="mean reflectance of the sunlit terrain in view (lunar normal albedo ~0.1)",
+    )
+    g.add_argument(
+        "--terrain-fraction", type=float, default=0.5, help="of the field below the skyline"
+    )
+    g.add_argument(
+        "--veiling-glare",
+        type=float,
+        default=GlareModel.veiling_glare_index,
+        help="veiling-glare index: fraction of the mean in-field light spread uniformly",
+    )
+    g.add_argument(
+        "--wing-fraction",
+        type=float,
+        default=GlareModel.wing_fraction,
+        help="fraction of the light in the PSF's 1/theta^2 wing (within 45 deg)",
+    )
+    g.add_argument(
+        "--full-well-e",
+        type=float,
+        default=None,
+        help=f"full well (default {FULL_WELL_E_PER_UM2:g} e- per um^2 of pixel: an estimate)",
     )
     o.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -178,6 +223,7 @@ def optics_report(args: argparse.Namespace) -> dict[str, Any]:
     )
     return {
         "optics": summary,
+        "horizon_stars": _horizon_stars(optics, args, star),
         "budget": {
             "inputs": {
                 "pointing_arcsec": args.pointing_arcsec,
@@ -190,6 +236,84 @@ def optics_report(args: argparse.Namespace) -> dict[str, Any]:
         },
         "validation": batch_validation(),
     }
+
+
+def _horizon_stars(optics: Optics, args: argparse.Namespace, star: StarBudget) -> dict[str, Any]:
+    """The limiting magnitude of the long exposure above a sunlit skyline."""
+    glare = GlareModel(veiling_glare_index=args.veiling_glare, wing_fraction=args.wing_fraction)
+    rows = [
+        glare_limited_magnitude(
+            optics.sensor,
+            optics.lens,
+            args.long_exposure_s,
+            a,
+            terrain_i_over_f=args.terrain_i_over_f,
+            terrain_fraction=args.terrain_fraction,
+            glare=glare,
+            budget=star,
+            full_well_e=args.full_well_e,
+        )
+        for a in HORIZON_STAR_ANGLES_DEG
+    ]
+    well = args.full_well_e or FULL_WELL_E_PER_UM2 * optics.sensor.pixel_um**2
+
+    def clean(x: float) -> float | None:
+        return x if math.isfinite(x) else None
+
+    omega_sky = rectangular_solid_angle(optics.hfov_rad, optics.vfov_rad) * (
+        1.0 - args.terrain_fraction
+    )
+    stars = [
+        stars_brighter_than(r.limiting_v_mag_at_max, omega_sky)
+        if math.isfinite(r.limiting_v_mag_at_max)
+        else None
+        for r in rows
+    ]
+    return {
+        "exposure_s": args.long_exposure_s,
+        "terrain_i_over_f": args.terrain_i_over_f,
+        "terrain_mag_arcsec2": surface_brightness_mag_arcsec2(args.terrain_i_over_f),
+        "terrain_fraction": args.terrain_fraction,
+        "glare": asdict(glare),
+        "full_well_e": well,
+        "angles": [
+            {
+                **{k: clean(v) if isinstance(v, float) else v for k, v in asdict(r).items()},
+                "stars_above_skyline_at_max": n,
+            }
+            for r, n in zip(rows, stars, strict=True)
+        ],
+    }
+
+
+def _horizon_stars_text(h: dict[str, Any]) -> list[str]:
+    """The horizon-stars block: the set-up, then one line per height above the skyline."""
+    g = h["glare"]
+    lines = [
+        f"horizon stars    {h['exposure_s']:g} s exposure above a sunlit skyline: terrain I/F "
+        f"{h['terrain_i_over_f']:g} ({h['terrain_mag_arcsec2']:.2f} mag/arcsec^2) filling "
+        f"{h['terrain_fraction']:.0%} of the field",
+        f"                 glare: veil {g['veiling_glare_index']:.1%} + PSF wing "
+        f"{g['wing_fraction']:.1%}; full well {h['full_well_e']:.0f} e-",
+    ]
+    for r in h["angles"]:
+        sky = r["sky_mag_arcsec2"]
+        sky_text = "black sky" if sky is None else f"sky {sky:.2f} mag/arcsec^2"
+        at = "saturated" if r["saturated"] else f"limit V {r['limiting_v_mag']:.2f}"
+        t_max = r["max_exposure_s"]
+        best = r["limiting_v_mag_at_max"]
+        if sky is None or t_max is None or best is None:
+            best_text = "no glare: the sky does not limit the exposure"
+        else:
+            best_text = (
+                f"best {1e3 * t_max:.3g} ms (sky at half the well): V {best:.2f}, "
+                f"~{r['stars_above_skyline_at_max']:.1f} stars above the skyline"
+            )
+        lines.append(
+            f"  {r['angle_deg']:>4g} deg above  {sky_text}, {r['sky_e_per_px']:.3g} e-/px in "
+            f"{h['exposure_s']:g} s: {at}; {best_text}"
+        )
+    return lines
 
 
 def _optics_text(rep: dict[str, Any]) -> str:
@@ -225,6 +349,7 @@ def _optics_text(rep: dict[str, Any]) -> str:
         f"model check      GLD100 batch (pixel noise only): model median "
         f"{v['model_median_horizontal_m']:.3f} m, measured {v['measured_median_horizontal_m']} m "
         f"(measured / model {v['measured_over_model']:.2f})",
+        *_horizon_stars_text(rep["horizon_stars"]),
     ]
     return "\n".join(lines)
 

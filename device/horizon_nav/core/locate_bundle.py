@@ -65,10 +65,10 @@ from horizon_nav.core.imu.calibration import (
     CalibrationError,
     ImuCalibration,
     calibration_from_config,
+    residual_accel_bias_m_s2,
 )
 from horizon_nav.core.imu.errors import (
     G0,
-    OPERATING_SPAN_K,
     accel_figures_for_bundle,
     gyro_figures_for_bundle,
 )
@@ -426,18 +426,14 @@ def _imu_temperature_c(config: dict[str, Any]) -> float | None:
 
 def _accel_bias_g(bundle: Bundle, cal: ImuCalibration | None) -> float:
     """The accelerometer bias left in the samples (1 sigma, g): the config's figure when it
-    states one, else the calibration's with the part's power-on repeatability and its drift
-    with temperature since the calibration, else the part's uncalibrated datasheet figure."""
+    states one, else `residual_accel_bias_m_s2` (the calibration's, its repeatability and
+    temperature drift; or the part's uncalibrated datasheet figure)."""
     stated = (bundle.info.config.get("imu") or {}).get("accel_bias_g")
     if stated is not None:
         return float(stated)
     fig = accel_figures_for_bundle(bundle.info.imu_sensor)
-    if cal is None:
-        return fig.bias_m_s2 / G0
     t = _imu_temperature_c(bundle.info.config)
-    dT = OPERATING_SPAN_K if t is None or cal.temperature_c is None else abs(t - cal.temperature_c)
-    return math.hypot(cal.accel_bias_sigma_m_s2, fig.repeatability_m_s2,
-                      fig.bias_tc_m_s2_per_k * dT) / G0  # fmt: skip
+    return residual_accel_bias_m_s2(fig, cal, t) / G0
 
 
 def _sun_attitude(bundle: Bundle, up_body: F64, press: _Press) -> tuple[F64, dict[str, Any]] | str:
@@ -474,6 +470,7 @@ def _sun_attitude(bundle: Bundle, up_body: F64, press: _Press) -> tuple[F64, dic
         return att.reason
     return att.R_cam_from_body, {
         "ok": True,
+        "advice": _sun_geometry_advice(att.sun_elevation_rad, sigma_g),
         "disc_uv_px": disc.uv_px.tolist(),
         "disc_radius_px": disc.radius_px,
         "disc_sigma_px": disc.sigma_px,
@@ -484,6 +481,23 @@ def _sun_attitude(bundle: Bundle, up_body: F64, press: _Press) -> tuple[F64, dic
         "covariance_rad2": att.covariance_rad2.tolist(),
         "sun_cam": att.sun_cam.tolist(),
     }
+
+
+SUN_HIGH_DEG = 60.0  # above it gravity fixes the rotation about the Sun line 2x worse or more
+
+
+def _sun_geometry_advice(sun_elevation_rad: float, gravity_sigma_rad: float) -> str | None:
+    """What to do when the Sun is too high for gravity to fix the rotation about the Sun
+    line (its sigma is the gravity's over the sine of the Sun's zenith angle); None when fine."""
+    el = math.degrees(sun_elevation_rad)
+    if el <= SUN_HIGH_DEG:
+        return None
+    about = gravity_sigma_rad / max(math.cos(sun_elevation_rad), 1e-6) / ARCSEC
+    return (
+        f"the Sun is {el:.0f} deg up: gravity fixes the rotation about the Sun line only to "
+        f'{about:.0f}" (1 sigma); for a better attitude press when the Sun is below '
+        f"{SUN_HIGH_DEG:.0f} deg, or at night with the stars"
+    )
 
 
 def extract_for_body(image: Any, cam: Any, body: str) -> Any:

@@ -46,9 +46,9 @@ terrain at this radiometry, the glare added, the catalogue stars above the skyli
 the PSF (those behind the terrain left out), then the sensor (`render_horizon.read_out`:
 shot and read noise, full well, DN). With ``max_sky_fill`` set (default 0.5) the exposure is
 shortened, as an auto-exposure would, until the brightest 1 % of the sky at least
-``metering_angle_rad`` (2 deg) above the skyline reaches at most that fraction of the full
-well; None keeps the exposure asked for (the sky then saturates wherever the glare fills the
-well).
+``metering_angle_rad`` (2 deg) above the skyline (all the sky when none is that high) reaches
+at most that fraction of the full well; None keeps the exposure asked for (the sky then
+saturates wherever the glare fills the well).
 """
 
 from __future__ import annotations
@@ -184,7 +184,7 @@ def terrain_e_per_s(camera: CameraModel, i_over_f: float, star_zero_mag_e_per_s:
         raise ValueError(f"i_over_f must be > 0, got {i_over_f}")
     sb = SB_UNIT_I_OVER_F - 2.5 * math.log10(i_over_f)
     omega_arcsec2 = ARCSEC2_PER_SR / (camera.fx_px * camera.fy_px)
-    return star_zero_mag_e_per_s * 10.0 ** (-0.4 * sb) * omega_arcsec2
+    return float(star_zero_mag_e_per_s * 10.0 ** (-0.4 * sb) * omega_arcsec2)
 
 
 @dataclass(frozen=True)
@@ -251,6 +251,9 @@ class LongExposureImage:
     rendered: RenderedHorizon
 
 
+_BASE = HorizonRenderOptions()
+
+
 def sky_rows_above(skyline_v_px: ArrayLike, height_px: int) -> F64:
     """(H, W) how far each pixel is above the skyline of its column (px, positive in the sky;
     -inf in columns without a skyline: treated as no sky)."""
@@ -271,7 +274,7 @@ def render_long_exposure(
     stars_mag: ArrayLike,
     rng: np.random.Generator,
     exposure: LongExposure = LongExposure(),
-    base: HorizonRenderOptions = HorizonRenderOptions(),
+    base: HorizonRenderOptions = _BASE,
     rays_cam: F64 | None = None,
 ) -> LongExposureImage:
     """Render the long star exposure at the horizon pointing (module doc).
@@ -314,6 +317,8 @@ def render_long_exposure(
     ifov = 1.0 / math.sqrt(camera.fx_px * camera.fy_px)
     if e.max_sky_fill is not None:
         metered = above >= max(e.metering_angle_rad / ifov, 1.0)
+        if not metered.any():  # no sky that high (a hill fills the view): meter what sky there is
+            metered = above >= 1.0
         if metered.any():
             level = float(np.percentile(signal[metered], 99.0))
             if level > 0.0:

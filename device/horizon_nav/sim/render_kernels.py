@@ -154,9 +154,12 @@ def skyline_crossings(
 
 @njit(cache=True, inline="always")
 def _lunar_lambert_l(phase_rad):  # type: ignore[no-untyped-def]
-    """McEwen's limb-darkening weight L(g) of the lunar-Lambert law (g in degrees inside)."""
+    """McEwen's limb-darkening weight L(g) of the lunar-Lambert law (g in degrees inside),
+    held to [0, 1]: the cubic fit turns negative past about 104 deg of phase (the Sun ahead of
+    the camera), which would render sunlit terrain black."""
     g = math.degrees(phase_rad)
-    return 1.0 + g * (-0.019 + g * (2.42e-4 + g * -1.46e-6))
+    L = 1.0 + g * (-0.019 + g * (2.42e-4 + g * -1.46e-6))
+    return min(max(L, 0.0), 1.0)
 
 
 @marching_kernel

@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from horizon_nav.core.imu.errors import OPERATING_SPAN_K, AccelErrorFigures
 from horizon_nav.core.imu.samples import ImuSamples
 
 F64 = NDArray[np.float64]
@@ -266,3 +267,21 @@ def calibration_from_config(config: dict[str, Any] | None) -> ImuCalibration | N
     if data is None:
         return None
     return ImuCalibration.from_json(data, "the bundle's imu_calibration")
+
+
+def residual_accel_bias_m_s2(
+    figures: AccelErrorFigures, cal: ImuCalibration | None, temperature_c: float | None
+) -> float:
+    """The accelerometer bias left after ``cal`` (1 sigma per axis, m/s^2): the calibration's
+    with the part's power-on repeatability and its drift with temperature since the session
+    (the whole operating span when either temperature is unknown); without a calibration, the
+    datasheet's figure."""
+    if cal is None:
+        return figures.bias_m_s2
+    if temperature_c is None or cal.temperature_c is None:
+        dT = OPERATING_SPAN_K
+    else:
+        dT = abs(temperature_c - cal.temperature_c)
+    return math.hypot(
+        cal.accel_bias_sigma_m_s2, figures.repeatability_m_s2, figures.bias_tc_m_s2_per_k * dT
+    )

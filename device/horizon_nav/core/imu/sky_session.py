@@ -31,6 +31,7 @@ rotation the gyros sense while the device stands still (the Earth's 15 deg/h).
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from dataclasses import dataclass, field
@@ -191,7 +192,7 @@ class SkySession:
             _rotation(self.R_imu_from_cam_nominal, "R_imu_from_cam_nominal"),
         )
         t = [im.t_ns for im in self.images]
-        if any(b <= a for a, b in zip(t, t[1:], strict=False)):
+        if any(b <= a for a, b in itertools.pairwise(t)):
             raise SessionError("the session's images are not in time order")
         if not (math.isfinite(self.gravity_m_s2) and self.gravity_m_s2 > 0.0):
             raise SessionError(f"gravity_m_s2 must be > 0, got {self.gravity_m_s2}")
@@ -263,8 +264,11 @@ def write_session(directory: Path, session: SkySession) -> Path:
     doc = {
         "schema": SESSION_SCHEMA,
         "body": session.body,
-        "site": {"lat_deg": session.lat_deg, "lon_deg": session.lon_deg,
-                 "height_m": session.height_m},  # fmt: skip
+        "site": {
+            "lat_deg": session.lat_deg,
+            "lon_deg": session.lon_deg,
+            "height_m": session.height_m,
+        },
         "gravity_m_s2": session.gravity_m_s2,
         "temperature_c": session.temperature_c,
         "imu_sensor": session.imu_sensor,
@@ -306,13 +310,15 @@ def read_session(directory: Path) -> SkySession:
                 t_ns=int(e["t_ns"]),
                 still_start_ns=int(e["still_start_ns"]),
                 still_end_ns=int(e["still_end_ns"]),
-                R_cam_from_icrs=None if e.get("R_cam_from_icrs") is None
+                R_cam_from_icrs=None
+                if e.get("R_cam_from_icrs") is None
                 else np.asarray(e["R_cam_from_icrs"], dtype=np.float64),
-                covariance_rad2=None if e.get("covariance_rad2") is None
+                covariance_rad2=None
+                if e.get("covariance_rad2") is None
                 else np.asarray(e["covariance_rad2"], dtype=np.float64),
                 failure=e.get("failure"),
                 image_file=e.get("image"),
-            )  # fmt: skip
+            )
             for e in doc["images"]
         )
         site = doc["site"]

@@ -10,13 +10,17 @@ do). Pipeline:
    pixels from the top). The rest (the saturated terrain) is replaced by the sky mirrored
    across the column's limit, so the background and noise estimates of `find_centroids` see a
    sky image; centroids closer than ``edge_guard_px`` to the limit are dropped (their window
-   would reach the mirror).
+   would reach the mirror). A sky at least ``centroids.saturated_image_fraction`` saturated
+   is a failure (the saturation level: ``centroids.saturation_dn``, else the plateau at an
+   integer image's maximum that the saturated terrain makes, `saturation_level`).
 2. **Centroids** (`find_centroids`), then a **local noise test**: the glare makes the sky's
    noise grow towards the skyline, so the noise is measured again (MAD) in bands of height
    above the limit; a centroid must pass the same detection test (3 x 3 mean above
-   ``threshold_sigma`` noise / 3) with its band's noise, and its covariance is scaled to that
-   noise (plus the star's own shot noise when ``gain_e_per_dn`` is known, ``sigma_floor_px``
-   in quadrature, saturated stars at ``saturated_sigma_px``).
+   ``threshold_sigma`` noise / 3) with its band's noise, and stand out as much above the
+   median of a ring just outside its window (the glare's steep rise within a degree of the
+   skyline leaves bumps in the residual that are no point sources). Its covariance is scaled
+   to that noise (plus the star's own shot noise when ``gain_e_per_dn`` is known,
+   ``sigma_floor_px`` in quadrature, saturated stars at ``saturated_sigma_px``).
 3. **Prediction.** The catalogue is projected with the prior attitude; each star's pixel
    covariance is the prior's (``G P G^T``, ``G`` the pixel Jacobian of a small rotation in
    camera axes, ``v_true = exp([theta]x) v_prior``) plus the centroid's. The first pass uses the
@@ -51,6 +55,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -74,6 +79,7 @@ _MAD_TO_SIGMA = 1.4826
 _JACOBIAN_STEP_RAD = 1e-6
 _BAND_EDGES_PX = (0, 4, 8, 16, 32, 64, 128, 256, 512, 1024, 2048, 4096, 1 << 30)
 _MIN_BAND_PX = 400
+_MAX_WINDOW_PX = 6  # find_centroids' largest automatic window radius
 
 
 class PriorMatchFailure(enum.Enum):
@@ -118,7 +124,8 @@ class PriorMatchOptions:
     """Options of `solve_prior_attitude` (module doc for the steps).
 
     Sky: ``skyline_margin_px`` (8), ``edge_guard_px`` (4), ``min_sky_px`` (4096: fewer sky
-    pixels is a failure). Centroids: ``centroids`` (32 px background blocks: the glare's
+    pixels, counted in the columns with at least 2 ``edge_guard_px`` + 12 rows of sky, is a
+    failure). Centroids: ``centroids`` (32 px background blocks: the glare's
     gradient), ``sigma_floor_px`` (0.05), ``saturated_sigma_px`` (0.5), ``gain_e_per_dn``
     (None: the stars' own shot noise left to the floor). Matching: ``first_pass_centroids``
     (30 brightest), ``catalog_count_factor`` (2) and ``min_catalog_stars`` (10) for the first
@@ -314,7 +321,7 @@ def _mirror_fill(img: NDArray[np.float32], limit: I64) -> NDArray[np.float32]:
     """Each column's rows from its limit down replaced by its sky mirrored across the limit
     (repeated if the terrain is taller than the sky); columns without sky copy the nearest
     column that has some."""
-    h, w = img.shape
+    h = img.shape[0]
     out = img.copy()
     rows = np.arange(h)[:, None]
     lim = limit[None, :]
@@ -351,6 +358,42 @@ def _band_noise(residual: NDArray[np.float32], height: F64, global_noise: float)
             out[b] = out[b + 1]
     out[~np.isfinite(out)] = global_noise
     return out
+
+
+def _ring_contrast(img: NDArray[np.float32], row: I64, col: I64, window_px: int) -> F64:
+    """(N,) the 3 x 3 mean's maximum next to each (row, col) less the median of the square ring
+    of radius ``window_px + 1`` .. ``window_px + 2`` around it (DN)."""
+    import cv2
+
+    h, w = img.shape
+    r1 = max(window_px, 2) + 1
+    r2 = r1 + 1
+    gy, gx = np.mgrid[-r2 : r2 + 1, -r2 : r2 + 1]
+    ring = np.maximum(np.abs(gy), np.abs(gx)) >= r1
+    ry = np.clip(row[:, None] + gy[ring][None, :], 0, h - 1)
+    rx = np.clip(col[:, None] + gx[ring][None, :], 0, w - 1)
+    base = np.median(img[ry, rx], axis=1).astype(np.float64)
+    smooth = cv2.blur(img, (3, 3), borderType=cv2.BORDER_REFLECT)
+    dy, dx = np.mgrid[-1:2, -1:2]
+    ny = np.clip(row[:, None] + dy.ravel()[None, :], 0, h - 1)
+    nx = np.clip(col[:, None] + dx.ravel()[None, :], 0, w - 1)
+    out: F64 = smooth[ny, nx].max(axis=1).astype(np.float64) - base
+    return out
+
+
+def saturation_level(image: NDArray[Any], given: float | None) -> float | None:
+    """The DN at which ``image`` saturates: ``given``; else, for an integer image whose maximum
+    is a plateau (at least 16 pixels and 1e-4 of the image exactly at it: the full well, as
+    the saturated terrain of a long exposure shows), that maximum; else the dtype's maximum
+    (None for a float image)."""
+    if given is not None:
+        return float(given)
+    if not np.issubdtype(image.dtype, np.integer):
+        return None
+    top = image.max()
+    if np.count_nonzero(image == top) >= max(16, 1e-4 * image.size):
+        return float(top)
+    return float(np.iinfo(image.dtype.type).max)
 
 
 @dataclass(frozen=True, eq=False)
@@ -392,7 +435,13 @@ def _sky_centroids(
     ny = np.clip(row[:, None] + dy.ravel()[None, :], 0, h - 1)
     nx = np.clip(col[:, None] + dx.ravel()[None, :], 0, w - 1)
     peak = smooth[ny, nx].max(axis=1).astype(np.float64)
-    keep &= peak >= options.centroids.threshold_sigma * local / 3.0
+    detect = options.centroids.threshold_sigma * local / 3.0
+    keep &= peak >= detect
+    # Local contrast: the peak above the median of a ring just outside the window. The glare
+    # falls steeply within a degree of the skyline, faster than the background blocks follow:
+    # the residual's bumps there are no point sources and fail this test (a star passes it as
+    # it passes the one above).
+    keep &= _ring_contrast(img, row, col, cents.window_radius_px) >= detect
     idx = np.flatnonzero(keep)
     scale2 = (local[idx] / max(cents.noise_dn, 1e-12)) ** 2
     cov = cents.cov_px2[idx] * scale2[:, None, None]
@@ -431,7 +480,7 @@ def _predict(
 ) -> _Prediction:
     """Catalogue stars brighter than ``mag_limit`` predicted at most ``tol_px`` outside the
     image and at most ``margin_px + tol_px`` below their column's sky limit."""
-    h, w = camera.height_px, camera.width_px
+    w = camera.width_px
     sel = np.flatnonzero(mag <= mag_limit)
     v_cam = v_icrs[sel] @ R.T
     front = v_cam[:, 2] > 0.05
@@ -527,9 +576,7 @@ def _two_star_rotations(b: F64, r: F64, pairs: I64) -> F64:
     return out
 
 
-def _consensus(
-    b: F64, r: F64, tol_rad: F64, min_support: int
-) -> tuple[BoolArray, str | None]:
+def _consensus(b: F64, r: F64, tol_rad: F64, min_support: int) -> tuple[BoolArray, str | None]:
     """The largest set of matches agreeing on one attitude (pairs of matches vote); the reason
     when none reaches ``min_support`` or two different attitudes are about as well supported."""
     m = b.shape[0]
@@ -573,8 +620,8 @@ def _fit(
         max_residual_rad=options.max_residual_px / f_px,
         min_stars=3,
     )
-    out = fit_attitude_and_focal(uv, v_ref, sigma_px, camera,
-                                 options=FocalFitOptions(fit_focal=False), attitude=att)  # fmt: skip
+    fo = FocalFitOptions(fit_focal=False)
+    out = fit_attitude_and_focal(uv, v_ref, sigma_px, camera, options=fo, attitude=att)
     if isinstance(out, str):
         return out
     return out.solution, out.chi2, out.dof
@@ -623,16 +670,28 @@ def solve_prior_attitude(
         raise ValueError(f"image has shape {img_in.shape}, the camera {(h, w)}")
     limit = sky_limits((h, w), skyline_v_px=skyline_v_px, sky_mask=sky_mask,
                        margin_px=o.skyline_margin_px)  # fmt: skip
-    n_sky = int(limit.sum())
+    # Sky where a star can be measured: columns with room for a centroid window clear of the
+    # mirror (a sliver of sky over a near hill gives the background estimate nothing to see).
+    usable = limit >= 2.0 * o.edge_guard_px + 2 * _MAX_WINDOW_PX
+    n_sky = int(limit[usable].sum())
     if n_sky < o.min_sky_px:
         return PriorMatchFailed(
             PriorMatchFailure.NO_SKY,
-            f"only {n_sky} pixels of sky above the skyline (less {o.skyline_margin_px:g} px; "
+            f"only {n_sky} pixels of sky above the skyline (less {o.skyline_margin_px:g} px, in "
+            f"columns with at least {2.0 * o.edge_guard_px + 2 * _MAX_WINDOW_PX:g} rows of it; "
             f"need {o.min_sky_px}): point the camera higher so that more sky is in the frame",
         )
-    sat_level = o.centroids.saturation_dn
-    if sat_level is None and np.issubdtype(img_in.dtype, np.integer):
-        sat_level = float(np.iinfo(img_in.dtype).max)
+    sat_level = saturation_level(img_in, o.centroids.saturation_dn)
+    if sat_level is not None:
+        rows = np.arange(h)[:, None]
+        sky_sat = float(np.mean(img_in[rows < limit[None, :]] >= sat_level))
+        if sky_sat >= o.centroids.saturated_image_fraction:
+            return PriorMatchFailed(
+                PriorMatchFailure.SATURATED,
+                f"{sky_sat:.0%} of the sky above the skyline is saturated (at or above "
+                f"{sat_level:.0f} DN): the sunlit terrain's glare fills the well; shorten the "
+                "exposure",
+            )
     img = _mirror_fill(img_in.astype(np.float32), limit)
     cents = find_centroids(img, replace(o.centroids, saturation_dn=sat_level))
     if cents.reason is not None:
@@ -686,7 +745,9 @@ def solve_prior_attitude(
                                                0, w - 1)]  # fmt: skip
     n_want = max(math.ceil(o.catalog_count_factor * first.size), o.min_catalog_stars)
     sky_mags = np.sort(pred_all.mag[in_sky])
-    mag_first = float(sky_mags[min(n_want, sky_mags.size) - 1]) if sky_mags.size else o.max_magnitude
+    mag_first = (
+        float(sky_mags[min(n_want, sky_mags.size) - 1]) if sky_mags.size else o.max_magnitude
+    )
     keep = pred_all.mag <= mag_first
     pred = _Prediction(pred_all.index[keep], pred_all.uv[keep], pred_all.jac[keep],
                        pred_all.mag[keep], pred_all.v_icrs[keep])  # fmt: skip
@@ -737,8 +798,10 @@ def solve_prior_attitude(
         d2 = _mahalanobis2(pr, P, sky, all_c)
         jc2, ip2, n_amb = _assign(d2, gate, pr, sky.flux, o)
         key = (jc2, pr.index[ip2])
-        if matches is not None and np.array_equal(key[0], matches[0]) and np.array_equal(
-            key[1], matches[1]
+        if (
+            matches is not None
+            and np.array_equal(key[0], matches[0])
+            and np.array_equal(key[1], matches[1])
         ):
             break
         matches = key
