@@ -5,7 +5,7 @@ UV ?= $(shell command -v uv 2>/dev/null || echo $(HOME)/.local/bin/uv)
 RUN := $(UV) run --frozen
 export HORIZON_NAV_DATA ?= $(abspath ../shared/data)
 
-.PHONY: ground-screenshot bench-ground bench-cold-start soak bench-plan bench-integrity help setup tools kicad gui-tools gui-test gui-check-aarch64 board-check board firmware-check demo test lint typecheck pytest bench bench-batch bench-filter bench-images proto clean
+.PHONY: ground-screenshot bench-ground bench-cold-start soak bench-plan bench-integrity help setup tools kicad gui-tools gui-test gui-check-aarch64 board-check board firmware-check demo test lint typecheck pytest bench bench-batch bench-filter bench-images bench-imu proto clean
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
@@ -156,6 +156,9 @@ bench-cold-start: setup ## cold compile, start from the cache, a fresh clone's f
 
 soak: setup ## 1000 presses in one device process (replayed hardware): leaks, lost captures (about 15 min)
 	$(RUN) horizon-nav soak --presses 1000 --out bench_out/soak --json bench_out/soak.json
+
+bench-imu: setup ## IMU: sky calibration Monte Carlo, the shipped part's attitude chain, stars at the horizon (about 10 min) -> BENCHMARKS.md
+	$(RUN) horizon-nav bench --imu --out BENCHMARKS.md
 
 bench-device: setup ## presses on the sim device: per-stage compute, idle CPU/memory -> BENCHMARKS.md
 	$(RUN) horizon-nav bench --device --out BENCHMARKS.md

@@ -242,6 +242,12 @@ def _add_bench(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         "captures located end to end, star ID on rendered fields, extraction accuracy)",
     )
     p.add_argument(
+        "--imu",
+        action="store_true",
+        help="instead of timing the kernels, run the IMU benchmark (sky calibration Monte "
+        "Carlo, the attitude chain of the shipped part, stars at the horizon)",
+    )
+    p.add_argument(
         "--batch-command",
         action="append",
         default=[],
@@ -611,6 +617,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         from horizon_nav.commands.terrain_source import cache_dir
 
         text = run_images_section(data_dir=args.data, out=args.out, cache=cache_dir())
+    elif args.imu:
+        from horizon_nav.batch.bench_imu import run_imu_section
+
+        text = run_imu_section(data_dir=args.data, out=args.out)
     elif args.batch:
         text = bench.run_batch_section(args.batch, out=args.out, commands=args.batch_command)
     elif args.device:

@@ -173,47 +173,48 @@ def test_realistic_truth_has_the_stated_relief_and_ideal_none(gld100_path: Path)
     assert np.nanmax(np.abs(horizon(ideal_truth) - horizon(ideal_chart))) == 0.0
 
 
-def test_attitude_chain_refactor_leaves_attitude_mc_unchanged(gld100_path: Path) -> None:
-    """Numbers recorded from attitude_mc before the chain moved to batch.attitude_chain
-    (``python -m horizon_nav.batch.attitude_mc --dem GLD100 --runs 8 --records``)."""
+def test_the_attitude_chain_is_reproducible_and_its_prior_honest(gld100_path: Path) -> None:
+    """The chain the integrity runs draw (a unit per run, its sky calibration or none): the
+    same rng gives the same draw, and the prior it claims covers its error (mean NEES of 3
+    dof below the chi-square 99 % band's top over the runs: never overconfident) without being
+    more than 1.4x too wide (mean NEES above 3 / 1.4^2: the calibrated chain's is about 2.2),
+    calibrated or not; the calibration shrinks the error by an order of magnitude."""
+    from scipy.stats import chi2
+
     from horizon_nav.batch.attitude_chain import ChainOptions, draw_attitude_chain
-    from horizon_nav.batch.attitude_mc import run_attitude_mc
     from horizon_nav.batch.run_one import terrains
     from horizon_nav.batch.scenario import BatchConfig, draw_scenario
 
-    recorded = {
-        0: ([2.393712856308693, 361.66936237783995, 571.089956956568], 3.7946962332572385),
-        1: ([-280.984015745471, 54.66173229321176, 377.75387726756315], 7.408447174523746),
-        2: ([-582.0907006181939, -148.50382138303576, -402.5001032232516], 4.4558229064023065),
-    }
-    cfg = BatchConfig(
-        dem=str(gld100_path),
-        region=REGION,
-        runs=1,
-        seed=1,
-        max_range_m=40_000.0,
-        observed_points=256,
-        perturb_m=200.0,
-    )
+    cfg = BatchConfig(dem=str(gld100_path), region=REGION, runs=1, seed=1,
+                      max_range_m=40_000.0, observed_points=256, perturb_m=200.0)  # fmt: skip
     truth, _ = terrains(cfg)
     cam = paper_camera()
-    for i, (err, prior_nees) in recorded.items():
-        sc = draw_scenario(truth, cfg, i, cam)
-        ch = draw_attitude_chain(
-            sc.R_true, sc.p_true_body, np.random.default_rng([1, i, 99]), ChainOptions(), cam
+    sc = draw_scenario(truth, cfg, 0, cam)
+    n = 60
+    hi = chi2.ppf(0.995, 3 * n) / n
+    lo = 3.0 / 1.4**2
+    errors = {}
+    for calibrated in (True, False):
+        o = ChainOptions(calibrated=calibrated)
+        a = draw_attitude_chain(
+            sc.R_true, sc.p_true_body, np.random.default_rng([1, 0, 99]), o, cam
         )
-        assert not isinstance(ch, str)
-        np.testing.assert_allclose(ch.omega_rad / (math.pi / 648000.0), err, rtol=1e-9)
-        w = ch.omega_rad
-        assert math.isclose(
-            float(w @ np.linalg.solve(ch.prior.covariance_rad2, w)), prior_nees, rel_tol=1e-9
+        b = draw_attitude_chain(
+            sc.R_true, sc.p_true_body, np.random.default_rng([1, 0, 99]), o, cam
         )
-    # the Monte Carlo still reads the same draws (its fits' numbers follow the fit's error
-    # model, which changes on its own)
-    out = run_attitude_mc(cfg)
-    rec = out["records"][0]
-    np.testing.assert_allclose(rec["attitude_error_arcsec"], recorded[0][0], rtol=1e-9)
-    assert math.isclose(rec["prior_nees"], recorded[0][1], rel_tol=1e-9)
+        assert not isinstance(a, str) and not isinstance(b, str)
+        np.testing.assert_array_equal(a.omega_rad, b.omega_rad)
+        nees, err = [], []
+        for i in range(n):
+            ch = draw_attitude_chain(sc.R_true, sc.p_true_body, np.random.default_rng([2, i]), o,
+                                     cam)  # fmt: skip
+            assert not isinstance(ch, str)
+            w = ch.omega_rad
+            nees.append(float(w @ np.linalg.solve(ch.prior.covariance_rad2, w)))
+            err.append(float(np.linalg.norm(w)))
+        assert lo < np.mean(nees) < hi, (calibrated, np.mean(nees), lo, hi)
+        errors[calibrated] = float(np.median(err))
+    assert errors[True] < errors[False] / 8.0, errors
 
 
 def _fix(p: np.ndarray, cov_en: np.ndarray, integrity: Integrity | None) -> LocateFix:

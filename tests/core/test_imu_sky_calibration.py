@@ -157,3 +157,31 @@ def test_a_press_refines_the_calibration_and_a_knocked_one_is_refused() -> None:
     same, accepted, why = _press(sim, cal, 6, 7, knock_deg=1.0)
     assert not accepted and "rejected" in why
     assert same is cal
+
+
+def test_a_session_recorded_on_the_simulated_device_calibrates_its_unit(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The device path end to end: the sim user points as told, the star images are rendered
+    and solved by the star pipeline, the IMU drained throughout."""
+    from horizon_nav.core.imu.sky_calibration import equivalent_gauge
+    from horizon_nav.sim.imu import R_IMU_FROM_CAM_NOMINAL
+
+    out = tmp_path / "cal.json"
+    code = main(["calibrate-imu", "--record", str(tmp_path / "rec"), "--sim-device", "--set",
+                 "sim.seed=2", "--images", "7", "--out", str(out), "--json"])  # fmt: skip
+    res = json.loads(capsys.readouterr().out.splitlines()[-1])
+    assert code == 0 and res["ok"], res
+    assert sorted(p.name for p in (tmp_path / "rec").glob("star_*.png"))[0] == "star_01.png"
+    from horizon_nav.core.imu.calibration import load_calibration
+
+    cal = load_calibration(out)
+    u = ImuUnitErrors.for_device(PROFILES["mems"], 2)
+    K, _G, _A, M = equivalent_gauge(u.gyro_matrix, u.g_sensitivity, u.accel_matrix,
+                                    u.R_imu_from_cam(R_IMU_FROM_CAM_NOMINAL))  # fmt: skip
+    assert np.abs(K - np.eye(3)).max() > 2e-3  # a real unit's errors, then taken out:
+    assert np.abs(cal.gyro_matrix - K).max() < 400e-6
+    assert np.abs(so3_log(cal.R_imu_from_cam.T @ M)).max() < 60 * ARCSEC
+    assert (tmp_path / "rec" / "session.json").exists()
+    code = main(["calibrate-imu", "--record", str(tmp_path / "rec"), "--sim-device"])
+    assert code == 2 and "holds a session already" in capsys.readouterr().err  # never overwritten

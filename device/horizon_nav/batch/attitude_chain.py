@@ -240,6 +240,60 @@ def _sun_start(
     return att.R_cam_from_body, att.covariance_rad2, "the Sun-and-gravity covariance"
 
 
+@dataclass(frozen=True)
+class FirstAttitude:
+    """The first image's attitude as the device has it: ``R_cam0`` (camera from body) with
+    ``covariance_rad2`` (camera axes) from ``source``; the truth ``R_cam0_true``; the samples
+    the press has (corrected by the calibration, if any) and the calibration."""
+
+    R_cam0: F64
+    covariance_rad2: F64
+    source: str
+    R_cam0_true: F64
+    imu: ImuSamples
+    calibration: ImuCalibration | None
+
+    @property
+    def error_rad(self) -> F64:
+        """``R_true = exp([e]x) R``, camera axes."""
+        from scipy.spatial.transform import Rotation
+
+        e = Rotation.from_matrix(self.R_cam0_true @ self.R_cam0.T).as_rotvec()
+        return np.asarray(e, dtype=np.float64)
+
+
+def _first_attitude(
+    t: _Truth, up: F64, rng: np.random.Generator, o: ChainOptions, camera: CameraModel
+) -> FirstAttitude | str:
+    """Steps 1-3 of the module doc after the truth: calibration, samples, first attitude."""
+    cal = _calibration(t, rng, o)
+    if o.source == "stars":
+        R_cam0, C0, C0_source = _star_start(t, rng)
+        imu = _simulate(t, up, rng, o)
+    else:
+        imu = _simulate(t, up, rng, o)
+    if cal is not None:
+        imu = cal.correct(imu)
+    if o.source == "sun":
+        sun = _sun_start(t, imu, up, rng, o, camera, cal)
+        if isinstance(sun, str):
+            return f"sun: {sun}"
+        R_cam0, C0, C0_source = sun
+    return FirstAttitude(R_cam0, C0, C0_source, t.R_cam0, imu, cal)
+
+
+def draw_first_attitude(
+    R_true: F64,
+    up_body: F64,
+    rng: np.random.Generator,
+    options: ChainOptions,
+    camera: CameraModel,
+) -> FirstAttitude | str:
+    """Only the first image's attitude of a chain (the Sun-and-gravity one by day): its error
+    against the truth, and the covariance the device claims for it."""
+    return _first_attitude(_draw_truth(R_true, rng, options), up_body, rng, options, camera)
+
+
 def draw_attitude_chain(
     R_true: F64,
     p_true_body: F64,
@@ -254,20 +308,12 @@ def draw_attitude_chain(
     o = options
     up = p_true_body / np.linalg.norm(p_true_body) if up_body is None else up_body
     t = _draw_truth(R_true, rng, o)
-    cal = _calibration(t, rng, o)
+    first = _first_attitude(t, up, rng, o, camera)
+    if isinstance(first, str):
+        return first
+    cal, imu = first.calibration, first.imu
+    R_cam0, C0, C0_source = first.R_cam0, first.covariance_rad2, first.source
     R_ic = R_IMU_FROM_CAM_NOMINAL if cal is None else cal.R_imu_from_cam
-    if o.source == "stars":
-        R_cam0, C0, C0_source = _star_start(t, rng)
-        imu = _simulate(t, up, rng, o)
-    else:
-        imu = _simulate(t, up, rng, o)
-    if cal is not None:
-        imu = cal.correct(imu)
-    if o.source == "sun":
-        sun = _sun_start(t, imu, up, rng, o, camera, cal)
-        if isinstance(sun, str):
-            return f"sun: {sun}"
-        R_cam0, C0, C0_source = sun
     t_star, t_hor = int(t.t_star_s * 1e9), int(t.t_hor_s * 1e9)
     still = estimate_gyro_bias(imu, 0, t_star)
     b = still.bias_rad_s if still.still else np.zeros(3)

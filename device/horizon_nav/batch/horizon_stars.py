@@ -47,7 +47,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
 import time
 from dataclasses import asdict, dataclass, replace
@@ -116,12 +115,6 @@ class HorizonStarsConfig:
         return GlareOptions(
             veiling_glare_index=self.veiling_glare, wing_fraction=self.wing_fraction
         )
-
-
-def default_cache() -> Path:
-    """$HORIZON_NAV_CACHE, else ~/.cache/horizon-nav (the parsed Hipparcos catalogue)."""
-    env = os.environ.get("HORIZON_NAV_CACHE")
-    return Path(env) if env else Path.home() / ".cache" / "horizon-nav"
 
 
 def draw_time(
@@ -479,7 +472,9 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    out = run_horizon_stars(config, cache=a.cache or default_cache(), progress=not a.no_progress)
+    from horizon_nav.commands.terrain_source import cache_dir
+
+    out = run_horizon_stars(config, cache=a.cache or cache_dir(), progress=not a.no_progress)
     if a.json is not None:
         a.json.write_text(json.dumps(out, indent=1))
     print(summary_text(out))

@@ -54,9 +54,33 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser], formatt
     what.add_argument("--session", type=Path, metavar="DIR", help="a recorded session directory")
     what.add_argument("--sim", action="store_true", help="simulate a session of a sim unit")
     what.add_argument("--plan", action="store_true", help="print the orientations to visit")
+    what.add_argument(
+        "--record",
+        type=Path,
+        metavar="DIR",
+        help="record a session on this device into DIR (the plan, the button after each "
+        "pointing), then solve it; with --sim-device on the simulated device",
+    )
     p.add_argument("--images", type=int, default=10, help="orientations (>= 6; --plan, --sim)")
     p.add_argument("--out", type=Path, metavar="FILE", help="write the calibration here (JSON)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    r = p.add_argument_group("recording (--record)")
+    r.add_argument("--config", type=Path, metavar="FILE", help="device config (TOML)")
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="config override, as for horizon-nav device")  # fmt: skip
+    r.add_argument(
+        "--sim-device",
+        action="store_true",
+        help="the simulated device: built-in terrain, its user points as told",
+    )
+    r.add_argument("--lat", type=float, metavar="DEG", help="the site (default: the config's)")
+    r.add_argument("--lon", type=float, metavar="DEG", help="the site (default: the config's)")
+    r.add_argument(
+        "--azimuth-offset-deg",
+        type=float,
+        default=None,
+        help="turn the plan (default: clear of the Sun in simulation, 0 otherwise)",
+    )
     s = p.add_argument_group("simulated sessions (--sim)")
     s.add_argument("--seed", type=int, default=0, help="the sim device (its IMU unit)")
     s.add_argument("--imu", choices=["mems", "tactical"], default="mems", help="IMU model")
@@ -146,6 +170,93 @@ def _simulated(args: argparse.Namespace) -> tuple[Any, dict[str, Any] | None, An
     return sim.session, None, sim.truth
 
 
+def _record(args: argparse.Namespace) -> Path:
+    """Record a session into ``args.record`` on the device (or the simulated one)."""
+    from horizon_nav.appliance.config import load
+    from horizon_nav.appliance.imu_session_recorder import SessionSite, record_session
+    from horizon_nav.core.camera import CameraModel, paper_camera
+    from horizon_nav.core.imu.sky_session import calibration_plan
+    from horizon_nav.sim.imu import R_IMU_FROM_CAM_NOMINAL
+
+    if (args.record / "session.json").exists():
+        raise FileExistsError(f"{args.record} holds a session already: choose a new directory")
+    config = load(args.config, list(args.set))
+    lat = config.sim.lat_deg if args.lat is None else args.lat
+    lon = config.sim.lon_deg if args.lon is None else args.lon
+    cam = CameraModel.load(config.camera.calibration) if config.camera.calibration else None
+    if args.sim_device:
+        devices, point, offset, body, sensor = _sim_recording(args, config, lat, lon)
+    else:
+        devices, point, offset, body, sensor = _hardware_recording(args, config)
+    plan = calibration_plan(args.images, offset)
+    print(f"calibration session: {len(plan)} orientations (plan turned {offset:.0f} deg); "
+          "hold still 2 s at each, slew 3-5 s between them")  # fmt: skip
+    try:
+        return record_session(
+            camera=devices.camera, imu=devices.imu, clock=devices.clock,
+            camera_model=cam or paper_camera(), plan=plan,
+            site=SessionSite(body=body, lat_deg=lat, lon_deg=lon),
+            R_imu_from_cam_nominal=R_IMU_FROM_CAM_NOMINAL, imu_sensor=sensor,
+            out_dir=args.record, point=point,
+        )  # fmt: skip
+    finally:
+        for dev in (devices.camera, devices.imu):
+            dev.close()
+
+
+def _sim_recording(args: argparse.Namespace, config: Any, lat: float, lon: float) -> Any:
+    """The sim device (its unit is the ``sim.seed``'s), and a user who points as told."""
+    import math
+
+    from horizon_nav.appliance.sim_device import SimDeviceOptions, build_sim_device
+    from horizon_nav.commands.device import TERRAIN_RADIUS_M
+    from horizon_nav.commands.terrain_source import cache_dir, choose_terrain
+    from horizon_nav.core.dem.site import load_site_terrain
+    from horizon_nav.core.imu.sky_session import sun_safe_offset_deg
+
+    choice = choose_terrain(list(config.solver.dem))
+    if choice.builtin:
+        assert choice.default_lat_deg is not None and choice.default_lon_deg is not None
+        lat, lon = choice.default_lat_deg, choice.default_lon_deg
+    terrain = load_site_terrain(choice.paths, lat_deg=lat, lon_deg=lon, radius_m=TERRAIN_RADIUS_M)
+    sim, _setup = build_sim_device(
+        terrain, lat_deg=lat, lon_deg=lon, cache_dir=cache_dir(),
+        options=SimDeviceOptions(imu_profile=config.imu.sim_profile, seed=config.sim.seed,
+                                 speed=8.0, calibrated=False),
+    )  # fmt: skip
+    world, clock = sim.world, sim.devices.clock
+    offset = args.azimuth_offset_deg
+    if offset is None:
+        s_az, s_el = world.sun_azimuth_elevation_rad(clock.now_ns())
+        offset = sun_safe_offset_deg(args.images, math.degrees(s_az), math.degrees(s_el))
+
+    def point(o: Any) -> None:
+        plan = world.slew_to(math.radians(o.azimuth_deg), math.radians(o.elevation_deg),
+                             duration_s=4.0, roll_rad=math.radians(o.roll_deg))  # fmt: skip
+        clock.sleep((plan.end_ns - clock.now_ns()) * 1e-9)
+
+    return sim.devices, point, offset, terrain.body.name, f"sim {config.imu.sim_profile}"
+
+
+def _hardware_recording(args: argparse.Namespace, config: Any) -> Any:
+    """The device's own camera, IMU and button: point, then press."""
+    from types import SimpleNamespace
+
+    from horizon_nav.appliance.hal import factory
+    from horizon_nav.appliance.hal.clock_system import SystemClock
+
+    camera, imu = factory.open_camera(config), factory.open_imu(config)
+    button, clock = factory.open_button(config), SystemClock()
+
+    def point(o: Any) -> None:
+        print("  point there, then press the button")
+        while not any(e.kind == "press" for e in button.poll(1.0)):
+            pass
+
+    devices = SimpleNamespace(camera=camera, imu=imu, clock=clock)
+    return devices, point, args.azimuth_offset_deg or 0.0, config.device.body, config.imu.backend
+
+
 def calibrate(args: argparse.Namespace) -> dict[str, Any]:
     """The command's JSON object: ``ok``, ``reason``, ``summary``, ``dropped``, ``fit``, and for
     simulated sessions ``truth_errors``; ``calibration_file`` when written."""
@@ -156,7 +267,8 @@ def calibrate(args: argparse.Namespace) -> dict[str, Any]:
     if args.sim:
         session, _, truth = _simulated(args)
     else:
-        session = _solve_star_images(read_session(args.session), args.session)
+        d = args.session if args.record is None else _record(args)
+        session = _solve_star_images(read_session(d), d)
     created = datetime.now(UTC).isoformat(timespec="seconds")
     out = calibrate_on_sky(session, created_utc=created)
     if not isinstance(out, SkyCalibration):

@@ -92,7 +92,9 @@ _ROLLS_DEG = (0.0, 60.0, -45.0, 30.0, -60.0, 45.0, -30.0)
 _AZIMUTH_STEP_DEG = 110.0
 
 
-def calibration_plan(n_images: int = 10) -> tuple[PlannedOrientation, ...]:
+def calibration_plan(
+    n_images: int = 10, azimuth_offset_deg: float = 0.0
+) -> tuple[PlannedOrientation, ...]:
     """The orientations a session visits, in order (``n_images`` >= 6).
 
     Consecutive orientations differ in azimuth by 110 deg (a turn about the vertical), in
@@ -107,12 +109,35 @@ def calibration_plan(n_images: int = 10) -> tuple[PlannedOrientation, ...]:
     return tuple(
         PlannedOrientation(
             index=i,
-            azimuth_deg=(i * _AZIMUTH_STEP_DEG) % 360.0,
+            azimuth_deg=(i * _AZIMUTH_STEP_DEG + azimuth_offset_deg) % 360.0,
             elevation_deg=_ELEVATIONS_DEG[i % len(_ELEVATIONS_DEG)],
             roll_deg=_ROLLS_DEG[i % len(_ROLLS_DEG)],
         )
         for i in range(n_images)
     )
+
+
+def _unit(az_deg: float, el_deg: float) -> F64:
+    a, e = math.radians(az_deg), math.radians(el_deg)
+    return np.array([math.sin(a) * math.cos(e), math.cos(a) * math.cos(e), math.sin(e)])
+
+
+def sun_safe_offset_deg(
+    n_images: int, sun_azimuth_deg: float, sun_elevation_deg: float, step_deg: float = 5.0
+) -> float:
+    """The plan's azimuth offset that keeps every pointing furthest from the Sun (its glare
+    saturates a star image within ~20 deg of the boresight); 0 when the Sun is down."""
+    if sun_elevation_deg < -5.0:
+        return 0.0
+    sun = _unit(sun_azimuth_deg, sun_elevation_deg)
+    best, best_sep = 0.0, -1.0
+    for off in np.arange(0.0, 360.0, step_deg):
+        plan = calibration_plan(n_images, float(off))
+        sep = min(math.acos(float(np.clip(_unit(o.azimuth_deg, o.elevation_deg) @ sun, -1, 1)))
+                  for o in plan)  # fmt: skip
+        if sep > best_sep:
+            best, best_sep = float(off), sep
+    return best
 
 
 # --------------------------------------------------------------------------------------------
