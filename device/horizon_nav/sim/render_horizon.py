@@ -429,9 +429,7 @@ def read_out(signal_e: F64, options: HorizonRenderOptions, rng: np.random.Genera
         electrons = rng.poisson(np.maximum(signal_e, 0.0)).astype(np.float64)
         electrons += rng.normal(0.0, o.read_noise_e, size=signal_e.shape)
     electrons = np.minimum(electrons, o.full_well_e)
-    dn: U16 = np.clip(np.rint(electrons / o.gain_e_per_dn + o.bias_dn), 0, 65535).astype(
-        np.uint16
-    )
+    dn: U16 = np.clip(np.rint(electrons / o.gain_e_per_dn + o.bias_dn), 0, 65535).astype(np.uint16)
     return dn
 
 
