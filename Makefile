@@ -173,7 +173,8 @@ ground-screenshot: setup ## docs/ground_station.png: the ground station's viewer
 bench-ground: setup ## ground station: a 4-hour 3-device EVA (memory, .rrd size), loopback latency (about 5 min) -> BENCHMARKS.md
 	$(RUN) python -m horizon_nav.ground.bench_ground --out BENCHMARKS.md --workdir $(B)/ground
 
-FILTER := $(RUN) horizon-nav filter-mc --no-progress --workers 2 --dem $(GLD100) --region 25 26 30 31 --runs 1000
+FILTER_RUNS ?= 1000
+FILTER := $(RUN) horizon-nav filter-mc --no-progress --workers 2 --dem $(GLD100) --region 25 26 30 31 --runs $(FILTER_RUNS)
 FILTER_CMDS := \
   for s in traverse rotation; do $(FILTER) --scenario $$s --json $(B)/filter_$${s}_pipeline.json --report $(B)/filter_$$s; done; \
   for s in traverse rotation; do $(FILTER) --scenario $$s --fixes gaussian --json $(B)/filter_$${s}_gaussian.json; done; \
@@ -185,7 +186,7 @@ bench-filter: setup ## the navigation filter's Monte Carlo (about an hour on 2 c
 	$(RUN) horizon-nav bench --out BENCHMARKS.md --filter $(B)/filter_traverse_pipeline.json \
 	  $(B)/filter_rotation_pipeline.json $(B)/filter_traverse_gaussian.json \
 	  $(B)/filter_rotation_gaussian.json $(B)/filter_rotation_gaussian_q0005.json \
-	  --batch-command "make bench-filter  # see the Makefile: FILTER_CMDS"
+	  --batch-command "make bench-filter FILTER_RUNS=$(FILTER_RUNS)  # see the Makefile: FILTER_CMDS"
 
 proto: setup ## regenerate the Python protobuf code (horizon_nav/msgs/v1) from device/proto
 	$(RUN) python -m horizon_nav.msgs.codegen

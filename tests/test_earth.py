@@ -34,7 +34,12 @@ def test_a_day_capture_on_big_tujunga_locates_from_the_sun_and_gravity(
     r = got["result"]
     assert got["bundle"]["attitude"]["source"] == "sun" and got["bundle"]["body"] == "earth"
     assert r["ok"], r["reason"]
-    assert r["stages"]["sun"]["sigma_arcsec"][2] > 30.0  # about the Sun line: gravity-limited
+    sun = r["stages"]["sun"]
+    assert sun["sigma_arcsec"][2] > 5.0  # about the Sun line: gravity-limited, not the disc's
+    # The horizon image faces north, away from the noon Sun: the turn between the two still
+    # windows takes the accelerometer's bias out of "up" and the Sun line is fixed better.
+    assert sun["gravity_from"].startswith("both still windows")
+    assert sun["sigma_arcsec"][2] < 0.8 * sun["one_window_sigma_arcsec"][2]
     capsys.readouterr()
     main(["locate", str(tmp_path / "capture"), "--dem", str(require_data(TUJUNGA)), "--json"])
     err = json.loads(capsys.readouterr().out)["truth_error_m"]

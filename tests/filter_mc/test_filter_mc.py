@@ -148,7 +148,42 @@ def test_bench_section_from_results(gld100_path: Path, tmp_path: Path) -> None:
     assert "| traverse | pipeline | 0.05 | 3 |" in text
     assert "| rotation | gaussian | 0.05 | 3 |" in text
     assert "traverse: median horizontal after 60 s <= 3 m" in text
+    assert "With pipeline fixes, traverse: mean NEES" in text
     bench = tmp_path / "B.md"
-    bench.write_text("# Benchmarks\n\n<!-- section: filter -->\nold\n<!-- end: filter -->\n")
+    bench.write_text("# Benchmarks\n\n<!-- section: filter -->\nSTALE-TEXT\n<!-- end: filter -->\n")
     new = replace_section(bench, "filter", text)
-    assert "old" not in new and new.count("<!-- section: filter -->") == 1
+    assert "STALE-TEXT" not in new and new.count("<!-- section: filter -->") == 1
+
+
+def test_an_ambiguous_fix_is_held_from_the_filter_an_ok_one_weighed() -> None:
+    """The device's rule (`core.integrity.filter_takes`): a fix whose horizon matched in
+    several places is not one Gaussian measurement; the filter keeps its state."""
+    from horizon_nav.core.ekf import ConstantVelocity, NavigationEkf
+    from horizon_nav.filter_mc.run_one import _Fix, _weigh_fix
+    from horizon_nav.sim.trajectories import TruthEpoch
+
+    p = np.array([1_700_000.0, 10.0, 20.0])
+    ep = TruthEpoch(t_s=2.0, p_body=p, v_body=np.zeros(3), R_cam_from_body=np.eye(3),
+                    azimuth_rad=0.0)  # fmt: skip
+    ekf = NavigationEkf(ConstantVelocity(0.05, 0.05))
+    ekf.initialize(0, p, np.eye(3) * 100.0**2, np.zeros(3), np.eye(3) * 0.25)
+    ekf.predict(2_000_000_000)
+    before = ekf.state.x.copy()
+    wrong = p + np.array([0.0, 300.0, 0.0])
+    held = _weigh_fix(
+        ekf,
+        2_000_000_000,
+        ep,
+        _Fix(wrong, np.eye(3), None, 0.1, integrity="ambiguous", hpl_m=900.0),
+    )
+    assert held["status"] == "held" and held["nis"] is None
+    assert held["fix_error_horizontal_m"] == pytest.approx(300.0, abs=1.0)
+    np.testing.assert_array_equal(ekf.state.x, before)
+    ok = _weigh_fix(
+        ekf,
+        2_000_000_000,
+        ep,
+        _Fix(p + 1.0, np.eye(3) * 4.0, None, 0.1, integrity="ok", hpl_m=20.0),
+    )
+    assert ok["status"] == "accepted" and ok["integrity"] == "ok"
+    assert not np.array_equal(ekf.state.x, before)

@@ -19,11 +19,11 @@ from horizon_nav.core.dem.errors import DemError
 from horizon_nav.core.dem.terrain import Terrain
 from horizon_nav.core.frames import R_enu_from_body_radial
 from horizon_nav.core.planning.discriminate import discriminating_heading
+from horizon_nav.core.press_sun import SUN_CLEARANCE_DEG
 from horizon_nav.core.stars.frames import sun_direction_body
 
 log = logging.getLogger(__name__)
 F64 = NDArray[np.float64]
-SUN_CLEARANCE_DEG = 100.0
 
 
 def headings_away_from_sun(terrain: Terrain, p_body: F64, t_ns: int, step_deg: float = 10.0

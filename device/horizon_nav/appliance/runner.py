@@ -80,6 +80,7 @@ from horizon_nav.core.ekf import EkfInputError, NavigationEkf
 from horizon_nav.core.frames import R_enu_from_body_radial, body_to_geodetic, geodetic_to_body
 from horizon_nav.core.horizon.predict import HorizonOptions, horizon_profile, observer_at
 from horizon_nav.core.imu import SlewFailed, integrate_gyro
+from horizon_nav.core.integrity import filter_takes
 from horizon_nav.core.locate_bundle import BundlePrior, locate_bundle
 from horizon_nav.core.planning.advise import advise_heading
 from horizon_nav.core.raytrace import terrain_heights
@@ -589,7 +590,7 @@ class CaptureRunner:
         (several places match the horizon) is not one Gaussian measurement: it is held from
         the filter, and the next press searches a prior wide enough for all its hypotheses."""
         integrity = result.get("integrity") or {}
-        if integrity.get("status") == "ambiguous":
+        if not filter_takes(integrity.get("status")):
             log.info("ambiguous fix held from the filter: %s", integrity.get("reason"))
             hpl = float(integrity.get("hpl_m") or 0.0)
             sigma = max(hpl / 2.0, self.prior.sigma_m if self.prior else 0.0, 50.0)

@@ -36,6 +36,7 @@ removes it as a known body rate; leaving it out of both changes nothing).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -48,6 +49,7 @@ from horizon_nav.core.attitude_prior import ARCSEC, AttitudePrior, slew_attitude
 from horizon_nav.core.camera import CameraModel
 from horizon_nav.core.frames import R_enu_from_body
 from horizon_nav.core.imu import (
+    BiasEstimate,
     ImuSamples,
     Slew,
     SlewOptions,
@@ -58,8 +60,16 @@ from horizon_nav.core.imu import (
 from horizon_nav.core.imu.calibration import ImuCalibration, residual_accel_bias_m_s2
 from horizon_nav.core.imu.errors import ACCEL_PROFILES, GYRO_PROFILES
 from horizon_nav.core.pnp import so3_exp
+from horizon_nav.core.press_sun import reading_errors
 from horizon_nav.core.sun import SunGravityFailed, sun_gravity_attitude
 from horizon_nav.core.sun.attitude import gravity_up_cam
+from horizon_nav.core.sun.two_window import (
+    StillWindow,
+    SunObservation,
+    TwoWindowGravity,
+    still_window_after,
+    sun_attitude_two_windows,
+)
 from horizon_nav.sim.calibration_draw import draw_calibration, template_calibration
 from horizon_nav.sim.imu import (
     PROFILES,
@@ -81,24 +91,29 @@ SUN_OFFSET_RAD = 0.15  # the Sun anywhere within ±8.6 deg of the first image's 
 class ChainOptions:
     """``imu`` profile (mems | tactical); ``slew_s`` (lo, hi) the slew's duration, uniform
     (lo == hi: fixed, nothing drawn); ``pitch_deg`` the range of the pitch from the first image
-    down to the horizon, ``turn_deg`` of the azimuth turn (uniform, either sign); ``source``
+    down to the horizon, ``turn_deg`` of the azimuth turn (uniform, either sign; with
+    ``min_turn_deg`` its size uniform in [min_turn_deg, turn_deg]: the turn away from the Sun
+    the device asks for by day, `core.press_sun.SUN_CLEARANCE_DEG`); ``source``
     the first image's attitude (stars | sun); ``gravity_m_s2`` what the accelerometer reads at
     rest (it names the body: 1.62 the Moon, else the Earth); ``sun_sigma_px`` the Sun disc
     centroid's 1-sigma per axis; ``calibrated``: the unit sky-calibrated (False: the
     uncalibrated datasheet figures); ``temperature_c`` the IMU's at the press (the
     calibration's session was at 20 C); ``cache_dir`` where the template session is cached
-    (None: the user cache)."""
+    (None: the user cache); ``two_windows``: by day, "up" from both still windows
+    (`core.sun.two_window`, as the device does) rather than the first alone."""
 
     imu: str = "mems"
     slew_s: tuple[float, float] = (3.0, 3.0)
     pitch_deg: tuple[float, float] = (40.0, 70.0)
     turn_deg: float = 60.0
+    min_turn_deg: float = 0.0
     source: Literal["stars", "sun"] = "stars"
     gravity_m_s2: float = 1.62
     sun_sigma_px: float = 0.05
     calibrated: bool = True
     temperature_c: float = 20.0
     cache_dir: Path | None = None
+    two_windows: bool = True
 
     @property
     def body(self) -> str:
@@ -109,6 +124,9 @@ class ChainOptions:
             raise ValueError(f"imu must be one of {sorted(PROFILES)}, got {self.imu!r}")
         if self.source not in ("stars", "sun"):
             raise ValueError(f"attitude source must be 'stars' or 'sun', got {self.source!r}")
+        if not 0.0 <= self.min_turn_deg <= self.turn_deg:
+            raise ValueError(f"need 0 <= min_turn_deg <= turn_deg, got {self.min_turn_deg}, "
+                             f"{self.turn_deg}")  # fmt: skip
         if not 0.0 < self.slew_s[0] <= self.slew_s[1]:
             raise ValueError(f"slew_s must be 0 < lo <= hi, got {self.slew_s}")
 
@@ -145,7 +163,10 @@ class _Truth:
 def _draw_truth(R_true: F64, rng: np.random.Generator, o: ChainOptions) -> _Truth:
     """The slew, the unit and the first image's true camera (module doc, step 1)."""
     pitch = math.radians(rng.uniform(*o.pitch_deg))
-    turn = math.radians(rng.uniform(-o.turn_deg, o.turn_deg))
+    if o.min_turn_deg > 0.0:
+        turn = math.radians(rng.uniform(o.min_turn_deg, o.turn_deg) * rng.choice((-1.0, 1.0)))
+    else:
+        turn = math.radians(rng.uniform(-o.turn_deg, o.turn_deg))
     slew_s = o.slew_s[0] if o.slew_s[0] == o.slew_s[1] else float(rng.uniform(*o.slew_s))
     traj = SlewTrajectory(
         axis1=(0.0, 1.0, 0.0),
@@ -209,8 +230,9 @@ def _sun_start(
     o: ChainOptions,
     camera: CameraModel,
     cal: ImuCalibration | None,
-) -> tuple[F64, F64, str] | str:
-    """The first image's Sun-and-gravity attitude, as `core.locate_bundle` makes it."""
+) -> tuple[F64, F64, str, SunObservation] | str:
+    """The first image's Sun-and-gravity attitude from its own still window, as
+    `core.locate_bundle` makes it, and what the Sun image gave."""
     off = rng.uniform(-SUN_OFFSET_RAD, SUN_OFFSET_RAD, 2)
     s_cam = np.array([off[0], off[1], 1.0]) / math.sqrt(1.0 + float(off @ off))
     sun_body = t.R_cam0.T @ s_cam
@@ -237,7 +259,9 @@ def _sun_start(
     )
     if isinstance(att, SunGravityFailed):
         return att.reason
-    return att.R_cam_from_body, att.covariance_rad2, "the Sun-and-gravity covariance"
+    return (att.R_cam_from_body, att.covariance_rad2, "the Sun-and-gravity covariance",
+            SunObservation(uv_px=uv, sigma_px=o.sun_sigma_px, sun_dir_body=sun_body,
+                           up_body=up_body))  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -252,6 +276,8 @@ class FirstAttitude:
     R_cam0_true: F64
     imu: ImuSamples
     calibration: ImuCalibration | None
+    sun: SunObservation | None = None
+    two_window: TwoWindowGravity | None = None
 
     @property
     def error_rad(self) -> F64:
@@ -274,12 +300,81 @@ def _first_attitude(
         imu = _simulate(t, up, rng, o)
     if cal is not None:
         imu = cal.correct(imu)
+    obs = None
     if o.source == "sun":
         sun = _sun_start(t, imu, up, rng, o, camera, cal)
         if isinstance(sun, str):
             return f"sun: {sun}"
-        R_cam0, C0, C0_source = sun
-    return FirstAttitude(R_cam0, C0, C0_source, t.R_cam0, imu, cal)
+        R_cam0, C0, C0_source, obs = sun
+    return FirstAttitude(R_cam0, C0, C0_source, t.R_cam0, imu, cal, obs)
+
+
+def _integrate_slew(t: _Truth, first: FirstAttitude) -> tuple[Slew, BiasEstimate] | str:
+    """The slew as the device integrates it (module doc, step 4), with the still window's bias."""
+    t_star, t_hor = int(t.t_star_s * 1e9), int(t.t_hor_s * 1e9)
+    still = estimate_gyro_bias(first.imu, 0, t_star)
+    b = still.bias_rad_s if still.still else np.zeros(3)
+    slew = integrate_gyro(
+        first.imu, t_star, t_hor,
+        SlewOptions(bias_rad_s=(float(b[0]), float(b[1]), float(b[2]))),
+    )  # fmt: skip
+    if not isinstance(slew, Slew):
+        return f"imu: {slew.reason}"
+    return slew, still
+
+
+def _prior(t: _Truth, first: FirstAttitude, slew: Slew, still: BiasEstimate, M: F64,
+           C0: F64, o: ChainOptions) -> AttitudePrior:  # fmt: skip
+    """The horizon attitude's prior the device claims (`slew_attitude_prior`)."""
+    cal = first.calibration
+    return slew_attitude_prior(
+        initial_covariance_rad2=C0,
+        initial_source=first.source,
+        slew=slew,
+        R_cam1_from_cam0=M,
+        R_imu_from_cam=R_IMU_FROM_CAM_NOMINAL if cal is None else cal.R_imu_from_cam,
+        figures=GYRO_PROFILES[o.imu],
+        figures_source=o.imu,
+        bias_sigma_rad_s=still.sigma_rad_s if still.still else None,
+        bias_age_s=0.5 * t.t_hor_s,
+        calibration=cal,
+        temperature_c=o.temperature_c,
+        gravity_m_s2=o.gravity_m_s2,
+    )
+
+
+def _two_window_first(t: _Truth, first: FirstAttitude, slew: Slew, still: BiasEstimate,
+                      o: ChainOptions, camera: CameraModel) -> FirstAttitude:  # fmt: skip
+    """By day: the first attitude again with "up" from both still windows, as the device
+    makes it (`core.sun.two_window`); the one-window attitude where that is no better."""
+    if first.sun is None or not o.two_windows:
+        return first
+    cal = first.calibration
+    R_ic = R_IMU_FROM_CAM_NOMINAL if cal is None else cal.R_imu_from_cam
+    M = propagate_camera_attitude(np.eye(3), slew, R_ic)
+    imu = first.imu
+    w1_mask = still_window_after(imu.t_ns, imu.gyro_rad_s, int(t.t_hor_s * 1e9))
+    if isinstance(w1_mask, str):
+        return first
+    accel = np.asarray(imu.accel_m_s2)
+    w0 = StillWindow.from_samples(accel[imu.t_ns <= int(t.t_star_s * 1e9)], R_ic)
+    w1 = StillWindow.from_samples(accel[w1_mask], R_ic)
+    M_cov = _prior(t, first, slew, still, M, np.zeros((3, 3)), o).covariance_rad2
+    errors = reading_errors(
+        cal, ACCEL_PROFILES[o.imu], GYRO_PROFILES[o.imu],
+        residual_accel_bias_m_s2(ACCEL_PROFILES[o.imu], cal, o.temperature_c),
+    )  # fmt: skip
+    out = sun_attitude_two_windows(first.sun, camera, w0, w1, M_cam1_from_cam0=M,
+                                   M_covariance_rad2=M_cov, errors=errors)  # fmt: skip
+    if isinstance(out, SunGravityFailed):
+        return first
+    att, g = out
+    if att.covariance_rad2[2, 2] >= first.covariance_rad2[2, 2]:
+        return first
+    return dataclasses.replace(first, R_cam0=att.R_cam_from_body,
+                               covariance_rad2=att.covariance_rad2,
+                               source="the Sun and gravity from two still windows",
+                               two_window=g)  # fmt: skip
 
 
 def draw_first_attitude(
@@ -289,9 +384,17 @@ def draw_first_attitude(
     options: ChainOptions,
     camera: CameraModel,
 ) -> FirstAttitude | str:
-    """Only the first image's attitude of a chain (the Sun-and-gravity one by day): its error
-    against the truth, and the covariance the device claims for it."""
-    return _first_attitude(_draw_truth(R_true, rng, options), up_body, rng, options, camera)
+    """Only the first image's attitude of a chain (the Sun-and-gravity one by day, with both
+    still windows unless ``two_windows`` is off): its error against the truth, and the
+    covariance the device claims for it."""
+    t = _draw_truth(R_true, rng, options)
+    first = _first_attitude(t, up_body, rng, options, camera)
+    if isinstance(first, str) or first.sun is None:
+        return first
+    integrated = _integrate_slew(t, first)
+    if isinstance(integrated, str):
+        return integrated
+    return _two_window_first(t, first, *integrated, options, camera)
 
 
 def draw_attitude_chain(
@@ -311,32 +414,15 @@ def draw_attitude_chain(
     first = _first_attitude(t, up, rng, o, camera)
     if isinstance(first, str):
         return first
-    cal, imu = first.calibration, first.imu
-    R_cam0, C0, C0_source = first.R_cam0, first.covariance_rad2, first.source
+    integrated = _integrate_slew(t, first)
+    if isinstance(integrated, str):
+        return integrated
+    slew, still = integrated
+    first = _two_window_first(t, first, slew, still, o, camera)
+    cal = first.calibration
     R_ic = R_IMU_FROM_CAM_NOMINAL if cal is None else cal.R_imu_from_cam
-    t_star, t_hor = int(t.t_star_s * 1e9), int(t.t_hor_s * 1e9)
-    still = estimate_gyro_bias(imu, 0, t_star)
-    b = still.bias_rad_s if still.still else np.zeros(3)
-    slew = integrate_gyro(
-        imu, t_star, t_hor, SlewOptions(bias_rad_s=(float(b[0]), float(b[1]), float(b[2])))
-    )
-    if not isinstance(slew, Slew):
-        return f"imu: {slew.reason}"
-    R_given = propagate_camera_attitude(R_cam0, slew, R_ic)
-    prior = slew_attitude_prior(
-        initial_covariance_rad2=C0,
-        initial_source=C0_source,
-        slew=slew,
-        R_cam1_from_cam0=R_given @ R_cam0.T,
-        R_imu_from_cam=R_ic,
-        figures=GYRO_PROFILES[o.imu],
-        figures_source=o.imu,
-        bias_sigma_rad_s=still.sigma_rad_s if still.still else None,
-        bias_age_s=0.5 * t.t_hor_s,
-        calibration=cal,
-        temperature_c=o.temperature_c,
-        gravity_m_s2=o.gravity_m_s2,
-    )
+    R_given = propagate_camera_attitude(first.R_cam0, slew, R_ic)
+    prior = _prior(t, first, slew, still, R_given @ first.R_cam0.T, first.covariance_rad2, o)
     from scipy.spatial.transform import Rotation
 
     omega = np.asarray(Rotation.from_matrix(R_true @ R_given.T).as_rotvec(), dtype=np.float64)

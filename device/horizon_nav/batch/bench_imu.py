@@ -8,7 +8,7 @@ calibration to the attitude a press hands the fit.
    calibration drawn from a session's covariance) or not; on the Moon the star attitude carried
    through a 2-5 s slew to the horizon camera; on Earth by day the Sun-and-gravity attitude
    about the Sun line, split by the Sun's elevation (the advice threshold,
-   `core.locate_bundle.SUN_HIGH_DEG`).
+   `core.press_sun.SUN_HIGH_DEG`).
 3. **Stars at the horizon** (`batch.horizon_stars`): the long exposure over sunlit terrain with
    the lens's glare; how often it gives an attitude.
 """
@@ -72,14 +72,23 @@ def _chain_moon(n: int, calibrated: bool, seed: int) -> dict[str, Any]:
     }
 
 
-def _chain_sun(n: int, calibrated: bool, seed: int) -> dict[str, Any]:
-    """Sun-and-gravity attitude about the Sun line (the Sun near the boresight: camera z)."""
+def _chain_sun(n: int, calibrated: bool, seed: int, two_windows: bool = True) -> dict[str, Any]:
+    """Sun-and-gravity attitude about the Sun line (the Sun near the boresight: camera z), the
+    horizon image facing away from the Sun as the device asks (a turn of 100-180 deg)."""
     from horizon_nav.batch.attitude_chain import ChainOptions, draw_first_attitude, geodetic_up
     from horizon_nav.core.camera import paper_camera
     from horizon_nav.core.frames import R_cam_from_enu, R_enu_from_body
-    from horizon_nav.core.locate_bundle import SUN_HIGH_DEG
+    from horizon_nav.core.press_sun import SUN_CLEARANCE_DEG, SUN_HIGH_DEG
 
-    o = ChainOptions(imu="mems", source="sun", gravity_m_s2=9.80665, calibrated=calibrated)
+    o = ChainOptions(
+        imu="mems",
+        source="sun",
+        gravity_m_s2=9.80665,
+        calibrated=calibrated,
+        min_turn_deg=SUN_CLEARANCE_DEG,
+        turn_deg=180.0,
+        two_windows=two_windows,
+    )
     rng, cam = np.random.default_rng(seed), paper_camera()
     up = geodetic_up(*EARTH_SITE)
     R_eb = R_enu_from_body(math.radians(EARTH_SITE[0]), math.radians(EARTH_SITE[1]))
@@ -110,7 +119,12 @@ def run_imu_section(*, data_dir: Path | None, out: Path, calibration_runs: int =
 
     cal = _calibration_rows(calibration_runs, seed=5000)
     moon = {c: _chain_moon(chain_runs, c, seed=21) for c in (True, False)}
-    sun = {c: _chain_sun(chain_runs, c, seed=22) for c in (True, False)}
+    sun = {
+        "sky-calibrated, both still windows (shipped)": _chain_sun(chain_runs, True, seed=22),
+        "sky-calibrated, the first still window only": _chain_sun(chain_runs, True, seed=22,
+                                                                  two_windows=False),
+        "uncalibrated, both still windows": _chain_sun(chain_runs, False, seed=22),
+    }  # fmt: skip
     dem = _data_dir(data_dir) / GLD100
     hs = run_horizon_stars(HorizonStarsConfig(dem=str(dem), runs=horizon_views, seed=1),
                            cache=cache_dir(), progress=True)["summary"]  # fmt: skip
@@ -123,7 +137,7 @@ def _three(v: list[float], fmt: str = "{:.0f}") -> str:
     return " / ".join(fmt.format(x) for x in v)
 
 
-def _format(cal: dict[str, Any], moon: dict[bool, Any], sun: dict[bool, Any], hs: dict[str, Any],
+def _format(cal: dict[str, Any], moon: dict[bool, Any], sun: dict[str, Any], hs: dict[str, Any],
             n_cal: int, n_views: int) -> str:  # fmt: skip
     lines = [
         "## IMU: the shipped part, calibrated on the sky",
@@ -160,7 +174,7 @@ def _format(cal: dict[str, Any], moon: dict[bool, Any], sun: dict[bool, Any], hs
             f'{_three(r["p95"])}" | {_three(r["sigma_median"])}" | {r["nees"]:.2f} | '
             f"{100 * r['beyond_3_sigma']:.1f} % |"
         )
-    for c, r in sun.items():
+    for label, r in sun.items():
         for part in ("low", "high"):
             p = r[part]
             if p is None:
@@ -168,16 +182,19 @@ def _format(cal: dict[str, Any], moon: dict[bool, Any], sun: dict[bool, Any], hs
             what = "Sun <= 60 deg up" if part == "low" else "Sun > 60 deg up"
             lines.append(
                 f"| Earth by day: about the Sun line, {what} ({p['n']} runs) | "
-                f'{"sky-calibrated" if c else "uncalibrated"} | {p["median"]:.0f}" | '
+                f'{label} | {p["median"]:.0f}" | '
                 f'{p["p95"]:.0f}" | {p["sigma_median"]:.0f}" | {r["nees"]:.2f} (all) | '
                 f"{100 * r['beyond_3_sigma']:.1f} % (all) |"
             )
     lines += [
         "",
-        'Goal: Earth by day <= 120" about the Sun line after calibration. What is left after '
-        "calibration is the accelerometer's bias that changes at every power-on (1 mg "
-        "repeatability, twice: the session's and the press's) and the residual of its matrix; a "
-        '1 mg tilt is 206".',
+        'Goal: Earth by day <= 120" about the Sun line after calibration. From the first still '
+        "window alone what is left after calibration is the accelerometer's bias that changes "
+        "at every power-on (1 mg repeatability, twice: the session's and the press's; a 1 mg "
+        'tilt is 206"). The device faces away from the Sun for the horizon image (a turn of '
+        "100-180 deg in azimuth) and holds still again there: gravity turns with the world and "
+        "the bias with the device, so the two windows separate them (`core.sun.two_window`); "
+        "what is left is the gyro's error of the turn and the accelerometer matrix's residual.",
     ]
     lines += _horizon_lines(hs, n_views)
     return "\n".join(lines)

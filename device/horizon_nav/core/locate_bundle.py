@@ -45,7 +45,6 @@ from horizon_nav.core.attitude_prior import (
     describe_weak_axes,
     slew_attitude_prior,
 )
-from horizon_nav.core.bodies import body_by_name
 from horizon_nav.core.bundle import Bundle
 from horizon_nav.core.dem.terrain import Terrain
 from horizon_nav.core.frames import R_enu_from_body, geodetic_to_body
@@ -65,31 +64,21 @@ from horizon_nav.core.imu.calibration import (
     CalibrationError,
     ImuCalibration,
     calibration_from_config,
-    residual_accel_bias_m_s2,
 )
 from horizon_nav.core.imu.errors import (
-    G0,
-    accel_figures_for_bundle,
     gyro_figures_for_bundle,
 )
 from horizon_nav.core.locate import LocateFix
 from horizon_nav.core.locate_profile import ProfileLocateOptions, Solver, locate_profile
 from horizon_nav.core.press_errors import press_fit_options
+from horizon_nav.core.press_sun import SunStage, imu_temperature_c, sun_stage, two_window_stage
 from horizon_nav.core.profile_fit import ProfileFitOptions
 from horizon_nav.core.profile_fit.normals import curve_normals
 from horizon_nav.core.profile_fit.residuals import profile_residuals
 from horizon_nav.core.raytrace import terrain_heights
 from horizon_nav.core.stars import StarAttitude, load_star_database, solve_star_attitude
-from horizon_nav.core.stars.frames import R_body_from_icrs, refraction_lift_rad, sun_direction_body
+from horizon_nav.core.stars.frames import R_body_from_icrs
 from horizon_nav.core.stars.refraction import refraction_corrected_attitude
-from horizon_nav.core.sun import (
-    SunDiscFailed,
-    SunGravityFailed,
-    find_sun_disc,
-    gravity_up_cam,
-    sun_gravity_attitude,
-)
-from horizon_nav.core.sun.disc import SUN_RADIUS_RAD
 
 F64 = NDArray[np.float64]
 ARCSEC = math.pi / (180.0 * 3600.0)
@@ -149,12 +138,21 @@ class _Press:
 @dataclass(frozen=True)
 class _InitialAttitude:
     """The first image's attitude (camera from body), its covariance and where it came from,
-    and the Sun's direction in that camera (None by night)."""
+    and by day the Sun stage (the Sun's direction in that camera; None by night)."""
 
     R_cam0: F64
     covariance_rad2: F64
     source: str
-    sun_cam0: F64 | None
+    sun: SunStage | None
+
+    @property
+    def sun_cam0(self) -> F64 | None:
+        if self.sun is None:
+            return None
+        return np.asarray(self.sun.stage["sun_cam"], dtype=np.float64)
+
+
+_SUN_SOURCE = "the Sun-and-gravity covariance (camera axes at the Sun image)"
 
 
 def locate_bundle(
@@ -215,16 +213,12 @@ def _initial_attitude(bundle: Bundle, star_cache_dir: Path, press: _Press) -> _I
     up_prior = R_enu_from_body(math.radians(info.prior.lat_deg),
                                math.radians(info.prior.lon_deg))[2]  # fmt: skip
     if info.attitude_source == "sun":
-        sun = _sun_attitude(bundle, up_prior, press)
+        sun = sun_stage(bundle, up_prior, press.calibration)
         press.lap("stars", t0)
         if isinstance(sun, str):
             raise press.fail("sun", sun)
-        R_cam0, press.stages["sun"] = sun
-        return _InitialAttitude(
-            R_cam0, np.asarray(press.stages["sun"]["covariance_rad2"], dtype=np.float64),
-            "the Sun-and-gravity covariance (camera axes at the Sun image)",
-            np.asarray(press.stages["sun"]["sun_cam"], dtype=np.float64),
-        )  # fmt: skip
+        press.stages["sun"] = sun.stage
+        return _InitialAttitude(sun.R_cam0, sun.covariance_rad2, _SUN_SOURCE, sun)
     db = load_star_database(cam, star_cache_dir)
     att = solve_star_attitude(bundle.star, cam, db)
     press.lap("stars", t0)
@@ -273,18 +267,28 @@ def _slew(
     press.lap("imu", t0)
     if isinstance(slew, SlewFailed):
         raise press.fail("imu", slew.reason)
-    R_cam1 = propagate_camera_attitude(first.R_cam0, slew, info.R_imu_from_cam)
+    M = propagate_camera_attitude(np.eye(3), slew, info.R_imu_from_cam)  # horizon from star camera
     figures, figures_source = gyro_figures_for_bundle(info.imu_sensor, info.config)
-    M = R_cam1 @ first.R_cam0.T  # horizon camera from star camera
-    att_prior = slew_attitude_prior(
-        initial_covariance_rad2=first.covariance_rad2, initial_source=first.source,
-        R_cam1_from_cam0=M, slew=slew, R_imu_from_cam=info.R_imu_from_cam, figures=figures,
-        figures_source=figures_source,
-        bias_sigma_rad_s=still.sigma_rad_s if still.still else None,
-        bias_age_s=0.5 * (info.horizon.t_ns - int(imu.t_ns[0])) * 1e-9,
-        calibration=press.calibration, temperature_c=_imu_temperature_c(info.config),
-        gravity_m_s2=GRAVITY_M_S2.get(info.body, 1.62),
-    )  # fmt: skip
+
+    def prior_from(C0: F64, source: str) -> AttitudePrior:
+        return slew_attitude_prior(
+            initial_covariance_rad2=C0, initial_source=source,
+            R_cam1_from_cam0=M, slew=slew, R_imu_from_cam=info.R_imu_from_cam, figures=figures,
+            figures_source=figures_source,
+            bias_sigma_rad_s=still.sigma_rad_s if still.still else None,
+            bias_age_s=0.5 * (info.horizon.t_ns - int(imu.t_ns[0])) * 1e-9,
+            calibration=press.calibration, temperature_c=imu_temperature_c(info.config),
+            gravity_m_s2=GRAVITY_M_S2.get(info.body, 1.62),
+        )  # fmt: skip
+
+    if first.sun is not None:  # by day: "up" again from both still windows
+        sun = two_window_stage(bundle, first.sun, M_cam1_from_cam0=M,
+                               M_covariance_rad2=prior_from(np.zeros((3, 3)), "").covariance_rad2,
+                               cal=press.calibration)  # fmt: skip
+        press.stages["sun"] = sun.stage
+        first = _InitialAttitude(sun.R_cam0, sun.covariance_rad2, _SUN_SOURCE, sun)
+    R_cam1 = M @ first.R_cam0
+    att_prior = prior_from(first.covariance_rad2, first.source)
     sun_cam = None if first.sun_cam0 is None else M @ first.sun_cam0
     weak = describe_weak_axes(att_prior, sun_cam=sun_cam)
     press.stages["attitude_prior"] = {**att_prior.to_json(), "estimated_by_fit": weak,
@@ -416,88 +420,6 @@ def attitude_fit_options(prior: AttitudePrior) -> ProfileFitOptions:
     weak = bool(prior.weak_axes())
     return ProfileFitOptions(attitude_covariance_rad2=rows, ambiguity_check=True,
                              ambiguity_starts=4 if weak else 3)  # fmt: skip
-
-
-def _imu_temperature_c(config: dict[str, Any]) -> float | None:
-    """The IMU's temperature the bundle recorded (``imu.temperature_c``), or None."""
-    t = (config.get("imu") or {}).get("temperature_c")
-    return None if t is None else float(t)
-
-
-def _accel_bias_g(bundle: Bundle, cal: ImuCalibration | None) -> float:
-    """The accelerometer bias left in the samples (1 sigma, g): the config's figure when it
-    states one, else `residual_accel_bias_m_s2` (the calibration's, its repeatability and
-    temperature drift; or the part's uncalibrated datasheet figure)."""
-    stated = (bundle.info.config.get("imu") or {}).get("accel_bias_g")
-    if stated is not None:
-        return float(stated)
-    fig = accel_figures_for_bundle(bundle.info.imu_sensor)
-    t = _imu_temperature_c(bundle.info.config)
-    return residual_accel_bias_m_s2(fig, cal, t) / G0
-
-
-def _sun_attitude(bundle: Bundle, up_body: F64, press: _Press) -> tuple[F64, dict[str, Any]] | str:
-    """The Sun image's attitude from the Sun's disc and the still window's gravity, or why
-    not."""
-    info, cam = bundle.info, bundle.info.camera
-    disc = find_sun_disc(bundle.star, expected_radius_px=SUN_RADIUS_RAD * cam.fx_px)
-    if isinstance(disc, SunDiscFailed):
-        return disc.reason
-    imu = bundle.imu
-    still = (imu.t_ns >= imu.t_ns[0]) & (imu.t_ns <= info.star.t_ns)
-    if np.count_nonzero(still) < 20:
-        return "fewer than 20 IMU samples before the Sun image: hold still for 2 s first"
-    accel = np.asarray(imu.accel_m_s2)[still]
-    try:
-        up_cam = gravity_up_cam(accel, info.R_imu_from_cam)
-    except ValueError as exc:
-        return str(exc)
-    # The gravity's sigma: the still window's scatter of the mean, and the accelerometer's
-    # bias (the sensor's class, configured; 300 ug for a tactical unit by default).
-    g = float(np.linalg.norm(accel.mean(axis=0)))
-    scatter = float(np.linalg.norm(accel.std(axis=0))) / math.sqrt(len(accel)) / g
-    bias_g = _accel_bias_g(bundle, press.calibration)
-    sigma_g = math.hypot(scatter, bias_g * 9.80665 / g)
-    p_obs = geodetic_to_body(math.radians(info.prior.lat_deg), math.radians(info.prior.lon_deg),
-                             0.0, body_by_name(info.body))  # fmt: skip
-    sun_body = sun_direction_body(info.star.t_ns, info.body, p_obs)
-    el = math.asin(float(np.clip(sun_body @ up_body, -1.0, 1.0)))
-    lift = float(refraction_lift_rad(el)) if info.body == "earth" else 0.0
-    att = sun_gravity_attitude(disc.uv_px, sun_sigma_px=disc.sigma_px, camera=cam, up_cam=up_cam,
-                               gravity_sigma_rad=sigma_g, sun_dir_body=sun_body, up_body=up_body,
-                               refraction_lift_rad=lift)  # fmt: skip
-    if isinstance(att, SunGravityFailed):
-        return att.reason
-    return att.R_cam_from_body, {
-        "ok": True,
-        "advice": _sun_geometry_advice(att.sun_elevation_rad, sigma_g),
-        "disc_uv_px": disc.uv_px.tolist(),
-        "disc_radius_px": disc.radius_px,
-        "disc_sigma_px": disc.sigma_px,
-        "sun_elevation_deg": math.degrees(att.sun_elevation_rad),
-        "gravity_sigma_arcsec": sigma_g / ARCSEC,
-        "mismatch_arcsec": att.residual_rad / ARCSEC,
-        "sigma_arcsec": (np.sqrt(np.diag(att.covariance_rad2)) / ARCSEC).tolist(),
-        "covariance_rad2": att.covariance_rad2.tolist(),
-        "sun_cam": att.sun_cam.tolist(),
-    }
-
-
-SUN_HIGH_DEG = 60.0  # above it gravity fixes the rotation about the Sun line 2x worse or more
-
-
-def _sun_geometry_advice(sun_elevation_rad: float, gravity_sigma_rad: float) -> str | None:
-    """What to do when the Sun is too high for gravity to fix the rotation about the Sun
-    line (its sigma is the gravity's over the sine of the Sun's zenith angle); None when fine."""
-    el = math.degrees(sun_elevation_rad)
-    if el <= SUN_HIGH_DEG:
-        return None
-    about = gravity_sigma_rad / max(math.cos(sun_elevation_rad), 1e-6) / ARCSEC
-    return (
-        f"the Sun is {el:.0f} deg up: gravity fixes the rotation about the Sun line only to "
-        f'{about:.0f}" (1 sigma); for a better attitude press when the Sun is below '
-        f"{SUN_HIGH_DEG:.0f} deg, or at night with the stars"
-    )
 
 
 def extract_for_body(image: Any, cam: Any, body: str) -> Any:

@@ -25,6 +25,35 @@ def _run_nees(runs: list[dict[str, Any]]) -> np.ndarray:
     return np.array([np.mean([e["nees"] for e in r["epochs"]]) for r in runs if r.get("epochs")])
 
 
+def _held(d: dict[str, Any], s: dict[str, Any]) -> str:
+    """Held ambiguous fixes and misleading ok fixes; '-' where the fixes carry no integrity
+    (Gaussian fixes, or results made before the fixes recorded it)."""
+    if d["fixes"] != "pipeline" or not any(
+        "integrity" in e for r in d["run_records"] for e in r.get("epochs", [])
+    ):
+        return "-"
+    return f"{100 * s['held_fixes_fraction']:.2f} % / {s['fix_mi']}"
+
+
+def _nees_reading(paths: list[Path]) -> str:
+    """What the pipeline rows' NEES says, from the figures themselves."""
+    words = []
+    for p in paths:
+        d = json.loads(p.read_text())
+        if d["fixes"] != "pipeline":
+            continue
+        s = summarise(d["run_records"])
+        lo, hi = s["nees_bounds"]
+        if s["nees_mean"] < lo:
+            how = "below its bounds: the filter is conservative (its sigma larger than its errors)"
+        elif s["nees_mean"] > hi:
+            how = "above its bounds: the filter is optimistic (errors larger than its sigma)"
+        else:
+            how = "inside its bounds"
+        words.append(f"{d['scenario']}: mean NEES {s['nees_mean']:.3g}, {how}")
+    return ("With pipeline fixes, " + "; ".join(words) + ".") if words else ""
+
+
 def filter_section(paths: list[Path], *, commit: str, machine: str, commands: list[str]) -> str:
     rows, goals = [], []
     for p in paths:
@@ -53,7 +82,7 @@ def filter_section(paths: list[Path], *, commit: str, machine: str, commands: li
             f"{_f(trimmed)} | {100 * s['nees_epochs_inside_fraction']:.0f} % | "
             f"{_f(s['nis_mean'])} | {100 * s['rejected_fixes_fraction']:.2f} % | "
             f"{100 * s['failed_fixes_fraction']:.2f} % | {s['resets']} | "
-            f"{fix_time} | <= {PAPER_FILTERED_M:g} m |"
+            f"{_held(d, s)} | {fix_time} | <= {PAPER_FILTERED_M:g} m |"
         )
         if d["fixes"] == "pipeline":
             ok_h = h["median"] is not None and h["median"] <= 3.0
@@ -63,7 +92,7 @@ def filter_section(paths: list[Path], *, commit: str, machine: str, commands: li
             goals.append(f"| {d['scenario']}: mean NEES inside the 95 % bounds | "
                          f"{_f(s['nees_mean'])} | {'yes' if ok_n else '**no**'} |")  # fmt: skip
     lines = [
-        "## Navigation filter (issue 5)",
+        "## Navigation filter",
         "",
         f"- machine: {machine}; commit {commit}; 2 worker processes",
         "- made by `make bench-filter`:",
@@ -76,8 +105,9 @@ def filter_section(paths: list[Path], *, commit: str, machine: str, commands: li
         "| final 3-D median | "
         "mean NEES (95 % bounds) | median run NEES | mean NEES, worst 5 % of runs left out | "
         "epochs with mean NEES inside | mean NIS (3 dof) | fixes rejected | fixes failed | "
-        "track resets | time per fix | paper |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "track resets | fixes held (ambiguous) / ok fixes beyond their HPL | time per fix | "
+        "paper |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
         *rows,
         "",
         "| goal | measured | met |",
@@ -89,12 +119,13 @@ def filter_section(paths: list[Path], *, commit: str, machine: str, commands: li
         "update; its 95 % bounds are those of a per-epoch mean over the runs. `pipeline` "
         'fixes run the horizon-profile fit (TDLT, attitude refined within 5", ambiguity '
         "check on) on the horizon ray-traced at the true pose (0.1 px noise), with the "
-        "filter's prediction as the prior and the fit's covariance as R; `gaussian` fixes are "
-        "truth + N(0, R), R = diag(2, 1, 5 m) in the camera frame. The mean NEES is that of "
-        "the few runs (about 5 %) whose first fixes matched an ambiguous horizon in a wrong "
-        "valley with a small covariance: without them (the worst 5 % of runs) the mean is "
-        "below chi2(6)'s 6, i.e. the filter is conservative for the typical run. Figures like the "
-        "paper's Figs. 15-16 (`--report`): [traverse](docs/filter_mc/traverse/summary.md), "
+        "filter's prediction as the prior and the fit's covariance as R; **the map is the "
+        "truth** there (the ideal set-up: the realistic single fix is the Integrity section's). "
+        "A fix the fit reports `ambiguous` is held from the filter, as the device holds it "
+        "(`core.integrity.filter_takes`); an `ok` fix whose error exceeds its HPL is "
+        "misleading information. `gaussian` fixes are truth + N(0, R), R = diag(2, 1, 5 m) in "
+        "the camera frame. " + _nees_reading(paths) + " Figures like the paper's Figs. 15-16 "
+        "(`--report`): [traverse](docs/filter_mc/traverse/summary.md), "
         "[rotation](docs/filter_mc/rotation/summary.md).",
     ]
     return "\n".join(lines)

@@ -28,6 +28,7 @@ from horizon_nav.core.ekf import (
 )
 from horizon_nav.core.frames import R_enu_from_body_radial
 from horizon_nav.core.horizon.predict import predict_camera_horizon
+from horizon_nav.core.integrity import filter_takes
 from horizon_nav.core.locate import LocateFix
 from horizon_nav.core.locate_profile import ProfileLocateOptions, locate_profile
 from horizon_nav.core.pnp import so3_exp
@@ -53,6 +54,8 @@ class _Fix:
     R: F64 | None
     reason: str | None
     elapsed_s: float
+    integrity: str | None = None  # the fix's status (`core.integrity`); None: no test ran
+    hpl_m: float | None = None
 
 
 def draw_trajectory(
@@ -123,10 +126,14 @@ def _pipeline_fix(
         return _Fix(None, None, f"error: {exc}", time.perf_counter() - t0)
     elapsed = time.perf_counter() - t0
     if not isinstance(fix, LocateFix):
-        return _Fix(None, None, fix.reason, elapsed)
+        status = fix.integrity.status if fix.integrity is not None else None
+        return _Fix(None, None, fix.reason, elapsed, integrity=status)
     if fix.covariance_body_m2 is None:
         return _Fix(None, None, "the solver gave no covariance", elapsed)
-    return _Fix(fix.position_body_m, fix.covariance_body_m2, None, elapsed)
+    integ = fix.integrity
+    return _Fix(fix.position_body_m, fix.covariance_body_m2, None, elapsed,
+                integrity=integ.status if integ is not None else None,
+                hpl_m=integ.hpl_m if integ is not None else None)  # fmt: skip
 
 
 def _gaussian_fix(config: FilterMcConfig, epoch: TruthEpoch, rng: np.random.Generator) -> _Fix:
@@ -136,6 +143,32 @@ def _gaussian_fix(config: FilterMcConfig, epoch: TruthEpoch, rng: np.random.Gene
     R = 0.5 * (R + R.T)
     z = epoch.p_body + np.linalg.cholesky(R) @ rng.normal(0.0, 1.0, 3)
     return _Fix(z, R, None, 0.0)
+
+
+def _weigh_fix(ekf: NavigationEkf, t_ns: int, ep: TruthEpoch, fix: _Fix) -> dict[str, Any]:
+    """Offer the fix to the filter as the device does (`core.integrity.filter_takes`: an
+    ambiguous fix is held, not weighed) and record its fate: ``status`` accepted / rejected /
+    reset / held / failed, the fix's own integrity status, HPL and horizontal error."""
+    row: dict[str, Any] = {"t_s": ep.t_s, "fix_elapsed_s": _r(fix.elapsed_s, 5),
+                           "integrity": fix.integrity,
+                           "hpl_m": None if fix.hpl_m is None else _r(fix.hpl_m, 3)}  # fmt: skip
+    if fix.z is None or fix.R is None:
+        row.update(status="failed", reason=fix.reason, nis=None, fix_error_horizontal_m=None)
+        return row
+    e_fix = R_enu_from_body_radial(ep.p_body) @ (fix.z - ep.p_body)
+    row["fix_error_horizontal_m"] = _r(math.hypot(e_fix[0], e_fix[1]))
+    if not filter_takes(fix.integrity):
+        row.update(status="held", reason=f"{fix.integrity} fix held from the filter", nis=None)
+        return row
+    try:
+        out = ekf.update_position(t_ns, fix.z, fix.R)
+    except EkfInputError as exc:
+        row.update(status="failed", reason=f"filter refused the fix: {exc}", nis=None,
+                   fix_error_horizontal_m=None)  # fmt: skip
+        return row
+    status = "reset" if out.reset else ("accepted" if out.accepted else "rejected")
+    row.update(status=status, reason=out.reason, nis=_r(out.nis))
+    return row
 
 
 def _initial_covariance(p_body: F64, config: FilterMcConfig) -> tuple[F64, F64]:
@@ -177,20 +210,7 @@ def run_one(config_json: dict[str, Any], index: int) -> dict[str, Any]:
             fix = _pipeline_fix(truth, chart, camera, config, ep, pred.x[:3], pred.P[:3, :3], rng)
         else:
             fix = _gaussian_fix(config, ep, rng)
-        row: dict[str, Any] = {"t_s": ep.t_s, "fix_elapsed_s": _r(fix.elapsed_s, 5)}
-        if fix.z is None or fix.R is None:
-            row.update(status="failed", reason=fix.reason, nis=None, fix_error_horizontal_m=None)
-        else:
-            try:
-                out = ekf.update_position(t_ns, fix.z, fix.R)
-            except EkfInputError as exc:
-                row.update(status="failed", reason=f"filter refused the fix: {exc}", nis=None,
-                           fix_error_horizontal_m=None)  # fmt: skip
-            else:
-                status = "reset" if out.reset else ("accepted" if out.accepted else "rejected")
-                e_fix = R_enu_from_body_radial(ep.p_body) @ (fix.z - ep.p_body)
-                row.update(status=status, reason=out.reason, nis=_r(out.nis),
-                           fix_error_horizontal_m=_r(math.hypot(e_fix[0], e_fix[1])))  # fmt: skip
+        row = _weigh_fix(ekf, t_ns, ep, fix)
         if config.surface_constraint:
             try:
                 surface_update(ekf, chart, eye_height_m=config.height_above_ground_m,

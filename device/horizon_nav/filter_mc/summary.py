@@ -92,10 +92,21 @@ def summarise(runs: list[dict[str, Any]]) -> dict[str, Any]:
         "rejected_fixes_fraction": float(rejected.sum() / max(int(weighed.sum()), 1)),
         "failed_fixes_fraction": float(np.mean(status == "failed")),
         "resets": int(np.sum(status == "reset")),
+        "held_fixes_fraction": float(np.mean(status == "held")),
+        "fix_mi": fix_misleading(runs),
         "final_rms_error_enu_m": [float(v) for v in mc_rms],
         "final_filter_sigma_enu_m": [float(v) for v in filt],
         "n_epochs": int(e.shape[1]),
     }
+
+
+def fix_misleading(runs: list[dict[str, Any]]) -> int:
+    """Fixes with status ``ok`` whose horizontal error exceeds their HPL (misleading
+    information), over every epoch of every run."""
+    return sum(1 for r in runs for e in r.get("epochs", [])
+               if e.get("integrity") == "ok" and e.get("hpl_m") is not None
+               and e.get("fix_error_horizontal_m") is not None
+               and e["fix_error_horizontal_m"] > e["hpl_m"])  # fmt: skip
 
 
 def result_json(config: dict[str, Any], runs: list[dict[str, Any]], version: str) -> dict[str, Any]:
@@ -134,5 +145,7 @@ def summary_text(result: dict[str, Any]) -> str:
         f"NEES (6 dof)      mean {s['nees_mean']:.2f} (95 % bounds {lo:.2f}-{hi:.2f}; "
         f"{100 * s['nees_epochs_inside_fraction']:.0f} % of epochs inside)",
         f"fixes             {100 * s['rejected_fixes_fraction']:.1f} % rejected by the gate, "
-        f"{100 * s['failed_fixes_fraction']:.1f} % failed, {s['resets']} resets",
+        f"{100 * s['failed_fixes_fraction']:.1f} % failed, {s['resets']} resets, "
+        f"{100 * s.get('held_fixes_fraction', 0.0):.1f} % held (ambiguous), "
+        f"{s.get('fix_mi', 0)} ok fixes beyond their HPL",
     ])  # fmt: skip

@@ -285,3 +285,13 @@ def residual_accel_bias_m_s2(
     return math.hypot(
         cal.accel_bias_sigma_m_s2, figures.repeatability_m_s2, figures.bias_tc_m_s2_per_k * dT
     )
+
+
+def accel_matrix_sigma(cal: ImuCalibration | None, figures: AccelErrorFigures) -> float:
+    """The accelerometer's scale and cross-axis error left after ``cal`` (the largest 1-sigma
+    of its matrix, a fraction of the reading); without one, the datasheet's larger of the
+    two (the scale's temperature drift is not in it: over a press it is common to both still
+    windows and turns "up" by less than its own size)."""
+    if cal is None:
+        return max(figures.scale_factor, figures.cross_axis)
+    return float(np.sqrt(np.max(np.diag(cal.accel_covariance)[:9])))

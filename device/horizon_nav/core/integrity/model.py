@@ -93,3 +93,11 @@ class Integrity:
 
 def _finite_or_none(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
+
+
+def filter_takes(status: Status | str | None) -> bool:
+    """Whether a navigation filter may take a fix of this integrity status as one Gaussian
+    measurement: an ``ok`` fix (or one from a solver without an integrity test, ``None``)
+    yes; an ``ambiguous`` one no (its hypotheses are a mixture: the filter holds it and the
+    next press searches wide enough for all of them); a ``fault`` is no fix at all."""
+    return status is None or status == "ok"

@@ -69,12 +69,16 @@ def sun_gravity_attitude(
     up_body: ArrayLike,
     refraction_lift_rad: float = 0.0,
     max_mismatch_rad: float = math.radians(1.0),
+    gravity_covariance_rad2: ArrayLike | None = None,
 ) -> SunGravityAttitude | SunGravityFailed:
     """The attitude (module doc). ``sun_dir_body``: the Sun from the observer (unrefracted);
     ``up_body``: the local vertical; ``refraction_lift_rad``: how much the atmosphere raises
-    the Sun at its elevation (0 on the Moon). A Sun too near the zenith (the two vectors
-    almost parallel) or a measured Sun-to-up angle far from the predicted one (the wrong
-    time, a bad disc, a device that was moving) fail with the reason."""
+    the Sun at its elevation (0 on the Moon); ``gravity_covariance_rad2`` (3, 3, camera axes,
+    across "up") when the vertical's error is not the same about every axis (two still
+    windows, `core.sun.two_window`), else ``gravity_sigma_rad`` about each. A Sun too near
+    the zenith (the two vectors almost parallel) or a measured Sun-to-up angle far from the
+    predicted one (the wrong time, a bad disc, a device that was moving) fail with the
+    reason."""
     s_ref = np.asarray(sun_dir_body, dtype=np.float64).reshape(3)
     u_ref = np.asarray(up_body, dtype=np.float64).reshape(3)
     s_ref, u_ref = s_ref / np.linalg.norm(s_ref), u_ref / np.linalg.norm(u_ref)
@@ -109,6 +113,9 @@ def sun_gravity_attitude(
     w = np.array([1.0 / sigma_s**2, 1.0 / sigma_g**2])
     R = wahba_svd(b, r, w)
     info = sum(wi * (np.eye(3) - np.outer(bi, bi)) for wi, bi in zip(w, b, strict=True))
+    if gravity_covariance_rad2 is not None:
+        Cg = np.asarray(gravity_covariance_rad2, dtype=np.float64).reshape(3, 3)
+        info = w[0] * (np.eye(3) - np.outer(s_cam, s_cam)) + np.linalg.pinv(Cg, hermitian=True)
     cov = np.linalg.inv(info)
     return SunGravityAttitude(
         R_cam_from_body=R,
