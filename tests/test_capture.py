@@ -47,6 +47,25 @@ def test_locates_a_simulated_capture(capture: Path, gld100_path: Path, capsys) -
     assert json.loads((capture / "result.json").read_text())["ok"]
 
 
+def test_a_stated_map_error_replaces_the_measured_one(capture: Path, gld100_path: Path,
+                                                     tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]  # fmt: skip
+    """--map-sigma-m: the map's height error as the user knows it. 0 (the map is the ground,
+    as it is here) turns the DEM error model off: the claim shrinks and the fix stays right."""
+    b = tmp_path / "b"
+    shutil.copytree(capture, b)
+    _, measured = _locate(b, gld100_path, capsys)
+    code, ideal = _locate(b, gld100_path, capsys, "--map-sigma-m", "0")
+    assert code == 0 and ideal["ok"], ideal["reason"]
+    model = ideal["stages"]["solve"]["error_model"]["map_height"]
+    assert model["sigma_m"] == 0.0 and "stated" in model["note"]
+    assert measured["stages"]["solve"]["error_model"]["map_height"]["sigma_m"] > 1.0
+    trace = [float(np.trace(np.asarray(r["covariance_enu_m2"])[:2, :2])) for r in (measured, ideal)]
+    assert trace[1] < trace[0]
+    assert ideal["truth_error_m"]["horizontal"] < 3.0 * np.sqrt(trace[1]) + 1.0
+    assert main(["locate", str(b), "--dem", str(gld100_path), "--map-sigma-m", "-1"]) == 2
+    assert "--map-sigma-m must be >= 0" in capsys.readouterr().err
+
+
 def test_a_starless_image_is_a_clear_failure(capture: Path, gld100_path: Path, tmp_path: Path,
                                              capsys) -> None:  # type: ignore[no-untyped-def]  # fmt: skip
     import cv2

@@ -474,6 +474,13 @@ def _add_locate(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> Non
         choices=["moon", "earth"],
         help="the body (default: the one the DEM's CRS names); checked against it",
     )
+    p.add_argument(
+        "--map-sigma-m", type=float, metavar="M",
+        help="the map's height error (1 sigma, m) when you know it better than the press "
+        "measures it (a survey DTM: about 1); 0 says the map is the ground (only true of a "
+        "simulation on its own DEM). Default: the bundle config's solver.map_sigma_m, else "
+        "measured from the map's roughness round the prior",
+    )  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
 
 
@@ -745,6 +752,7 @@ def _cmd_locate(args: argparse.Namespace) -> int:
         prior_sigma_m=args.prior_sigma_m,
         solver=args.solver,
         body=args.body,
+        map_sigma_m=args.map_sigma_m,
     )
     if args.json:
         print(json.dumps(res))

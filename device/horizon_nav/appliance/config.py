@@ -160,9 +160,14 @@ class SolverSection:
     # gave 29.5 m where it predicted 11 m (a biased valley it cannot see); False: toward the
     # stars' azimuth.
     advise_heading: bool = False
+    # The map's height error (1 sigma, m) when known better than the press measures it from
+    # the map's roughness (a survey-grade DTM); None: measured. 0: the map is the ground.
+    map_sigma_m: float | None = None
 
     def validate(self) -> None:
         _choice("solver.solver", self.solver, ("tdlt", "epnp", "sqpnp"))
+        if self.map_sigma_m is not None and not self.map_sigma_m >= 0.0:
+            raise ValueError("solver.map_sigma_m must be >= 0 (or left out: measured)")
         if (self.prior_lat_deg is None) != (self.prior_lon_deg is None):
             raise ValueError("solver.prior_lat_deg and prior_lon_deg go together")
         if self.prior_lat_deg is not None and not -90.0 <= self.prior_lat_deg <= 90.0:

@@ -1,12 +1,15 @@
-"""The image-pipeline section of BENCHMARKS.md (issue 4): the paper's single-image experiment,
+"""The image-pipeline section of BENCHMARKS.md: the paper's single-image experiment,
 star identification on rendered fields, horizon-extraction accuracy, render times.
 
 Each site: a random point in 25-26 N 30-31 E on GLD100, a time with the Sun 20-45 deg up, the
 horizon image taken with the Sun behind the camera (+-40 deg), a prior 400 m off (the paper's
-single-image set-up; the map is the truth here), and three IMUs (`VARIANTS`): the BOM's MEMS
-part sky-calibrated (the device as shipped: a simulated 10-image session of each site's unit,
-`sim.device_calibration`), the same part uncalibrated, and the tactical LN-200S class (a named
-option). `locate_bundle` solves each; its LM positions give the error after each iteration.
+single-image set-up; the map is the truth here), and the `VARIANTS`: the BOM's MEMS part
+sky-calibrated (the device as shipped: a simulated 10-image session of each site's unit,
+`sim.device_calibration`), the same part uncalibrated, the tactical LN-200S class (a named
+option), each press told the map's height error as the device measures it (the map's own
+roughness: it does not know the map is the truth); and the shipped part's capture again with the
+press told the map is the ground (the ideal set-up, `locate --map-sigma-m 0`).
+`locate_bundle` solves each; its LM positions give the error after each iteration.
 """
 
 from __future__ import annotations
@@ -30,10 +33,13 @@ from horizon_nav.core.horizon.predict import observer_above_ground
 START_NS = 1_798_761_600_000_000_000  # 2027-01-01
 STAGES = ("stars", "imu", "horizon", "solve", "total")
 # (row label, IMU profile, sky-calibrated); the first is the shipped device.
-VARIANTS = (
-    ("mems, sky-calibrated (shipped)", "mems", True),
-    ("mems, uncalibrated", "mems", False),
-    ("tactical (option), sky-calibrated", "tactical", True),
+# (label, IMU profile, sky-calibrated, the map's height error the press is told: None =
+# measured from the map's roughness as the device does, 0 = the map is the ground)
+VARIANTS: tuple[tuple[str, str, bool, float | None], ...] = (
+    ("mems, sky-calibrated (shipped)", "mems", True, None),
+    ("mems, uncalibrated", "mems", False, None),
+    ("tactical (option), sky-calibrated", "tactical", True, None),
+    ("mems, sky-calibrated; the press told the map is the ground (ideal)", "mems", True, 0.0),
 )
 SHIPPED = VARIANTS[0][0]
 ITER_COLUMNS = (0, 1, 2, 3, 5, 10, 20)  # 0: the prior
@@ -47,7 +53,6 @@ def _sun_azimuth(obs: Any, sun: np.ndarray) -> float:
 def _single_image(terrain: Any, cache: Path, n_sites: int, rng: np.random.Generator,
                   progress: tqdm) -> list[dict[str, Any]]:  # fmt: skip
     from horizon_nav.core.bundle import read_bundle
-    from horizon_nav.core.locate_bundle import BundlePrior, locate_bundle
     from horizon_nav.sim.device_calibration import SimCalibrationRequest, sim_device_calibration
     from horizon_nav.sim.render_horizon import sun_direction_body
     from horizon_nav.sim.scenario import ScenarioOptions, simulate_capture, sunlit_time_ns
@@ -59,39 +64,48 @@ def _single_image(terrain: Any, cache: Path, n_sites: int, rng: np.random.Genera
         t = sunlit_time_ns(terrain, lat, lon, start_ns=START_NS + int(rng.uniform(0, 20) * 86400e9))
         obs = observer_above_ground(terrain, math.radians(lat), math.radians(lon))
         az = math.degrees(_sun_azimuth(obs, sun_direction_body(t))) + 180 + rng.uniform(-40, 40)
-        for k, (label, imu, calibrated) in enumerate(VARIANTS):
-            out = tmp / f"s{i}_{k}"
-            cal = None
-            if calibrated:
-                cal = sim_device_calibration(SimCalibrationRequest(profile=imu, seed=i), cache)
-            simulate_capture(terrain, lat_deg=lat, lon_deg=lon, out_dir=out, cache_dir=cache,
-                             options=ScenarioOptions(azimuth_deg=az, t_ns=t, seed=i,
-                                                     imu_profile=imu, prior_offset_m=400.0,
-                                                     prior_sigma_m=400.0),
-                             calibration=cal)  # fmt: skip
-            b = read_bundle(out)
-            t0 = time.perf_counter()
-            prior = BundlePrior(b.info.prior.lat_deg, b.info.prior.lon_deg, 400.0)
-            res = locate_bundle(b, terrain, star_cache_dir=cache, prior=prior,
-                                timer=time.perf_counter)  # fmt: skip
-            wall = time.perf_counter() - t0
-            p_true = np.asarray(b.truth["p_body_m"]) if b.truth else None
-            err = None
-            if res["ok"] and p_true is not None:
-                e = R_enu_from_body_radial(p_true) @ (np.asarray(res["position_body_m"]) - p_true)
-                err = math.hypot(e[0], e[1])
-            track = []
-            if p_true is not None and res["stages"].get("solve", {}).get("ok"):
-                solve = res["stages"]["solve"]
-                E = R_enu_from_body_radial(p_true)
-                for q in [solve["prior_body_m"], *solve["track_body_m"]]:
-                    e = E @ (np.asarray(q) - p_true)
-                    track.append(math.hypot(e[0], e[1]))
-            rows.append({"site": i, "imu": label, "lat": lat, "lon": lon, "az": az % 360,
-                         "ok": res["ok"], "reason": res["reason"], "error_m": err,
-                         "elapsed": res["elapsed_s"], "wall_s": wall, "track": track})  # fmt: skip
+        bundles: dict[tuple[str, bool], Any] = {}
+        for k, (label, imu, calibrated, map_sigma) in enumerate(VARIANTS):
+            if (imu, calibrated) not in bundles:  # one capture per device, located per variant
+                cal = None
+                if calibrated:
+                    cal = sim_device_calibration(SimCalibrationRequest(profile=imu, seed=i), cache)
+                out = tmp / f"s{i}_{k}"
+                simulate_capture(terrain, lat_deg=lat, lon_deg=lon, out_dir=out, cache_dir=cache,
+                                 options=ScenarioOptions(azimuth_deg=az, t_ns=t, seed=i,
+                                                         imu_profile=imu, prior_offset_m=400.0,
+                                                         prior_sigma_m=400.0),
+                                 calibration=cal)  # fmt: skip
+                bundles[(imu, calibrated)] = read_bundle(out)
+            row = _locate_row(bundles[(imu, calibrated)], terrain, cache, map_sigma)
+            rows.append({"site": i, "imu": label, "lat": lat, "lon": lon, "az": az % 360, **row})
             progress.update()
     return rows
+
+
+def _locate_row(b: Any, terrain: Any, cache: Path, map_sigma_m: float | None) -> dict[str, Any]:
+    """One bundle located from a prior 400 m off: the outcome, the error and the LM's track."""
+    from horizon_nav.core.locate_bundle import BundlePrior, locate_bundle
+
+    t0 = time.perf_counter()
+    prior = BundlePrior(b.info.prior.lat_deg, b.info.prior.lon_deg, 400.0)
+    res = locate_bundle(b, terrain, star_cache_dir=cache, prior=prior, timer=time.perf_counter,
+                        map_sigma_m=map_sigma_m)  # fmt: skip
+    wall = time.perf_counter() - t0
+    p_true = np.asarray(b.truth["p_body_m"]) if b.truth else None
+    err = None
+    if res["ok"] and p_true is not None:
+        e = R_enu_from_body_radial(p_true) @ (np.asarray(res["position_body_m"]) - p_true)
+        err = math.hypot(e[0], e[1])
+    track = []
+    if p_true is not None and res["stages"].get("solve", {}).get("ok"):
+        solve = res["stages"]["solve"]
+        E = R_enu_from_body_radial(p_true)
+        for q in [solve["prior_body_m"], *solve["track_body_m"]]:
+            e = E @ (np.asarray(q) - p_true)
+            track.append(math.hypot(e[0], e[1]))
+    return {"ok": res["ok"], "reason": res["reason"], "error_m": err,
+            "elapsed": res["elapsed_s"], "wall_s": wall, "track": track}  # fmt: skip
 
 
 def _star_id(cache: Path, n: int, rng: np.random.Generator, progress: tqdm) -> dict[str, Any]:
@@ -202,7 +216,7 @@ def _format(single: list[dict[str, Any]], stars: dict[str, Any], ext: dict[str, 
         "horizon / solve / total (ms) |",
         "|---|---|---|---|---|---|",
     ]
-    for imu, _profile, _cal in VARIANTS:
+    for imu, *_ in VARIANTS:
         rs = [r for r in single if r["imu"] == imu]
         ok = [r for r in rs if r["ok"] and r["error_m"] is not None]
         e = [r["error_m"] for r in ok]
@@ -233,8 +247,11 @@ def _format(single: list[dict[str, Any]], stars: dict[str, Any], ext: dict[str, 
         lines += ["", "Failures: " + "; ".join(sorted(set(x[:100] for x in reasons)))]
     lines += [
         "",
-        "The paper: 400 m -> 73 m after 20 iterations (SQPnP, one rendered image). Goals: the "
-        "shipped part 10/10 fixes, median <= 2 m, max <= 15 m; the whole press-to-fix "
+        "The paper: 400 m -> 73 m after 20 iterations (SQPnP, one rendered image). The press "
+        "assumes the map lacks the relief its own roughness says it lacks (3 m on GLD100, "
+        "`core.dem.roughness`), so it weighs down the near ridges that would pin it here, where "
+        "the map is the ground; the ideal row tells it so. Goals: the shipped part 10/10 "
+        "fixes, median <= 2 m, max <= 15 m; the whole press-to-fix "
         "computation <= 250 ms on one core (the `total` column: star attitude with the "
         "database loaded, gyro integration, extraction, fit).",
         "",

@@ -102,6 +102,7 @@ def locate(
     solver: str,
     write_result: bool = True,
     body: str | None = None,
+    map_sigma_m: float | None = None,
 ) -> dict[str, Any]:
     from horizon_nav.core.bundle import read_bundle
     from horizon_nav.core.bundle import write_result as save
@@ -113,6 +114,8 @@ def locate(
         raise ValueError("give both --prior-lat and --prior-lon, or neither (the bundle's prior)")
     if not prior_sigma_m > 0:
         raise ValueError(f"--prior-sigma-m must be > 0, got {prior_sigma_m}")
+    if map_sigma_m is not None and not map_sigma_m >= 0:
+        raise ValueError(f"--map-sigma-m must be >= 0, got {map_sigma_m}")
     t0 = time.perf_counter()
     bundle = read_bundle(bundle_dir)
     prior = None
@@ -130,7 +133,7 @@ def locate(
     result = locate_bundle(
         bundle, terrain, star_cache_dir=cache_dir(), prior=prior,
         solver=solver,  # type: ignore[arg-type]
-        timer=time.perf_counter,
+        timer=time.perf_counter, map_sigma_m=map_sigma_m,
     )  # fmt: skip
     result["elapsed_s"]["load"] = t_load
     if bundle.truth is not None and result["ok"]:

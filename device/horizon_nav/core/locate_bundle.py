@@ -109,6 +109,7 @@ class _Press:
 
     timer: Callable[[], float] | None
     calibration: ImuCalibration | None = None
+    map_sigma_m: float | None = None  # the map's height error when stated (else measured)
     stages: dict[str, Any] = field(default_factory=dict)
     elapsed: dict[str, float] = field(default_factory=dict)
     points: dict[str, Any] | None = None
@@ -164,10 +165,13 @@ def locate_bundle(
     solver: Solver = "tdlt",
     options: ProfileLocateOptions | None = None,
     timer: Callable[[], float] | None = None,
+    map_sigma_m: float | None = None,
 ) -> dict[str, Any]:
     """The JSON of `horizon-nav locate` (see its --help): ok, reason, position, covariance,
-    per-stage diagnostics and per-stage elapsed seconds."""
-    press = _Press(timer)
+    per-stage diagnostics and per-stage elapsed seconds. ``map_sigma_m``: the map's height
+    error (1 sigma, m) when it is known better than the press measures it (the bundle config's
+    ``solver.map_sigma_m`` otherwise; 0: the map is the ground, a simulation's ideal)."""
+    press = _Press(timer, map_sigma_m=_stated_map_sigma(bundle, map_sigma_m))
     t_all = press.now()
     try:
         bundle = _calibrated(bundle, press)
@@ -182,6 +186,15 @@ def locate_bundle(
     press.points.update(_predicted_points(terrain, bundle.info.camera, fix, ext.uv_px, used))
     press.lap("total", t_all)
     return _fix_json(fix, bundle.info.camera, press)
+
+
+def _stated_map_sigma(bundle: Bundle, given: float | None) -> float | None:
+    stated = given
+    if stated is None:
+        stated = (bundle.info.config.get("solver") or {}).get("map_sigma_m")
+    if stated is not None and not float(stated) >= 0.0:
+        raise ValueError(f"the map's height error must be >= 0 m, got {stated}")
+    return None if stated is None else float(stated)
 
 
 def _calibrated(bundle: Bundle, press: _Press) -> Bundle:
@@ -349,6 +362,7 @@ def _solve(
         fit_opts, error_model = press_fit_options(
             attitude_fit_options(att_prior), terrain, lat_deg=pr.lat_deg, lon_deg=pr.lon_deg,
             body=info.body, pixel_sigma_px=float(np.median(ext.sigma_px)),
+            map_sigma_m=press.map_sigma_m,
         )  # fmt: skip
         options = ProfileLocateOptions(fit=fit_opts)
     else:

@@ -21,7 +21,7 @@ import dataclasses
 from typing import Any
 
 from horizon_nav.core.camera_uncertainty import DEFAULT_CAMERA_UNCERTAINTY
-from horizon_nav.core.dem.roughness import map_height_error
+from horizon_nav.core.dem.roughness import MapHeightError, map_height_error
 from horizon_nav.core.dem.terrain import Terrain
 from horizon_nav.core.profile_fit import ProfileFitOptions
 
@@ -43,15 +43,23 @@ def press_fit_options(
     body: str,
     pixel_sigma_px: float,
     dem_product: str | None = None,
+    map_sigma_m: float | None = None,
 ) -> tuple[ProfileFitOptions, dict[str, Any]]:
     """``base`` with the press's error figures (module docstring), and what they were (for the
-    locate JSON's ``stages.solve.error_model``)."""
-    m = map_height_error(terrain, lat_deg, lon_deg, radius_m=ROUGHNESS_RADIUS_M,
-                         product=dem_product, samples=ROUGHNESS_SAMPLES)  # fmt: skip
+    locate JSON's ``stages.solve.error_model``). ``map_sigma_m``: the map's height error as
+    the user states it (a survey-grade DTM), instead of measuring it; 0 says the map is the
+    ground (a simulation on its own DEM: the DEM error model is then off altogether)."""
+    if map_sigma_m is None:
+        m = map_height_error(terrain, lat_deg, lon_deg, radius_m=ROUGHNESS_RADIUS_M,
+                             product=dem_product, samples=ROUGHNESS_SAMPLES)  # fmt: skip
+    else:
+        m = MapHeightError(map_sigma_m, dem_product, map_sigma_m, None,
+                           "stated (solver.map_sigma_m / --map-sigma-m), not measured")  # fmt: skip
     focal = DEFAULT_CAMERA_UNCERTAINTY.focal_sigma_ppm(body)
     errors = dataclasses.replace(
-        base.errors, dem_error=True, dem_vertical_sigma_m=m.sigma_m, focal_sigma_ppm=focal
-    )
+        base.errors, dem_error=map_sigma_m != 0.0, dem_vertical_sigma_m=m.sigma_m,
+        focal_sigma_ppm=focal,
+    )  # fmt: skip
     sigma = max(float(pixel_sigma_px), MIN_PIXEL_SIGMA_PX)
     options = dataclasses.replace(base, pixel_sigma_px=sigma, errors=errors)
     return options, {"map_height": m.to_json(), "focal_sigma_ppm": focal, "pixel_sigma_px": sigma}
