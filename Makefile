@@ -5,7 +5,7 @@ UV ?= $(shell command -v uv 2>/dev/null || echo $(HOME)/.local/bin/uv)
 RUN := $(UV) run --frozen
 export HORIZON_NAV_DATA ?= $(abspath ../shared/data)
 
-.PHONY: ground-screenshot bench-ground bench-cold-start soak bench-plan bench-integrity help setup tools kicad gui-tools gui-test gui-check-aarch64 board-check board firmware-check demo test lint typecheck pytest bench bench-batch bench-filter bench-images bench-imu proto clean
+.PHONY: check-aarch64 ground-screenshot bench-ground bench-cold-start soak bench-plan bench-integrity help setup tools kicad gui-tools gui-test gui-check-aarch64 board-check board firmware-check demo test lint typecheck pytest bench bench-batch bench-filter bench-images bench-imu proto clean
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
@@ -28,7 +28,7 @@ setup: ## install uv (if missing), the locked Python environment, and compile th
 demo: setup ## the main job: press to locate on simulated hardware (built-in terrain) -> demo_out/
 	$(RUN) horizon-nav demo --out demo_out
 
-test: setup tools kicad lint typecheck pytest board gui-test gui-check-aarch64 ## everything CI checks
+test: setup tools kicad lint typecheck pytest board gui-test gui-check-aarch64 check-aarch64 ## everything CI checks
 
 APT_TOOLS := device-tree-compiler shellcheck openssl proj-data proj-bin
 tools: ## Debian tools: dtc, fdtget, shellcheck, openssl (firmware); PROJ's EGM96 grid and cs2cs (DEM datums)
@@ -159,6 +159,28 @@ soak: setup ## 1000 presses in one device process (replayed hardware): leaks, lo
 
 bench-imu: setup ## IMU: sky calibration Monte Carlo, the shipped part's attitude chain, stars at the horizon (about 10 min) -> BENCHMARKS.md
 	$(RUN) horizon-nav bench --imu --out BENCHMARKS.md
+
+A64 ?= $(or $(XDG_CACHE_HOME),$(HOME)/.cache)/horizon-nav/aarch64
+# Core tests run under emulation: the numerical modules a press goes through (kernels,
+# frames, camera, PnP, the attitude chain's pieces, the Sun), each test compiled for aarch64.
+A64_TESTS := tests/core/test_frames.py tests/core/test_camera.py tests/core/test_pnp.py \
+  tests/core/test_attitude_prior.py tests/core/test_sun_two_window.py tests/core/test_ekf.py
+A64_PRESS := --dem $(GLD100) --map-sigma-m 0 --json
+check-aarch64: setup ## the CM4's architecture: core tests and one press under qemu-aarch64, the fix against x86's -> BENCHMARKS.md
+	bash device/aarch64/sysroot.sh $(A64)
+	rm -rf $(A64)/press $(A64)/press_a64
+	$(RUN) horizon-nav simulate --dem $(GLD100) --lat 25.5 --lon 30.5 --azimuth-deg 320 \
+	  --out $(A64)/press >/dev/null
+	cp -r $(A64)/press $(A64)/press_a64
+	$(RUN) horizon-nav locate $(A64)/press $(A64_PRESS) >$(A64)/x86.json
+	@echo "locating on aarch64 under qemu (numba compiles its kernels for aarch64 first: minutes)"
+	device/aarch64/python.sh $(A64) -m horizon_nav.cli locate $(A64)/press_a64 $(A64_PRESS) \
+	  >$(A64)/aarch64.json
+	set -o pipefail; device/aarch64/python.sh $(A64) -m pytest -q -p no:cacheprovider \
+	  -p no:xdist $(A64_TESTS) 2>&1 | tee $(A64)/pytest.log | tail -3
+	$(RUN) python device/aarch64/compare.py $(A64)/x86.json $(A64)/aarch64.json \
+	  --bench BENCHMARKS.md --note "core tests under qemu-aarch64 ($(notdir $(A64_TESTS))): \
+	  $$(tail -1 $(A64)/pytest.log | tr -d '=')"
 
 bench-device: setup ## presses on the sim device: per-stage compute, idle CPU/memory -> BENCHMARKS.md
 	$(RUN) horizon-nav bench --device --out BENCHMARKS.md
