@@ -43,6 +43,7 @@ VARIANTS: tuple[tuple[str, str, bool, float | None], ...] = (
 )
 SHIPPED = VARIANTS[0][0]
 ITER_COLUMNS = (0, 1, 2, 3, 5, 10, 20)  # 0: the prior
+CHI2_2DOF_3SIGMA = 11.83  # the 99.73 % point of chi-square(2): outside the 3-sigma ellipse
 
 
 def _sun_azimuth(obs: Any, sun: np.ndarray) -> float:
@@ -93,10 +94,13 @@ def _locate_row(b: Any, terrain: Any, cache: Path, map_sigma_m: float | None) ->
                         map_sigma_m=map_sigma_m)  # fmt: skip
     wall = time.perf_counter() - t0
     p_true = np.asarray(b.truth["p_body_m"]) if b.truth else None
-    err = None
+    err = nees2 = sigma = None
     if res["ok"] and p_true is not None:
         e = R_enu_from_body_radial(p_true) @ (np.asarray(res["position_body_m"]) - p_true)
         err = math.hypot(e[0], e[1])
+        C = np.asarray(res["covariance_enu_m2"], dtype=np.float64)[:2, :2]
+        nees2 = float(e[:2] @ np.linalg.solve(C, e[:2]))  # horizontal NEES of the claim
+        sigma = math.sqrt(float(np.trace(C)))
     track = []
     if p_true is not None and res["stages"].get("solve", {}).get("ok"):
         solve = res["stages"]["solve"]
@@ -104,8 +108,9 @@ def _locate_row(b: Any, terrain: Any, cache: Path, map_sigma_m: float | None) ->
         for q in [solve["prior_body_m"], *solve["track_body_m"]]:
             e = E @ (np.asarray(q) - p_true)
             track.append(math.hypot(e[0], e[1]))
-    return {"ok": res["ok"], "reason": res["reason"], "error_m": err,
-            "elapsed": res["elapsed_s"], "wall_s": wall, "track": track}  # fmt: skip
+    return {"ok": res["ok"], "reason": res["reason"], "error_m": err, "nees2": nees2,
+            "sigma_m": sigma, "elapsed": res["elapsed_s"], "wall_s": wall,
+            "track": track}  # fmt: skip
 
 
 def _star_id(cache: Path, n: int, rng: np.random.Generator, progress: tqdm) -> dict[str, Any]:
@@ -204,7 +209,7 @@ def _pct(v: list[float] | np.ndarray, q: float) -> float:
 def _format(single: list[dict[str, Any]], stars: dict[str, Any], ext: dict[str, Any],
             sites: int, n_fields: int, n_images: int) -> str:  # fmt: skip
     lines = [
-        "## Image pipeline (issue 4)",
+        "## Image pipeline",
         "",
         f"- machine: {_machine()}; commit {_commit()}; one core",
         "- made by `make bench-images` (`horizon-nav bench --images`)",
@@ -212,9 +217,9 @@ def _format(single: list[dict[str, Any]], stars: dict[str, Any], ext: dict[str, 
         f"### The paper's single-image experiment ({sites} sites in 25-26 N 30-31 E on GLD100, "
         "prior 400 m off, rendered images, Sun behind the camera; the map is the truth)",
         "",
-        "| IMU | fixes | median horizontal | max horizontal | failed | median stars / imu / "
-        "horizon / solve / total (ms) |",
-        "|---|---|---|---|---|---|",
+        "| IMU | fixes | median horizontal | max horizontal | claimed horizontal sigma median | "
+        "beyond the 3-sigma ellipse | failed | median stars / imu / horizon / solve / total (ms) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for imu, *_ in VARIANTS:
         rs = [r for r in single if r["imu"] == imu]
@@ -222,9 +227,12 @@ def _format(single: list[dict[str, Any]], stars: dict[str, Any], ext: dict[str, 
         e = [r["error_m"] for r in ok]
         st = {k: statistics.median([r["elapsed"].get(k, math.nan) for r in ok]) * 1e3
               for k in ("stars", "imu", "horizon", "solve", "total")} if ok else {}  # fmt: skip
+        sig = [r["sigma_m"] for r in ok if r.get("sigma_m") is not None]
+        beyond = sum(1 for r in ok if (r.get("nees2") or 0.0) > CHI2_2DOF_3SIGMA)
         lines.append(
             f"| {imu} | {len(ok)}/{len(rs)} | {_pct(e, 50):.2f} m | "
-            f"{(max(e) if e else math.nan):.1f} m | {len(rs) - len(ok)} | "
+            f"{(max(e) if e else math.nan):.1f} m | {_pct(sig, 50):.1f} m | {beyond}/{len(ok)} | "
+            f"{len(rs) - len(ok)} | "
             + " / ".join(f"{st.get(k, math.nan):.0f}" for k in STAGES)
             + " |"
         )
