@@ -206,6 +206,22 @@ def _pct(v: list[float] | np.ndarray, q: float) -> float:
     return float(np.percentile(v, q)) if len(v) else math.nan
 
 
+def _variant_row(single: list[dict[str, Any]], label: str) -> str:
+    """One row of the single-image table: fixes, error, the claim and how often it failed."""
+    rs = [r for r in single if r["imu"] == label]
+    ok = [r for r in rs if r["ok"] and r["error_m"] is not None]
+    e = [r["error_m"] for r in ok]
+    st = {k: statistics.median([r["elapsed"].get(k, math.nan) for r in ok]) * 1e3
+          for k in ("stars", "imu", "horizon", "solve", "total")} if ok else {}  # fmt: skip
+    sig = [r["sigma_m"] for r in ok if r.get("sigma_m") is not None]
+    beyond = sum(1 for r in ok if (r.get("nees2") or 0.0) > CHI2_2DOF_3SIGMA)
+    return (
+        f"| {label} | {len(ok)}/{len(rs)} | {_pct(e, 50):.2f} m | "
+        f"{(max(e) if e else math.nan):.1f} m | {_pct(sig, 50):.1f} m | {beyond}/{len(ok)} | "
+        f"{len(rs) - len(ok)} | " + " / ".join(f"{st.get(k, math.nan):.0f}" for k in STAGES) + " |"
+    )
+
+
 def _format(single: list[dict[str, Any]], stars: dict[str, Any], ext: dict[str, Any],
             sites: int, n_fields: int, n_images: int) -> str:  # fmt: skip
     lines = [
@@ -221,21 +237,7 @@ def _format(single: list[dict[str, Any]], stars: dict[str, Any], ext: dict[str, 
         "beyond the 3-sigma ellipse | failed | median stars / imu / horizon / solve / total (ms) |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    for imu, *_ in VARIANTS:
-        rs = [r for r in single if r["imu"] == imu]
-        ok = [r for r in rs if r["ok"] and r["error_m"] is not None]
-        e = [r["error_m"] for r in ok]
-        st = {k: statistics.median([r["elapsed"].get(k, math.nan) for r in ok]) * 1e3
-              for k in ("stars", "imu", "horizon", "solve", "total")} if ok else {}  # fmt: skip
-        sig = [r["sigma_m"] for r in ok if r.get("sigma_m") is not None]
-        beyond = sum(1 for r in ok if (r.get("nees2") or 0.0) > CHI2_2DOF_3SIGMA)
-        lines.append(
-            f"| {imu} | {len(ok)}/{len(rs)} | {_pct(e, 50):.2f} m | "
-            f"{(max(e) if e else math.nan):.1f} m | {_pct(sig, 50):.1f} m | {beyond}/{len(ok)} | "
-            f"{len(rs) - len(ok)} | "
-            + " / ".join(f"{st.get(k, math.nan):.0f}" for k in STAGES)
-            + " |"
-        )
+    lines += [_variant_row(single, label) for label, *_ in VARIANTS]
     lines += ["", f"Error after each iteration (median over the {SHIPPED} sites; an iteration "
               "is one prediction + solve of the fit, the coarse grid comes before iteration "
               "1):", "",
@@ -258,7 +260,9 @@ def _format(single: list[dict[str, Any]], stars: dict[str, Any], ext: dict[str, 
         "The paper: 400 m -> 73 m after 20 iterations (SQPnP, one rendered image). The press "
         "assumes the map lacks the relief its own roughness says it lacks (3 m on GLD100, "
         "`core.dem.roughness`), so it weighs down the near ridges that would pin it here, where "
-        "the map is the ground; the ideal row tells it so. Goals: the shipped part 10/10 "
+        "the map is the ground; the ideal row tells it so (its claim then counts pixels, the "
+        "attitude chain and the focal length only, and the count outside the 3-sigma ellipse "
+        "says how far to trust it). Goals: the shipped part 10/10 "
         "fixes, median <= 2 m, max <= 15 m; the whole press-to-fix "
         "computation <= 250 ms on one core (the `total` column: star attitude with the "
         "database loaded, gyro integration, extraction, fit).",
