@@ -44,6 +44,29 @@ def test_a_day_capture_on_big_tujunga_locates_from_the_sun_and_gravity(
     main(["locate", str(tmp_path / "capture"), "--dem", str(require_data(TUJUNGA)), "--json"])
     err = json.loads(capsys.readouterr().out)["truth_error_m"]
     assert err["horizontal"] < 10.0 and abs(err["vertical"]) < 5.0
+    # The user moves on as soon as the horizon image is taken: no second still window, so the
+    # first alone, and the stage says why.
+    import random
+    import shutil
+
+    moved = tmp_path / "moved"
+    shutil.copytree(tmp_path / "capture", moved)
+    t_hor = got["bundle"]["horizon"]["t_ns"]
+    rnd = random.Random(0)
+    lines = (moved / "imu.csv").read_text().splitlines()
+    out = [lines[0]]
+    for ln in lines[1:]:
+        f = ln.split(",")
+        if int(f[0]) > t_hor:  # 0.2 rad/s of shaking on every gyro axis
+            f[1:4] = [f"{float(v) + rnd.gauss(0.0, 0.2):.9e}" for v in f[1:4]]
+        out.append(",".join(f))
+    (moved / "imu.csv").write_text("\n".join(out) + "\n")
+    main(["locate", str(moved), "--dem", str(require_data(TUJUNGA)), "--json"])
+    one = json.loads(capsys.readouterr().out)
+    assert one["ok"], one["reason"]
+    why = one["stages"]["sun"]["gravity_from"]
+    assert why.startswith("one window: the device moved at the horizon image"), why
+    assert one["stages"]["sun"]["sigma_arcsec"][2] > sun["sigma_arcsec"][2]
 
 
 def test_a_night_capture_on_big_tujunga_locates_from_refracted_stars(tmp_path: Path) -> None:
