@@ -43,6 +43,7 @@ def test_layers_apply_in_order(tmp_path: Path) -> None:
         ("", ["device.id=bad id!"], r"device\.id: "),
         ("", ["zenoh.listen=['localhost:7447']"], r"must look like tcp/HOST:PORT"),
         ("", ["solver.prior_lat_deg=25.0"], r"go together"),
+        ("", ["solver.map_sigma_m=-1.0"], r"solver\.map_sigma_m must be >= 0"),
         ("", ["imurate=5"], r"expected section\.key=value"),
         ("[imu\n", [], r"not valid TOML"),
     ],
