@@ -19,8 +19,10 @@ body) and the true position, a draw is:
    "up" read from the simulated accelerometer over the still window (its bias, drawn from
    the unit's, less what the calibration removed, tilts it, and so does the mount error);
    the attitude and its covariance from `core.sun.sun_gravity_attitude`, with the gravity
-   sigma that `core.locate_bundle` uses (still-window scatter and
-   `residual_accel_bias_m_s2`).
+   sigma that `core.press_sun` uses (still-window scatter and `residual_accel_bias_m_s2`);
+   after the slew (step 4), "up" again from both still windows as the press takes it
+   (`core.sun.two_window`, unless ``two_windows`` is off), kept when it fixes the Sun line
+   better.
 3. **The IMU** (`sim.imu.simulate_imu`, the chosen profile: ``mems`` = the BOM's TDK
    ICM-42688-P, ``tactical`` = LN-200S class) over a 2 s still window, the slew and 0.5 s
    after, read by the drawn unit at ``temperature_c``.

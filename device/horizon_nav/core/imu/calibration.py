@@ -234,8 +234,6 @@ class ImuCalibration:
         except KeyError as exc:
             raise CalibrationError(f"{where}: missing {exc.args[0]!r}") from None
         except (TypeError, ValueError) as exc:
-            if isinstance(exc, CalibrationError):
-                raise CalibrationError(f"{where}: {exc}") from None
             raise CalibrationError(f"{where}: {exc}") from None
 
     def save(self, path: Path) -> None:

@@ -366,6 +366,4 @@ def read_session(directory: Path) -> SkySession:
     except KeyError as exc:
         raise SessionError(f"{path}: missing {exc.args[0]!r}") from None
     except (TypeError, ValueError) as exc:
-        if isinstance(exc, SessionError):
-            raise SessionError(f"{path}: {exc}") from None
         raise SessionError(f"{path}: {exc}") from None
