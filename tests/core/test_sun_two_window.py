@@ -110,6 +110,16 @@ def test_the_still_window_at_the_horizon_image_is_found_or_refused() -> None:
     assert isinstance(short, str) and "samples" in short
 
 
+def test_identical_samples_do_not_make_the_solve_singular() -> None:
+    f = np.tile(G * UP0, (50, 1))
+    w = StillWindow.from_samples(f, np.eye(3))
+    M = _rot(UP0, math.radians(150.0)).T
+    g = two_window_gravity(w, StillWindow.from_samples(f @ M.T, np.eye(3)), M_cam1_from_cam0=M,
+                           M_covariance_rad2=np.zeros((3, 3)),
+                           errors=ReadingErrors(bias_prior_sigma_m_s2=MG))  # fmt: skip
+    assert np.isfinite(g.sigma_rad) and _tilt(g.up_cam0, UP0) < 1 * ARCSEC
+
+
 def test_a_window_needs_samples_and_a_bias_prior_must_be_positive() -> None:
     with pytest.raises(ValueError, match="hold still longer"):
         StillWindow.from_samples(np.zeros((5, 3)), np.eye(3))

@@ -34,6 +34,7 @@ from horizon_nav.core.sun.attitude import SunGravityAttitude, SunGravityFailed, 
 
 F64 = NDArray[np.float64]
 MIN_SAMPLES = 20
+COV_FLOOR_M2_S4 = 1e-10  # (10 ug)^2: below any accelerometer's noise over a still window
 
 
 @dataclass(frozen=True)
@@ -55,7 +56,9 @@ class StillWindow:
                              f"(at least {MIN_SAMPLES}): hold still longer")  # fmt: skip
         R_ci = np.asarray(R_imu_from_cam, dtype=np.float64).reshape(3, 3).T
         f = R_ci @ a.mean(axis=0)
-        cov = R_ci @ np.cov(a.T, ddof=1) @ R_ci.T / a.shape[0]
+        # A floor (10 ug): identical samples (a replay, a stuck register) must not make
+        # the window infinitely sure and the solve singular.
+        cov = R_ci @ np.cov(a.T, ddof=1) @ R_ci.T / a.shape[0] + np.eye(3) * COV_FLOOR_M2_S4
         return cls(f_cam=f, cov_m2_s4=0.5 * (cov + cov.T), n=int(a.shape[0]))
 
 
