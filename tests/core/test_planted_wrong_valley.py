@@ -20,22 +20,27 @@ from horizon_nav.core.locate import LocateFix
 from horizon_nav.core.locate_profile import ProfileLocateOptions, locate_profile
 from horizon_nav.core.planning.discriminate import discriminating_heading
 from horizon_nav.core.profile_fit import ProfileFitOptions
+from horizon_nav.core.profile_fit.error_model import FitErrorModel
 
 ARCSEC = math.pi / (180.0 * 3600.0)
 SPACING_M = 1400.0  # between the two crater centres, east-west
 
 
-@pytest.fixture(scope="module")
-def twin_craters() -> tuple[Terrain, float]:
+STEP_M = 20.0
+CELLS = 600  # 12 km square
+
+
+def _grid() -> tuple[np.ndarray, np.ndarray]:
+    """East and north (m) of the twin-crater grid's cells (row 0 north)."""
+    x = (np.arange(CELLS) - CELLS / 2) * STEP_M
+    return np.meshgrid(x, -x)
+
+
+def _twin_heights() -> np.ndarray:
     """Flat mare at 0 m with two identical 1 km craters (rim 50 m) SPACING_M apart on the
     equator, and an 800 m hill to the north-east that breaks the symmetry for the heading
-    advice (out of a south-facing camera's view). Returns the terrain and metres per degree."""
-    moon = body_by_name("moon")
-    m_per_deg = math.radians(1.0) * moon.mean_radius_m
-    step_m = 20.0
-    n = 600  # 12 km square
-    x = (np.arange(n) - n / 2) * step_m
-    X, Y = np.meshgrid(x, -x)  # east, north (row 0 north)
+    advice (out of a south-facing camera's view)."""
+    X, Y = _grid()
 
     def crater(cx: float, cy: float, radius: float, rim: float) -> np.ndarray:
         r = np.hypot(X - cx, Y - cy) / radius
@@ -44,13 +49,23 @@ def twin_craters() -> tuple[Terrain, float]:
         return np.where(r < 1.0, inside + rim * np.exp(-(((r - 1.0) / 0.15) ** 2)), outside)
 
     h = crater(-SPACING_M / 2, 0.0, 500.0, 50.0) + crater(SPACING_M / 2, 0.0, 500.0, 50.0)
-    h = h + 800.0 * np.exp(-((X - 3000.0) ** 2 + (Y - 3000.0) ** 2) / (2.0 * 600.0**2))
-    step_deg = step_m / m_per_deg
-    half = (n / 2) * step_deg
+    return h + 800.0 * np.exp(-((X - 3000.0) ** 2 + (Y - 3000.0) ** 2) / (2.0 * 600.0**2))
+
+
+def _terrain(h: np.ndarray, m_per_deg: float) -> Terrain:
+    step_deg = STEP_M / m_per_deg
+    half = (CELLS / 2) * step_deg
     layer = layer_from_lonlat_grid(h, lat_north_deg=half, lon_west_deg=-half,
-                                   lat_step_deg=step_deg, lon_step_deg=step_deg, body=moon,
-                                   name="twin craters")  # fmt: skip
-    return Terrain.of(layer), m_per_deg
+                                   lat_step_deg=step_deg, lon_step_deg=step_deg,
+                                   body=body_by_name("moon"), name="twin craters")  # fmt: skip
+    return Terrain.of(layer)
+
+
+@pytest.fixture(scope="module")
+def twin_craters() -> tuple[Terrain, float]:
+    """The twin craters (`_twin_heights`) and metres per degree."""
+    m_per_deg = math.radians(1.0) * body_by_name("moon").mean_radius_m
+    return _terrain(_twin_heights(), m_per_deg), m_per_deg
 
 
 @pytest.mark.parametrize("prior_east_m", [0.0, 300.0, -300.0])
@@ -100,3 +115,46 @@ def test_the_discriminating_heading_faces_what_differs(twin_craters) -> None:  #
     assert d.separation_px > 3.0 * max(south, 0.1), (d.azimuth_deg, d.separation_px, south)
     with pytest.raises(ValueError, match="at least 2"):
         discriminating_heading(terrain, hypotheses_lat_lon_deg=hyps[:1], camera=paper_camera())
+
+
+def test_the_true_valley_stays_a_hypothesis_when_the_map_is_off_there(  # type: ignore[no-untyped-def]
+    twin_craters,
+) -> None:
+    """The map is not the truth: 1.5 m of unmapped bumps on the observer's crater rim (the
+    map's stated vertical error), while the twin crater on the map matches the seen horizon
+    exactly. The wrong twin then has the lower pixel loss; the true crater, worse by far more
+    than pixel noise explains, is still explained by the DEM error model, so it must stay a
+    hypothesis and the bound must hold the truth (a loss margin made for pixel noise alone
+    dropped it: "ok" 1.4 km off inside a bound of metres)."""
+    truth_terrain, m_per_deg = twin_craters
+    X, Y = _grid()
+    r = np.hypot(X + SPACING_M / 2, Y) / 500.0
+    ring = (r > 0.8) & (r < 1.3)
+    bumps = 1.5 * np.sin(2 * np.pi * X / 90.0) * np.sin(2 * np.pi * Y / 110.0) * ring
+    chart = _terrain(_twin_heights() + bumps, m_per_deg)
+    cam = paper_camera()
+    lon_true = -SPACING_M / 2 / m_per_deg + 60.0 / m_per_deg
+    obs = observer_above_ground(truth_terrain, 0.0, math.radians(lon_true))
+    R = R_cam_from_enu(math.radians(180.0), 0.0) @ obs.R_enu_from_body
+    seen = predict_camera_horizon(truth_terrain, p_cam_body=obs.p_body, R_cam_from_body=R,
+                                  camera=cam, n_points=256, fov_widening=1.0)  # fmt: skip
+    uv = seen.image_px[seen.in_image]
+    uv = uv + np.random.default_rng(3).normal(0.0, 0.1, uv.shape)
+    prior = geodetic_to_body(0.0, 0.0, 1.7, truth_terrain.body)
+    fit = ProfileFitOptions(attitude_sigma_rad=600.0 * ARCSEC,
+                            errors=FitErrorModel(dem_vertical_sigma_m=1.5))  # fmt: skip
+    fix = locate_profile(chart, camera=cam, uv_observed_px=uv, R_cam_from_body=R,
+                         prior_position_body_m=prior, prior_covariance_body_m2=np.eye(3) * 500.0**2,
+                         options=ProfileLocateOptions(fit=fit))  # fmt: skip
+    if not isinstance(fix, LocateFix):
+        assert fix.integrity is not None and fix.integrity.status == "fault", fix.reason
+        return
+    integ = fix.integrity
+    assert integ is not None
+    e = R_enu_from_body_radial(obs.p_body) @ (fix.position_body_m - obs.p_body)
+    err = math.hypot(e[0], e[1])
+    assert err <= integ.hpl_m, (err, integ.status, integ.hpl_m)
+    if err > 500.0:  # the fit took the twin: the true crater must be one of its hypotheses
+        assert integ.status == "ambiguous", integ
+        near = min(float(np.linalg.norm(h.p_body - obs.p_body)) for h in integ.hypotheses)
+        assert near < 200.0, near

@@ -94,7 +94,9 @@ class ProfileFitOptions:
     noise (`error_model`: the DEM's height error per point; the camera's calibration
     and the DEM under the observer enter the covariance as considered biases).
     ``hypothesis_loss`` (0.1): a minimum whose mean loss is within this of the best (or
-    below ``accept_loss``) and more than 3 sigma away is kept as a hypothesis (`hypotheses`).
+    below ``accept_loss``) and more than 3 sigma away is kept as a hypothesis (`hypotheses`);
+    so is one whose residual test passes at ``hypothesis_false_alarm`` (1e-3, the fault
+    test's default): a place the data cannot rule out.
     ``reuse_range_fraction`` (2e-3; 0 turns it off): a trial step within this fraction of the
     nearest horizon point's range (and half a posting) of the last prediction reprojects
     that prediction instead of predicting again (`Evaluator`); every descent ends on a
@@ -127,6 +129,7 @@ class ProfileFitOptions:
     ambiguity_check: bool = True
     ambiguity_starts: int = 3
     hypothesis_loss: float = 0.1
+    hypothesis_false_alarm: float = 1e-3
     min_points: int = 10
     reuse_range_fraction: float = 2e-3
     horizon: HorizonOptions = HorizonOptions(method="sweep")
@@ -139,6 +142,10 @@ class ProfileFitOptions:
                 raise ValueError(f"{name} must be a positive finite number, got {v}")
         if self.grid_points < 1:
             raise ValueError(f"grid_points must be >= 1, got {self.grid_points}")
+        if not 0.0 < self.hypothesis_false_alarm < 0.5:
+            raise ValueError(
+                f"hypothesis_false_alarm must be in (0, 0.5), got {self.hypothesis_false_alarm}"
+            )
         if not self.reuse_range_fraction >= 0.0:
             raise ValueError(f"reuse_range_fraction must be >= 0, got {self.reuse_range_fraction}")
         if self.max_iterations < 1 or self.max_rejections < 1:
@@ -608,7 +615,7 @@ def _other_valleys(
     R_given: F64,
     cov_prior: F64 | None = None,
 ) -> tuple[F64 | None, list[tuple[F64, ProfileResiduals, float]]]:
-    """(a better valley or None, the valleys that explain the horizon about as well: position,
+    """(a better valley or None, the other valleys its full descents found: position,
     residuals, mean loss on all pixels).
 
     Descents on the coarse pixels only (about a tenth of the fit's cost each) from the
@@ -670,8 +677,7 @@ def _other_valleys(
             continue
         if d.quality < best.quality - o.hypothesis_loss:
             return d.p, similar
-        if d.quality <= max(o.accept_loss, best.quality + o.hypothesis_loss):
-            similar.append((d.p, d.res, d.quality))
+        similar.append((d.p, d.res, d.quality))  # `keep_hypotheses` judges whether it stays
     return None, similar
 
 

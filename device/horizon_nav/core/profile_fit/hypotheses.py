@@ -6,9 +6,15 @@ residuals support, `error_model.dem_variance_scale`), plus the considered biases
 `error_model` (camera calibration, the DEM under the observer). With weights ``1 / v`` (the
 fit weighting by the DEM too) it is the inverse of the information.
 
-`keep_hypotheses`: every minimum the descents found whose mean loss is within
-``hypothesis_loss`` of the best (or below ``accept_loss``) and that lies more than 3 sigma
-(combined covariance) from every hypothesis already kept, best first.
+`keep_hypotheses`: every minimum the descents found that lies more than 3 sigma (combined
+covariance) from every hypothesis already kept and that the data cannot rule out, best first.
+Ruled out means both: its mean loss is more than ``hypothesis_loss`` above the best's (and
+above ``accept_loss``), and its horizon fails the residual test (`error_model.residual_test`,
+at ``hypothesis_false_alarm``) that a fix there would have to pass. The second half matters
+where the map is not the truth: unmapped relief lifts every valley's pixel loss alike, the
+best wins by chance, and a loss margin made for pixel noise alone would drop the right valley
+(realistic GLD100 runs: a fix 1.35 km off, its true valley 1.3 sigma^2 worse in pixel loss,
+both explained by the DEM error model; "ok" inside an HPL of 675 m).
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ from horizon_nav.core.profile_fit.error_model import (
     camera_sensitivity,
     consider_covariance,
     dem_variance_scale,
+    residual_test,
     scaled_point_weights,
 )
 from horizon_nav.core.profile_fit.normal_equations import design
@@ -40,6 +47,7 @@ if TYPE_CHECKING:
 
 F64 = NDArray[np.float64]
 MAX_HYPOTHESES = 4
+MAX_TRIED = 8  # distinct minima judged (each costs a prediction and a covariance)
 SEPARATION_SIGMA = 3.0
 
 
@@ -117,20 +125,26 @@ def keep_hypotheses(
         return ()
     kept = [FitHypothesis(best[0], best[2], cov_best)]
     limit = max(o.accept_loss, best[2] + o.hypothesis_loss)
+    n_params = 5 if o.refines_attitude else 2
+    tried = 0
     for p, res, q in sorted(pool, key=lambda t: t[2]):
-        if len(kept) >= MAX_HYPOTHESES:
+        if len(kept) >= MAX_HYPOTHESES or tried >= MAX_TRIED:
             break
-        if not q <= limit:
-            continue
         if any(_separation(h, p, h.covariance_horizontal_enu_m2) <= SEPARATION_SIGMA for h in kept):
             continue  # the same valley as one kept
+        tried += 1
         if res.ok.size != evaluate.uv.shape[0]:  # coarse residuals: predict on all pixels
             res = evaluate(p, False, res.R_cam_from_body)
             if res.n_ok < o.min_points:
                 continue
-        cov = fit_covariance(terrain, camera, evaluate, res, o, R_given)[0]
+        cov, _pix, res_w, pe = fit_covariance(terrain, camera, evaluate, res, o, R_given)
         if cov is None:
             continue
+        if not q <= limit:
+            T, threshold, _dof = residual_test(res_w, pe, o.pixel_sigma_px, o.huber_k, n_params,
+                                               o.hypothesis_false_alarm)  # fmt: skip
+            if not threshold >= T:  # NaN (too few points) rules out too
+                continue  # ruled out: a fix there would fail its residual test
         if all(_separation(h, p, h.covariance_horizontal_enu_m2 + cov) > SEPARATION_SIGMA
                for h in kept):  # fmt: skip
             kept.append(FitHypothesis(p, q, cov))
