@@ -10,7 +10,9 @@ fit weighting by the DEM too) it is the inverse of the information.
 covariance) from every hypothesis already kept and that the data cannot rule out, best first.
 Ruled out means both: its mean loss is more than ``hypothesis_loss`` above the best's (and
 above ``accept_loss``), and its horizon fails the residual test (`error_model.residual_test`,
-at ``hypothesis_false_alarm``) that a fix there would have to pass. The second half matters
+at ``explained_false_alarm``) that a fix there would have to pass, or that test has under
+``TEST_MIN_DOF`` effective dof (a horizon within a posting or two of the map passes it at
+any loss, ruling nothing out and nothing in). The second half matters
 where the map is not the truth: unmapped relief lifts every valley's pixel loss alike, the
 best wins by chance, and a loss margin made for pixel noise alone would drop the right valley
 (realistic GLD100 runs: a fix 1.35 km off, its true valley 1.3 sigma^2 worse in pixel loss,
@@ -48,6 +50,7 @@ if TYPE_CHECKING:
 F64 = NDArray[np.float64]
 MAX_HYPOTHESES = 4
 MAX_TRIED = 8  # distinct minima judged (each costs a prediction and a covariance)
+TEST_MIN_DOF = 3  # the residual test's power to keep a valley in (module docstring)
 SEPARATION_SIGMA = 3.0
 
 
@@ -141,9 +144,9 @@ def keep_hypotheses(
         if cov is None:
             continue
         if not q <= limit:
-            T, threshold, _dof = residual_test(res_w, pe, o.pixel_sigma_px, o.huber_k, n_params,
-                                               o.hypothesis_false_alarm)  # fmt: skip
-            if not threshold >= T:  # NaN (too few points) rules out too
+            T, threshold, dof = residual_test(res_w, pe, o.pixel_sigma_px, o.huber_k, n_params,
+                                              o.explained_false_alarm)  # fmt: skip
+            if not threshold >= T or dof < TEST_MIN_DOF:  # NaN (too few points) rules out too
                 continue  # ruled out: a fix there would fail its residual test
         if all(_separation(h, p, h.covariance_horizontal_enu_m2 + cov) > SEPARATION_SIGMA
                for h in kept):  # fmt: skip
