@@ -158,3 +158,37 @@ def test_the_true_valley_stays_a_hypothesis_when_the_map_is_off_there(  # type: 
         assert integ.status == "ambiguous", integ
         near = min(float(np.linalg.norm(h.p_body - obs.p_body)) for h in integ.hypotheses)
         assert near < 200.0, near
+
+
+@pytest.mark.parametrize("resolution_m", [None, 150.0, 400.0])
+def test_a_horizon_nearer_than_the_map_resolves_is_a_fault(  # type: ignore[no-untyped-def]
+    twin_craters, resolution_m: float | None
+) -> None:
+    """From a crater floor the horizon is its rim, about 500 m away. A map that resolves
+    400 m cannot draw it (the limit is twice that): a fault that says to face a farther
+    horizon. One that resolves 150 m can; an unknown resolution is not tested."""
+    terrain, m_per_deg = twin_craters
+    cam = paper_camera()
+    lon_true = -SPACING_M / 2 / m_per_deg + 60.0 / m_per_deg
+    obs = observer_above_ground(terrain, 0.0, math.radians(lon_true))
+    R = R_cam_from_enu(math.radians(180.0), 0.0) @ obs.R_enu_from_body
+    seen = predict_camera_horizon(terrain, p_cam_body=obs.p_body, R_cam_from_body=R, camera=cam,
+                                  n_points=256, fov_widening=1.0)  # fmt: skip
+    uv = seen.image_px[seen.in_image]
+    uv = uv + np.random.default_rng(4).normal(0.0, 0.1, uv.shape)
+    E = R_enu_from_body_radial(obs.p_body)
+    prior = obs.p_body + E.T @ np.array([40.0, -30.0, 0.0])
+    errors = FitErrorModel(dem_vertical_sigma_m=0.5, map_resolution_m=resolution_m)
+    fit = ProfileFitOptions(attitude_sigma_rad=30.0 * ARCSEC, errors=errors)
+    fix = locate_profile(terrain, camera=cam, uv_observed_px=uv, R_cam_from_body=R,
+                         prior_position_body_m=prior, prior_covariance_body_m2=np.eye(3) * 100.0**2,
+                         options=ProfileLocateOptions(fit=fit))  # fmt: skip
+    if resolution_m == 400.0:
+        assert not isinstance(fix, LocateFix)
+        assert fix.integrity is not None and fix.integrity.status == "fault"
+        assert "nearer than the map resolves" in fix.reason and "farther" in fix.reason
+    else:
+        assert isinstance(fix, LocateFix), fix.reason
+        assert np.linalg.norm(fix.position_body_m - obs.p_body) < 20.0
+    with pytest.raises(ValueError, match="map_resolution_m"):
+        FitErrorModel(map_resolution_m=0.0)

@@ -213,15 +213,19 @@ def fit_options(base: ProfileFitOptions, pixel_sigma_px: float, config: Integrit
     from horizon_nav.core.profile_fit.error_model import FitErrorModel
 
     vertical = 0.0
+    resolution = None
     if config.relief or config.truth_dem is not None:
         info = world(config)[2]
         try:
             stated = guess_product(config.map_dem or config.dem, override=config.dem_product)
             vertical = float(info.get("relief_sigma_m", stated.random_sigma_m))
+            rough = info.get("roughness") or {}
+            resolution = rough.get("resolution_m") or stated.effective_resolution_m
         except ValueError:
             vertical = 0.0
     errors = FitErrorModel(
         dem_error=not config.ideal, dem_vertical_sigma_m=vertical,
+        map_resolution_m=resolution if vertical > 0.0 else None,
         focal_sigma_ppm=CU.focal_sigma_ppm(config.body) if config.focal else 0.0,
     )  # fmt: skip
     return dataclasses.replace(base, pixel_sigma_px=max(pixel_sigma_px, 0.01), errors=errors)

@@ -121,7 +121,8 @@ def locate_profile(
              np.asarray(prior_covariance_body_m2, dtype=np.float64).reshape(3, 3))  # fmt: skip
     integrity = assess_fit(fit, p_fix_body=fit.p_body, body=terrain.body, huber_k=fo.huber_k,
                            pixel_sigma_px=fo.pixel_sigma_px, n_params=5 if fo.refines_attitude
-                           else 2, options=options.integrity, prior=prior)  # fmt: skip
+                           else 2, options=options.integrity, prior=prior,
+                           map_resolution_m=fo.errors.map_resolution_m)  # fmt: skip
     if integrity.status == "fault":
         return LocateFailed(reason=f"integrity: {integrity.reason}", steps=steps,
                             elapsed_s=elapsed(), integrity=integrity)  # fmt: skip

@@ -56,9 +56,10 @@ def press_fit_options(
         m = MapHeightError(map_sigma_m, dem_product, map_sigma_m, None,
                            "stated (solver.map_sigma_m / --map-sigma-m), not measured")  # fmt: skip
     focal = DEFAULT_CAMERA_UNCERTAINTY.focal_sigma_ppm(body)
+    resolution = m.roughness.resolution_m if m.roughness is not None and m.sigma_m > 0 else None
     errors = dataclasses.replace(
         base.errors, dem_error=map_sigma_m != 0.0, dem_vertical_sigma_m=m.sigma_m,
-        focal_sigma_ppm=focal,
+        map_resolution_m=resolution, focal_sigma_ppm=focal,
     )  # fmt: skip
     sigma = max(float(pixel_sigma_px), MIN_PIXEL_SIGMA_PX)
     options = dataclasses.replace(base, pixel_sigma_px=sigma, errors=errors)

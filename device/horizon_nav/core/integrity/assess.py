@@ -21,6 +21,16 @@ a wrong valley far outside explains a horizon as well as the right one inside (t
 GLD100 set: fixes 1.3-2.6 km off, "ok" inside an HPL of 0.7-2 km). The fix's offset from the
 prior against their summed horizontal covariances is a chi-square with 2 dof; beyond its
 ``1 - false_alarm`` quantile the fix is a fault ("not where the prior says").
+
+**Near-horizon test.** A horizon nearer than a few times the map's effective resolution is
+relief the map does not hold (a rise, a rim, boulders): the fit then learns next to nothing
+and its bound says so (realistic GLD100, 300 m resolution, 150 runs: with the horizon's median
+range under 600 m the error was 580-600 m, the prior's own spread, inside HPLs of about 21 km;
+600-900 m, 180 m (5 runs); beyond 3 km, 32 m inside 286 m). Such a fix learned nothing: it is
+a fault that says to face a farther horizon, below ``NEAR_HORIZON_RESOLUTIONS`` (2) x the
+resolution, when the fit's error model knows it. Searching on once the first descents see a
+near horizon matters: a wrong valley can sit behind a near slope that the right one does not
+(Earth day captures failed their residual test when the search stopped there).
 """
 
 from __future__ import annotations
@@ -34,7 +44,11 @@ from numpy.typing import NDArray
 from horizon_nav.core.bodies import Body
 from horizon_nav.core.frames import R_enu_from_body_radial, body_to_geodetic
 from horizon_nav.core.integrity.model import Hypothesis, Integrity, Status
-from horizon_nav.core.profile_fit.error_model import residual_test
+from horizon_nav.core.profile_fit.error_model import (
+    NEAR_HORIZON_RESOLUTIONS,
+    horizon_range_m,
+    residual_test,
+)
 from horizon_nav.core.profile_fit.fit import ProfileFit
 
 F64 = NDArray[np.float64]
@@ -108,6 +122,22 @@ def prior_test(
             "--prior-sigma-m) and press again, facing another way if it repeats")  # fmt: skip
 
 
+def near_horizon_test(fit: ProfileFit, map_resolution_m: float | None) -> str | None:
+    """Why the horizon is too near for the map (module docstring), or None."""
+    res = fit.residuals
+    if map_resolution_m is None or res is None or not res.ok.any():
+        return None
+    r = horizon_range_m(res)
+    limit = NEAR_HORIZON_RESOLUTIONS * map_resolution_m
+    if r >= limit:
+        return None
+    return (f"the horizon in view is {r:.0f} m away (median), nearer than the map resolves "
+            f"({NEAR_HORIZON_RESOLUTIONS:g} x its {map_resolution_m:.0f} m resolution = "
+            f"{limit:.0f} m): relief the map does not hold shapes it, and a fix from it would "
+            "be hundreds of metres off; face a horizon farther than that (a distant ridge or "
+            "crater wall above the near ground) and press again")  # fmt: skip
+
+
 def assess_fit(
     fit: ProfileFit,
     *,
@@ -118,9 +148,10 @@ def assess_fit(
     n_params: int,
     options: IntegrityOptions = IntegrityOptions(),
     prior: tuple[F64, F64] | None = None,
+    map_resolution_m: float | None = None,
 ) -> Integrity:
     """The `Integrity` of a fit whose reported position is ``p_fix_body``; ``prior`` (position,
-    covariance, body frame) adds the prior test."""
+    covariance, body frame) adds the prior test, ``map_resolution_m`` the near-horizon test."""
     T, threshold, dof = residual_test_of_fit(fit, huber_k, pixel_sigma_px, n_params,
                                              options.false_alarm)  # fmt: skip
     hyps = tuple(_hypothesis(h.p_body, h.cost, h.covariance_horizontal_enu_m2, body)
@@ -132,9 +163,13 @@ def assess_fit(
     if prior is not None:
         off_prior = prior_test(p_fix_body, fit.covariance_horizontal_enu_m2, prior[0], prior[1],
                                options.false_alarm)  # fmt: skip
+    too_near = near_horizon_test(fit, map_resolution_m)
     if not threshold >= T:
         status = "fault"
         reason = _fault_reason(T, threshold)
+    elif too_near is not None:
+        status = "fault"
+        reason = too_near
     elif off_prior is not None:
         status = "fault"
         reason = off_prior

@@ -42,6 +42,9 @@ from horizon_nav.core.profile_fit.residuals import ProfileResiduals
 
 F64 = NDArray[np.float64]
 PPM = 1e-6
+# A horizon whose median range is under this many map resolutions is relief the map does not
+# hold (`core.integrity.assess.near_horizon_test`, where the figure is measured).
+NEAR_HORIZON_RESOLUTIONS = 2.0
 
 
 @dataclass(frozen=True)
@@ -58,7 +61,10 @@ class FitErrorModel:
     ``dem_variance_floor`` (0.5): the least fraction of that modelled variance the covariance
     keeps when the residuals show a smaller one (`dem_variance_scale`);
     ``dem_posting_m`` (None: the terrain's finest posting); ``dem_vertical_sigma_m`` (0): the
-    product's stated random vertical error (`core.dem.accuracy`). Camera (1 sigma, not
+    product's stated random vertical error (`core.dem.accuracy`); ``map_resolution_m`` (None:
+    unknown) the smallest wavelength the map resolves, where it was measured with that error
+    (`core.dem.roughness`): a horizon much nearer than it is not on the map
+    (`core.integrity.assess.near_horizon_test`). Camera (1 sigma, not
     estimated): ``focal_sigma_ppm``, ``principal_point_sigma_px``, ``k1_sigma``."""
 
     dem_error: bool = True
@@ -67,6 +73,7 @@ class FitErrorModel:
     dem_variance_floor: float = 0.1
     dem_posting_m: float | None = None
     dem_vertical_sigma_m: float = 0.0
+    map_resolution_m: float | None = None
     focal_sigma_ppm: float = 0.0
     principal_point_sigma_px: float = 0.0
     k1_sigma: float = 0.0
@@ -77,6 +84,8 @@ class FitErrorModel:
             v = getattr(self, name)
             if not (v >= 0.0 and math.isfinite(v)):
                 raise ValueError(f"{name} must be a finite number >= 0, got {v}")
+        if self.map_resolution_m is not None and not self.map_resolution_m > 0.0:
+            raise ValueError(f"map_resolution_m must be > 0 or None, got {self.map_resolution_m}")
         if self.dem_posting_m is not None and not self.dem_posting_m > 0.0:
             raise ValueError(f"dem_posting_m must be > 0 or None, got {self.dem_posting_m}")
 
@@ -242,3 +251,10 @@ def residual_test(
         mean, var = residual_test_moments(pixel_sigma_px, pe.dem_var_px2[ok], pe.per_posting[ok])
     c, nu = scaled_chi2(mean, var, n_params)
     return T, float(c * chi2_isf(false_alarm, nu)), round(nu)
+
+
+def horizon_range_m(res: ProfileResiduals) -> float:
+    """The median range (m) of the predicted horizon points at ``res`` (inf without any)."""
+    if not res.ok.any():
+        return math.inf
+    return float(np.median(np.linalg.norm(res.points_body[res.ok] - res.p_body, axis=1)))

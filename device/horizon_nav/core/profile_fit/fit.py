@@ -39,7 +39,11 @@ from horizon_nav.core.profile_fit.cost import (
     median_abs_residual,
     robust_cost,
 )
-from horizon_nav.core.profile_fit.error_model import FitErrorModel, PointErrors, residual_test
+from horizon_nav.core.profile_fit.error_model import (
+    FitErrorModel,
+    PointErrors,
+    residual_test,
+)
 from horizon_nav.core.profile_fit.evaluator import Evaluator
 from horizon_nav.core.profile_fit.ground import on_ground
 from horizon_nav.core.profile_fit.hypotheses import (
