@@ -16,7 +16,8 @@ from horizon_nav.core.dem.layer import layer_from_lonlat_grid
 from horizon_nav.core.dem.terrain import Terrain
 from horizon_nav.core.frames import R_cam_from_enu, R_enu_from_body_radial, geodetic_to_body
 from horizon_nav.core.horizon.predict import observer_above_ground, predict_camera_horizon
-from horizon_nav.core.locate import LocateFix
+from horizon_nav.core.integrity import Integrity
+from horizon_nav.core.locate import LocateFailed, LocateFix
 from horizon_nav.core.locate_profile import ProfileLocateOptions, locate_profile
 from horizon_nav.core.planning.discriminate import discriminating_heading
 from horizon_nav.core.profile_fit import ProfileFitOptions
@@ -61,6 +62,21 @@ def _terrain(h: np.ndarray, m_per_deg: float) -> Terrain:
     return Terrain.of(layer)
 
 
+def _bounded_or_fault(fix: LocateFix | LocateFailed, p_true: np.ndarray
+                      ) -> tuple[Integrity, float] | None:  # fmt: skip
+    """None for a fault (the only failure allowed); else the fix's integrity and horizontal
+    error, asserted inside its HPL."""
+    if not isinstance(fix, LocateFix):
+        assert fix.integrity is not None and fix.integrity.status == "fault", fix.reason
+        return None
+    integ = fix.integrity
+    assert integ is not None
+    e = R_enu_from_body_radial(p_true) @ (fix.position_body_m - p_true)
+    err = math.hypot(e[0], e[1])
+    assert err <= integ.hpl_m, (err, integ.status, integ.hpl_m)
+    return integ, err
+
+
 @pytest.fixture(scope="module")
 def twin_craters() -> tuple[Terrain, float]:
     """The twin craters (`_twin_heights`) and metres per degree."""
@@ -89,14 +105,10 @@ def test_a_planted_wrong_valley_is_never_ok_outside_its_bound(  # type: ignore[n
     fix = locate_profile(terrain, camera=cam, uv_observed_px=uv, R_cam_from_body=R,
                          prior_position_body_m=prior,
                          prior_covariance_body_m2=np.eye(3) * 500.0**2, options=o)  # fmt: skip
-    if not isinstance(fix, LocateFix):
-        assert fix.integrity is not None and fix.integrity.status == "fault", fix.reason
+    checked = _bounded_or_fault(fix, obs.p_body)
+    if checked is None:
         return
-    integ = fix.integrity
-    assert integ is not None
-    e = R_enu_from_body_radial(obs.p_body) @ (fix.position_body_m - obs.p_body)
-    err = math.hypot(e[0], e[1])
-    assert err <= integ.hpl_m, (err, integ.status, integ.hpl_m)
+    integ, _err = checked
     if prior_east_m == 0.0:  # halfway: both floors are as likely, and both must be kept
         assert integ.status == "ambiguous" and len(integ.hypotheses) >= 2, integ
         far = max(float(np.linalg.norm(h.p_body - fix.position_body_m)) for h in integ.hypotheses)
@@ -146,14 +158,10 @@ def test_the_true_valley_stays_a_hypothesis_when_the_map_is_off_there(  # type: 
     fix = locate_profile(chart, camera=cam, uv_observed_px=uv, R_cam_from_body=R,
                          prior_position_body_m=prior, prior_covariance_body_m2=np.eye(3) * 500.0**2,
                          options=ProfileLocateOptions(fit=fit))  # fmt: skip
-    if not isinstance(fix, LocateFix):
-        assert fix.integrity is not None and fix.integrity.status == "fault", fix.reason
+    checked = _bounded_or_fault(fix, obs.p_body)
+    if checked is None:
         return
-    integ = fix.integrity
-    assert integ is not None
-    e = R_enu_from_body_radial(obs.p_body) @ (fix.position_body_m - obs.p_body)
-    err = math.hypot(e[0], e[1])
-    assert err <= integ.hpl_m, (err, integ.status, integ.hpl_m)
+    integ, err = checked
     if err > 500.0:  # the fit took the twin: the true crater must be one of its hypotheses
         assert integ.status == "ambiguous", integ
         near = min(float(np.linalg.norm(h.p_body - obs.p_body)) for h in integ.hypotheses)

@@ -47,7 +47,6 @@ from horizon_nav.core.profile_fit.error_model import (
 from horizon_nav.core.profile_fit.evaluator import Evaluator
 from horizon_nav.core.profile_fit.ground import on_ground
 from horizon_nav.core.profile_fit.hypotheses import (
-    TEST_MIN_DOF,
     FitHypothesis,
     fit_covariance,
     keep_hypotheses,
@@ -108,7 +107,7 @@ class ProfileFitOptions:
     ``accept_explained`` (True): where the map is known not to be the truth (a stated vertical
     error), a descent also ends the search when its residuals pass the residual test a fix
     must pass (at ``explained_false_alarm``, 1e-3, the fault test's default) with at least
-    ``accept_min_dof`` (3) effective dof: no valley then reaches the pixel-noise loss, and
+    ``accept_min_dof`` (10) effective dof: no valley then reaches the pixel-noise loss, and
     without this the search ran every grid level (5-6 s a realistic GLD100 press, against
     0.5 s, with the same availability and no misleading fix over 360 runs).
     ``reuse_range_fraction`` (2e-3; 0 turns it off): a trial step within this fraction of the
@@ -145,7 +144,7 @@ class ProfileFitOptions:
     hypothesis_loss: float = 0.1
     explained_false_alarm: float = 1e-3
     accept_explained: bool = True
-    accept_min_dof: int = TEST_MIN_DOF
+    accept_min_dof: int = 10
     min_points: int = 10
     reuse_range_fraction: float = 2e-3
     horizon: HorizonOptions = HorizonOptions(method="sweep")

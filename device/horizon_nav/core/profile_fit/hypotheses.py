@@ -12,7 +12,8 @@ Ruled out means both: its mean loss is more than ``hypothesis_loss`` above the b
 above ``accept_loss``), and its horizon fails the residual test (`error_model.residual_test`,
 at ``explained_false_alarm``) that a fix there would have to pass, or that test has under
 ``TEST_MIN_DOF`` effective dof (a horizon within a posting or two of the map passes it at
-any loss, ruling nothing out and nothing in). The second half matters
+any loss, ruling nothing out and nothing in); a place whose own horizon is nearer than the
+map resolves is never ruled out by its misfit. The second half matters
 where the map is not the truth: unmapped relief lifts every valley's pixel loss alike, the
 best wins by chance, and a loss margin made for pixel noise alone would drop the right valley
 (realistic GLD100 runs: a fix 1.35 km off, its true valley 1.3 sigma^2 worse in pixel loss,
@@ -33,10 +34,12 @@ from horizon_nav.core.dem.terrain import Terrain
 from horizon_nav.core.frames import R_enu_from_body_radial
 from horizon_nav.core.profile_fit.cost import huber_threshold_px
 from horizon_nav.core.profile_fit.error_model import (
+    NEAR_HORIZON_RESOLUTIONS,
     PointErrors,
     camera_sensitivity,
     consider_covariance,
     dem_variance_scale,
+    horizon_range_m,
     residual_test,
     scaled_point_weights,
 )
@@ -143,7 +146,7 @@ def keep_hypotheses(
         cov, _pix, res_w, pe = fit_covariance(terrain, camera, evaluate, res, o, R_given)
         if cov is None:
             continue
-        if not q <= limit:
+        if not q <= limit and not _unjudged(res_w, o):
             T, threshold, dof = residual_test(res_w, pe, o.pixel_sigma_px, o.huber_k, n_params,
                                               o.explained_false_alarm)  # fmt: skip
             if not threshold >= T or dof < TEST_MIN_DOF:  # NaN (too few points) rules out too
@@ -152,6 +155,13 @@ def keep_hypotheses(
                for h in kept):  # fmt: skip
             kept.append(FitHypothesis(p, q, cov))
     return tuple(kept)
+
+
+def _unjudged(res: ProfileResiduals, o: ProfileFitOptions) -> bool:
+    """The horizon at ``res`` is nearer than the map resolves: its misfit cannot rule the
+    place out (Big Tujunga, realistic: the truth 18 m from a slope, "ok" 878 m away)."""
+    r = o.errors.map_resolution_m
+    return r is not None and horizon_range_m(res) < NEAR_HORIZON_RESOLUTIONS * r
 
 
 def _separation(h: FitHypothesis, p: F64, cov: F64) -> float:
