@@ -13,7 +13,9 @@ above ``accept_loss``), and its horizon fails the residual test (`error_model.re
 at ``explained_false_alarm``) that a fix there would have to pass, or that test has under
 ``TEST_MIN_DOF`` effective dof (a horizon within a posting or two of the map passes it at
 any loss, ruling nothing out and nothing in); a place whose own horizon is nearer than the
-map resolves is never ruled out by its misfit. The second half matters
+map resolves is never ruled out by its misfit. Both only where the map has a stated error
+(`FitErrorModel.polishes`); on a map that is the ground up to its slope term the pixel-noise
+margin stands. The second half matters
 where the map is not the truth: unmapped relief lifts every valley's pixel loss alike, the
 best wins by chance, and a loss margin made for pixel noise alone would drop the right valley
 (realistic GLD100 runs: a fix 1.35 km off, its true valley 1.3 sigma^2 worse in pixel loss,
@@ -146,6 +148,8 @@ def keep_hypotheses(
         cov, _pix, res_w, pe = fit_covariance(terrain, camera, evaluate, res, o, R_given)
         if cov is None:
             continue
+        if not q <= limit and not o.errors.polishes:
+            continue  # the map is the ground up to its slope term: pixel noise sets the margin
         if not q <= limit and not _unjudged(res_w, o):
             T, threshold, dof = residual_test(res_w, pe, o.pixel_sigma_px, o.huber_k, n_params,
                                               o.explained_false_alarm)  # fmt: skip
