@@ -47,6 +47,7 @@ from horizon_nav.core.integrity.model import Hypothesis, Integrity, Status
 from horizon_nav.core.profile_fit.error_model import (
     NEAR_HORIZON_RESOLUTIONS,
     horizon_range_m,
+    nearer_than_resolved,
     residual_test,
 )
 from horizon_nav.core.profile_fit.fit import ProfileFit
@@ -125,12 +126,10 @@ def prior_test(
 def near_horizon_test(fit: ProfileFit, map_resolution_m: float | None) -> str | None:
     """Why the horizon is too near for the map (module docstring), or None."""
     res = fit.residuals
-    if map_resolution_m is None or res is None or not res.ok.any():
+    if map_resolution_m is None or res is None or not nearer_than_resolved(res, map_resolution_m):
         return None
     r = horizon_range_m(res)
     limit = NEAR_HORIZON_RESOLUTIONS * map_resolution_m
-    if r >= limit:
-        return None
     return (f"the horizon in view is {r:.0f} m away (median), nearer than the map resolves "
             f"({NEAR_HORIZON_RESOLUTIONS:g} x its {map_resolution_m:.0f} m resolution = "
             f"{limit:.0f} m): relief the map does not hold shapes it, and a fix from it would "

@@ -258,3 +258,13 @@ def horizon_range_m(res: ProfileResiduals) -> float:
     if not res.ok.any():
         return math.inf
     return float(np.median(np.linalg.norm(res.points_body[res.ok] - res.p_body, axis=1)))
+
+
+def nearer_than_resolved(res: ProfileResiduals, map_resolution_m: float | None) -> bool:
+    """The horizon at ``res`` is nearer than ``NEAR_HORIZON_RESOLUTIONS`` x the map's
+    resolution (never when that is unknown): the map cannot draw it, so its misfit neither
+    rules the place out nor makes a fix there worth reporting."""
+    return (
+        map_resolution_m is not None
+        and horizon_range_m(res) < NEAR_HORIZON_RESOLUTIONS * map_resolution_m
+    )

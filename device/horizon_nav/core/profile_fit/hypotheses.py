@@ -36,12 +36,11 @@ from horizon_nav.core.dem.terrain import Terrain
 from horizon_nav.core.frames import R_enu_from_body_radial
 from horizon_nav.core.profile_fit.cost import huber_threshold_px
 from horizon_nav.core.profile_fit.error_model import (
-    NEAR_HORIZON_RESOLUTIONS,
     PointErrors,
     camera_sensitivity,
     consider_covariance,
     dem_variance_scale,
-    horizon_range_m,
+    nearer_than_resolved,
     residual_test,
     scaled_point_weights,
 )
@@ -138,6 +137,8 @@ def keep_hypotheses(
     for p, res, q in sorted(pool, key=lambda t: t[2]):
         if len(kept) >= MAX_HYPOTHESES or tried >= MAX_TRIED:
             break
+        if not q <= limit and not o.errors.polishes:
+            continue  # the map is the ground up to its slope term: pixel noise sets the margin
         if any(_separation(h, p, h.covariance_horizontal_enu_m2) <= SEPARATION_SIGMA for h in kept):
             continue  # the same valley as one kept
         tried += 1
@@ -148,9 +149,7 @@ def keep_hypotheses(
         cov, _pix, res_w, pe = fit_covariance(terrain, camera, evaluate, res, o, R_given)
         if cov is None:
             continue
-        if not q <= limit and not o.errors.polishes:
-            continue  # the map is the ground up to its slope term: pixel noise sets the margin
-        if not q <= limit and not _unjudged(res_w, o):
+        if not q <= limit and not nearer_than_resolved(res_w, o.errors.map_resolution_m):
             T, threshold, dof = residual_test(res_w, pe, o.pixel_sigma_px, o.huber_k, n_params,
                                               o.explained_false_alarm)  # fmt: skip
             if not threshold >= T or dof < TEST_MIN_DOF:  # NaN (too few points) rules out too
@@ -159,13 +158,6 @@ def keep_hypotheses(
                for h in kept):  # fmt: skip
             kept.append(FitHypothesis(p, q, cov))
     return tuple(kept)
-
-
-def _unjudged(res: ProfileResiduals, o: ProfileFitOptions) -> bool:
-    """The horizon at ``res`` is nearer than the map resolves: its misfit cannot rule the
-    place out (Big Tujunga, realistic: the truth 18 m from a slope, "ok" 878 m away)."""
-    r = o.errors.map_resolution_m
-    return r is not None and horizon_range_m(res) < NEAR_HORIZON_RESOLUTIONS * r
 
 
 def _separation(h: FitHypothesis, p: F64, cov: F64) -> float:
