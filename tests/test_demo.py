@@ -50,6 +50,9 @@ def test_demo_presses_locates_publishes_and_plots(
     assert codes == [0], capsys.readouterr().err
     result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert result["ok"] and result["error_horizontal_m"] < 50.0, result  # prior 300 m off
+    # The bound is a promise: the error inside the protection level the fix states.
+    assert result["integrity_status"] == "ok", result
+    assert result["error_horizontal_m"] <= result["hpl_m"], result
     states = [s["state"] for s in result["states"]]
     # Start-up first (kernels loaded from the cache: a press during it would be queued, see
     # test_capture_machine), then ready, then the press.

@@ -143,7 +143,9 @@ def _add_demo(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument(
         "--json",
         action="store_true",
-        help='print {"ok", "lat_deg", "lon_deg", "error_horizontal_m", "states", "bundle"}',
+        help='print {"ok", "lat_deg", "lon_deg", "error_horizontal_m" (from the sim truth), '
+        '"integrity_status" (ok | ambiguous | fault), "hpl_m" (the protection level), "states", '
+        '"bundle", "reason", "elapsed_s", "startup_s"}',
     )
 
 

@@ -56,19 +56,59 @@ def test_the_runner_asks_the_advisor_and_keeps_the_sun_behind(monkeypatch) -> No
 
         def __init__(self) -> None:
             self._advice_cache: dict = {}  # type: ignore[type-arg]
-            self._discriminate_az = None  # the last fix was not ambiguous
+            self._retry_az = None  # the last press asked for no other heading
 
         def _prior_position(self):  # type: ignore[no-untyped-def]
             return np.array([0.0, 0.0, 1_737_400.0])  # the north pole: ENU easy to read
 
     az = math.radians(sun_enu_az)
-    from horizon_nav.appliance import ambiguity as ambiguity_mod
+    from horizon_nav.appliance import retry_guidance as guidance_mod
 
-    monkeypatch.setattr(ambiguity_mod, "sun_direction_body", lambda t, b, p: np.array(
+    monkeypatch.setattr(guidance_mod, "sun_direction_body", lambda t, b, p: np.array(
         [math.sin(az) * math.cos(0.5), math.cos(az) * math.cos(0.5), math.sin(0.5)]))  # fmt: skip
-    monkeypatch.setattr(ambiguity_mod, "R_enu_from_body_radial", lambda p: np.eye(3))
+    monkeypatch.setattr(guidance_mod, "R_enu_from_body_radial", lambda p: np.eye(3))
     best = runner_mod.CaptureRunner._advice(R(), 0)  # type: ignore[arg-type]
     assert best == (40.0, 3.0)
     cands = seen["azimuths"]
     off = np.abs((cands - sun_enu_az + 180.0) % 360.0 - 180.0)  # type: ignore[operator]
     assert off.min() >= 100.0 and 20.0 in cands and 200.0 not in cands  # type: ignore[operator]
+
+
+def _fault_result(kind: str) -> dict:  # type: ignore[type-arg]
+    reason = "integrity: the horizon in view is 300 m away (median), nearer than the map resolves"
+    return {"ok": False, "reason": reason,
+            "integrity": {"status": "fault", "fault": kind, "reason": reason[11:],
+                          "hypotheses": []}}  # fmt: skip
+
+
+def test_after_a_near_horizon_fault_the_next_press_faces_the_farthest_horizon(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    import numpy as np
+
+    from horizon_nav.appliance import retry_guidance as guidance_mod
+    from horizon_nav.core.planning.far_view import FarView
+
+    seen: dict[str, object] = {}
+
+    def fake_far(terrain, *, lat_deg, lon_deg, camera, azimuths_deg):  # type: ignore[no-untyped-def]
+        seen["site"] = (lat_deg, lon_deg)
+        cand = np.asarray(azimuths_deg)
+        return FarView(212.0, 2400.0, cand, np.full(cand.size, 500.0))
+
+    monkeypatch.setattr(guidance_mod, "farthest_horizon_heading", fake_far)
+    monkeypatch.setattr(
+        guidance_mod, "headings_away_from_sun", lambda t, p, ns: np.arange(0, 360, 10.0)
+    )
+    monkeypatch.setattr(guidance_mod, "body_to_geodetic", lambda p, b: (0.1, 0.2, 0.0))
+    terrain = type("T", (), {"body": "moon"})()
+    prior = np.array([1_737_400.0, 0.0, 0.0])
+    result = _fault_result("near_horizon")
+    az = guidance_mod.guide_next_press(result, terrain, None, 0, prior)  # type: ignore[arg-type]
+    assert az == 212.0 and result["integrity"]["suggested_azimuth_deg"] == 212.0
+    assert seen["site"] == (math.degrees(0.1), math.degrees(0.2))  # from the prior
+    for text in (result["reason"], result["integrity"]["reason"]):
+        assert "press again facing it" in text and "212°" in text and "2.4 km" in text, text
+    # A fault that facing elsewhere cannot cure (the fix outside its prior) gets no heading.
+    other = _fault_result("outside_prior")
+    assert guidance_mod.guide_next_press(other, terrain, None, 0, prior) is None  # type: ignore[arg-type]
+    assert "suggested_azimuth_deg" not in other["integrity"]
+    assert guidance_mod.guide_next_press({"ok": True}, terrain, None, 0, prior) is None  # type: ignore[arg-type]

@@ -20,6 +20,7 @@ from horizon_nav.core.integrity import Integrity
 from horizon_nav.core.locate import LocateFailed, LocateFix
 from horizon_nav.core.locate_profile import ProfileLocateOptions, locate_profile
 from horizon_nav.core.planning.discriminate import discriminating_heading
+from horizon_nav.core.planning.far_view import farthest_horizon_heading
 from horizon_nav.core.profile_fit import ProfileFitOptions
 from horizon_nav.core.profile_fit.error_model import FitErrorModel
 
@@ -194,9 +195,67 @@ def test_a_horizon_nearer_than_the_map_resolves_is_a_fault(  # type: ignore[no-u
     if resolution_m == 400.0:
         assert not isinstance(fix, LocateFix)
         assert fix.integrity is not None and fix.integrity.status == "fault"
+        assert fix.integrity.fault == "near_horizon"
+        assert fix.integrity.to_json()["fault"] == "near_horizon"
         assert "nearer than the map resolves" in fix.reason and "farther" in fix.reason
     else:
         assert isinstance(fix, LocateFix), fix.reason
         assert np.linalg.norm(fix.position_body_m - obs.p_body) < 20.0
     with pytest.raises(ValueError, match="map_resolution_m"):
         FitErrorModel(map_resolution_m=0.0)
+
+
+def test_the_farthest_horizon_heading_faces_the_distant_ridge() -> None:
+    """In a valley between a ridge 400 m to the west and a higher one 5 km to the east, the
+    heading to face after a near-horizon fault looks east (obliquely: the far ridge is then
+    farther still); headings that are not candidates are
+    never chosen."""
+    X, _Y = _grid()
+    h = 100.0 * np.exp(-(((X + 400.0) / 100.0) ** 2)) + 500.0 * np.exp(
+        -(((X - 5000.0) / 400.0) ** 2)
+    )
+    terrain = _terrain(h, math.radians(1.0) * body_by_name("moon").mean_radius_m)
+    far = farthest_horizon_heading(terrain, lat_deg=0.0, lon_deg=0.0, camera=paper_camera())
+    assert far.azimuth_deg is not None and far.median_range_m > 3_000.0, far
+    assert 0.0 < far.azimuth_deg < 180.0, far
+    west = float(far.median_range_by_azimuth_m[list(far.azimuths_deg).index(270.0)])
+    assert west < 800.0, west
+    only_west = farthest_horizon_heading(
+        terrain, lat_deg=0.0, lon_deg=0.0, camera=paper_camera(), azimuths_deg=[260.0, 280.0]
+    )
+    assert only_west.azimuth_deg in (260.0, 280.0)
+    with pytest.raises(ValueError, match="non-empty"):
+        farthest_horizon_heading(terrain, lat_deg=0.0, lon_deg=0.0, camera=paper_camera(),
+                                 azimuths_deg=[])  # fmt: skip
+
+
+@pytest.mark.parametrize("knock_arcsec", [1000.0, 2000.0])
+def test_a_camera_knocked_between_the_images_is_a_fault(  # type: ignore[no-untyped-def]
+    twin_craters, knock_arcsec: float
+) -> None:
+    """The horizon image's attitude is off by far more than its 30" prior says (the camera
+    turned about its vertical between the star and the horizon image). The fit can explain
+    the rim only by turning the camera back beyond that prior: an attitude fault that says to
+    retake, not a fix."""
+    from scipy.spatial.transform import Rotation
+
+    terrain, m_per_deg = twin_craters
+    cam = paper_camera()
+    obs = observer_above_ground(
+        terrain, 0.0, math.radians(-SPACING_M / 2 / m_per_deg + 60.0 / m_per_deg)
+    )
+    R = R_cam_from_enu(math.radians(180.0), 0.0) @ obs.R_enu_from_body
+    seen = predict_camera_horizon(terrain, p_cam_body=obs.p_body, R_cam_from_body=R, camera=cam,
+                                  n_points=256, fov_widening=1.0)  # fmt: skip
+    uv = seen.image_px[seen.in_image]
+    uv = uv + np.random.default_rng(4).normal(0.0, 0.1, uv.shape)
+    R_given = Rotation.from_rotvec([0.0, knock_arcsec * ARCSEC, 0.0]).as_matrix() @ R
+    E = R_enu_from_body_radial(obs.p_body)
+    prior = obs.p_body + E.T @ np.array([150.0, -100.0, 0.0])
+    fit = ProfileFitOptions(attitude_sigma_rad=30.0 * ARCSEC)
+    fix = locate_profile(terrain, camera=cam, uv_observed_px=uv, R_cam_from_body=R_given,
+                         prior_position_body_m=prior, prior_covariance_body_m2=np.eye(3) * 300.0**2,
+                         options=ProfileLocateOptions(fit=fit))  # fmt: skip
+    assert isinstance(fix, LocateFailed), (fix.integrity, fix.position_body_m - obs.p_body)
+    assert fix.integrity is not None and fix.integrity.fault == "attitude", fix.reason
+    assert "retake both" in fix.reason and "turned" in fix.reason

@@ -221,10 +221,11 @@ def test_integrity_of_an_ok_fix_round_trips(status: str, n: int, reason: str | N
 def test_a_fault_is_a_failed_fix_with_its_integrity() -> None:
     res = failed_result("solve", "integrity fault", "solve: the horizon does not fit")
     why = "the camera moved between the images: press again"
-    res["integrity"] = integrity("fault", 0, hpl_m=math.inf, threshold=math.nan, reason=why)
+    res["integrity"] = integrity("fault", 0, hpl_m=math.inf, threshold=math.nan, reason=why,
+                                 fault="attitude")  # fmt: skip
     fix = over_the_wire(convert.fix_from_locate_result(res, header=hdr(), t_ns=T0))
     assert not fix.ok and fix.failure == pb.FAILURE_KIND_SOLVE
-    assert fix.integrity.status == pb.INTEGRITY_STATUS_FAULT
+    assert fix.integrity.status == pb.INTEGRITY_STATUS_FAULT and fix.integrity.fault == "attitude"
     assert not fix.integrity.HasField("hpl_m") and not fix.integrity.HasField("threshold")
     assert fix.integrity.reason.startswith("the camera moved")
     back = convert.locate_result_from_fix(fix)["integrity"]

@@ -26,7 +26,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from horizon_nav import __version__
-from horizon_nav.appliance.ambiguity import guide_ambiguous, headings_away_from_sun
 from horizon_nav.appliance.capture import CaptureOptions, CaptureState, Phase, step
 from horizon_nav.appliance.capture.exposure import frame_stats
 from horizon_nav.appliance.capture.guidance import boresight_pointing
@@ -70,6 +69,7 @@ from horizon_nav.appliance.hal.base import (
 )
 from horizon_nav.appliance.health import CameraHealth
 from horizon_nav.appliance.imu_recorder import ImuRecorder
+from horizon_nav.appliance.retry_guidance import guide_next_press, headings_away_from_sun
 from horizon_nav.appliance.storage import BundleStore
 from horizon_nav.appliance.time_quality import TimeQuality
 from horizon_nav.appliance.warmup import Progress, WarmUpOptions, WarmUpReport
@@ -201,7 +201,7 @@ class CaptureRunner:
         self.internal_errors = 0  # exceptions caught at the supervision boundary
         self.imu_self_test: Any = None  # the SelfTestResult at service start (None: not run)
         self._advice_cache: dict[tuple[float, float, int], tuple[float, float] | None] = {}
-        self._discriminate_az: float | None = None  # after an ambiguous fix
+        self._retry_az: float | None = None  # after an ambiguous fix or a near-horizon fault
         # (device clock when read, fix): the window is chosen on the device's clock, so a
         # device clock that disagrees with GNSS time (no RTC, no network) still finds the fixes.
         self._gnss_fixes: deque[tuple[int, GnssFix]] = deque(maxlen=GNSS_KEEP)
@@ -509,8 +509,8 @@ class CaptureRunner:
         """(azimuth deg, sigma m) of the heading with the best predicted fix at the prior,
         among those not facing the Sun (a sunward view shows the slopes' shadowed sides);
         cached per prior and hour. None when the advisor cannot say (logged)."""
-        if self._discriminate_az is not None:  # the last fix was ambiguous: tell them apart
-            return (self._discriminate_az, self.prior.sigma_m)
+        if self._retry_az is not None:  # the last press asked for another heading
+            return (self._retry_az, self.prior.sigma_m)
         if not self.setup.advise_heading:
             return None
         key = (round(self.prior.lat_deg, 4), round(self.prior.lon_deg, 4), t_ns // (3600 * S))
@@ -621,9 +621,17 @@ class CaptureRunner:
             )  # fmt: skip
         except ValueError as exc:
             result = {"ok": False, "reason": f"solve: {exc}"}
-        self._discriminate_az = guide_ambiguous(
-            result, self.setup.terrain, self.setup.camera_model, bundle.info.horizon.t_ns
-        )
+        try:
+            self._retry_az = guide_next_press(
+                result,
+                self.setup.terrain,
+                self.setup.camera_model,
+                bundle.info.horizon.t_ns,
+                self._prior_position(),
+            )
+        except BundleError as exc:  # the prior outside the DEM: the press's reason says so
+            log.warning("no guidance for the next press: %s", exc)
+            self._retry_az = None
         result["elapsed_s"] = {**result.get("elapsed_s", {}), "wall": time.perf_counter() - t0}
         if bundle.truth is not None and result.get("ok"):
             result["truth_error_m"] = truth_error(bundle.truth, result)

@@ -22,6 +22,12 @@ A run (`run_one`):
 6. **Prior** as the batch: offset uniform in ±``perturb_m`` along the camera's x and z.
 7. **The fit**: `core.locate_profile.locate_profile` on the map, TDLT.
 
+8. **The retry** (``retry``, on by default): after a fault that facing elsewhere can cure
+   (`core.integrity.FACE_AWAY_FAULTS`), a second press at the same site facing the heading the
+   device would suggest (`core.planning.far_view` on the map, from the prior), with a new star
+   image, slew and pixel noise; the same camera and prior. The run's record is the first
+   press's, the second under ``retry``.
+
 A run's integrity comes from ``fix.integrity`` when the fit sets it; until then the status is
 ``ok`` and the HPL ``sqrt(largest eigenvalue of the 2x2 covariance) * sqrt(-2 ln risk)``
 (``integrity_source: covariance-only``). MI (misleading information): a usable fix (``ok``
@@ -61,7 +67,10 @@ ABLATION: tuple[tuple[str, bool, bool, bool], ...] = (
 @dataclass(frozen=True)
 class IntegrityConfig:
     """The benchmark's set-up (``config`` in the JSON). ``relief``, ``attitude_chain`` and
-    ``focal`` switch those error sources (all on by default; `ideal` turns them off)."""
+    ``focal`` switch those error sources (all on by default; `ideal` turns them off).
+    ``retry`` (True): after a fault the device's guidance can cure (a near horizon, residuals
+    the map cannot explain) the user presses again at the same site facing the heading the
+    device suggests (the map's farthest horizon from the prior), as the device asks."""
 
     dem: str
     region: tuple[float, float, float, float]
@@ -86,6 +95,7 @@ class IntegrityConfig:
     slew_s: tuple[float, float] = (3.0, 5.0)
     pitch_deg: tuple[float, float] = (40.0, 70.0)
     stage: str = "realistic"
+    retry: bool = True
 
     def __post_init__(self) -> None:
         la0, la1, lo0, lo1 = self.region
@@ -168,7 +178,45 @@ def hpl_from_covariance(cov_en_m2: F64, integrity_risk: float = INTEGRITY_RISK) 
 
 
 def summarise(records: list[dict[str, Any]]) -> dict[str, Any]:
-    """The ``summary`` of the CLI contract (errors, HPL and NEES over the usable fixes)."""
+    """The ``summary`` of the CLI contract over the first presses (errors, HPL and NEES over
+    the usable fixes; ``mi_count`` counts the retries' too: every fix the device reports),
+    the faults by kind with where their refused fixes were (``faults``), and under
+    ``after_retry`` the same figures over each run's final press."""
+    out = _summary(records)
+    out["mi_count"] += sum(bool((r.get("retry") or {}).get("mi")) for r in records)
+    out["faults"] = fault_tally(records)
+    out["after_retry"] = after_retry(records)
+    return out
+
+
+def fault_tally(records: list[dict[str, Any]]) -> dict[str, Any]:
+    """Per fault kind: how many, and the median and 90th percentile of the refused fix's
+    error (``withheld_error_m``: a refusal of a fix metres from the truth lost a good one)."""
+    out: dict[str, Any] = {}
+    faults = [r for r in records if r["status"] == "fault"]
+    for kind in sorted({str(r.get("fault")) for r in faults}):
+        rs = [r for r in faults if str(r.get("fault")) == kind]
+        w = [r["withheld_error_m"] for r in rs if r.get("withheld_error_m") is not None]
+        out[kind] = {
+            "count": len(rs),
+            "withheld_median_m": float(np.median(w)) if w else None,
+            "withheld_p90_m": float(np.percentile(w, 90)) if w else None,
+        }
+    return out
+
+
+def after_retry(records: list[dict[str, Any]]) -> dict[str, Any]:
+    """The figures over each run's last press (its retry when it had one)."""
+    final = [r.get("retry") or r for r in records]
+    s = _summary(final)
+    return {
+        "retried": sum(1 for r in records if r.get("retry") is not None),
+        **{k: s[k] for k in ("availability", "mi_count", "fault_fraction", "median_horizontal_m",
+                             "p95_horizontal_m", "median_hpl_m", "nees2_mean", "nees2_bounds")},
+    }  # fmt: skip
+
+
+def _summary(records: list[dict[str, Any]]) -> dict[str, Any]:
     n = len(records)
     usable = [r for r in records if r["status"] in USABLE]
     h = [r["horizontal_error_m"] for r in usable]

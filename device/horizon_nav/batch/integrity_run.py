@@ -2,7 +2,9 @@
 
 Random streams, each ``numpy.random.default_rng([seed, index, k])``: k = 0 the site and
 heading, 1 the pixel noise, 2 the attitude chain, 3 the focal length, 4 the prior offset; so
-switching one error source off (the ablation) leaves the others' draws unchanged. Terrains are
+switching one error source off (the ablation) leaves the others' draws unchanged. A retry
+(the press after a fault the guidance can cure) draws its noise and attitude chain from
+``[seed, index, k, 1]``. Terrains are
 built once per worker process and kept (`_WORLDS`).
 """
 
@@ -29,7 +31,8 @@ from horizon_nav.core.camera import CameraModel, paper_camera
 from horizon_nav.core.camera_uncertainty import DEFAULT_CAMERA_UNCERTAINTY, with_focal_error
 from horizon_nav.core.dem.errors import DemError, DemOutsideCoverage
 from horizon_nav.core.dem.terrain import Terrain
-from horizon_nav.core.frames import R_enu_from_body_radial
+from horizon_nav.core.frames import R_enu_from_body_radial, body_to_geodetic
+from horizon_nav.core.integrity.model import FACE_AWAY_FAULTS
 from horizon_nav.core.locate import LocateFailed, LocateFix
 from horizon_nav.core.profile_fit import ProfileFitOptions
 
@@ -167,7 +170,7 @@ def _prior(view: View, R_given: F64, config: IntegrityConfig, index: int) -> tup
 
 
 def _attitude(
-    view: View, config: IntegrityConfig, index: int, camera: CameraModel
+    view: View, config: IntegrityConfig, index: int, camera: CameraModel, attempt: int = 0
 ) -> tuple[F64, ProfileFitOptions, dict[str, Any]] | str:
     """(attitude given to the fit, fit options, record fields), or why there is none."""
     if not config.attitude_chain:
@@ -187,7 +190,7 @@ def _attitude(
         gravity_m_s2=GRAVITY_M_S2[config.body],
     )
     up = geodetic_up(view.lat_deg, view.lon_deg) if config.body == "earth" else None
-    rng = np.random.default_rng([config.seed, index, 2])
+    rng = np.random.default_rng(_stream(config, index, 2, attempt))
     chain = draw_attitude_chain(view.R_true, view.p_true_body, rng, opts, camera, up_body=up)
     if isinstance(chain, str):
         return chain
@@ -231,10 +234,14 @@ def fit_options(base: ProfileFitOptions, pixel_sigma_px: float, config: Integrit
     return dataclasses.replace(base, pixel_sigma_px=max(pixel_sigma_px, 0.01), errors=errors)
 
 
-def run_one(config_json: dict[str, Any], index: int) -> dict[str, Any]:
-    """One run as the JSON record of the CLI contract."""
-    from horizon_nav.core.locate_profile import ProfileLocateOptions, locate_profile
+def _stream(config: IntegrityConfig, index: int, k: int, attempt: int) -> list[int]:
+    """The seed of a run's random stream ``k`` (module docstring); a retry's own."""
+    return [config.seed, index, k] if attempt == 0 else [config.seed, index, k, attempt]
 
+
+def run_one(config_json: dict[str, Any], index: int) -> dict[str, Any]:
+    """One run as the JSON record of the CLI contract: the first press, and under ``retry``
+    the press the device's guidance asks for after a fault that facing elsewhere can cure."""
     config = IntegrityConfig.from_json(config_json)
     truth, chart, info = world(config)
     nominal = paper_camera()
@@ -246,22 +253,50 @@ def run_one(config_json: dict[str, Any], index: int) -> dict[str, Any]:
     if index == 0:
         rec["world"] = info  # what the truth is, measured where it was built (one per run set)
     t0 = time.perf_counter()
+    seen_by = with_focal_error(nominal, ppm)
     try:
-        view = draw_view(truth, config, index, with_focal_error(nominal, ppm))
+        view = draw_view(truth, config, index, seen_by)
     except DemError as exc:
         return _unavailable(rec, f"scenario: {exc}", t0)
     rec.update(lat_deg=view.lat_deg, lon_deg=view.lon_deg, azimuth_deg=view.azimuth_deg)
     rng_p = np.random.default_rng([config.seed, index, 1])
     sigma_px = float(rng_p.uniform(*config.pixel_noise_px))
+    out, prior = _press(rec, config, chart, nominal, view, index, (sigma_px, rng_p), t0)
+    if config.retry and prior is not None and out["status"] == "fault" \
+            and out.get("fault") in FACE_AWAY_FAULTS:  # fmt: skip
+        out["retry"] = _retry(config, truth, chart, seen_by, view, index, sigma_px, prior)
+    return out
+
+
+def _press(
+    rec: dict[str, Any],
+    config: IntegrityConfig,
+    chart: Terrain,
+    nominal: CameraModel,
+    view: View,
+    index: int,
+    noise: tuple[float, np.random.Generator],
+    t0: float,
+    attempt: int = 0,
+    prior: tuple[F64, F64] | None = None,
+) -> tuple[dict[str, Any], tuple[F64, F64] | None]:
+    """One press on ``view`` (pixel noise of ``noise``'s sigma from its generator, the
+    attitude chain's draw of ``attempt``) from ``prior`` (drawn when None): its record, and
+    the prior (position, covariance) it was given (None when it never got one)."""
+    from horizon_nav.core.locate_profile import ProfileLocateOptions, locate_profile
+
+    sigma_px, rng_p = noise
     uv = view.uv_px + rng_p.normal(0.0, sigma_px, view.uv_px.shape)
     rec["pixel_sigma_px"] = sigma_px
-    att = _attitude(view, config, index, nominal)
+    att = _attitude(view, config, index, nominal, attempt)
     if isinstance(att, str):
-        return _unavailable(rec, f"attitude: {att}", t0)
+        return _unavailable(rec, f"attitude: {att}", t0), prior
     R_given, fo, fields = att
     rec.update(fields)
-    offset, prior_p, prior_cov = _prior(view, R_given, config, index)
-    rec["prior_offset_cam_m"] = offset.tolist()
+    if prior is None:
+        offset, prior_p, prior_cov = _prior(view, R_given, config, index)
+        rec["prior_offset_cam_m"] = offset.tolist()
+        prior = (prior_p, prior_cov)
     fo = fit_options(fo, sigma_px, config)
     t_fit = time.perf_counter()
     try:
@@ -270,15 +305,55 @@ def run_one(config_json: dict[str, Any], index: int) -> dict[str, Any]:
             camera=nominal,
             uv_observed_px=uv,
             R_cam_from_body=R_given,
-            prior_position_body_m=prior_p,
-            prior_covariance_body_m2=prior_cov,
+            prior_position_body_m=prior[0],
+            prior_covariance_body_m2=prior[1],
             options=ProfileLocateOptions(fit=fo),
             timer=time.perf_counter,
         )
     except (ValueError, DemError) as exc:
-        return _unavailable(rec, f"error: {exc}", t0)
+        return _unavailable(rec, f"error: {exc}", t0), prior
     rec["fit_s"] = time.perf_counter() - t_fit
-    return _evaluate(rec, fix, view, t0)
+    return _evaluate(rec, fix, view, t0), prior
+
+
+def _retry(
+    config: IntegrityConfig,
+    truth: Terrain,
+    chart: Terrain,
+    seen_by: CameraModel,
+    first: View,
+    index: int,
+    sigma_px: float,
+    prior: tuple[F64, F64],
+) -> dict[str, Any]:
+    """The second press at the same site, facing the heading the device suggests after the
+    fault (`core.planning.far_view` on the map, from the prior), with new pixel noise and a
+    new attitude chain (a new star image and slew); the same camera and prior."""
+    from horizon_nav.batch.scenario import site_view_at
+    from horizon_nav.core.planning.far_view import farthest_horizon_heading
+
+    rec: dict[str, Any] = {"index": index}
+    t0 = time.perf_counter()
+    lat, lon, _h = body_to_geodetic(prior[0], chart.body)
+    try:
+        far = farthest_horizon_heading(
+            chart, lat_deg=math.degrees(float(lat)), lon_deg=math.degrees(float(lon)),
+            camera=seen_by,
+        )  # fmt: skip
+    except (ValueError, DemError) as exc:
+        return _unavailable(rec, f"retry: no heading to suggest: {exc}", t0)
+    if far.azimuth_deg is None:
+        return _unavailable(rec, "retry: no horizon in the map around the prior", t0)
+    v = site_view_at(truth, first.lat_deg, first.lon_deg, far.azimuth_deg,
+                     config.height_above_ground_m, seen_by, config.observed_points)  # fmt: skip
+    if v is None:
+        return _unavailable(rec, f"retry: no horizon in view facing {far.azimuth_deg:.0f} deg", t0)
+    view = View(v.lat_deg, v.lon_deg, v.azimuth_deg, v.p_body, v.R, v.uv_px)
+    rec.update(lat_deg=view.lat_deg, lon_deg=view.lon_deg, azimuth_deg=view.azimuth_deg,
+               suggested_range_m=far.median_range_m)  # fmt: skip
+    noise = (sigma_px, np.random.default_rng(_stream(config, index, 1, 1)))
+    out, _ = _press(rec, config, chart, paper_camera(), view, index, noise, t0, 1, prior)
+    return out
 
 
 def _evaluate(
@@ -289,6 +364,10 @@ def _evaluate(
         integ = fix.integrity
         if integ is not None and integ.status == "fault":
             rec.update(_integrity_fields(integ.to_json(), "fix"))
+            if integ.hypotheses:  # where the refused fix would have been: was refusing right?
+                w = R_enu_from_body_radial(view.p_true_body) @ (
+                    integ.hypotheses[0].p_body - view.p_true_body)  # fmt: skip
+                rec["withheld_error_m"] = float(math.hypot(w[0], w[1]))
             return _finish(rec, "fault", fix.reason, t0)
         return _unavailable(rec, fix.reason, t0)
     e = R_enu_from_body_radial(view.p_true_body) @ (fix.position_body_m - view.p_true_body)
@@ -321,6 +400,7 @@ def _evaluate(
 def _integrity_fields(j: dict[str, Any], source: str) -> dict[str, Any]:
     return {
         "status": j["status"],
+        "fault": j.get("fault"),
         "hpl_m": j.get("hpl_m"),
         "test_statistic": j.get("test_statistic"),
         "threshold": j.get("threshold"),
@@ -343,6 +423,8 @@ def _finish(rec: dict[str, Any], status: str, reason: str | None, t0: float) -> 
         "test_statistic": None,
         "threshold": None,
         "n_hypotheses": 0,
+        "fault": None,
+        "withheld_error_m": None,
         "integrity_source": None,
         "mi": False,
         "attitude_error_arcsec": None,

@@ -128,6 +128,20 @@ def try_site_view(
     lat = float(rng.uniform(la0, la1))
     lon = float(rng.uniform(lo0, lo1))
     az = float(rng.uniform(0.0, 360.0))
+    return site_view_at(terrain, lat, lon, az, height_above_ground_m, camera, n_points)
+
+
+def site_view_at(
+    terrain: Terrain,
+    lat_deg: float,
+    lon_deg: float,
+    azimuth_deg: float,
+    height_above_ground_m: float,
+    camera: CameraModel,
+    n_points: int,
+) -> SiteView | None:
+    """The view of a level camera at this site and heading; None as `try_site_view`."""
+    lat, lon, az = float(lat_deg), float(lon_deg), float(azimuth_deg)
     try:
         obs = observer_above_ground(terrain, math.radians(lat), math.radians(lon),
                                     height_above_ground_m=height_above_ground_m)  # fmt: skip

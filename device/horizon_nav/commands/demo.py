@@ -210,6 +210,8 @@ def run(
         "lat_deg": result.get("lat_deg"),
         "lon_deg": result.get("lon_deg"),
         "error_horizontal_m": err,
+        "integrity_status": (result.get("integrity") or {}).get("status"),
+        "hpl_m": (result.get("integrity") or {}).get("hpl_m"),
         "states": [
             {"state": s.phase.value, "message": s.message, "since_t_ns": s.since_ns, "t_ns": t}
             for s, t in zip(record.states, record.state_t_ns, strict=True)

@@ -53,14 +53,23 @@ vertical, or no site with a horizon). AVAILABILITY = (ok + ambiguous) / runs. Un
 reports its own integrity, every fix is "ok" with HPL = sqrt(largest eigenvalue of its 2x2
 east/north covariance) x sqrt(-2 ln 1e-4) (integrity_source "covariance-only").
 
+After a fault that facing elsewhere can cure (fault "near_horizon" or "residual") the user
+presses again at the same site facing the heading the device suggests (the map's farthest
+horizon from the prior), with a new star image and slew (--no-retry: first presses only).
+
 OUT holds {"config", "summary": {"runs", "availability", "mi_count", "ambiguous_fraction",
 "fault_fraction", "median_horizontal_m", "p95_horizontal_m", "median_hpl_m", "nees2_mean",
-"nees2_bounds": [lo, hi], ...}, "runs": [...]}: errors and HPL over the usable fixes; nees2 is
+"nees2_bounds": [lo, hi], "faults": {KIND: {"count", "withheld_median_m", "withheld_p90_m"}},
+"after_retry": {"retried", "availability", "mi_count", ...}, ...}, "runs": [...]}: the
+figures over the first presses (mi_count counts the retries' too), "after_retry" the same over
+each run's last press; errors and HPL over the usable fixes; nees2 is
 the horizontal (east, north) NEES of the reported covariance, its bounds the chi-square 95 %
 bounds of a mean over that many runs (2 dof). Each run: index, lat/lon, azimuth, error_en_m,
 horizontal_error_m, covariance_en_m2, nees2, status, hpl_m, test_statistic, threshold,
-n_hypotheses, integrity_source, mi, attitude_error_arcsec, focal_error_ppm, pixel_sigma_px,
-elapsed_s, reason. A run is drawn from (seed, index) alone: the same for any --workers.
+n_hypotheses, integrity_source, mi, fault (residual | attitude | near_horizon | outside_prior),
+withheld_error_m (a fault: how far off the refused fix was), attitude_error_arcsec,
+focal_error_ppm, pixel_sigma_px, elapsed_s, reason, and retry (the second press's record).
+A run is drawn from (seed, index) alone: the same for any --workers.
 --report DIR draws the Stanford diagram (error against HPL), availability against the alert
 limit and the ablation (min(N, 200) runs again with the error sources switched on one after
 another: pixels only, + attitude chain, + focal length, + DEM relief)."""
@@ -141,6 +150,13 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser], formatt
         "the DEM's effective resolution, as rough as the DEM's own deviogram implies (at most "
         "the product's stated accuracy); broadband = the product's stated accuracy spread "
         "into waves up to ten resolutions long (a stress case: stereo artefacts)",
+    )
+    p.add_argument(
+        "--no-retry",
+        action="store_true",
+        help="first presses only: no second press after a fault the device's guidance can "
+        "cure (a near horizon, residuals the map cannot explain: the user faces the heading "
+        "the device suggests, the map's farthest horizon from the prior, and presses again)",
     )
     p.add_argument("--seed", type=int, default=0, help="random seed (the world and every run)")
     p.add_argument(
@@ -223,6 +239,7 @@ def config_from_args(args: argparse.Namespace) -> Any:
         dem_product=args.dem_product,
         relief_band=args.relief,
         max_range_m=args.max_range_m,
+        retry=not args.no_retry,
     )
     return cfg.as_ideal() if args.ideal else cfg
 
@@ -321,5 +338,23 @@ def summary_text(result: dict[str, Any]) -> str:
             f"HPL               median {m(s['median_hpl_m'])}",
             f"NEES (2 dof)      mean {nees} (95 % bounds {bounds})",
             f"time per run      median {s['median_elapsed_s']:.3g} s",
+            *_fault_lines(s),
         ]
     )
+
+
+def _fault_lines(s: dict[str, Any]) -> list[str]:
+    """The faults by kind, and the figures after the guided second press."""
+    lines = []
+    for kind, f in (s.get("faults") or {}).items():
+        w = f.get("withheld_median_m")
+        where = "" if w is None else f" (the refused fix {w:.3g} m off, median)"
+        lines.append(f"fault {kind:<12}{f['count']}{where}")
+    a = s.get("after_retry") or {}
+    if a.get("retried"):
+        med = a.get("median_horizontal_m")
+        lines.append(f"after the retry   {a['retried']} pressed again facing the suggested "
+                     f"heading: availability {100 * a['availability']:.1f} %, MI "
+                     f"{a['mi_count']}, median "
+                     f"{'n/a' if med is None else f'{med:.3g} m'}")  # fmt: skip
+    return lines

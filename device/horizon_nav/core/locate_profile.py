@@ -117,12 +117,14 @@ def locate_profile(
     # the residual test first: a fit that does not explain the horizon is a fault, whatever
     # the solve on its pairs would say
     fo = options.fit
+    info_att = fo.attitude_information()
     prior = (np.asarray(prior_position_body_m, dtype=np.float64).reshape(3),
              np.asarray(prior_covariance_body_m2, dtype=np.float64).reshape(3, 3))  # fmt: skip
     integrity = assess_fit(fit, p_fix_body=fit.p_body, body=terrain.body, huber_k=fo.huber_k,
                            pixel_sigma_px=fo.pixel_sigma_px, n_params=5 if fo.refines_attitude
                            else 2, options=options.integrity, prior=prior,
-                           map_resolution_m=fo.errors.map_resolution_m)  # fmt: skip
+                           map_resolution_m=fo.errors.map_resolution_m,
+                           attitude=None if info_att is None else (R, info_att))  # fmt: skip
     if integrity.status == "fault":
         return LocateFailed(reason=f"integrity: {integrity.reason}", steps=steps,
                             elapsed_s=elapsed(), integrity=integrity)  # fmt: skip

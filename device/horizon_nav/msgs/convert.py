@@ -208,7 +208,7 @@ def _finite(value: Any) -> float | None:
 
 def integrity_from_json(d: Mapping[str, Any]) -> pb.Integrity:
     """The `Integrity` of an ``integrity`` object (``Integrity.to_json``: status, hpl_m,
-    integrity_risk, test_statistic, threshold, dof, reason, hypotheses[] of lat_deg, lon_deg,
+    integrity_risk, test_statistic, threshold, dof, fault, reason, hypotheses[] of lat_deg, lon_deg,
     cost, covariance_enu_m2 (2, 2)); null numbers are left absent. Not validated here: the
     `Fix` it goes into is."""
     status = INTEGRITY_STATUS.get(str(d.get("status")))
@@ -216,7 +216,8 @@ def integrity_from_json(d: Mapping[str, Any]) -> pb.Integrity:
         raise MalformedMessage(f"horizon_nav.v1.Integrity: status {d.get('status')!r} is not "
                                f"one of {', '.join(INTEGRITY_STATUS)}")  # fmt: skip
     msg = pb.Integrity(status=status, integrity_risk=float(d["integrity_risk"]),
-                       dof=int(d.get("dof") or 0), reason=str(d.get("reason") or ""))  # fmt: skip
+                       dof=int(d.get("dof") or 0), reason=str(d.get("reason") or ""),
+                       fault=str(d.get("fault") or ""))  # fmt: skip
     for name in ("hpl_m", "test_statistic", "threshold"):
         value = _finite(d.get(name))
         if value is not None:
@@ -245,6 +246,7 @@ def integrity_json_from_message(msg: pb.Integrity) -> dict[str, Any]:
         "test_statistic": _opt(msg, "test_statistic"),
         "threshold": _opt(msg, "threshold"),
         "dof": msg.dof,
+        "fault": msg.fault or None,
         "reason": msg.reason or None,
         "hypotheses": [_hypothesis_json(h) for h in msg.hypotheses],
     }

@@ -22,6 +22,13 @@ GLD100 set: fixes 1.3-2.6 km off, "ok" inside an HPL of 0.7-2 km). The fix's off
 prior against their summed horizontal covariances is a chi-square with 2 dof; beyond its
 ``1 - false_alarm`` quantile the fix is a fault ("not where the prior says").
 
+**Attitude test.** The fit refines the attitude within its prior (the stars and the gyro
+chain), and a wrong valley can be reached by turning the camera far beyond it: the simulated
+device once fixed 190 m off with the camera turned 0.5 deg against a 49" prior. The turn's
+``omega' C^-1 omega`` is a chi-square with 3 dof (conservative: the turn's own covariance is the
+prior's less the fit's); beyond its ``1 - false_alarm`` quantile the fix is a fault (a star
+mismatch, the camera moved between the images, or a valley the attitude rules out).
+
 **Near-horizon test.** A horizon nearer than a few times the map's effective resolution is
 relief the map does not hold (a rise, a rim, boulders): the fit then learns next to nothing
 and its bound says so (realistic GLD100, 300 m resolution, 150 runs: with the horizon's median
@@ -42,15 +49,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from horizon_nav.core.bodies import Body
+from horizon_nav.core.chi2 import chi2_isf
 from horizon_nav.core.frames import R_enu_from_body_radial, body_to_geodetic
-from horizon_nav.core.integrity.model import Hypothesis, Integrity, Status
+from horizon_nav.core.integrity.model import FaultKind, Hypothesis, Integrity, Status
 from horizon_nav.core.profile_fit.error_model import (
     NEAR_HORIZON_RESOLUTIONS,
     horizon_range_m,
     nearer_than_resolved,
     residual_test,
 )
-from horizon_nav.core.profile_fit.fit import ProfileFit
+from horizon_nav.core.profile_fit.fit import ProfileFit, attitude_mahalanobis2
 
 F64 = NDArray[np.float64]
 
@@ -123,6 +131,24 @@ def prior_test(
             "--prior-sigma-m) and press again, facing another way if it repeats")  # fmt: skip
 
 
+def attitude_test(fit: ProfileFit, R_given: F64, information_rad2: F64, false_alarm: float
+                  ) -> str | None:  # fmt: skip
+    """Why the fit's attitude cannot be the one the attitude chain gave (module docstring),
+    or None (also when the fit held the attitude)."""
+    if fit.R_cam_from_body is None:
+        return None
+    m2 = attitude_mahalanobis2(fit.R_cam_from_body, R_given, information_rad2)
+    limit = float(chi2_isf(false_alarm, 3))
+    if m2 <= limit:
+        return None
+    turn = math.degrees(math.acos(max(-1.0, min(1.0, 0.5 * (float(np.trace(
+        fit.R_cam_from_body @ R_given.T)) - 1.0))))) * 3600.0  # fmt: skip
+    return (f"the horizon fits only with the camera turned {turn:.0f}\" from the attitude the "
+            f"stars and the gyro gave, beyond their uncertainty (test {m2:.1f} > {limit:.1f}): "
+            "a star mismatch, the camera moved between the images, or a place the attitude "
+            "rules out; hold the device still between the two images and retake both")  # fmt: skip
+
+
 def near_horizon_test(fit: ProfileFit, map_resolution_m: float | None) -> str | None:
     """Why the horizon is too near for the map (module docstring), or None."""
     res = fit.residuals
@@ -148,9 +174,11 @@ def assess_fit(
     options: IntegrityOptions = IntegrityOptions(),
     prior: tuple[F64, F64] | None = None,
     map_resolution_m: float | None = None,
+    attitude: tuple[F64, F64] | None = None,
 ) -> Integrity:
     """The `Integrity` of a fit whose reported position is ``p_fix_body``; ``prior`` (position,
-    covariance, body frame) adds the prior test, ``map_resolution_m`` the near-horizon test."""
+    covariance, body frame) adds the prior test, ``map_resolution_m`` the near-horizon test,
+    ``attitude`` (the given attitude, its prior's information in rad^-2) the attitude test."""
     T, threshold, dof = residual_test_of_fit(fit, huber_k, pixel_sigma_px, n_params,
                                              options.false_alarm)  # fmt: skip
     hyps = tuple(_hypothesis(h.p_body, h.cost, h.covariance_horizontal_enu_m2, body)
@@ -158,20 +186,22 @@ def assess_fit(
     hpl = protection_level(hyps, p_fix_body, options.integrity_risk)
     status: Status = "ok"
     reason = None
+    fault: FaultKind | None = None
     off_prior = None
     if prior is not None:
         off_prior = prior_test(p_fix_body, fit.covariance_horizontal_enu_m2, prior[0], prior[1],
                                options.false_alarm)  # fmt: skip
     too_near = near_horizon_test(fit, map_resolution_m)
+    turned = None if attitude is None else attitude_test(fit, attitude[0], attitude[1],
+                                                         options.false_alarm)  # fmt: skip
     if not threshold >= T:
-        status = "fault"
-        reason = _fault_reason(T, threshold)
+        status, fault, reason = "fault", "residual", _fault_reason(T, threshold)
+    elif turned is not None:
+        status, fault, reason = "fault", "attitude", turned
     elif too_near is not None:
-        status = "fault"
-        reason = too_near
+        status, fault, reason = "fault", "near_horizon", too_near
     elif off_prior is not None:
-        status = "fault"
-        reason = off_prior
+        status, fault, reason = "fault", "outside_prior", off_prior
     elif len(hyps) > 1:
         status = "ambiguous"
         E = R_enu_from_body_radial(p_fix_body)[:2]
@@ -180,7 +210,7 @@ def assess_fit(
                   "press again facing another direction to tell them apart")  # fmt: skip
     return Integrity(status=status, hpl_m=hpl, integrity_risk=options.integrity_risk,
                      test_statistic=T, threshold=threshold, hypotheses=hyps, reason=reason,
-                     dof=dof)  # fmt: skip
+                     dof=dof, fault=fault)  # fmt: skip
 
 
 def _fault_reason(T: float, threshold: float) -> str:

@@ -28,6 +28,14 @@ from numpy.typing import NDArray
 F64 = NDArray[np.float64]
 Status = Literal["ok", "ambiguous", "fault"]
 STATUSES: tuple[Status, ...] = ("ok", "ambiguous", "fault")
+# Why a fault: the residual test failed, the fit had to turn the camera beyond the attitude's
+# uncertainty, the horizon is nearer than the map resolves, or the fix lies outside its prior.
+# The guidance after it and the benchmark's tally read this.
+FaultKind = Literal["residual", "attitude", "near_horizon", "outside_prior"]
+FAULT_KINDS: tuple[FaultKind, ...] = ("residual", "attitude", "near_horizon", "outside_prior")
+# Faults that facing a farther horizon can cure (mostly near ground the map does not hold); an
+# attitude or prior fault needs a retake or a better prior instead.
+FACE_AWAY_FAULTS: tuple[FaultKind, ...] = ("near_horizon", "residual")
 
 
 @dataclass(frozen=True)
@@ -65,10 +73,16 @@ class Integrity:
     hypotheses: tuple[Hypothesis, ...]
     reason: str | None = None
     dof: int = 0  # of the residual test
+    fault: FaultKind | None = None  # why, with status "fault" (None: not known)
 
     def __post_init__(self) -> None:
         if self.status not in STATUSES:
             raise ValueError(f"status must be one of {STATUSES}, got {self.status!r}")
+        if self.fault is not None and (self.status != "fault" or self.fault not in FAULT_KINDS):
+            raise ValueError(
+                f"fault must be one of {FAULT_KINDS}, and only with the status 'fault'; got "
+                f"status {self.status!r}, fault {self.fault!r}"
+            )
         if not 0.0 < self.integrity_risk < 1.0:
             raise ValueError(f"integrity_risk must be in (0, 1), got {self.integrity_risk}")
 
@@ -86,6 +100,7 @@ class Integrity:
             "test_statistic": _finite_or_none(self.test_statistic),
             "threshold": _finite_or_none(self.threshold),
             "dof": self.dof,
+            "fault": self.fault,
             "reason": self.reason,
             "hypotheses": [h.to_json() for h in self.hypotheses],
         }

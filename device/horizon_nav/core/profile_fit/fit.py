@@ -229,7 +229,9 @@ class ProfileFit:
     rms_px: float
     R_cam_from_body: F64 | None = None  # the attitude of the fit (refined when asked)
     starts: int = 1  # descents run (a bad valley makes the fit try the next grid start)
-    mean_loss: float = math.nan  # mean Huber loss per observed point, sigma^2 (0.5: a good fit)
+    mean_loss: float = (
+        math.nan
+    )  # per observed point, sigma^2: Huber loss + attitude prior (0.5 good)
     alternative_p_body: F64 | None = None  # another valley explaining the horizon as well
     hypotheses: tuple[FitHypothesis, ...] = ()  # every kept minimum, best (the fit) first
     point_errors: PointErrors | None = None  # the DEM's per-point errors at the fit
@@ -456,7 +458,7 @@ class _Descent:
     res: ProfileResiduals | None
     iterations: list[FitIteration]
     converged: bool
-    quality: float  # mean Huber loss per observed point (sigma^2), missing points included
+    quality: float  # per observed point (sigma^2): Huber loss, missing points, attitude prior
     problem: str
     explained: bool = False  # passes the residual test with the DEM error model
 
@@ -509,7 +511,12 @@ def _descend(
         budget, o.convergence_m, R_given, evaluate.fresh,
     )  # fmt: skip
     floor_px = o.huber_k * o.pixel_sigma_px
-    quality = robust_cost(res, floor_px, o.missing_px) / (res.ok.size * o.pixel_sigma_px**2)
+    assert res.R_cam_from_body is not None
+    # The attitude prior counts as the descent itself counts it: a valley reached by turning
+    # the camera far from the stars' and gyro's attitude is no valley (a 0.5 deg twist with a
+    # 49" prior once passed with a pixel loss of 0.53 while the truth was 190 m away).
+    cost = _total_cost(res, floor_px, o, res.R_cam_from_body, R_given)
+    quality = cost / res.ok.size
     explained = o.accept_explained and o.errors.polishes and _explained(evaluate, res, o)
     return _Descent(start, p, res, history, converged, quality, "", explained)
 
@@ -625,11 +632,17 @@ def _total_cost(
     c = robust_cost(res, threshold_px, o.missing_px) / o.pixel_sigma_px**2
     info_att = o.attitude_information()
     if info_att is not None:
-        from scipy.spatial.transform import Rotation
-
-        omega = Rotation.from_matrix(R @ R_given.T).as_rotvec()
-        c += 0.5 * float(omega @ info_att @ omega)
+        c += 0.5 * attitude_mahalanobis2(R, R_given, info_att)
     return c
+
+
+def attitude_mahalanobis2(R: F64, R_given: F64, information_rad2: F64) -> float:
+    """``omega' I omega`` of the turn ``R = exp([omega]x) R_given`` against the attitude
+    prior's information ``I`` (rad^-2): chi-square with 3 dof when the prior is honest."""
+    from scipy.spatial.transform import Rotation
+
+    omega = Rotation.from_matrix(R @ R_given.T).as_rotvec()
+    return float(omega @ information_rad2 @ omega)
 
 
 def _other_valleys(
@@ -674,8 +687,12 @@ def _other_valleys(
     if here.n_ok < o.min_points:
         return None, []
     floor_px = o.huber_k * o.pixel_sigma_px
-    n = here.ok.size * o.pixel_sigma_px**2
-    q_here = robust_cost(here, floor_px, o.missing_px) / n
+
+    def mean_cost(r: ProfileResiduals) -> float:  # as a descent's quality (attitude included)
+        assert r.R_cam_from_body is not None
+        return _total_cost(r, floor_px, o, r.R_cam_from_body, R_given) / r.ok.size
+
+    q_here = mean_cost(here)
     similar: list[tuple[F64, ProfileResiduals, float]] = []
     o_held = replace(o, attitude_sigma_rad=None, attitude_covariance_rad2=None)
     for start in far:
@@ -692,7 +709,7 @@ def _other_valleys(
         )  # fmt: skip
         if mahalanobis(p_alt) <= 3.0:
             continue  # it came back to the fit's valley
-        q_alt = robust_cost(res_alt, floor_px, o.missing_px) / n
+        q_alt = mean_cost(res_alt)
         # The mean loss of a correct fit scatters by about 0.5 sqrt(2 / N) (0.06 on 128 px).
         if q_alt < q_here - o.hypothesis_loss:
             return p_alt, similar

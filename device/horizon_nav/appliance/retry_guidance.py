@@ -1,0 +1,106 @@
+"""Guidance after a press that needs another: which way to face next.
+
+* ``ambiguous``: the fix's hypotheses (`core.integrity`) go to `core.planning.discriminate`,
+  the heading where their horizons differ most;
+* a ``fault`` from a horizon too near for the map, or residuals the map cannot explain (mostly
+  near ground it does not hold): `core.planning.far_view` from the prior, the heading whose
+  horizon is farthest.
+
+The heading is kept out of the Sun (a sunward view shows the slopes' shadowed sides) and
+written into the result's ``integrity`` (``suggested_azimuth_deg``, and the reason's "press
+again facing ..."); the runner steers the next press there.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from horizon_nav.core.camera import CameraModel
+from horizon_nav.core.dem.errors import DemError
+from horizon_nav.core.dem.terrain import Terrain
+from horizon_nav.core.frames import R_enu_from_body_radial, body_to_geodetic
+from horizon_nav.core.integrity.model import FACE_AWAY_FAULTS
+from horizon_nav.core.planning.discriminate import discriminating_heading
+from horizon_nav.core.planning.far_view import farthest_horizon_heading
+from horizon_nav.core.press_sun import SUN_CLEARANCE_DEG
+from horizon_nav.core.stars.frames import sun_direction_body
+
+log = logging.getLogger(__name__)
+F64 = NDArray[np.float64]
+
+
+def headings_away_from_sun(terrain: Terrain, p_body: F64, t_ns: int, step_deg: float = 10.0
+                           ) -> F64:  # fmt: skip
+    """Candidate azimuths (deg) every ``step_deg``, without those within
+    ``180 - SUN_CLEARANCE_DEG`` of the Sun's azimuth while it is up."""
+    candidates: F64 = np.arange(0.0, 360.0, step_deg)
+    sun = R_enu_from_body_radial(p_body) @ sun_direction_body(t_ns, terrain.body, p_body)
+    if sun[2] > 0.0:
+        sun_az = math.degrees(math.atan2(float(sun[0]), float(sun[1])))
+        off = np.abs((candidates - sun_az + 180.0) % 360.0 - 180.0)
+        candidates = candidates[off >= SUN_CLEARANCE_DEG]
+    return candidates
+
+
+def guide_next_press(result: dict[str, Any], terrain: Terrain, camera: CameraModel, t_ns: int,
+                     prior_body: F64) -> float | None:  # fmt: skip
+    """The heading (deg) the next press should face after ``result`` (module docstring),
+    also written into ``result["integrity"]``; None when the result needs no other heading or
+    no heading helps (logged). ``prior_body``: where the device believes it is."""
+    integrity = result.get("integrity") or {}
+    if integrity.get("status") == "ambiguous":
+        return _guide_ambiguous(result, integrity, terrain, camera, t_ns)
+    if integrity.get("status") == "fault" and integrity.get("fault") in FACE_AWAY_FAULTS:
+        return _guide_far(result, integrity, terrain, camera, t_ns, prior_body)
+    return None
+
+
+def _guide_far(result: dict[str, Any], integrity: dict[str, Any], terrain: Terrain,
+               camera: CameraModel, t_ns: int, prior_body: F64) -> float | None:  # fmt: skip
+    lat, lon, _h = body_to_geodetic(prior_body, terrain.body)
+    try:
+        far = farthest_horizon_heading(
+            terrain, lat_deg=math.degrees(float(lat)), lon_deg=math.degrees(float(lon)),
+            camera=camera, azimuths_deg=headings_away_from_sun(terrain, prior_body, t_ns),
+        )  # fmt: skip
+    except (ValueError, DemError) as exc:
+        log.warning("no farther horizon to suggest: %s", exc)
+        return None
+    if far.azimuth_deg is None:
+        return None
+    integrity["suggested_azimuth_deg"] = far.azimuth_deg
+    integrity["suggested_range_m"] = far.median_range_m
+    advice = (f"; the map's farthest horizon from here is at {far.azimuth_deg:.0f}° "
+              f"({far.median_range_m / 1e3:.1f} km): press again facing it")  # fmt: skip
+    integrity["reason"] = f"{integrity.get('reason') or 'fault'}{advice}"
+    if result.get("reason"):
+        result["reason"] = f"{result['reason']}{advice}"
+    return far.azimuth_deg
+
+
+def _guide_ambiguous(result: dict[str, Any], integrity: dict[str, Any], terrain: Terrain,
+                     camera: CameraModel, t_ns: int) -> float | None:  # fmt: skip
+    hyps = integrity.get("hypotheses") or []
+    if len(hyps) < 2:
+        return None
+    p = np.asarray(result["position_body_m"], dtype=np.float64)
+    try:
+        d = discriminating_heading(
+            terrain, hypotheses_lat_lon_deg=[(h["lat_deg"], h["lon_deg"]) for h in hyps],
+            camera=camera, azimuths_deg=headings_away_from_sun(terrain, p, t_ns),
+        )  # fmt: skip
+    except (ValueError, DemError) as exc:
+        log.warning("no heading to tell the hypotheses apart: %s", exc)
+        return None
+    if d.azimuth_deg is None:
+        return None
+    integrity["suggested_azimuth_deg"] = d.azimuth_deg
+    integrity["separation_px"] = d.separation_px
+    integrity["reason"] = (f"the horizon matches the map in {len(hyps)} places; press again "
+                           f"facing {d.azimuth_deg:.0f}° to tell them apart")  # fmt: skip
+    return d.azimuth_deg
