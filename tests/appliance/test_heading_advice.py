@@ -74,27 +74,29 @@ def test_the_runner_asks_the_advisor_and_keeps_the_sun_behind(monkeypatch) -> No
     assert off.min() >= 100.0 and 20.0 in cands and 200.0 not in cands  # type: ignore[operator]
 
 
-def _fault_result(kind: str) -> dict:  # type: ignore[type-arg]
+def _fault_result(kind: str, resolution_m: float | None = 300.0) -> dict:  # type: ignore[type-arg]
     reason = "integrity: the horizon in view is 300 m away (median), nearer than the map resolves"
     return {"ok": False, "reason": reason,
+            "stages": {"solve": {"ok": False, "error_model": {"map_resolution_m": resolution_m}}},
             "integrity": {"status": "fault", "fault": kind, "reason": reason[11:],
                           "hypotheses": []}}  # fmt: skip
 
 
-def test_after_a_near_horizon_fault_the_next_press_faces_the_farthest_horizon(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+def test_after_a_near_horizon_fault_the_next_press_faces_a_far_enough_horizon(monkeypatch) -> None:  # type: ignore[no-untyped-def]
     import numpy as np
 
     from horizon_nav.appliance import retry_guidance as guidance_mod
-    from horizon_nav.core.planning.far_view import FarView
+    from horizon_nav.core.planning.far_view import RetryHeading
 
     seen: dict[str, object] = {}
 
-    def fake_far(terrain, *, lat_deg, lon_deg, camera, azimuths_deg):  # type: ignore[no-untyped-def]
-        seen["site"] = (lat_deg, lon_deg)
-        cand = np.asarray(azimuths_deg)
-        return FarView(212.0, 2400.0, cand, np.full(cand.size, 500.0))
+    def fake_retry(terrain, *, lat_deg, lon_deg, camera, min_range_m, azimuths_deg):  # type: ignore[no-untyped-def]
+        seen.update(site=(lat_deg, lon_deg), min_range_m=min_range_m)
+        return RetryHeading(
+            212.0, 2400.0, 9.0, far_enough=min_range_m is None or min_range_m < 2400.0
+        )
 
-    monkeypatch.setattr(guidance_mod, "farthest_horizon_heading", fake_far)
+    monkeypatch.setattr(guidance_mod, "retry_heading", fake_retry)
     monkeypatch.setattr(
         guidance_mod, "headings_away_from_sun", lambda t, p, ns: np.arange(0, 360, 10.0)
     )
@@ -104,9 +106,13 @@ def test_after_a_near_horizon_fault_the_next_press_faces_the_farthest_horizon(mo
     result = _fault_result("near_horizon")
     az = guidance_mod.guide_next_press(result, terrain, None, 0, prior)  # type: ignore[arg-type]
     assert az == 212.0 and result["integrity"]["suggested_azimuth_deg"] == 212.0
-    assert seen["site"] == (math.degrees(0.1), math.degrees(0.2))  # from the prior
+    assert seen == {"site": (math.degrees(0.1), math.degrees(0.2)), "min_range_m": 600.0}
     for text in (result["reason"], result["integrity"]["reason"]):
-        assert "press again facing it" in text and "212°" in text and "2.4 km" in text, text
+        assert "press again facing 212°" in text and "2.4 km" in text, text
+    # Where no heading is far enough (a 2 km map resolution: 4 km needed) it says to move.
+    deep = _fault_result("near_horizon", resolution_m=2000.0)
+    guidance_mod.guide_next_press(deep, terrain, None, 0, prior)  # type: ignore[arg-type]
+    assert "move to higher, open ground" in deep["reason"], deep["reason"]
     # A fault that facing elsewhere cannot cure (the fix outside its prior) gets no heading.
     other = _fault_result("outside_prior")
     assert guidance_mod.guide_next_press(other, terrain, None, 0, prior) is None  # type: ignore[arg-type]

@@ -265,6 +265,45 @@ def test_records_with_and_without_the_fit_integrity() -> None:
     assert hpl_from_covariance(np.diag([9.0, 1.0])) == 3.0 * math.sqrt(-2.0 * math.log(1e-4))
 
 
+def test_faults_are_tallied_by_kind_and_the_retry_counts() -> None:
+    """The summary splits the faults by kind with how far off the refused fixes were; a run
+    whose retry gave a fix is available after the retry, and an MI of a retry is an MI."""
+    ok = {"status": "ok", "mi": False, "horizontal_error_m": 4.0, "hpl_m": 40.0, "nees2": 1.0,
+          "elapsed_s": 1.0, "integrity_source": "fix", "fault": None}  # fmt: skip
+    near = {**ok, "status": "fault", "fault": "near_horizon", "horizontal_error_m": None,
+            "nees2": None, "hpl_m": None, "withheld_error_m": 600.0}  # fmt: skip
+    fixed = {**near, "retry": {**ok, "horizontal_error_m": 8.0}}
+    misled = {**near, "withheld_error_m": 200.0, "retry": {**ok, "mi": True}}
+    att = {**near, "fault": "attitude", "withheld_error_m": 190.0}
+    s = summarise([ok, near, fixed, misled, att])
+    assert s["availability"] == 0.2 and s["mi_count"] == 1
+    assert s["faults"]["near_horizon"]["count"] == 3
+    assert s["faults"]["near_horizon"]["withheld_median_m"] == 600.0
+    assert s["faults"]["attitude"] == {"count": 1, "withheld_median_m": 190.0,
+                                       "withheld_p90_m": 190.0}  # fmt: skip
+    a = s["after_retry"]
+    assert a["retried"] == 2 and a["availability"] == 0.6 and a["mi_count"] == 1
+    assert a["median_horizontal_m"] == 4.0
+
+
+def test_a_near_horizon_fault_is_pressed_again_facing_the_suggested_heading(
+    gld100_path: Path,
+) -> None:
+    """A realistic run whose first press faulted on a near horizon: the retry faces the
+    heading the device suggests from the prior and is a record of its own."""
+    cfg = _config(gld100_path, runs=1, seed=0, region=(25.0, 26.0, 30.0, 31.0),
+                  max_range_m=150_000.0, observed_points=512)  # fmt: skip
+    rec = integrity_run.run_one(cfg.to_json(), 6)
+    assert rec["status"] == "fault" and rec["fault"] in ("near_horizon", "residual"), rec
+    assert rec["withheld_error_m"] is not None
+    retry = rec["retry"]
+    assert retry["azimuth_deg"] != rec["azimuth_deg"] and retry["suggested_range_m"] > 0.0
+    assert retry["status"] in ("ok", "ambiguous", "fault", "unavailable")
+    assert retry["lat_deg"] == rec["lat_deg"] and "retry" not in retry
+    off = replace(cfg, retry=False)
+    assert "retry" not in integrity_run.run_one(off.to_json(), 6)
+
+
 def test_accuracy_table_and_camera_uncertainty(tujunga_path: Path) -> None:
     assert guess_product(tujunga_path).product == "srtm" == SRTM.product
     assert guess_product("/x/gld100_tile.tif").random_sigma_m == 20.0

@@ -20,7 +20,7 @@ from horizon_nav.core.integrity import Integrity
 from horizon_nav.core.locate import LocateFailed, LocateFix
 from horizon_nav.core.locate_profile import ProfileLocateOptions, locate_profile
 from horizon_nav.core.planning.discriminate import discriminating_heading
-from horizon_nav.core.planning.far_view import farthest_horizon_heading
+from horizon_nav.core.planning.far_view import retry_heading
 from horizon_nav.core.profile_fit import ProfileFitOptions
 from horizon_nav.core.profile_fit.error_model import FitErrorModel
 
@@ -205,28 +205,26 @@ def test_a_horizon_nearer_than_the_map_resolves_is_a_fault(  # type: ignore[no-u
         FitErrorModel(map_resolution_m=0.0)
 
 
-def test_the_farthest_horizon_heading_faces_the_distant_ridge() -> None:
-    """In a valley between a ridge 400 m to the west and a higher one 5 km to the east, the
-    heading to face after a near-horizon fault looks east (obliquely: the far ridge is then
-    farther still); headings that are not candidates are
-    never chosen."""
+def test_the_retry_heading_faces_a_horizon_far_enough_for_the_map() -> None:
+    """In a valley between a ridge 400 m to the west and a higher one 5 km to the east: after
+    a near-horizon fault on a map that needs 800 m, the next press looks east; headings that
+    are not candidates are never chosen, and where none is far enough the farthest is named
+    as such."""
     X, _Y = _grid()
     h = 100.0 * np.exp(-(((X + 400.0) / 100.0) ** 2)) + 500.0 * np.exp(
         -(((X - 5000.0) / 400.0) ** 2)
     )
     terrain = _terrain(h, math.radians(1.0) * body_by_name("moon").mean_radius_m)
-    far = farthest_horizon_heading(terrain, lat_deg=0.0, lon_deg=0.0, camera=paper_camera())
-    assert far.azimuth_deg is not None and far.median_range_m > 3_000.0, far
-    assert 0.0 < far.azimuth_deg < 180.0, far
-    west = float(far.median_range_by_azimuth_m[list(far.azimuths_deg).index(270.0)])
-    assert west < 800.0, west
-    only_west = farthest_horizon_heading(
-        terrain, lat_deg=0.0, lon_deg=0.0, camera=paper_camera(), azimuths_deg=[260.0, 280.0]
-    )
-    assert only_west.azimuth_deg in (260.0, 280.0)
+    cam = paper_camera()
+    r = retry_heading(terrain, lat_deg=0.0, lon_deg=0.0, camera=cam, min_range_m=800.0)
+    assert r.azimuth_deg is not None and 0.0 < r.azimuth_deg < 180.0, r
+    assert r.far_enough and r.median_range_m >= 800.0 and math.isfinite(r.sigma_horizontal_m)
+    west = retry_heading(terrain, lat_deg=0.0, lon_deg=0.0, camera=cam, min_range_m=800.0,
+                         azimuths_deg=[260.0, 270.0, 280.0])  # fmt: skip
+    assert west.azimuth_deg in (260.0, 270.0, 280.0) and not west.far_enough, west
+    assert west.median_range_m < 800.0
     with pytest.raises(ValueError, match="non-empty"):
-        farthest_horizon_heading(terrain, lat_deg=0.0, lon_deg=0.0, camera=paper_camera(),
-                                 azimuths_deg=[])  # fmt: skip
+        retry_heading(terrain, lat_deg=0.0, lon_deg=0.0, camera=cam, azimuths_deg=[])
 
 
 @pytest.mark.parametrize("knock_arcsec", [1000.0, 2000.0])

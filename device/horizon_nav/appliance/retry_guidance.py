@@ -3,8 +3,8 @@
 * ``ambiguous``: the fix's hypotheses (`core.integrity`) go to `core.planning.discriminate`,
   the heading where their horizons differ most;
 * a ``fault`` from a horizon too near for the map, or residuals the map cannot explain (mostly
-  near ground it does not hold): `core.planning.far_view` from the prior, the heading whose
-  horizon is farthest.
+  near ground it does not hold): `core.planning.far_view` from the prior, the best predicted
+  fix among the headings whose horizon is far enough for the map.
 
 The heading is kept out of the Sun (a sunward view shows the slopes' shadowed sides) and
 written into the result's ``integrity`` (``suggested_azimuth_deg``, and the reason's "press
@@ -26,8 +26,9 @@ from horizon_nav.core.dem.terrain import Terrain
 from horizon_nav.core.frames import R_enu_from_body_radial, body_to_geodetic
 from horizon_nav.core.integrity.model import FACE_AWAY_FAULTS
 from horizon_nav.core.planning.discriminate import discriminating_heading
-from horizon_nav.core.planning.far_view import farthest_horizon_heading
+from horizon_nav.core.planning.far_view import retry_heading
 from horizon_nav.core.press_sun import SUN_CLEARANCE_DEG
+from horizon_nav.core.profile_fit.error_model import NEAR_HORIZON_RESOLUTIONS
 from horizon_nav.core.stars.frames import sun_direction_body
 
 log = logging.getLogger(__name__)
@@ -63,24 +64,33 @@ def guide_next_press(result: dict[str, Any], terrain: Terrain, camera: CameraMod
 def _guide_far(result: dict[str, Any], integrity: dict[str, Any], terrain: Terrain,
                camera: CameraModel, t_ns: int, prior_body: F64) -> float | None:  # fmt: skip
     lat, lon, _h = body_to_geodetic(prior_body, terrain.body)
+    model = (result.get("stages") or {}).get("solve", {}).get("error_model") or {}
+    resolution = model.get("map_resolution_m")
+    limit = None if resolution is None else NEAR_HORIZON_RESOLUTIONS * float(resolution)
     try:
-        far = farthest_horizon_heading(
+        h = retry_heading(
             terrain, lat_deg=math.degrees(float(lat)), lon_deg=math.degrees(float(lon)),
-            camera=camera, azimuths_deg=headings_away_from_sun(terrain, prior_body, t_ns),
+            camera=camera, min_range_m=limit,
+            azimuths_deg=headings_away_from_sun(terrain, prior_body, t_ns),
         )  # fmt: skip
     except (ValueError, DemError) as exc:
-        log.warning("no farther horizon to suggest: %s", exc)
+        log.warning("no heading to suggest for the next press: %s", exc)
         return None
-    if far.azimuth_deg is None:
+    if h.azimuth_deg is None:
         return None
-    integrity["suggested_azimuth_deg"] = far.azimuth_deg
-    integrity["suggested_range_m"] = far.median_range_m
-    advice = (f"; the map's farthest horizon from here is at {far.azimuth_deg:.0f}° "
-              f"({far.median_range_m / 1e3:.1f} km): press again facing it")  # fmt: skip
+    integrity["suggested_azimuth_deg"] = h.azimuth_deg
+    integrity["suggested_range_m"] = h.median_range_m
+    if h.far_enough:
+        advice = (f"; press again facing {h.azimuth_deg:.0f}° (the map's horizon there is "
+                  f"{h.median_range_m / 1e3:.1f} km away)")  # fmt: skip
+    else:
+        advice = (f"; no horizon here is as far as the map needs (the farthest, "
+                  f"{h.median_range_m / 1e3:.1f} km at {h.azimuth_deg:.0f}°): move to higher, "
+                  "open ground and press again")  # fmt: skip
     integrity["reason"] = f"{integrity.get('reason') or 'fault'}{advice}"
     if result.get("reason"):
         result["reason"] = f"{result['reason']}{advice}"
-    return far.azimuth_deg
+    return h.azimuth_deg
 
 
 def _guide_ambiguous(result: dict[str, Any], integrity: dict[str, Any], terrain: Terrain,

@@ -24,7 +24,8 @@ A run (`run_one`):
 
 8. **The retry** (``retry``, on by default): after a fault that facing elsewhere can cure
    (`core.integrity.FACE_AWAY_FAULTS`), a second press at the same site facing the heading the
-   device would suggest (`core.planning.far_view` on the map, from the prior), with a new star
+   device would suggest (`core.planning.far_view` on the map, from the prior: the best
+   predicted fix among the headings whose horizon is far enough for the map), with a new star
    image, slew and pixel noise; the same camera and prior. The run's record is the first
    press's, the second under ``retry``.
 
@@ -70,7 +71,8 @@ class IntegrityConfig:
     ``focal`` switch those error sources (all on by default; `ideal` turns them off).
     ``retry`` (True): after a fault the device's guidance can cure (a near horizon, residuals
     the map cannot explain) the user presses again at the same site facing the heading the
-    device suggests (the map's farthest horizon from the prior), as the device asks."""
+    device suggests (the best predicted fix among the headings whose horizon is far enough for
+    the map, from the prior), as the device asks."""
 
     dem: str
     region: tuple[float, float, float, float]

@@ -35,6 +35,7 @@ from horizon_nav.core.frames import R_enu_from_body_radial, body_to_geodetic
 from horizon_nav.core.integrity.model import FACE_AWAY_FAULTS
 from horizon_nav.core.locate import LocateFailed, LocateFix
 from horizon_nav.core.profile_fit import ProfileFitOptions
+from horizon_nav.core.profile_fit.error_model import NEAR_HORIZON_RESOLUTIONS
 
 if TYPE_CHECKING:
     from horizon_nav.core.dem.accuracy import VerticalAccuracy
@@ -327,18 +328,21 @@ def _retry(
     prior: tuple[F64, F64],
 ) -> dict[str, Any]:
     """The second press at the same site, facing the heading the device suggests after the
-    fault (`core.planning.far_view` on the map, from the prior), with new pixel noise and a
-    new attitude chain (a new star image and slew); the same camera and prior."""
+    fault (`core.planning.far_view` on the map, from the prior, far enough for the map's
+    resolution), with new pixel noise and a new attitude chain (a new star image and slew);
+    the same camera and prior."""
     from horizon_nav.batch.scenario import site_view_at
-    from horizon_nav.core.planning.far_view import farthest_horizon_heading
+    from horizon_nav.core.planning.far_view import retry_heading
 
     rec: dict[str, Any] = {"index": index}
     t0 = time.perf_counter()
     lat, lon, _h = body_to_geodetic(prior[0], chart.body)
+    resolution = fit_options(ProfileFitOptions(), sigma_px, config).errors.map_resolution_m
     try:
-        far = farthest_horizon_heading(
+        far = retry_heading(
             chart, lat_deg=math.degrees(float(lat)), lon_deg=math.degrees(float(lon)),
             camera=seen_by,
+            min_range_m=None if resolution is None else NEAR_HORIZON_RESOLUTIONS * resolution,
         )  # fmt: skip
     except (ValueError, DemError) as exc:
         return _unavailable(rec, f"retry: no heading to suggest: {exc}", t0)

@@ -54,8 +54,9 @@ reports its own integrity, every fix is "ok" with HPL = sqrt(largest eigenvalue 
 east/north covariance) x sqrt(-2 ln 1e-4) (integrity_source "covariance-only").
 
 After a fault that facing elsewhere can cure (fault "near_horizon" or "residual") the user
-presses again at the same site facing the heading the device suggests (the map's farthest
-horizon from the prior), with a new star image and slew (--no-retry: first presses only).
+presses again at the same site facing the heading the device suggests (from the prior, the
+best predicted fix among the headings whose horizon is far enough for the map), with a new
+star image and slew (--no-retry: first presses only).
 
 OUT holds {"config", "summary": {"runs", "availability", "mi_count", "ambiguous_fraction",
 "fault_fraction", "median_horizontal_m", "p95_horizontal_m", "median_hpl_m", "nees2_mean",
@@ -156,7 +157,8 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser], formatt
         action="store_true",
         help="first presses only: no second press after a fault the device's guidance can "
         "cure (a near horizon, residuals the map cannot explain: the user faces the heading "
-        "the device suggests, the map's farthest horizon from the prior, and presses again)",
+        "the device suggests, the best predicted fix among headings whose horizon is far "
+        "enough for the map, and presses again)",
     )
     p.add_argument("--seed", type=int, default=0, help="random seed (the world and every run)")
     p.add_argument(
@@ -349,7 +351,7 @@ def _fault_lines(s: dict[str, Any]) -> list[str]:
     for kind, f in (s.get("faults") or {}).items():
         w = f.get("withheld_median_m")
         where = "" if w is None else f" (the refused fix {w:.3g} m off, median)"
-        lines.append(f"fault {kind:<12}{f['count']}{where}")
+        lines.append(f"fault {kind:<12} {f['count']}{where}")
     a = s.get("after_retry") or {}
     if a.get("retried"):
         med = a.get("median_horizontal_m")

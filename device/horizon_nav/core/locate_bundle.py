@@ -374,7 +374,8 @@ def _solve(
     )  # fmt: skip
     press.lap("solve", t0)
     if not isinstance(fix, LocateFix):
-        press.stages["solve"] = {"ok": False, "reason": fix.reason, "iterations": fix.iterations}
+        press.stages["solve"] = {"ok": False, "reason": fix.reason, "iterations": fix.iterations,
+                                 "error_model": error_model}  # fmt: skip
         integrity = None if fix.integrity is None else fix.integrity.to_json()
         raise _StageFailed(f"solve: {fix.reason}", integrity)
     press.stages["solve"] = {

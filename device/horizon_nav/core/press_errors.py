@@ -63,4 +63,5 @@ def press_fit_options(
     )  # fmt: skip
     sigma = max(float(pixel_sigma_px), MIN_PIXEL_SIGMA_PX)
     options = dataclasses.replace(base, pixel_sigma_px=sigma, errors=errors)
-    return options, {"map_height": m.to_json(), "focal_sigma_ppm": focal, "pixel_sigma_px": sigma}
+    return options, {"map_height": m.to_json(), "map_resolution_m": resolution,
+                     "focal_sigma_ppm": focal, "pixel_sigma_px": sigma}  # fmt: skip

@@ -1,11 +1,16 @@
-"""Where to point when the horizon in view was too near for the map: the farthest horizon.
+"""Where to point after a press refused for its horizon: a farther, informative view.
 
 A fix from a horizon nearer than the map resolves is refused (`core.integrity`'s near-horizon
-test), and one whose residuals the map cannot explain mostly comes from near ground the map does
-not hold. The next press should face the heading whose horizon is farthest: one 360 degree sweep
-at the site (`horizon_profile`, 1 degree steps); for each candidate heading the median range of
-the horizon inside a level camera's field of view (the statistic the near-horizon test uses); the
-farthest wins. A heading where under half the window has a horizon scores NaN.
+test), and one whose residuals the map cannot explain mostly comes from near ground the map
+does not hold. The next press should face a heading whose horizon is far enough for the map
+and shaped enough to fix from: the heading advisor (`advise`) predicts the fix at every
+candidate heading from one 360 degree sweep; among the headings whose horizon's median range
+(the statistic the near-horizon test uses) is at least ``min_range_m``, the best predicted fix
+wins; when none reaches it, the farthest horizon.
+
+The farthest horizon alone was tried first: on realistic GLD100 (150 runs, seed 0) it pointed
+at massifs 50-90 km away whose fixes mostly failed their residual test again (27 of 61 second
+presses gave a fix); the advisor's pick among far-enough headings gave 46 of 61.
 """
 
 from __future__ import annotations
@@ -18,57 +23,48 @@ from numpy.typing import ArrayLike, NDArray
 
 from horizon_nav.core.camera import CameraModel
 from horizon_nav.core.dem.terrain import Terrain
-from horizon_nav.core.horizon.predict import HorizonOptions, horizon_profile, observer_above_ground
+from horizon_nav.core.planning.advise import advise_heading
 
 F64 = NDArray[np.float64]
-SWEEP_STEP_DEG = 1.0
-MIN_WINDOW_FRACTION = 0.5  # of the window's sweep azimuths that must have a horizon
-DEFAULT_HORIZON = HorizonOptions()
 
 
 @dataclass(frozen=True)
-class FarView:
-    """``azimuth_deg`` the heading with the farthest horizon (None when no heading has one),
-    ``median_range_m`` its median horizon range (NaN then), and per candidate
-    ``azimuths_deg`` / ``median_range_by_azimuth_m`` (NaN where too little horizon)."""
+class RetryHeading:
+    """``azimuth_deg`` the heading to face next (None when no heading has a horizon),
+    ``median_range_m`` its horizon's median range and ``sigma_horizontal_m`` its predicted fix
+    (inf when none), ``far_enough`` whether its range reaches the ``min_range_m`` asked."""
 
     azimuth_deg: float | None
     median_range_m: float
-    azimuths_deg: F64
-    median_range_by_azimuth_m: F64
+    sigma_horizontal_m: float
+    far_enough: bool
 
 
-def farthest_horizon_heading(
+def retry_heading(
     terrain: Terrain,
     *,
     lat_deg: float,
     lon_deg: float,
     camera: CameraModel,
+    min_range_m: float | None = None,
     azimuths_deg: ArrayLike | None = None,
-    height_above_ground_m: float = 1.7,
-    horizon: HorizonOptions = DEFAULT_HORIZON,
-) -> FarView:
-    """The heading (of ``azimuths_deg``, default every 10 degrees) whose horizon in a level
-    camera's view is farthest from the site (module docstring). Raises `DemOutsideCoverage`
-    when the site has no DEM height, ``ValueError`` on an empty candidate list."""
-    default = np.arange(36) * 10.0
-    given = default if azimuths_deg is None else azimuths_deg
-    cand: F64 = np.atleast_1d(np.asarray(given, dtype=np.float64))
-    if cand.ndim != 1 or cand.size == 0 or not np.isfinite(cand).all():
-        raise ValueError("azimuths_deg must be a non-empty 1-D array of finite degrees")
-    obs = observer_above_ground(terrain, math.radians(lat_deg), math.radians(lon_deg),
-                                height_above_ground_m=height_above_ground_m)  # fmt: skip
-    sweep = np.arange(0.0, 360.0, SWEEP_STEP_DEG)
-    prof = horizon_profile(terrain, obs, np.radians(sweep), horizon)
-    rng = np.where(prof.ok, prof.range_m, np.nan)
-    half = 0.5 * math.degrees(camera.hfov_rad)
-    med = np.full(cand.size, np.nan)
-    for j, az in enumerate(cand):
-        window = rng[np.abs((sweep - az + 180.0) % 360.0 - 180.0) <= half]
-        seen = window[np.isfinite(window)]
-        if window.size and seen.size >= MIN_WINDOW_FRACTION * window.size:
-            med[j] = float(np.median(seen))
-    if not np.isfinite(med).any():
-        return FarView(None, math.nan, cand, med)
-    best = int(np.nanargmax(med))
-    return FarView(float(np.mod(cand[best], 360.0)), float(med[best]), cand, med)
+) -> RetryHeading:
+    """The heading (of ``azimuths_deg``, default every 10 degrees) for the next press at the
+    site (module docstring); ``min_range_m`` None accepts any range. Raises
+    `DemOutsideCoverage` when the site has no DEM height, ``ValueError`` on bad candidates."""
+    cand = None if azimuths_deg is None else np.asarray(azimuths_deg, dtype=np.float64)
+    advice = advise_heading(terrain, lat_deg=lat_deg, lon_deg=lon_deg, camera=camera,
+                            azimuths_deg=cand)  # fmt: skip
+    rng = np.nan_to_num(advice.median_range_m, nan=-1.0)
+    if not (rng > 0.0).any():
+        return RetryHeading(None, math.nan, math.inf, False)
+    far = rng >= (0.0 if min_range_m is None else min_range_m)
+    sigma = np.where(far, advice.sigma_by_azimuth_m, np.inf)
+    # nothing far enough, or no heading with a predicted fix: the farthest horizon
+    k = int(np.argmin(sigma)) if np.isfinite(sigma).any() else int(np.argmax(rng))
+    return RetryHeading(
+        azimuth_deg=float(np.mod(advice.azimuths_deg[k], 360.0)),
+        median_range_m=float(rng[k]),
+        sigma_horizontal_m=float(advice.sigma_by_azimuth_m[k]),
+        far_enough=bool(far[k]),
+    )
