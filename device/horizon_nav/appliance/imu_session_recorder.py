@@ -16,7 +16,6 @@ leaves it out); the IMU going silent aborts the session with `HalError`.
 from __future__ import annotations
 
 import logging
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,6 +30,7 @@ from horizon_nav.appliance.capture.exposure import (
 from horizon_nav.appliance.hal.base import Camera, Clock, Frame, HalError, Imu
 from horizon_nav.appliance.imu_recorder import ImuRecorder
 from horizon_nav.core.camera import CameraModel
+from horizon_nav.core.imu.sky_calibration import still_rate_spread_limit_rad_s
 from horizon_nav.core.imu.sky_session import (
     GRAVITY_M_S2,
     PlannedOrientation,
@@ -46,11 +46,14 @@ S = 1_000_000_000
 @dataclass(frozen=True)
 class RecordOptions:
     """``hold_s`` the still hold at each orientation (the star image in its middle);
-    ``still_rate_rad_s``: the gyro rate the device must stay below to count as still;
-    ``max_wait_s``: how long to wait for stillness before the image is marked failed."""
+    ``still_rate_std_rad_s``: the largest per-axis standard deviation of the gyro's rate over a
+    quarter of the hold for the device to count as still (None: the solve's own limit for the
+    sensor, `sky_calibration.still_rate_spread_limit_rad_s`; a looser test let the end of a
+    slew into a still window the solve then dropped); ``max_wait_s``: how long to wait for
+    stillness before the image is marked failed."""
 
     hold_s: float = 2.0
-    still_rate_rad_s: float = math.radians(1.0)
+    still_rate_std_rad_s: float | None = None
     max_wait_s: float = 60.0
     exposure: ExposureOptions = ExposureOptions()
 
@@ -65,20 +68,39 @@ class SessionSite:
     height_m: float = 0.0
 
 
+class _DrainingClock:
+    """A manual sim clock (``speed`` None: time moves only when stepped) that drains the IMU
+    after every step: with a recorder thread the clock would race ahead of the drained
+    samples; inline, a seed records the same session at any machine load."""
+
+    def __init__(self, clock: Clock, rec: ImuRecorder) -> None:
+        self._clock, self._rec = clock, rec
+
+    def now_ns(self) -> int:
+        return self._clock.now_ns()
+
+    def monotonic_ns(self) -> int:
+        return self._clock.monotonic_ns()
+
+    def sleep(self, seconds: float) -> None:
+        self._clock.sleep(seconds)
+        self._rec.poll_once()
+
+
 def _is_still(rec: ImuRecorder, now_ns: int, span_s: float, limit: float) -> bool:
     w = rec.window(now_ns - int(span_s * S), now_ns)
     if w is None or len(w.t_ns) < 10:
         return False
-    return bool(np.max(np.linalg.norm(w.gyro_rad_s - np.median(w.gyro_rad_s, 0), axis=1)) < limit)
+    return bool(float(w.gyro_rad_s.std(axis=0, ddof=1).max()) <= limit)
 
 
-def _wait_still(rec: ImuRecorder, clock: Clock, o: RecordOptions) -> int | None:
+def _wait_still(rec: ImuRecorder, clock: Clock, o: RecordOptions, limit: float) -> int | None:
     """The time the device became still (held still for a quarter of the hold), or None."""
     t_end = clock.now_ns() + int(o.max_wait_s * S)
     span = 0.25 * o.hold_s
     while clock.now_ns() < t_end:
         now = clock.now_ns()
-        if _is_still(rec, now, span, o.still_rate_rad_s):
+        if _is_still(rec, now, span, limit):
             return now - int(span * S)
         if rec.fault():
             raise HalError(f"the IMU failed during the session: {rec.fault()}")
@@ -101,10 +123,10 @@ def _star_frame(camera: Camera, o: ExposureOptions) -> tuple[Frame | None, str |
 
 
 def _one_image(index: int, camera: Camera, rec: ImuRecorder, clock: Clock, out_dir: Path,
-               o: RecordOptions) -> SkyImage:  # fmt: skip
+               o: RecordOptions, still_limit: float) -> SkyImage:  # fmt: skip
     import cv2
 
-    t_still = _wait_still(rec, clock, o)
+    t_still = _wait_still(rec, clock, o, still_limit)
     if t_still is None:
         now = clock.now_ns()
         return SkyImage(now, now, now, failure=f"not held still within {o.max_wait_s:g} s")
@@ -146,14 +168,21 @@ def record_session(
         raise FileExistsError(f"{out_dir} holds a session already: choose a new directory")
     camera_model.save(out_dir / "camera.json")
     keep_s = len(plan) * (options.hold_s + options.max_wait_s) + 60.0
-    rec = ImuRecorder(imu, keep_s=keep_s, now_ns=clock.monotonic_ns).start()
+    rec = ImuRecorder(imu, keep_s=keep_s, now_ns=clock.monotonic_ns)
+    if getattr(clock, "speed", 1.0) is None:  # a manual sim clock: drain inline
+        clock = _DrainingClock(clock, rec)
+    else:
+        rec.start()
+    limit = options.still_rate_std_rad_s
+    if limit is None:
+        limit = still_rate_spread_limit_rad_s(imu_sensor, float(imu.rate_hz))
     t0 = clock.now_ns()
     images = []
     try:
         for o in plan:
             say(o.instruction())
             point(o)
-            images.append(_one_image(o.index, camera, rec, clock, out_dir, options))
+            images.append(_one_image(o.index, camera, rec, clock, out_dir, options, limit))
             im = images[-1]
             say(f"  image {o.index + 1}: " + (im.failure or "taken, slew to the next"))
         clock.sleep(0.2)

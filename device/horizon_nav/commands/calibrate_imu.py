@@ -222,7 +222,7 @@ def _sim_recording(args: argparse.Namespace, config: Any, lat: float, lon: float
     sim, _setup = build_sim_device(
         terrain, lat_deg=lat, lon_deg=lon, cache_dir=cache_dir(),
         options=SimDeviceOptions(imu_profile=config.imu.sim_profile, seed=config.sim.seed,
-                                 speed=8.0, calibrated=False),
+                                 speed=None, calibrated=False),
     )  # fmt: skip
     world, clock = sim.world, sim.devices.clock
     offset = args.azimuth_offset_deg

@@ -646,6 +646,15 @@ class _Problem:
 # The solve
 
 
+def still_rate_spread_limit_rad_s(imu_sensor: str, rate_hz: float) -> float:
+    """The largest per-axis standard deviation of the gyro's rate (rad/s) a still window may
+    have: twice the sensor's per-sample noise at ``rate_hz`` plus 0.01 deg/s. The recorder
+    waits for it and the solve checks it, so a window the recorder calls still is one the
+    solve keeps."""
+    name, _note = profile_for_sensor(imu_sensor)
+    return 2.0 * GYRO_PROFILES[name].angle_random_walk * math.sqrt(rate_hz) + 0.01 * DEG
+
+
 def _figures(session: SkySession, options: SkyCalibrationOptions) -> _Figures:
     name, _note = profile_for_sensor(session.imu_sensor)
     g = options.gyro or GYRO_PROFILES[name]
@@ -720,7 +729,7 @@ def _precheck(
     imu = session.imu
     thr = options.max_still_rate_std_rad_s
     if thr is None:
-        thr = 2.0 * figures.sample_sigma_gyro + 0.01 * DEG
+        thr = 2.0 * figures.sample_sigma_gyro + 0.01 * DEG  # still_rate_spread_limit_rad_s
     stills: list[int] = []
     for i in images:
         im = session.images[i]
