@@ -80,9 +80,15 @@ pub fn integrity_word(status: i32) -> (&'static str, Color32) {
     }
 }
 
-/// "Integrity OK, HPL 23.4 m"; a fault without a bound says only "Integrity FAULT".
+/// "Integrity OK, HPL 23.4 m"; a fault without a bound says only "Integrity FAULT", with its
+/// kind when the device names it ("Integrity FAULT (near horizon)").
 pub fn integrity_summary(g: &proto::Integrity) -> String {
     let (word, _) = integrity_word(g.status);
+    let word = if g.status == IntegrityStatus::Fault as i32 && !g.fault.is_empty() {
+        format!("{word} ({})", g.fault.replace('_', " "))
+    } else {
+        word.to_owned()
+    };
     match g.hpl_m {
         Some(h) => format!("Integrity {word}, HPL {}", super::metres(h)),
         None if g.status == IntegrityStatus::Fault as i32 => format!("Integrity {word}"),
@@ -218,5 +224,7 @@ mod tests {
         let fault = g(IntegrityStatus::Fault, None, "press again", 0);
         assert_eq!(integrity_summary(&fault), "Integrity FAULT");
         assert_eq!(integrity_hint(&fault, None).as_deref(), Some("press again"));
+        let near = proto::Integrity { fault: "near_horizon".into(), ..fault };
+        assert_eq!(integrity_summary(&near), "Integrity FAULT (near horizon)");
     }
 }
