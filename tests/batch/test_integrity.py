@@ -302,6 +302,12 @@ def test_a_near_horizon_fault_is_pressed_again_facing_the_suggested_heading(
     assert retry["lat_deg"] == rec["lat_deg"] and "retry" not in retry
     off = replace(cfg, retry=False)
     assert "retry" not in integrity_run.run_one(off.to_json(), 6)
+    # With the advisor on the first press faces where the retry would (the same prior, rule).
+    adv = integrity_run.run_one(replace(cfg, heading="advised").to_json(), 6)
+    assert adv["drawn_azimuth_deg"] == rec["azimuth_deg"]
+    assert adv["azimuth_deg"] == retry["azimuth_deg"], (adv["azimuth_deg"], retry["azimuth_deg"])
+    with pytest.raises(ValueError, match="--heading"):
+        replace(cfg, heading="north")
 
 
 def test_accuracy_table_and_camera_uncertainty(tujunga_path: Path) -> None:

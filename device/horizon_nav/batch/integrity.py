@@ -72,7 +72,9 @@ class IntegrityConfig:
     ``retry`` (True): after a fault the device's guidance can cure (a near horizon, residuals
     the map cannot explain) the user presses again at the same site facing the heading the
     device suggests (the best predicted fix among the headings whose horizon is far enough for
-    the map, from the prior), as the device asks."""
+    the map, from the prior), as the device asks. ``heading``: the first press faces the
+    drawn heading (``drawn``: the stars' azimuth, anywhere) or the one the device would suggest
+    from its prior by the same rule (``advised``: the heading advisor on)."""
 
     dem: str
     region: tuple[float, float, float, float]
@@ -98,6 +100,7 @@ class IntegrityConfig:
     pitch_deg: tuple[float, float] = (40.0, 70.0)
     stage: str = "realistic"
     retry: bool = True
+    heading: Literal["drawn", "advised"] = "drawn"
 
     def __post_init__(self) -> None:
         la0, la1, lo0, lo1 = self.region
@@ -114,6 +117,8 @@ class IntegrityConfig:
             raise ValueError(
                 f"--relief must be sub-resolution or broadband, got {self.relief_band!r}"
             )
+        if self.heading not in ("drawn", "advised"):
+            raise ValueError(f"--heading must be drawn or advised, got {self.heading!r}")
         if self.attitude not in ("stars", "sun"):
             raise ValueError(f"--attitude must be stars or sun, got {self.attitude!r}")
         lo, hi = self.pixel_noise_px

@@ -262,7 +262,14 @@ def run_one(config_json: dict[str, Any], index: int) -> dict[str, Any]:
     rec.update(lat_deg=view.lat_deg, lon_deg=view.lon_deg, azimuth_deg=view.azimuth_deg)
     rng_p = np.random.default_rng([config.seed, index, 1])
     sigma_px = float(rng_p.uniform(*config.pixel_noise_px))
-    out, prior = _press(rec, config, chart, nominal, view, index, (sigma_px, rng_p), t0)
+    given: tuple[F64, F64] | None = None
+    if config.heading == "advised":
+        got = _advised_first(rec, config, truth, chart, seen_by, view, index)
+        if isinstance(got, str):
+            return _unavailable(rec, f"advised heading: {got}", t0)
+        view, given = got
+    out, prior = _press(rec, config, chart, nominal, view, index, (sigma_px, rng_p), t0,
+                        prior=given)  # fmt: skip
     if config.retry and prior is not None and out["status"] == "fault" \
             and out.get("fault") in FACE_AWAY_FAULTS:  # fmt: skip
         out["retry"] = _retry(config, truth, chart, seen_by, view, index, sigma_px, prior)
@@ -317,6 +324,61 @@ def _press(
     return _evaluate(rec, fix, view, t0), prior
 
 
+def _suggested_view(
+    config: IntegrityConfig,
+    truth: Terrain,
+    chart: Terrain,
+    seen_by: CameraModel,
+    site: View,
+    prior_p: F64,
+) -> tuple[View, float] | str:
+    """The view at ``site`` facing the heading the device would suggest from ``prior_p``
+    (`core.planning.far_view` on the map, far enough for the map's resolution), and its
+    horizon's median range on the map; or why there is none."""
+    from horizon_nav.batch.scenario import site_view_at
+    from horizon_nav.core.planning.far_view import retry_heading
+
+    lat, lon, _h = body_to_geodetic(prior_p, chart.body)
+    resolution = fit_options(ProfileFitOptions(), 0.1, config).errors.map_resolution_m
+    try:
+        far = retry_heading(
+            chart, lat_deg=math.degrees(float(lat)), lon_deg=math.degrees(float(lon)),
+            camera=paper_camera(),  # the device's model of its camera
+            min_range_m=None if resolution is None else NEAR_HORIZON_RESOLUTIONS * resolution,
+        )  # fmt: skip
+    except (ValueError, DemError) as exc:
+        return f"no heading to suggest: {exc}"
+    if far.azimuth_deg is None:
+        return "no horizon in the map around the prior"
+    v = site_view_at(truth, site.lat_deg, site.lon_deg, far.azimuth_deg,
+                     config.height_above_ground_m, seen_by, config.observed_points)  # fmt: skip
+    if v is None:
+        return f"no horizon in view facing {far.azimuth_deg:.0f} deg"
+    return View(v.lat_deg, v.lon_deg, v.azimuth_deg, v.p_body, v.R, v.uv_px), far.median_range_m
+
+
+def _advised_first(
+    rec: dict[str, Any],
+    config: IntegrityConfig,
+    truth: Terrain,
+    chart: Terrain,
+    seen_by: CameraModel,
+    view: View,
+    index: int,
+) -> tuple[View, tuple[F64, F64]] | str:
+    """``heading="advised"``: the first press faces the heading the device suggests from its
+    prior (drawn about the random view, as always) instead of the drawn one."""
+    offset, prior_p, prior_cov = _prior(view, view.R_true, config, index)
+    rec["prior_offset_cam_m"] = offset.tolist()
+    got = _suggested_view(config, truth, chart, seen_by, view, prior_p)
+    if isinstance(got, str):
+        return got
+    advised, range_m = got
+    rec.update(drawn_azimuth_deg=view.azimuth_deg, azimuth_deg=advised.azimuth_deg,
+               suggested_range_m=range_m)  # fmt: skip
+    return advised, (prior_p, prior_cov)
+
+
 def _retry(
     config: IntegrityConfig,
     truth: Terrain,
@@ -328,33 +390,16 @@ def _retry(
     prior: tuple[F64, F64],
 ) -> dict[str, Any]:
     """The second press at the same site, facing the heading the device suggests after the
-    fault (`core.planning.far_view` on the map, from the prior, far enough for the map's
-    resolution), with new pixel noise and a new attitude chain (a new star image and slew);
-    the same camera and prior."""
-    from horizon_nav.batch.scenario import site_view_at
-    from horizon_nav.core.planning.far_view import retry_heading
-
+    fault (`_suggested_view`), with new pixel noise and a new attitude chain (a new star
+    image and slew); the same camera and prior."""
     rec: dict[str, Any] = {"index": index}
     t0 = time.perf_counter()
-    lat, lon, _h = body_to_geodetic(prior[0], chart.body)
-    resolution = fit_options(ProfileFitOptions(), sigma_px, config).errors.map_resolution_m
-    try:
-        far = retry_heading(
-            chart, lat_deg=math.degrees(float(lat)), lon_deg=math.degrees(float(lon)),
-            camera=seen_by,
-            min_range_m=None if resolution is None else NEAR_HORIZON_RESOLUTIONS * resolution,
-        )  # fmt: skip
-    except (ValueError, DemError) as exc:
-        return _unavailable(rec, f"retry: no heading to suggest: {exc}", t0)
-    if far.azimuth_deg is None:
-        return _unavailable(rec, "retry: no horizon in the map around the prior", t0)
-    v = site_view_at(truth, first.lat_deg, first.lon_deg, far.azimuth_deg,
-                     config.height_above_ground_m, seen_by, config.observed_points)  # fmt: skip
-    if v is None:
-        return _unavailable(rec, f"retry: no horizon in view facing {far.azimuth_deg:.0f} deg", t0)
-    view = View(v.lat_deg, v.lon_deg, v.azimuth_deg, v.p_body, v.R, v.uv_px)
+    got = _suggested_view(config, truth, chart, seen_by, first, prior[0])
+    if isinstance(got, str):
+        return _unavailable(rec, f"retry: {got}", t0)
+    view, range_m = got
     rec.update(lat_deg=view.lat_deg, lon_deg=view.lon_deg, azimuth_deg=view.azimuth_deg,
-               suggested_range_m=far.median_range_m)  # fmt: skip
+               suggested_range_m=range_m)  # fmt: skip
     noise = (sigma_px, np.random.default_rng(_stream(config, index, 1, 1)))
     out, _ = _press(rec, config, chart, paper_camera(), view, index, noise, t0, 1, prior)
     return out

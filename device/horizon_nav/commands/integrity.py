@@ -160,6 +160,14 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser], formatt
         "the device suggests, the best predicted fix among headings whose horizon is far "
         "enough for the map, and presses again)",
     )
+    p.add_argument(
+        "--heading",
+        choices=["drawn", "advised"],
+        default="drawn",
+        help="the first press's heading: drawn (uniform: wherever the stars were) or advised "
+        "(the heading the device would suggest from its prior, the rule of the second press: "
+        "what the heading advisor on would do)",
+    )
     p.add_argument("--seed", type=int, default=0, help="random seed (the world and every run)")
     p.add_argument(
         "--workers",
@@ -242,6 +250,7 @@ def config_from_args(args: argparse.Namespace) -> Any:
         relief_band=args.relief,
         max_range_m=args.max_range_m,
         retry=not args.no_retry,
+        heading=args.heading,
     )
     return cfg.as_ideal() if args.ideal else cfg
 
@@ -330,7 +339,8 @@ def summary_text(result: dict[str, Any]) -> str:
     sources = ", ".join(s["integrity_sources"])
     return "\n".join(
         [
-            f"set-up            {c['stage']} ({c['body']}, {attitude_label(c)})",
+            f"set-up            {c['stage']} ({c['body']}, {attitude_label(c)}, "
+            f"heading {c.get('heading', 'drawn')})",
             f"runs              {s['runs']}: availability {100 * s['availability']:.1f} %, "
             f"ambiguous {pct['ambiguous']}, fault {pct['fault']}, "
             f"unavailable {pct['unavailable']}",
