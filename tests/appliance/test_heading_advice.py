@@ -90,8 +90,9 @@ def test_after_a_near_horizon_fault_the_next_press_faces_a_far_enough_horizon(mo
 
     seen: dict[str, object] = {}
 
-    def fake_retry(terrain, *, lat_deg, lon_deg, camera, min_range_m, azimuths_deg):  # type: ignore[no-untyped-def]
-        seen.update(site=(lat_deg, lon_deg), min_range_m=min_range_m)
+    def fake_retry(terrain, *, lat_deg, lon_deg, camera, min_range_m, azimuths_deg,  # type: ignore[no-untyped-def]
+                   avoid_azimuth_deg):  # fmt: skip
+        seen.update(site=(lat_deg, lon_deg), min_range_m=min_range_m, avoid=avoid_azimuth_deg)
         return RetryHeading(
             212.0, 2400.0, 9.0, far_enough=min_range_m is None or min_range_m < 2400.0
         )
@@ -104,9 +105,10 @@ def test_after_a_near_horizon_fault_the_next_press_faces_a_far_enough_horizon(mo
     terrain = type("T", (), {"body": "moon"})()
     prior = np.array([1_737_400.0, 0.0, 0.0])
     result = _fault_result("near_horizon")
-    az = guidance_mod.guide_next_press(result, terrain, None, 0, prior)  # type: ignore[arg-type]
+    az = guidance_mod.guide_next_press(result, terrain, None, 0, prior, 95.0)  # type: ignore[arg-type]
     assert az == 212.0 and result["integrity"]["suggested_azimuth_deg"] == 212.0
-    assert seen == {"site": (math.degrees(0.1), math.degrees(0.2)), "min_range_m": 600.0}
+    assert seen == {"site": (math.degrees(0.1), math.degrees(0.2)), "min_range_m": 600.0,
+                    "avoid": 95.0}  # the refused view is not suggested again  # fmt: skip
     for text in (result["reason"], result["integrity"]["reason"]):
         assert "press again facing 212°" in text and "2.4 km" in text, text
     # Where no heading is far enough (a 2 km map resolution: 4 km needed) it says to move.

@@ -219,6 +219,12 @@ def test_the_retry_heading_faces_a_horizon_far_enough_for_the_map() -> None:
     r = retry_heading(terrain, lat_deg=0.0, lon_deg=0.0, camera=cam, min_range_m=800.0)
     assert r.azimuth_deg is not None and 0.0 < r.azimuth_deg < 180.0, r
     assert r.far_enough and r.median_range_m >= 800.0 and math.isfinite(r.sigma_horizontal_m)
+    # refused there, the next suggestion is another view (half a field of view away at least)
+    again = retry_heading(terrain, lat_deg=0.0, lon_deg=0.0, camera=cam, min_range_m=800.0,
+                          avoid_azimuth_deg=r.azimuth_deg)  # fmt: skip
+    assert again.azimuth_deg is not None
+    off = abs((again.azimuth_deg - r.azimuth_deg + 180.0) % 360.0 - 180.0)
+    assert off >= 0.5 * math.degrees(cam.hfov_rad), (again, r)
     west = retry_heading(terrain, lat_deg=0.0, lon_deg=0.0, camera=cam, min_range_m=800.0,
                          azimuths_deg=[260.0, 270.0, 280.0])  # fmt: skip
     assert west.azimuth_deg in (260.0, 270.0, 280.0) and not west.far_enough, west

@@ -49,20 +49,22 @@ def headings_away_from_sun(terrain: Terrain, p_body: F64, t_ns: int, step_deg: f
 
 
 def guide_next_press(result: dict[str, Any], terrain: Terrain, camera: CameraModel, t_ns: int,
-                     prior_body: F64) -> float | None:  # fmt: skip
+                     prior_body: F64, faced_deg: float | None = None) -> float | None:  # fmt: skip
     """The heading (deg) the next press should face after ``result`` (module docstring),
     also written into ``result["integrity"]``; None when the result needs no other heading or
-    no heading helps (logged). ``prior_body``: where the device believes it is."""
+    no heading helps (logged). ``prior_body``: where the device believes it is; ``faced_deg``:
+    the heading the refused press faced (not suggested again)."""
     integrity = result.get("integrity") or {}
     if integrity.get("status") == "ambiguous":
         return _guide_ambiguous(result, integrity, terrain, camera, t_ns)
     if integrity.get("status") == "fault" and integrity.get("fault") in FACE_AWAY_FAULTS:
-        return _guide_far(result, integrity, terrain, camera, t_ns, prior_body)
+        return _guide_far(result, integrity, terrain, camera, t_ns, prior_body, faced_deg)
     return None
 
 
 def _guide_far(result: dict[str, Any], integrity: dict[str, Any], terrain: Terrain,
-               camera: CameraModel, t_ns: int, prior_body: F64) -> float | None:  # fmt: skip
+               camera: CameraModel, t_ns: int, prior_body: F64, faced_deg: float | None
+               ) -> float | None:  # fmt: skip
     lat, lon, _h = body_to_geodetic(prior_body, terrain.body)
     model = (result.get("stages") or {}).get("solve", {}).get("error_model") or {}
     resolution = model.get("map_resolution_m")
@@ -72,6 +74,7 @@ def _guide_far(result: dict[str, Any], integrity: dict[str, Any], terrain: Terra
             terrain, lat_deg=math.degrees(float(lat)), lon_deg=math.degrees(float(lon)),
             camera=camera, min_range_m=limit,
             azimuths_deg=headings_away_from_sun(terrain, prior_body, t_ns),
+            avoid_azimuth_deg=faced_deg,
         )  # fmt: skip
     except (ValueError, DemError) as exc:
         log.warning("no heading to suggest for the next press: %s", exc)

@@ -202,6 +202,7 @@ class CaptureRunner:
         self.imu_self_test: Any = None  # the SelfTestResult at service start (None: not run)
         self._advice_cache: dict[tuple[float, float, int], tuple[float, float] | None] = {}
         self._retry_az: float | None = None  # after an ambiguous fix or a near-horizon fault
+        self._faced_deg: float | None = None  # the boresight's azimuth at the last slew update
         # (device clock when read, fix): the window is chosen on the device's clock, so a
         # device clock that disagrees with GNSS time (no RTC, no network) still finds the fixes.
         self._gnss_fixes: deque[tuple[int, GnssFix]] = deque(maxlen=GNSS_KEEP)
@@ -545,6 +546,7 @@ class CaptureRunner:
         R_ic = self.setup.R_imu_from_cam
         R_now = R_ic.T @ slew.R_imu0_from_imu1.T @ R_ic @ self._R_cam0
         pointing = boresight_pointing(R_now, R_enu_from_body_radial(self._prior_position()))
+        self._faced_deg = math.degrees(pointing.azimuth_rad) % 360.0
         rate = float(np.linalg.norm(samples.gyro_rad_s[-1]))
         k = round(math.degrees(pointing.azimuth_rad)) % 360
         if self._horizon_el is None:  # not warmed up (a test, a library user)
@@ -628,6 +630,7 @@ class CaptureRunner:
                 self.setup.camera_model,
                 bundle.info.horizon.t_ns,
                 self._prior_position(),
+                self._faced_deg,
             )
         except BundleError as exc:  # the prior outside the DEM: the press's reason says so
             log.warning("no guidance for the next press: %s", exc)

@@ -331,10 +331,12 @@ def _suggested_view(
     seen_by: CameraModel,
     site: View,
     prior_p: F64,
+    avoid_azimuth_deg: float | None = None,
 ) -> tuple[View, float] | str:
     """The view at ``site`` facing the heading the device would suggest from ``prior_p``
-    (`core.planning.far_view` on the map, far enough for the map's resolution), and its
-    horizon's median range on the map; or why there is none."""
+    (`core.planning.far_view` on the map, far enough for the map's resolution, not the
+    refused view's ``avoid_azimuth_deg``), and its horizon's median range on the map; or why
+    there is none."""
     from horizon_nav.batch.scenario import site_view_at
     from horizon_nav.core.planning.far_view import retry_heading
 
@@ -345,6 +347,7 @@ def _suggested_view(
             chart, lat_deg=math.degrees(float(lat)), lon_deg=math.degrees(float(lon)),
             camera=paper_camera(),  # the device's model of its camera
             min_range_m=None if resolution is None else NEAR_HORIZON_RESOLUTIONS * resolution,
+            avoid_azimuth_deg=avoid_azimuth_deg,
         )  # fmt: skip
     except (ValueError, DemError) as exc:
         return f"no heading to suggest: {exc}"
@@ -394,7 +397,7 @@ def _retry(
     image and slew); the same camera and prior."""
     rec: dict[str, Any] = {"index": index}
     t0 = time.perf_counter()
-    got = _suggested_view(config, truth, chart, seen_by, first, prior[0])
+    got = _suggested_view(config, truth, chart, seen_by, first, prior[0], first.azimuth_deg)
     if isinstance(got, str):
         return _unavailable(rec, f"retry: {got}", t0)
     view, range_m = got
