@@ -35,23 +35,26 @@ def test_the_runner_asks_the_advisor_and_keeps_the_sun_behind(monkeypatch) -> No
     import numpy as np
 
     from horizon_nav.appliance import runner as runner_mod
+    from horizon_nav.core.planning.far_view import RetryHeading
 
     seen: dict[str, object] = {}
 
-    class Advice:
-        best_azimuth_deg = 40.0
-        best_sigma_horizontal_m = 3.0
+    def fake_retry(terrain, *, lat_deg, lon_deg, camera, min_range_m, azimuths_deg):  # type: ignore[no-untyped-def]
+        seen.update(azimuths=np.asarray(azimuths_deg), min_range_m=min_range_m)
+        return RetryHeading(40.0, 5000.0, 3.0, far_enough=True)
 
-    def fake_advise(terrain, *, lat_deg, lon_deg, camera, azimuths_deg):  # type: ignore[no-untyped-def]
-        seen["azimuths"] = np.asarray(azimuths_deg)
-        return Advice()
+    def fake_limit(terrain, lat, lon, *, map_sigma_m):  # type: ignore[no-untyped-def]
+        seen["map_sigma_m"] = map_sigma_m
+        return 600.0
 
-    monkeypatch.setattr(runner_mod, "advise_heading", fake_advise)
+    monkeypatch.setattr(runner_mod, "retry_heading", fake_retry)
+    monkeypatch.setattr(runner_mod, "near_horizon_limit_m", fake_limit)
     sun_enu_az = 200.0  # the Sun in the south-south-west, 30 deg up
 
     class R:  # the runner's attributes _advice needs
         setup = type("S", (), {"advise_heading": True, "terrain": type("T", (), {"body": "moon"})(),
-                                "camera_model": None})()  # fmt: skip
+                                "camera_model": None,
+                                "config_snapshot": {"solver": {"map_sigma_m": 2.5}}})()  # fmt: skip
         prior = type("P", (), {"lat_deg": 25.5, "lon_deg": 30.5})()
 
         def __init__(self) -> None:
@@ -69,6 +72,8 @@ def test_the_runner_asks_the_advisor_and_keeps_the_sun_behind(monkeypatch) -> No
     monkeypatch.setattr(guidance_mod, "R_enu_from_body_radial", lambda p: np.eye(3))
     best = runner_mod.CaptureRunner._advice(R(), 0)  # type: ignore[arg-type]
     assert best == (40.0, 3.0)
+    # far enough for the map (the near-horizon test's limit, from the stated map error)
+    assert seen["min_range_m"] == 600.0 and seen["map_sigma_m"] == 2.5
     cands = seen["azimuths"]
     off = np.abs((cands - sun_enu_az + 180.0) % 360.0 - 180.0)  # type: ignore[operator]
     assert off.min() >= 100.0 and 20.0 in cands and 200.0 not in cands  # type: ignore[operator]

@@ -84,7 +84,8 @@ from horizon_nav.core.horizon.predict import HorizonOptions, horizon_profile, ob
 from horizon_nav.core.imu import SlewFailed, integrate_gyro
 from horizon_nav.core.integrity import filter_takes
 from horizon_nav.core.locate_bundle import BundlePrior, locate_bundle
-from horizon_nav.core.planning.advise import advise_heading
+from horizon_nav.core.planning.far_view import retry_heading
+from horizon_nav.core.press_errors import near_horizon_limit_m
 from horizon_nav.core.raytrace import terrain_heights
 from horizon_nav.core.stars import StarAttitude, load_star_database, solve_star_attitude
 from horizon_nav.core.stars.frames import R_body_from_icrs
@@ -508,8 +509,10 @@ class CaptureRunner:
 
     def _advice(self, t_ns: int) -> tuple[float, float] | None:
         """(azimuth deg, sigma m) of the heading with the best predicted fix at the prior,
-        among those not facing the Sun (a sunward view shows the slopes' shadowed sides);
-        cached per prior and hour. None when the advisor cannot say (logged)."""
+        among those not facing the Sun (a sunward view shows the slopes' shadowed sides) and
+        far enough for the map (`core.planning.far_view`, the rule the integrity benchmark's
+        ``--heading advised`` measures); cached per prior and hour. None when the advisor
+        cannot say (logged)."""
         if self._retry_az is not None:  # the last press asked for another heading
             return (self._retry_az, self.prior.sigma_m)
         if not self.setup.advise_heading:
@@ -519,12 +522,15 @@ class CaptureRunner:
             return self._advice_cache[key]
         out = None
         try:
-            candidates = headings_away_from_sun(self.setup.terrain, self._prior_position(), t_ns)
-            advice = advise_heading(self.setup.terrain, lat_deg=self.prior.lat_deg,
-                                    lon_deg=self.prior.lon_deg, camera=self.setup.camera_model,
-                                    azimuths_deg=candidates)  # fmt: skip
-            if advice.best_azimuth_deg is not None:
-                out = (advice.best_azimuth_deg, advice.best_sigma_horizontal_m)
+            terrain, lat, lon = self.setup.terrain, self.prior.lat_deg, self.prior.lon_deg
+            candidates = headings_away_from_sun(terrain, self._prior_position(), t_ns)
+            stated = (self.setup.config_snapshot.get("solver") or {}).get("map_sigma_m")
+            h = retry_heading(terrain, lat_deg=lat, lon_deg=lon, camera=self.setup.camera_model,
+                              min_range_m=near_horizon_limit_m(terrain, lat, lon,
+                                                               map_sigma_m=stated),
+                              azimuths_deg=candidates)  # fmt: skip
+            if h.azimuth_deg is not None:
+                out = (h.azimuth_deg, h.sigma_horizontal_m)
         except (ValueError, BundleError) as exc:  # DEM coverage, a degenerate site
             log.warning("heading advisor: %s (the guidance keeps the stars' azimuth)", exc)
         self._advice_cache[key] = out

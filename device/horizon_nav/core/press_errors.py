@@ -24,6 +24,7 @@ from horizon_nav.core.camera_uncertainty import DEFAULT_CAMERA_UNCERTAINTY
 from horizon_nav.core.dem.roughness import MapHeightError, map_height_error
 from horizon_nav.core.dem.terrain import Terrain
 from horizon_nav.core.profile_fit import ProfileFitOptions
+from horizon_nav.core.profile_fit.error_model import NEAR_HORIZON_RESOLUTIONS
 
 ROUGHNESS_RADIUS_M = 10_000.0  # the near field, where a metre of relief moves a horizon most
 ROUGHNESS_SAMPLES = 4_000  # enough for the deviogram to 5 %, a few ms
@@ -32,6 +33,31 @@ ROUGHNESS_SAMPLES = 4_000  # enough for the deviogram to 5 %, a few ms
 # search), and told 0.03 px the search never finds a loss it accepts (the demo's press: 9.2 s
 # and HPL 114 m, against 0.5 s and 61 m at 0.1 px).
 MIN_PIXEL_SIGMA_PX = 0.1
+
+
+def press_map_error(terrain: Terrain, lat_deg: float, lon_deg: float,
+                    dem_product: str | None = None, map_sigma_m: float | None = None
+                    ) -> MapHeightError:  # fmt: skip
+    """The map's height error round the prior: measured, or as the user states it."""
+    if map_sigma_m is None:
+        return map_height_error(terrain, lat_deg, lon_deg, radius_m=ROUGHNESS_RADIUS_M,
+                                product=dem_product, samples=ROUGHNESS_SAMPLES)  # fmt: skip
+    return MapHeightError(map_sigma_m, dem_product, map_sigma_m, None,
+                          "stated (solver.map_sigma_m / --map-sigma-m), not measured")  # fmt: skip
+
+
+def _resolution(m: MapHeightError) -> float | None:
+    """The map's effective resolution where it is known not to be the ground, else None."""
+    return m.roughness.resolution_m if m.roughness is not None and m.sigma_m > 0 else None
+
+
+def near_horizon_limit_m(terrain: Terrain, lat_deg: float, lon_deg: float,
+                         dem_product: str | None = None, map_sigma_m: float | None = None
+                         ) -> float | None:  # fmt: skip
+    """The horizon range below which the near-horizon test refuses a fix at this prior
+    (`NEAR_HORIZON_RESOLUTIONS` x the map's effective resolution), None where not tested."""
+    resolution = _resolution(press_map_error(terrain, lat_deg, lon_deg, dem_product, map_sigma_m))
+    return None if resolution is None else NEAR_HORIZON_RESOLUTIONS * resolution
 
 
 def press_fit_options(
@@ -49,14 +75,9 @@ def press_fit_options(
     locate JSON's ``stages.solve.error_model``). ``map_sigma_m``: the map's height error as
     the user states it (a survey-grade DTM), instead of measuring it; 0 says the map is the
     ground (a simulation on its own DEM: the DEM error model is then off altogether)."""
-    if map_sigma_m is None:
-        m = map_height_error(terrain, lat_deg, lon_deg, radius_m=ROUGHNESS_RADIUS_M,
-                             product=dem_product, samples=ROUGHNESS_SAMPLES)  # fmt: skip
-    else:
-        m = MapHeightError(map_sigma_m, dem_product, map_sigma_m, None,
-                           "stated (solver.map_sigma_m / --map-sigma-m), not measured")  # fmt: skip
+    m = press_map_error(terrain, lat_deg, lon_deg, dem_product, map_sigma_m)
     focal = DEFAULT_CAMERA_UNCERTAINTY.focal_sigma_ppm(body)
-    resolution = m.roughness.resolution_m if m.roughness is not None and m.sigma_m > 0 else None
+    resolution = _resolution(m)
     errors = dataclasses.replace(
         base.errors, dem_error=map_sigma_m != 0.0, dem_vertical_sigma_m=m.sigma_m,
         map_resolution_m=resolution, focal_sigma_ppm=focal,
