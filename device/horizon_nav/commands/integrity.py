@@ -145,12 +145,14 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser], formatt
     )
     p.add_argument(
         "--relief",
-        choices=["sub-resolution", "broadband"],
+        choices=["sub-resolution", "broadband", "none"],
         default="sub-resolution",
         help="the truth's relief (core/dem/relief.py): sub-resolution = the waves shorter than "
         "the DEM's effective resolution, as rough as the DEM's own deviogram implies (at most "
         "the product's stated accuracy); broadband = the product's stated accuracy spread "
-        "into waves up to ten resolutions long (a stress case: stereo artefacts)",
+        "into waves up to ten resolutions long (a stress case: stereo artefacts); none = the "
+        "truth is the map (every other source realistic; the set-up says 'map = truth': a "
+        "procedural map such as the demo's, which has no roughness to measure)",
     )
     p.add_argument(
         "--no-retry",
@@ -247,7 +249,9 @@ def config_from_args(args: argparse.Namespace) -> Any:
         attitude=args.attitude,
         seed=args.seed,
         dem_product=args.dem_product,
-        relief_band=args.relief,
+        relief_band="sub-resolution" if args.relief == "none" else args.relief,
+        relief=args.relief != "none",
+        stage="realistic" if args.relief != "none" else "realistic, map = truth",
         max_range_m=args.max_range_m,
         retry=not args.no_retry,
         heading=args.heading,
@@ -272,7 +276,7 @@ def run(args: argparse.Namespace) -> int:
         lambda tick: run_integrity(config, progress=tick, **kw),
     )
     result["config"]["commit"] = _commit()
-    if args.report is not None:
+    if args.report is not None and config.relief:  # the ablation ends with the relief on
         n = min(config.runs, 200)
         reuse = result if config.stage == "realistic" else None
         result["ablation"] = _with_bar(
