@@ -196,10 +196,11 @@ class SolverSection:
     prior_lat_deg: float | None = None
     prior_lon_deg: float | None = None
     prior_sigma_m: float = 500.0
-    # After the star image, guide the slew to the heading with the best predicted fix
-    # (core.planning; the Sun kept behind). Off by default: on the built-in terrain its pick
-    # gave 29.5 m where it predicted 11 m (a biased valley it cannot see); False: toward the
-    # stars' azimuth.
+    # After the star image, guide the slew to the heading with the best predicted fix among
+    # those whose horizon is far enough for the map (core.planning.far_view; the Sun kept
+    # behind). Off by default: the integrity benchmark (no rendering) gains with it, but the
+    # demo's rendered press at its pick on the built-in terrain failed its residual test
+    # (2406 > 615, map = truth). False: toward the stars' azimuth.
     advise_heading: bool = False
     # The map's height error (1 sigma, m) when known better than the press measures it from
     # the map's roughness (a survey-grade DTM); None: measured. 0: the map is the ground.
