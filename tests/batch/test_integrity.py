@@ -103,6 +103,15 @@ def test_cli_contract(gld100_path: Path, tmp_path: Path) -> None:
             assert math.isclose(r["horizontal_error_m"], math.hypot(*r["error_en_m"]))
 
 
+def test_relief_none_says_the_map_is_the_truth(gld100_path: Path, tmp_path: Path) -> None:
+    """``--relief none``: every source realistic but the terrain; the set-up says so."""
+    out = tmp_path / "map_truth.json"
+    assert main(_argv(gld100_path, out, "--runs", "1", "--relief", "none", "--seed", "3")) == 0
+    cfg = json.loads(out.read_text())["config"]
+    assert cfg["stage"] == "realistic, map = truth" and not cfg["relief"]
+    assert cfg["attitude_chain"] and cfg["focal"] and not cfg["ideal"]
+
+
 def test_a_run_is_drawn_from_seed_and_index_alone(gld100_path: Path) -> None:
     cfg = _config(gld100_path)
     truth, _chart, _ = integrity_run.world(cfg)
