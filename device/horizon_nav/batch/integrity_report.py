@@ -4,9 +4,11 @@
   HPL), log-log. Below the diagonal the error exceeds the HPL: misleading information (MI),
   shaded red and counted; above ``alert_limit_m`` the HPL is too large for the operation
   (unavailable at that alert limit), shaded grey; runs without a usable fix (fault,
-  unavailable) have no point and are counted in the legend.
+  unavailable) have no point and are counted in the legend. The guided second presses (a
+  run's ``retry``) are hollow points, their MIs counted too.
 * ``availability.png``: the fraction of runs whose fix is usable and whose HPL is within the
-  alert limit, against the alert limit; the runs' statuses as a bar.
+  alert limit, against the alert limit, for the first press and after the guided retry; the
+  runs' statuses as a bar.
 * ``ablation.png`` (when the result holds ``ablation``): median error, mean NEES (with its
   chi-square bounds) and MI count per stage, the error sources switched on one by one.
 """
@@ -47,8 +49,9 @@ def plot_stanford(result: dict[str, Any], path: Path, alert_limit_m: float = ALE
     """The Stanford diagram (module docstring)."""
     runs, s = result["runs"], result["summary"]
     err, hpl, status = _points(runs)
+    err2, hpl2, _st2 = _points([r["retry"] for r in runs if r.get("retry")])
     fig, ax = plt.subplots(figsize=(7.5, 6.5))
-    allv = np.concatenate([err, hpl, [alert_limit_m]])
+    allv = np.concatenate([err, hpl, err2, hpl2, [alert_limit_m]])
     lo = 10 ** math.floor(math.log10(max(float(allv.min()), 1e-3)))
     hi = 10 ** math.ceil(math.log10(float(allv.max()) * 1.01))
     ax.fill_between([lo, hi], [lo, lo], [lo, hi], color="tab:red", alpha=0.12, lw=0)
@@ -66,13 +69,16 @@ def plot_stanford(result: dict[str, Any], path: Path, alert_limit_m: float = ALE
                 color=STATUS_COLOURS[st],
                 label=f"{st}: {int(m.sum())}",
             )
-    mi = int(np.count_nonzero(err > hpl))
+    if err2.size:
+        ax.scatter(err2, hpl2, s=16, facecolors="none", edgecolors="tab:purple", alpha=0.8,
+                   label=f"second press (guided): {err2.size} usable")  # fmt: skip
+    mi = int(np.count_nonzero(err > hpl)) + int(np.count_nonzero(err2 > hpl2))
     n = len(runs)
     no_fix = n - len(err)
     ax.text(
         0.97,
         0.04,
-        f"MI (error > HPL): {mi} of {n}",
+        f"MI (error > HPL): {mi} of {n + err2.size} fixes",
         transform=ax.transAxes,
         ha="right",
         color="tab:red",
@@ -131,7 +137,12 @@ def plot_availability(result: dict[str, Any], path: Path) -> Path:
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2), gridspec_kw={"width_ratios": [3, 1]})
     limits = np.logspace(-1, 4, 200)
     avail = [(np.count_nonzero(hpl <= a)) / n for a in limits]
-    ax1.semilogx(limits, 100 * np.asarray(avail), color="tab:blue")
+    ax1.semilogx(limits, 100 * np.asarray(avail), color="tab:blue", label="first press")
+    if any(r.get("retry") for r in runs):  # each run's last press: its guided retry if any
+        _e, hpl_final, _s = _points([r.get("retry") or r for r in runs])
+        final = [(np.count_nonzero(hpl_final <= a)) / n for a in limits]
+        ax1.semilogx(limits, 100 * np.asarray(final), color="tab:purple",
+                     label="after one guided retry")  # fmt: skip
     ax1.axhline(
         100 * result["summary"]["availability"],
         color="0.4",
