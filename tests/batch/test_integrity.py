@@ -295,6 +295,28 @@ def test_faults_are_tallied_by_kind_and_the_retry_counts() -> None:
     assert a["median_horizontal_m"] == 4.0
 
 
+def test_the_report_draws_and_tables_the_second_presses(tmp_path: Path) -> None:
+    """--report with retries: the figures are drawn and summary.md holds the faults by kind
+    and the figures after the retry."""
+    from horizon_nav.batch.integrity_report import write_report
+
+    ok = {"status": "ok", "mi": False, "horizontal_error_m": 4.0, "hpl_m": 40.0, "nees2": 1.0,
+          "elapsed_s": 1.0, "integrity_source": "fix", "fault": None}  # fmt: skip
+    near = {**ok, "status": "fault", "fault": "near_horizon", "horizontal_error_m": None,
+            "nees2": None, "hpl_m": None, "withheld_error_m": 600.0,
+            "retry": {**ok, "horizontal_error_m": 8.0, "hpl_m": 90.0}}  # fmt: skip
+    runs = [ok, near, {**ok, "status": "ambiguous", "hpl_m": 300.0}]
+    config = {"dem": "gld100.tif", "stage": "realistic", "body": "moon", "attitude": "stars",
+              "imu": "mems", "attitude_chain": True, "commit": "x"}  # fmt: skip
+    md = write_report({"config": config, "summary": summarise(runs), "runs": runs}, tmp_path)
+    text = md.read_text()
+    assert "| near_horizon | 1 | 600 m | 600 m |" in text, text
+    assert "## After one guided retry (1 runs pressed again)" in text
+    assert "| availability | 1 |" in text
+    for name in ("stanford.png", "availability.png"):
+        assert (tmp_path / name).stat().st_size > 10_000
+
+
 def test_a_near_horizon_fault_is_pressed_again_facing_the_suggested_heading(
     gld100_path: Path,
 ) -> None:

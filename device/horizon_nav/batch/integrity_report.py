@@ -228,6 +228,7 @@ def summary_markdown(result: dict[str, Any]) -> str:
         f"{(c.get('truth_terrain') or {}).get('truth', 'n/a')}",
         "",
     ]
+    lines += _faults_and_retry_lines(s)
     if result.get("ablation"):
         lines += [
             "## Ablation",
@@ -245,6 +246,26 @@ def summary_markdown(result: dict[str, Any]) -> str:
         lines += ["", "![ablation](ablation.png)", ""]
     lines += ["![Stanford diagram](stanford.png)", "", "![availability](availability.png)", ""]
     return "\n".join(lines)
+
+
+def _faults_and_retry_lines(s: dict[str, Any]) -> list[str]:
+    """The faults by kind (with how far off the refused fixes were) and the figures after the
+    guided second press, as markdown tables (none when the summary has neither)."""
+    lines: list[str] = []
+    if s.get("faults"):
+        lines += ["## Faults", "", "| kind | runs | refused fix off, median | p90 |",
+                  "|---|---|---|---|"]  # fmt: skip
+        for kind, f in s["faults"].items():
+            lines.append(f"| {kind} | {f['count']} | {_fmt(f['withheld_median_m'])} m | "
+                         f"{_fmt(f['withheld_p90_m'])} m |")  # fmt: skip
+        lines.append("")
+    a = s.get("after_retry") or {}
+    if a.get("retried"):
+        lines += [f"## After one guided retry ({a['retried']} runs pressed again)", "",
+                  "| figure | value |", "|---|---|"]  # fmt: skip
+        lines += [f"| {k} | {_fmt(v)} |" for k, v in a.items() if k != "retried"]
+        lines.append("")
+    return lines
 
 
 def _fmt(v: Any) -> str:
