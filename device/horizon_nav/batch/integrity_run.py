@@ -213,26 +213,33 @@ def fit_options(base: ProfileFitOptions, pixel_sigma_px: float, config: Integrit
     (`core.camera_uncertainty`, when the focal length is drawn): what the device knows of its
     errors, not the draws themselves."""
     from horizon_nav.core.camera_uncertainty import DEFAULT_CAMERA_UNCERTAINTY as CU
-    from horizon_nav.core.dem.accuracy import guess_product
     from horizon_nav.core.profile_fit.error_model import FitErrorModel
 
-    vertical = 0.0
-    resolution = None
-    if config.relief or config.truth_dem is not None:
-        info = world(config)[2]
-        try:
-            stated = guess_product(config.map_dem or config.dem, override=config.dem_product)
-            vertical = float(info.get("relief_sigma_m", stated.random_sigma_m))
-            rough = info.get("roughness") or {}
-            resolution = rough.get("resolution_m") or stated.effective_resolution_m
-        except ValueError:
-            vertical = 0.0
+    vertical, resolution = map_figures(config)
     errors = FitErrorModel(
-        dem_error=not config.ideal, dem_vertical_sigma_m=vertical,
-        map_resolution_m=resolution if vertical > 0.0 else None,
+        dem_error=not config.ideal, dem_vertical_sigma_m=vertical, map_resolution_m=resolution,
         focal_sigma_ppm=CU.focal_sigma_ppm(config.body) if config.focal else 0.0,
     )  # fmt: skip
     return dataclasses.replace(base, pixel_sigma_px=max(pixel_sigma_px, 0.01), errors=errors)
+
+
+def map_figures(config: IntegrityConfig) -> tuple[float, float | None]:
+    """(the map's height error the device knows, m; its effective resolution, m, None where
+    the map is taken as the truth): `fit_options`' figures, which the suggested heading's
+    far-enough range also reads."""
+    from horizon_nav.core.dem.accuracy import guess_product
+
+    if not (config.relief or config.truth_dem is not None):
+        return 0.0, None
+    info = world(config)[2]
+    try:
+        stated = guess_product(config.map_dem or config.dem, override=config.dem_product)
+        vertical = float(info.get("relief_sigma_m", stated.random_sigma_m))
+        rough = info.get("roughness") or {}
+        resolution = rough.get("resolution_m") or stated.effective_resolution_m
+    except ValueError:
+        return 0.0, None
+    return vertical, resolution if vertical > 0.0 else None
 
 
 def _stream(config: IntegrityConfig, index: int, k: int, attempt: int) -> list[int]:
@@ -341,7 +348,7 @@ def _suggested_view(
     from horizon_nav.core.planning.far_view import retry_heading
 
     lat, lon, _h = body_to_geodetic(prior_p, chart.body)
-    resolution = fit_options(ProfileFitOptions(), 0.1, config).errors.map_resolution_m
+    resolution = map_figures(config)[1]
     try:
         far = retry_heading(
             chart, lat_deg=math.degrees(float(lat)), lon_deg=math.degrees(float(lon)),

@@ -59,6 +59,7 @@ from horizon_nav.core.profile_fit.error_model import (
     residual_test,
 )
 from horizon_nav.core.profile_fit.fit import ProfileFit, attitude_mahalanobis2
+from horizon_nav.core.stars.solve import angle_between_rad
 
 F64 = NDArray[np.float64]
 
@@ -141,8 +142,7 @@ def attitude_test(fit: ProfileFit, R_given: F64, information_rad2: F64, false_al
     limit = float(chi2_isf(false_alarm, 3))
     if m2 <= limit:
         return None
-    turn = math.degrees(math.acos(max(-1.0, min(1.0, 0.5 * (float(np.trace(
-        fit.R_cam_from_body @ R_given.T)) - 1.0))))) * 3600.0  # fmt: skip
+    turn = math.degrees(angle_between_rad(fit.R_cam_from_body, R_given)) * 3600.0
     return (f"the horizon fits only with the camera turned {turn:.0f}\" from the attitude the "
             f"stars and the gyro gave, beyond their uncertainty (test {m2:.1f} > {limit:.1f}): "
             "a star mismatch, the camera moved between the images, or a place the attitude "

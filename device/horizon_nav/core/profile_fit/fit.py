@@ -229,9 +229,8 @@ class ProfileFit:
     rms_px: float
     R_cam_from_body: F64 | None = None  # the attitude of the fit (refined when asked)
     starts: int = 1  # descents run (a bad valley makes the fit try the next grid start)
-    mean_loss: float = (
-        math.nan
-    )  # per observed point, sigma^2: Huber loss + attitude prior (0.5 good)
+    # per observed point, sigma^2: the Huber loss plus the attitude prior (0.5: a good fit)
+    mean_loss: float = math.nan
     alternative_p_body: F64 | None = None  # another valley explaining the horizon as well
     hypotheses: tuple[FitHypothesis, ...] = ()  # every kept minimum, best (the fit) first
     point_errors: PointErrors | None = None  # the DEM's per-point errors at the fit
@@ -510,13 +509,7 @@ def _descend(
         terrain, lambda q, Rq: evaluate(q, False, Rq, reuse=True), res, o, timer, history,
         budget, o.convergence_m, R_given, evaluate.fresh,
     )  # fmt: skip
-    floor_px = o.huber_k * o.pixel_sigma_px
-    assert res.R_cam_from_body is not None
-    # The attitude prior counts as the descent itself counts it: a valley reached by turning
-    # the camera far from the stars' and gyro's attitude is no valley (a 0.5 deg twist with a
-    # 49" prior once passed with a pixel loss of 0.53 while the truth was 190 m away).
-    cost = _total_cost(res, floor_px, o, res.R_cam_from_body, R_given)
-    quality = cost / res.ok.size
+    quality = _mean_cost(res, o, R_given)
     explained = o.accept_explained and o.errors.polishes and _explained(evaluate, res, o)
     return _Descent(start, p, res, history, converged, quality, "", explained)
 
@@ -636,6 +629,16 @@ def _total_cost(
     return c
 
 
+def _mean_cost(res: ProfileResiduals, o: ProfileFitOptions, R_given: F64) -> float:
+    """A descent's quality: `_total_cost` per observed point at the pixel-noise Huber floor.
+    The attitude prior counts as the descent itself counts it: a valley reached by turning the
+    camera far from the stars' and gyro's attitude is no valley (a 0.5 deg twist against a 49"
+    prior once passed with a pixel loss of 0.53 while the truth was 190 m away)."""
+    assert res.R_cam_from_body is not None
+    floor_px = o.huber_k * o.pixel_sigma_px
+    return _total_cost(res, floor_px, o, res.R_cam_from_body, R_given) / res.ok.size
+
+
 def attitude_mahalanobis2(R: F64, R_given: F64, information_rad2: F64) -> float:
     """``omega' I omega`` of the turn ``R = exp([omega]x) R_given`` against the attitude
     prior's information ``I`` (rad^-2): chi-square with 3 dof when the prior is honest."""
@@ -686,13 +689,7 @@ def _other_valleys(
     here = evaluate(best.p, True, best.res.R_cam_from_body if best.res else None)
     if here.n_ok < o.min_points:
         return None, []
-    floor_px = o.huber_k * o.pixel_sigma_px
-
-    def mean_cost(r: ProfileResiduals) -> float:  # as a descent's quality (attitude included)
-        assert r.R_cam_from_body is not None
-        return _total_cost(r, floor_px, o, r.R_cam_from_body, R_given) / r.ok.size
-
-    q_here = mean_cost(here)
+    q_here = _mean_cost(here, o, R_given)
     similar: list[tuple[F64, ProfileResiduals, float]] = []
     o_held = replace(o, attitude_sigma_rad=None, attitude_covariance_rad2=None)
     for start in far:
@@ -709,7 +706,7 @@ def _other_valleys(
         )  # fmt: skip
         if mahalanobis(p_alt) <= 3.0:
             continue  # it came back to the fit's valley
-        q_alt = mean_cost(res_alt)
+        q_alt = _mean_cost(res_alt, o, R_given)
         # The mean loss of a correct fit scatters by about 0.5 sqrt(2 / N) (0.06 on 128 px).
         if q_alt < q_here - o.hypothesis_loss:
             return p_alt, similar
