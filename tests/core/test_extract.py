@@ -164,6 +164,55 @@ def test_stars_and_hot_pixels_do_not_fool_it(
         assert abs(res.edge_px[u] - truth[u]) < 0.25, f"column {u}"
 
 
+def _sliver_scene(sliver: slice, star_cols: slice | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """A blurred skyline over a black sky; in the ``sliver`` columns the crest is lit for
+    1.5 px over 8 px of shadow, lit ground below (a low Sun to the side); a star 12 px above
+    the skyline across ``star_cols``. Returns (image, skyline row per column)."""
+    from scipy.ndimage import gaussian_filter
+
+    h, w = 200, 120
+    u = np.arange(w)
+    sky_v = 80.0 + 0.05 * u
+    v = np.arange(h)[:, None] + 0.5
+    top = v >= sky_v[None, :]
+    shade = np.zeros((h, w), dtype=bool)
+    cols = np.zeros(w, dtype=bool)
+    cols[sliver] = True
+    shade[:, cols] = (v >= sky_v[None, :] + 1.5)[:, cols] & (v < sky_v[None, :] + 9.5)[:, cols]
+    img = np.where(top & ~shade, 3000.0, 20.0)
+    if star_cols is not None:
+        for c in range(*star_cols.indices(w)):
+            img[int(sky_v[c] - 12.0), c] = 3000.0
+    img = gaussian_filter(img, 0.7) + np.random.default_rng(SEED).normal(0.0, 5.0, (h, w))
+    return np.clip(img, 0, 65535).astype(np.uint16), sky_v - 0.5
+
+
+def test_a_lit_sliver_of_crest_over_shadow_is_dropped_not_misplaced() -> None:
+    """A crest lit in a sliver over its own shadow fails the persistence test; the lit ground
+    below it is not the skyline: those lines are dropped, the rest keep their edges."""
+    img, truth = _sliver_scene(slice(40, 70))
+    res = extract_horizon(img)
+    assert isinstance(res, HorizonExtraction)
+    assert (res.status[41:69] == ColumnStatus.SHADOWED_CREST).all()  # the ends catch light
+    ok = res.status == ColumnStatus.OK
+    assert ok.sum() >= 120 - 30 - 6
+    assert np.abs(res.edge_px[ok] - truth[ok]).max() < 0.7  # the synthetic step is whole pixels
+    off = extract_horizon(img, options=HorizonExtractOptions(shadowed_crests=False))
+    assert isinstance(off, HorizonExtraction)
+    assert (np.abs(off.edge_px[45:65] - truth[45:65]) > 5.0).all()  # what the test prevents
+
+
+def test_a_star_row_just_above_the_skyline_is_not_a_sliver() -> None:
+    """A line of sky points 12 px above the skyline (a star's trail, a satellite) over lit
+    ground: the lines either side go on at the accepted edges' height, so nothing drops."""
+    img, truth = _sliver_scene(slice(0, 0), star_cols=slice(50, 62))
+    res = extract_horizon(img)
+    assert isinstance(res, HorizonExtraction)
+    assert (res.status == ColumnStatus.OK).sum() >= 118
+    assert (res.status[50:62] == ColumnStatus.OK).all()
+    assert np.abs(res.edge_px[50:62] - truth[50:62]).max() < 0.7
+
+
 def test_distorted_camera_returns_points_as_imaged(terrain: Terrain, observer: Observer) -> None:
     cam = CameraModel.from_fov(
         width_px=384, height_px=384, hfov_rad=math.radians(30.0)

@@ -6,9 +6,10 @@
   near ground it does not hold): `core.planning.far_view` from the prior, the best predicted
   fix among the headings whose horizon is far enough for the map.
 
-The heading is kept out of the Sun (a sunward view shows the slopes' shadowed sides) and
-written into the result's ``integrity`` (``suggested_azimuth_deg``, and the reason's "press
-again facing ..."); the runner steers the next press there.
+The heading is kept out of the Sun (a sunward view shows the slopes' shadowed sides), its
+crests lit (`core.planning.illumination`), and written into the result's ``integrity``
+(``suggested_azimuth_deg``, and the reason's "press again facing ..."); the runner steers
+the next press there.
 """
 
 from __future__ import annotations
@@ -35,12 +36,18 @@ log = logging.getLogger(__name__)
 F64 = NDArray[np.float64]
 
 
+def sun_at(terrain: Terrain, p_body: F64, t_ns: int) -> F64:
+    """The unit vector towards the Sun (body frame) at ``p_body`` and ``t_ns``."""
+    out: F64 = sun_direction_body(t_ns, terrain.body, p_body)
+    return out
+
+
 def headings_away_from_sun(terrain: Terrain, p_body: F64, t_ns: int, step_deg: float = 10.0
                            ) -> F64:  # fmt: skip
     """Candidate azimuths (deg) every ``step_deg``, without those within
     ``180 - SUN_CLEARANCE_DEG`` of the Sun's azimuth while it is up."""
     candidates: F64 = np.arange(0.0, 360.0, step_deg)
-    sun = R_enu_from_body_radial(p_body) @ sun_direction_body(t_ns, terrain.body, p_body)
+    sun = R_enu_from_body_radial(p_body) @ sun_at(terrain, p_body, t_ns)
     if sun[2] > 0.0:
         sun_az = math.degrees(math.atan2(float(sun[0]), float(sun[1])))
         off = np.abs((candidates - sun_az + 180.0) % 360.0 - 180.0)
@@ -74,7 +81,7 @@ def _guide_far(result: dict[str, Any], integrity: dict[str, Any], terrain: Terra
             terrain, lat_deg=math.degrees(float(lat)), lon_deg=math.degrees(float(lon)),
             camera=camera, min_range_m=limit,
             azimuths_deg=headings_away_from_sun(terrain, prior_body, t_ns),
-            avoid_azimuth_deg=faced_deg,
+            avoid_azimuth_deg=faced_deg, sun_dir_body=sun_at(terrain, prior_body, t_ns),
         )  # fmt: skip
     except (ValueError, DemError) as exc:
         log.warning("no heading to suggest for the next press: %s", exc)

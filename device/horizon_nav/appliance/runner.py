@@ -69,7 +69,11 @@ from horizon_nav.appliance.hal.base import (
 )
 from horizon_nav.appliance.health import CameraHealth
 from horizon_nav.appliance.imu_recorder import ImuRecorder
-from horizon_nav.appliance.retry_guidance import guide_next_press, headings_away_from_sun
+from horizon_nav.appliance.retry_guidance import (
+    guide_next_press,
+    headings_away_from_sun,
+    sun_at,
+)
 from horizon_nav.appliance.storage import BundleStore
 from horizon_nav.appliance.time_quality import TimeQuality
 from horizon_nav.appliance.warmup import Progress, WarmUpOptions, WarmUpReport
@@ -509,10 +513,10 @@ class CaptureRunner:
 
     def _advice(self, t_ns: int) -> tuple[float, float] | None:
         """(azimuth deg, sigma m) of the heading with the best predicted fix at the prior,
-        among those not facing the Sun (a sunward view shows the slopes' shadowed sides) and
-        far enough for the map (`core.planning.far_view`, the rule the integrity benchmark's
-        ``--heading advised`` measures); cached per prior and hour. None when the advisor
-        cannot say (logged)."""
+        among those not facing the Sun (a sunward view shows the slopes' shadowed sides), whose
+        crests the Sun lights, and far enough for the map (`core.planning.far_view`, the rule
+        the integrity benchmark's ``--heading advised`` measures); cached per prior and hour.
+        None when the advisor cannot say (logged)."""
         if self._retry_az is not None:  # the last press asked for another heading
             return (self._retry_az, self.prior.sigma_m)
         if not self.setup.advise_heading:
@@ -523,12 +527,14 @@ class CaptureRunner:
         out = None
         try:
             terrain, lat, lon = self.setup.terrain, self.prior.lat_deg, self.prior.lon_deg
-            candidates = headings_away_from_sun(terrain, self._prior_position(), t_ns)
+            here = self._prior_position()
+            candidates = headings_away_from_sun(terrain, here, t_ns)
             stated = (self.setup.config_snapshot.get("solver") or {}).get("map_sigma_m")
             h = retry_heading(terrain, lat_deg=lat, lon_deg=lon, camera=self.setup.camera_model,
                               min_range_m=near_horizon_limit_m(terrain, lat, lon,
                                                                map_sigma_m=stated),
-                              azimuths_deg=candidates)  # fmt: skip
+                              azimuths_deg=candidates,
+                              sun_dir_body=sun_at(terrain, here, t_ns))  # fmt: skip
             if h.azimuth_deg is not None:
                 out = (h.azimuth_deg, h.sigma_horizontal_m)
         except (ValueError, BundleError) as exc:  # DEM coverage, a degenerate site

@@ -37,6 +37,12 @@ class Body:
     def is_sphere(self) -> bool:
         return self.flattening == 0.0
 
+    @property
+    def black_sky(self) -> bool:
+        """No atmosphere (none refracts): by day the sky stays black, and terrain in shadow
+        does not stand against it."""
+        return self.refraction_coefficient == 0.0
+
 
 MOON = Body(name="moon", equatorial_radius_m=1_737_400.0, flattening=0.0)
 """IAU 2015 mean sphere; body frame = mean-Earth/polar-axis (the LOLA / GLD100 frame)."""

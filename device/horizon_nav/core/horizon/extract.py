@@ -30,7 +30,16 @@ edge that persists is the horizon in that line:
    not converge keep the gradient-peak estimate. ``subpixel="gradient_peak"`` stops there.
 6. **Outliers.** A point more than ``outlier_px`` from the median of its ``outlier_window``
    neighbours is flagged (a real step in the skyline keeps the median on its side).
-7. **Border.** A line whose first ``persist_px`` samples are already well above the image's
+7. **Shadowed crests.** Under a low or side Sun a crest can be lit in a sliver one or two
+   pixels tall over its own shadowed slope: the sliver fails the persistence test, and the
+   first edge that passes is lit ground below it, several pixels off the skyline (measured on a
+   demo-terrain render, Sun 145 deg to the side and 9.5 deg up: 19 of 1,018 columns 5-9 px
+   low, enough to fail the fix's residual test). Neighbouring lines that each skipped a
+   candidate within ``sliver_gap_px`` above their edge are dropped when the lines either side
+   carry the skyline on at the skipped candidates' height (a star or a hot pixel above the
+   skyline leaves the neighbours' edges at the accepted ones'); with no such neighbour, a run
+   of ``sliver_min_lines`` or more. On that render 22 of the 22 lines more than 5 px off.
+8. **Border.** A line whose first ``persist_px`` samples are already well above the image's
    dark level (its 2nd percentile) starts in the terrain: the horizon is above the image there,
    and any edge further down is inside the terrain (``AT_BORDER``).
 
@@ -70,6 +79,7 @@ class ColumnStatus(IntEnum):
     NO_EDGE = _edges.ST_NO_EDGE  # no persistent edge above the threshold: no horizon here
     AT_BORDER = _edges.ST_AT_BORDER  # the horizon is at (or beyond) the scan line's start/end
     OUTLIER = _edges.ST_OUTLIER  # an edge far off the curve of its neighbours
+    SHADOWED_CREST = _edges.ST_SHADOWED_CREST  # a lit sliver of crest over shadow: unsure
 
 
 @dataclass(frozen=True)
@@ -84,6 +94,7 @@ class HorizonExtractOptions:
     min_contrast_dn: the smallest accepted step. min_noise_dn: noise floor (quantisation).
     noise_window_px: length of the running noise average. border_px: samples kept clear of the
     line's ends. outlier_window / outlier_px: the median test (window 0 turns it off).
+    shadowed_crests / sliver_gap_px / sliver_min_lines: the shadowed-crest test (step 7).
     min_points: fewer accepted lines make the extraction fail.
     """
 
@@ -103,6 +114,9 @@ class HorizonExtractOptions:
     sigma_floor_px: float = 0.02
     outlier_window: int = 7
     outlier_px: float = 3.0
+    shadowed_crests: bool = True
+    sliver_gap_px: float = 16.0
+    sliver_min_lines: int = 6
     min_points: int = 16
 
     def __post_init__(self) -> None:
@@ -132,6 +146,8 @@ class HorizonExtractOptions:
             raise ValueError(f"outlier_window must be 0 or odd, got {self.outlier_window}")
         if not self.outlier_px > 0.0 or self.min_points < 1:
             raise ValueError("outlier_px must be > 0 and min_points >= 1")
+        if not (self.sliver_gap_px > 1.0 and self.sliver_min_lines >= 1):
+            raise ValueError("sliver_gap_px must be > 1 and sliver_min_lines >= 1")
 
 
 @dataclass(frozen=True)
@@ -228,6 +244,46 @@ def _median_outliers(
     med = np.median(windows, axis=1)
     out[idx[np.abs(vals - med) > limit]] = True
     return out
+
+
+def _shadowed_crests(pos: F64, skipped: F64, ok: NDArray[np.bool_],
+                     o: HorizonExtractOptions) -> NDArray[np.bool_]:  # fmt: skip
+    """OK lines whose edge lies below a skipped sliver of crest (step 7).
+
+    Runs of neighbouring lines that each skipped a candidate within ``sliver_gap_px`` above
+    their edge, the candidates on one curve, are judged by the lines either side: where the
+    skyline goes on at the skipped candidates' height the run was a sliver of it; where it goes
+    on at the accepted edges' height, a star or a hot pixel stood above the skyline.
+    """
+    gap = pos - skipped
+    cand = ok & np.isfinite(gap) & (gap > 1.0) & (gap <= o.sliver_gap_px)
+    out = np.zeros(pos.shape, dtype=bool)
+    idx = np.flatnonzero(cand)
+    if idx.size == 0:
+        return out
+    joined = (np.diff(idx) == 1) & (np.abs(np.diff(skipped[idx])) <= 3.0)
+    starts = np.concatenate(([0], np.flatnonzero(~joined) + 1))
+    ends = np.concatenate((starts[1:], [idx.size])) - 1
+    plain = ok & ~cand
+    for s0, s1 in zip(starts, ends, strict=True):
+        a, b = int(idx[s0]), int(idx[s1])
+        votes = []
+        for end, side in ((a, -1), (b, 1)):
+            nb = _nearest(plain, end, side, reach=3)
+            if nb is not None:
+                votes.append(abs(pos[nb] - skipped[end]) < abs(pos[nb] - pos[end]))
+        sliver = any(votes) if votes else b - a + 1 >= o.sliver_min_lines
+        out[a : b + 1] = sliver
+    return out
+
+
+def _nearest(mask: NDArray[np.bool_], start: int, side: int, reach: int) -> int | None:
+    """The first index within ``reach`` of ``start`` in direction ``side`` where mask holds."""
+    for k in range(1, reach + 1):
+        j = start + side * k
+        if 0 <= j < mask.size and mask[j]:
+            return j
+    return None
 
 
 def _refine_esf(
@@ -332,6 +388,9 @@ def extract_horizon(
     if o.outlier_window:
         out = _median_outliers(pos, status == ColumnStatus.OK, o.outlier_window, o.outlier_px)
         status[out] = ColumnStatus.OUTLIER
+    if o.shadowed_crests:
+        shadowed = _shadowed_crests(pos, raw[:, _edges.E_SKIPPED], status == ColumnStatus.OK, o)
+        status[shadowed] = ColumnStatus.SHADOWED_CREST
     ok = status == ColumnStatus.OK
     n_ok = int(ok.sum())
     if n_ok < o.min_points:

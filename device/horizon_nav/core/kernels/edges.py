@@ -14,13 +14,14 @@ import numpy as np
 from numba import njit
 
 # Columns of the scan_edges output.
-E_POS, E_SIGMA, E_CONTRAST, E_NOISE, E_STATUS, E_BEFORE, E_AFTER, E_PEAK = range(8)
-N_COLS = 8
+E_POS, E_SIGMA, E_CONTRAST, E_NOISE, E_STATUS, E_BEFORE, E_AFTER, E_PEAK, E_SKIPPED = range(9)
+N_COLS = 9
 # Status codes (the IntEnum ColumnStatus in extract.py mirrors them).
 ST_OK = 0
 ST_NO_EDGE = 1
 ST_AT_BORDER = 2
 ST_OUTLIER = 3
+ST_SHADOWED_CREST = 4
 
 
 @njit(cache=True, inline="always")
@@ -56,7 +57,9 @@ def scan_edges(
     min_noise: noise floor (DN). noise_window: EMA length. border: samples kept from the ends.
 
     Returns (N, N_COLS): position along the scan (sub-sample), its sigma, contrast, pixel noise,
-    status (ST_*), level before, level after, gradient peak.
+    status (ST_*), level before, level after, gradient peak, and the last candidate before the
+    accepted edge that failed the far-side tests (NaN: none): a star, or a lit sliver of crest
+    over shadowed ground (`extract` tells them apart by their neighbours).
     """
     L = A.shape[0]
     N = A.shape[1]
@@ -142,6 +145,7 @@ def scan_edges(
                     out[n, E_AFTER] = sign * after
                     out[n, E_PEAK] = g0
                     break
+                out[n, E_SKIPPED] = s
             g_prev = g_cur
             g_cur = g_next
             s += 1

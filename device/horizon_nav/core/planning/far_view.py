@@ -49,12 +49,14 @@ def retry_heading(
     min_range_m: float | None = None,
     azimuths_deg: ArrayLike | None = None,
     avoid_azimuth_deg: float | None = None,
+    sun_dir_body: ArrayLike | None = None,
 ) -> RetryHeading:
     """The heading (of ``azimuths_deg``, default every 10 degrees) for the next press at the
     site (module docstring); ``min_range_m`` None accepts any range; ``avoid_azimuth_deg``:
     the heading of the press that was refused, whose view (half a field of view either side)
-    is not suggested again. Raises `DemOutsideCoverage` when the site has no DEM height,
-    ``ValueError`` on bad candidates."""
+    is not suggested again; ``sun_dir_body``: towards the Sun at the press (body frame), so
+    only views whose crests it lights are suggested (`advise`). Raises `DemOutsideCoverage`
+    when the site has no DEM height, ``ValueError`` on bad candidates."""
     given = np.arange(36) * 10.0 if azimuths_deg is None else azimuths_deg
     cand: F64 = np.atleast_1d(np.asarray(given, dtype=np.float64))
     if avoid_azimuth_deg is not None:
@@ -62,7 +64,7 @@ def retry_heading(
         away = off >= 0.5 * math.degrees(camera.hfov_rad)
         cand = cand[away] if away.any() else cand  # only that view: better than none
     advice = advise_heading(terrain, lat_deg=lat_deg, lon_deg=lon_deg, camera=camera,
-                            azimuths_deg=cand)  # fmt: skip
+                            azimuths_deg=cand, sun_dir_body=sun_dir_body)  # fmt: skip
     rng = np.nan_to_num(advice.median_range_m, nan=-1.0)
     if not (rng > 0.0).any():
         return RetryHeading(None, math.nan, math.inf, False)
