@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import math
 
+import pytest
+
 from horizon_nav.appliance.capture import CaptureOptions, CaptureState, Phase, step
 from horizon_nav.appliance.capture.model import BeginSlew, StarsSolved
 
@@ -39,8 +41,9 @@ def test_the_runner_asks_the_advisor_and_keeps_the_sun_behind(monkeypatch) -> No
 
     seen: dict[str, object] = {}
 
-    def fake_retry(terrain, *, lat_deg, lon_deg, camera, min_range_m, azimuths_deg):  # type: ignore[no-untyped-def]
-        seen.update(azimuths=np.asarray(azimuths_deg), min_range_m=min_range_m)
+    def fake_retry(terrain, *, lat_deg, lon_deg, camera, min_range_m, azimuths_deg,  # type: ignore[no-untyped-def]
+                   sun_dir_body):  # fmt: skip
+        seen.update(azimuths=np.asarray(azimuths_deg), min_range_m=min_range_m, sun=sun_dir_body)
         return RetryHeading(40.0, 5000.0, 3.0, far_enough=True)
 
     def fake_limit(terrain, lat, lon, *, map_sigma_m):  # type: ignore[no-untyped-def]
@@ -77,6 +80,7 @@ def test_the_runner_asks_the_advisor_and_keeps_the_sun_behind(monkeypatch) -> No
     cands = seen["azimuths"]
     off = np.abs((cands - sun_enu_az + 180.0) % 360.0 - 180.0)  # type: ignore[operator]
     assert off.min() >= 100.0 and 20.0 in cands and 200.0 not in cands  # type: ignore[operator]
+    assert np.asarray(seen["sun"])[2] == pytest.approx(math.sin(0.5))  # its crests' light
 
 
 def _fault_result(kind: str, resolution_m: float | None = 300.0) -> dict:  # type: ignore[type-arg]
@@ -96,8 +100,9 @@ def test_after_a_near_horizon_fault_the_next_press_faces_a_far_enough_horizon(mo
     seen: dict[str, object] = {}
 
     def fake_retry(terrain, *, lat_deg, lon_deg, camera, min_range_m, azimuths_deg,  # type: ignore[no-untyped-def]
-                   avoid_azimuth_deg):  # fmt: skip
-        seen.update(site=(lat_deg, lon_deg), min_range_m=min_range_m, avoid=avoid_azimuth_deg)
+                   avoid_azimuth_deg, sun_dir_body):  # fmt: skip
+        seen.update(site=(lat_deg, lon_deg), min_range_m=min_range_m, avoid=avoid_azimuth_deg,
+                    sun=list(sun_dir_body))  # fmt: skip
         return RetryHeading(
             212.0, 2400.0, 9.0, far_enough=min_range_m is None or min_range_m < 2400.0
         )
@@ -107,13 +112,14 @@ def test_after_a_near_horizon_fault_the_next_press_faces_a_far_enough_horizon(mo
         guidance_mod, "headings_away_from_sun", lambda t, p, ns: np.arange(0, 360, 10.0)
     )
     monkeypatch.setattr(guidance_mod, "body_to_geodetic", lambda p, b: (0.1, 0.2, 0.0))
+    monkeypatch.setattr(guidance_mod, "sun_at", lambda t, p, ns: np.array([0.0, 0.0, 1.0]))
     terrain = type("T", (), {"body": "moon"})()
     prior = np.array([1_737_400.0, 0.0, 0.0])
     result = _fault_result("near_horizon")
     az = guidance_mod.guide_next_press(result, terrain, None, 0, prior, 95.0)  # type: ignore[arg-type]
     assert az == 212.0 and result["integrity"]["suggested_azimuth_deg"] == 212.0
     assert seen == {"site": (math.degrees(0.1), math.degrees(0.2)), "min_range_m": 600.0,
-                    "avoid": 95.0}  # the refused view is not suggested again  # fmt: skip
+                    "avoid": 95.0, "sun": [0.0, 0.0, 1.0]}  # fmt: skip
     for text in (result["reason"], result["integrity"]["reason"]):
         assert "press again facing 212°" in text and "2.4 km" in text, text
     # Where no heading is far enough (a 2 km map resolution: 4 km needed) it says to move.

@@ -197,11 +197,11 @@ class SolverSection:
     prior_lon_deg: float | None = None
     prior_sigma_m: float = 500.0
     # After the star image, guide the slew to the heading with the best predicted fix among
-    # those whose horizon is far enough for the map (core.planning.far_view; the Sun kept
-    # behind). Off by default: the integrity benchmark (no rendering) gains with it, but the
-    # demo's rendered press at its pick on the built-in terrain failed its residual test
-    # (2406 > 615, map = truth). False: toward the stars' azimuth.
-    advise_heading: bool = False
+    # those whose horizon is far enough for the map and whose crests the Sun lights
+    # (core.planning.far_view, .illumination; the Sun kept behind). Rendered presses, 31 demo
+    # sites and 30 GLD100 sites: 100 % / 97 % available against 94 % / 90 % facing away from
+    # the Sun (BENCHMARKS.md, Integrity). False: toward the stars' azimuth.
+    advise_heading: bool = True
     # The map's height error (1 sigma, m) when known better than the press measures it from
     # the map's roughness (a survey-grade DTM); None: measured. 0: the map is the ground.
     map_sigma_m: float | None = None
