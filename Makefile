@@ -5,7 +5,7 @@ UV ?= $(shell command -v uv 2>/dev/null || echo $(HOME)/.local/bin/uv)
 RUN := $(UV) run --frozen
 export HORIZON_NAV_DATA ?= $(abspath ../shared/data)
 
-.PHONY: bench-speed check-aarch64 ground-screenshot bench-ground bench-cold-start soak bench-plan bench-integrity help setup tools kicad gui-tools gui-test gui-check-aarch64 board-check board board-generate firmware-check demo test lint typecheck pytest bench bench-batch bench-filter bench-images bench-imu proto clean
+.PHONY: bench-speed bench-headings check-aarch64 ground-screenshot bench-ground bench-cold-start soak bench-plan bench-integrity help setup tools kicad gui-tools gui-test gui-check-aarch64 board-check board board-generate firmware-check demo test lint typecheck pytest bench bench-batch bench-filter bench-images bench-imu proto clean
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk -F':.*## ' '{printf "  make %-10s %s\n", $$1, $$2}'
@@ -97,6 +97,9 @@ bench: setup ## kernel benchmarks -> BENCHMARKS.md
 
 bench-speed: setup ## fix compute at 90 lunar and Earth sites as distributions, the sweep's worst heading -> BENCHMARKS.md
 	$(RUN) horizon-nav bench --speed --out BENCHMARKS.md
+
+bench-headings: setup ## heading advisor vs the stars' azimuth on rendered presses, demo terrain + GLD100 (about 20 min on 2 cores) -> BENCHMARKS.md
+	$(RUN) horizon-nav bench --headings --out BENCHMARKS.md
 
 bench-images: setup ## image pipeline: rendered captures located, star ID, extraction -> BENCHMARKS.md
 	$(RUN) horizon-nav bench --images --out BENCHMARKS.md

@@ -250,6 +250,13 @@ def _add_bench(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         "Carlo, the attitude chain of the shipped part, stars at the horizon)",
     )
     p.add_argument(
+        "--headings",
+        action="store_true",
+        help="instead of timing the kernels, press rendered images at 60 sites each on the "
+        "demo terrain and GLD100, facing away from the Sun and facing the heading advisor's "
+        "pick: availability, faults, error and HPL of each (about 20 minutes on 2 cores)",
+    )
+    p.add_argument(
         "--speed",
         action="store_true",
         help="instead of timing the kernels, time fixes at 90 sites on the shared lunar DEMs "
@@ -637,6 +644,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         from horizon_nav.batch.bench_imu import run_imu_section
 
         text = run_imu_section(data_dir=args.data, out=args.out)
+    elif args.headings:
+        from horizon_nav.batch.bench_headings import run_headings_section
+
+        text = run_headings_section(data_dir=args.data, out=args.out)
     elif args.speed:
         from horizon_nav.batch.bench_speed import run_speed_section
 
