@@ -38,7 +38,9 @@ edge that persists is the horizon in that line:
    candidate within ``sliver_gap_px`` above their edge are dropped when the lines either side
    carry the skyline on at the skipped candidates' height (a star or a hot pixel above the
    skyline leaves the neighbours' edges at the accepted ones'); with no such neighbour, a run
-   of ``sliver_min_lines`` or more. On that render 22 of the 22 lines more than 5 px off.
+   of ``sliver_min_lines`` or more. On that render 22 of the 22 lines more than 5 px off;
+   a far ridge (38 km) lit in a band fading over 6 px gave 12 lines 18-23 px low, hence the
+   48 px reach (the neighbours' vote, not the reach, keeps stars out).
 8. **Border.** A line whose first ``persist_px`` samples are already well above the image's
    dark level (its 2nd percentile) starts in the terrain: the horizon is above the image there,
    and any edge further down is inside the terrain (``AT_BORDER``).
@@ -115,7 +117,7 @@ class HorizonExtractOptions:
     outlier_window: int = 7
     outlier_px: float = 3.0
     shadowed_crests: bool = True
-    sliver_gap_px: float = 16.0
+    sliver_gap_px: float = 48.0
     sliver_min_lines: int = 6
     min_points: int = 16
 
