@@ -72,7 +72,9 @@ def test_the_runner_asks_the_advisor_and_keeps_the_sun_behind(monkeypatch) -> No
 
     monkeypatch.setattr(guidance_mod, "sun_direction_body", lambda t, b, p: np.array(
         [math.sin(az) * math.cos(0.5), math.cos(az) * math.cos(0.5), math.sin(0.5)]))  # fmt: skip
-    monkeypatch.setattr(guidance_mod, "R_enu_from_body_radial", lambda p: np.eye(3))
+    from horizon_nav.core.planning import far_view
+
+    monkeypatch.setattr(far_view, "R_enu_from_body_radial", lambda p: np.eye(3))
     best = runner_mod.CaptureRunner._advice(R(), 0)  # type: ignore[arg-type]
     assert best == (40.0, 3.0)
     # far enough for the map (the near-horizon test's limit, from the stated map error)

@@ -22,6 +22,7 @@ from horizon_nav.core.horizon.predict import predict_camera_horizon
 from horizon_nav.core.integrity import Integrity
 from horizon_nav.core.locate import LocateFailed, LocateFix
 from horizon_nav.core.pnp import Pose
+from horizon_nav.core.press_sun import SUN_CLEARANCE_DEG
 
 REGION = (25.4, 25.6, 30.4, 30.6)
 SMALL = {"max_range_m": 30_000.0, "observed_points": 128}
@@ -323,7 +324,7 @@ def test_a_near_horizon_fault_is_pressed_again_facing_the_suggested_heading(
     """A realistic run whose first press faulted on a near horizon: the retry faces the
     heading the device suggests from the prior and is a record of its own."""
     cfg = _config(gld100_path, runs=1, seed=0, region=(25.0, 26.0, 30.0, 31.0),
-                  max_range_m=150_000.0, observed_points=512)  # fmt: skip
+                  max_range_m=150_000.0, observed_points=512, heading="drawn")  # fmt: skip
     rec = integrity_run.run_one(cfg.to_json(), 6)
     assert rec["status"] == "fault" and rec["fault"] in ("near_horizon", "residual"), rec
     assert rec["withheld_error_m"] is not None
@@ -337,6 +338,8 @@ def test_a_near_horizon_fault_is_pressed_again_facing_the_suggested_heading(
     adv = integrity_run.run_one(replace(cfg, heading="advised").to_json(), 6)
     assert adv["drawn_azimuth_deg"] == rec["azimuth_deg"]
     assert adv["azimuth_deg"] == retry["azimuth_deg"], (adv["azimuth_deg"], retry["azimuth_deg"])
+    off_sun = abs((adv["azimuth_deg"] - adv["sun_azimuth_deg"] + 180.0) % 360.0 - 180.0)
+    assert off_sun >= SUN_CLEARANCE_DEG and 8.0 <= adv["sun_elevation_deg"] <= 45.0  # clear of it
     with pytest.raises(ValueError, match="--heading"):
         replace(cfg, heading="north")
 

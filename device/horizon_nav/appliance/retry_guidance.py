@@ -24,11 +24,10 @@ from numpy.typing import NDArray
 from horizon_nav.core.camera import CameraModel
 from horizon_nav.core.dem.errors import DemError
 from horizon_nav.core.dem.terrain import Terrain
-from horizon_nav.core.frames import R_enu_from_body_radial, body_to_geodetic
+from horizon_nav.core.frames import body_to_geodetic
 from horizon_nav.core.integrity.model import FACE_AWAY_FAULTS
 from horizon_nav.core.planning.discriminate import discriminating_heading
-from horizon_nav.core.planning.far_view import retry_heading
-from horizon_nav.core.press_sun import SUN_CLEARANCE_DEG
+from horizon_nav.core.planning.far_view import headings_clear_of_sun, retry_heading
 from horizon_nav.core.profile_fit.error_model import NEAR_HORIZON_RESOLUTIONS
 from horizon_nav.core.stars.frames import sun_direction_body
 
@@ -44,15 +43,8 @@ def sun_at(terrain: Terrain, p_body: F64, t_ns: int) -> F64:
 
 def headings_away_from_sun(terrain: Terrain, p_body: F64, t_ns: int, step_deg: float = 10.0
                            ) -> F64:  # fmt: skip
-    """Candidate azimuths (deg) every ``step_deg``, without those within
-    ``180 - SUN_CLEARANCE_DEG`` of the Sun's azimuth while it is up."""
-    candidates: F64 = np.arange(0.0, 360.0, step_deg)
-    sun = R_enu_from_body_radial(p_body) @ sun_at(terrain, p_body, t_ns)
-    if sun[2] > 0.0:
-        sun_az = math.degrees(math.atan2(float(sun[0]), float(sun[1])))
-        off = np.abs((candidates - sun_az + 180.0) % 360.0 - 180.0)
-        candidates = candidates[off >= SUN_CLEARANCE_DEG]
-    return candidates
+    """`core.planning.far_view.headings_clear_of_sun` with the Sun at ``t_ns``."""
+    return headings_clear_of_sun(p_body, sun_at(terrain, p_body, t_ns), step_deg)
 
 
 def guide_next_press(result: dict[str, Any], terrain: Terrain, camera: CameraModel, t_ns: int,

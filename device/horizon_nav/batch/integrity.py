@@ -72,9 +72,10 @@ class IntegrityConfig:
     ``retry`` (True): after a fault the device's guidance can cure (a near horizon, residuals
     the map cannot explain) the user presses again at the same site facing the heading the
     device suggests (the best predicted fix among the headings whose horizon is far enough for
-    the map, from the prior), as the device asks. ``heading``: the first press faces the
-    drawn heading (``drawn``: the stars' azimuth, anywhere) or the one the device would suggest
-    from its prior by the same rule (``advised``: the heading advisor on)."""
+    the map, from the prior), as the device asks. ``heading``: the first press faces the one
+    the device suggests from its prior by the same rule (``advised``, the default: the
+    heading advisor on, as shipped) or the drawn heading (``drawn``: the stars' azimuth,
+    anywhere; the paper's set-up, `as_ideal`)."""
 
     dem: str
     region: tuple[float, float, float, float]
@@ -100,7 +101,7 @@ class IntegrityConfig:
     pitch_deg: tuple[float, float] = (40.0, 70.0)
     stage: str = "realistic"
     retry: bool = True
-    heading: Literal["drawn", "advised"] = "drawn"
+    heading: Literal["drawn", "advised"] = "advised"
 
     def __post_init__(self) -> None:
         la0, la1, lo0, lo1 = self.region
@@ -151,6 +152,7 @@ class IntegrityConfig:
             pixel_noise_px=(0.1, 0.1),
             truth_dem=None,
             stage="ideal",
+            heading="drawn",
         )
 
     def ablation_stage(self, name: str, relief: bool, chain: bool, focal: bool) -> IntegrityConfig:

@@ -1,8 +1,11 @@
 """One run of the integrity benchmark in a worker (`batch.integrity` has the model).
 
 Random streams, each ``numpy.random.default_rng([seed, index, k])``: k = 0 the site and
-heading, 1 the pixel noise, 2 the attitude chain, 3 the focal length, 4 the prior offset; so
-switching one error source off (the ablation) leaves the others' draws unchanged. A retry
+heading, 1 the pixel noise, 2 the attitude chain, 3 the focal length, 4 the prior offset, 5
+the Sun; so switching one error source off (the ablation) leaves the others' draws unchanged.
+The Sun (azimuth uniform, `SUN_ELEVATION_DEG` up) renders nothing here: it is where the
+device's suggestions may point (`core.planning.far_view.headings_clear_of_sun`, and on a
+black-sky body only views whose crests it lights). A retry
 (the press after a fault the guidance can cure) draws its noise and attitude chain from
 ``[seed, index, k, 1]``. Terrains are
 built once per worker process and kept (`_WORLDS`).
@@ -247,6 +250,20 @@ def _stream(config: IntegrityConfig, index: int, k: int, attempt: int) -> list[i
     return [config.seed, index, k] if attempt == 0 else [config.seed, index, k, attempt]
 
 
+SUN_ELEVATION_DEG = (8.0, 45.0)  # a time by day, as the rendered heading benchmark draws
+
+
+def _sun(config: IntegrityConfig, view: View, index: int) -> F64:
+    """The run's Sun (stream 5): a unit vector towards it, body frame."""
+    from horizon_nav.core.frames import direction_enu
+
+    rng = np.random.default_rng([config.seed, index, 5])
+    az = rng.uniform(0.0, 2.0 * math.pi)
+    el = math.radians(rng.uniform(*SUN_ELEVATION_DEG))
+    out: F64 = R_enu_from_body_radial(view.p_true_body).T @ direction_enu(az, el)
+    return out
+
+
 def run_one(config_json: dict[str, Any], index: int) -> dict[str, Any]:
     """One run as the JSON record of the CLI contract: the first press, and under ``retry``
     the press the device's guidance asks for after a fault that facing elsewhere can cure."""
@@ -270,8 +287,12 @@ def run_one(config_json: dict[str, Any], index: int) -> dict[str, Any]:
     rng_p = np.random.default_rng([config.seed, index, 1])
     sigma_px = float(rng_p.uniform(*config.pixel_noise_px))
     given: tuple[F64, F64] | None = None
+    sun = _sun(config, view, index)
+    sun_enu = R_enu_from_body_radial(view.p_true_body) @ sun
+    rec.update(sun_azimuth_deg=math.degrees(math.atan2(sun_enu[0], sun_enu[1])) % 360.0,
+               sun_elevation_deg=math.degrees(math.asin(float(sun_enu[2]))))  # fmt: skip
     if config.heading == "advised":
-        got = _advised_first(rec, config, truth, chart, seen_by, view, index)
+        got = _advised_first(rec, config, truth, chart, seen_by, view, index, sun)
         if isinstance(got, str):
             return _unavailable(rec, f"advised heading: {got}", t0)
         view, given = got
@@ -279,7 +300,7 @@ def run_one(config_json: dict[str, Any], index: int) -> dict[str, Any]:
                         prior=given)  # fmt: skip
     if config.retry and prior is not None and out["status"] == "fault" \
             and out.get("fault") in FACE_AWAY_FAULTS:  # fmt: skip
-        out["retry"] = _retry(config, truth, chart, seen_by, view, index, sigma_px, prior)
+        out["retry"] = _retry(config, truth, chart, seen_by, view, index, sigma_px, prior, sun)
     return out
 
 
@@ -338,14 +359,15 @@ def _suggested_view(
     seen_by: CameraModel,
     site: View,
     prior_p: F64,
+    sun_dir_body: F64,
     avoid_azimuth_deg: float | None = None,
 ) -> tuple[View, float] | str:
     """The view at ``site`` facing the heading the device would suggest from ``prior_p``
-    (`core.planning.far_view` on the map, far enough for the map's resolution, not the
-    refused view's ``avoid_azimuth_deg``), and its horizon's median range on the map; or why
-    there is none."""
+    (`core.planning.far_view` on the map, far enough for the map's resolution, clear of the
+    Sun with its crests lit, not the refused view's ``avoid_azimuth_deg``), and its horizon's
+    median range on the map; or why there is none."""
     from horizon_nav.batch.scenario import site_view_at
-    from horizon_nav.core.planning.far_view import retry_heading
+    from horizon_nav.core.planning.far_view import headings_clear_of_sun, retry_heading
 
     lat, lon, _h = body_to_geodetic(prior_p, chart.body)
     resolution = map_figures(config)[1]
@@ -354,7 +376,8 @@ def _suggested_view(
             chart, lat_deg=math.degrees(float(lat)), lon_deg=math.degrees(float(lon)),
             camera=paper_camera(),  # the device's model of its camera
             min_range_m=None if resolution is None else NEAR_HORIZON_RESOLUTIONS * resolution,
-            avoid_azimuth_deg=avoid_azimuth_deg,
+            azimuths_deg=headings_clear_of_sun(prior_p, sun_dir_body),
+            avoid_azimuth_deg=avoid_azimuth_deg, sun_dir_body=sun_dir_body,
         )  # fmt: skip
     except (ValueError, DemError) as exc:
         return f"no heading to suggest: {exc}"
@@ -375,12 +398,13 @@ def _advised_first(
     seen_by: CameraModel,
     view: View,
     index: int,
+    sun_dir_body: F64,
 ) -> tuple[View, tuple[F64, F64]] | str:
     """``heading="advised"``: the first press faces the heading the device suggests from its
     prior (drawn about the random view, as always) instead of the drawn one."""
     offset, prior_p, prior_cov = _prior(view, view.R_true, config, index)
     rec["prior_offset_cam_m"] = offset.tolist()
-    got = _suggested_view(config, truth, chart, seen_by, view, prior_p)
+    got = _suggested_view(config, truth, chart, seen_by, view, prior_p, sun_dir_body)
     if isinstance(got, str):
         return got
     advised, range_m = got
@@ -398,13 +422,15 @@ def _retry(
     index: int,
     sigma_px: float,
     prior: tuple[F64, F64],
+    sun_dir_body: F64,
 ) -> dict[str, Any]:
     """The second press at the same site, facing the heading the device suggests after the
     fault (`_suggested_view`), with new pixel noise and a new attitude chain (a new star
     image and slew); the same camera and prior."""
     rec: dict[str, Any] = {"index": index}
     t0 = time.perf_counter()
-    got = _suggested_view(config, truth, chart, seen_by, first, prior[0], first.azimuth_deg)
+    got = _suggested_view(config, truth, chart, seen_by, first, prior[0], sun_dir_body,
+                          first.azimuth_deg)  # fmt: skip
     if isinstance(got, str):
         return _unavailable(rec, f"retry: {got}", t0)
     view, range_m = got

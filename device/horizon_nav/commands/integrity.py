@@ -53,10 +53,12 @@ vertical, or no site with a horizon). AVAILABILITY = (ok + ambiguous) / runs. Un
 reports its own integrity, every fix is "ok" with HPL = sqrt(largest eigenvalue of its 2x2
 east/north covariance) x sqrt(-2 ln 1e-4) (integrity_source "covariance-only").
 
-After a fault that facing elsewhere can cure (fault "near_horizon" or "residual") the user
-presses again at the same site facing the heading the device suggests (from the prior, the
-best predicted fix among the headings whose horizon is far enough for the map), with a new
-star image and slew (--no-retry: first presses only).
+The first press faces the heading the device suggests, as shipped (--heading drawn: wherever
+the stars were): from the prior, the best predicted fix among the headings whose horizon is
+far enough for the map, clear of the run's Sun (drawn 8-45 deg up; nothing is rendered) and,
+on the Moon, with the crests in view lit. After a fault that facing elsewhere can cure (fault
+"near_horizon" or "residual") the user presses again at the same site facing the heading
+the device then suggests, with a new star image and slew (--no-retry: first presses only).
 
 OUT holds {"config", "summary": {"runs", "availability", "mi_count", "ambiguous_fraction",
 "fault_fraction", "median_horizontal_m", "p95_horizontal_m", "median_hpl_m", "nees2_mean",
@@ -165,10 +167,11 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser], formatt
     p.add_argument(
         "--heading",
         choices=["drawn", "advised"],
-        default="drawn",
-        help="the first press's heading: drawn (uniform: wherever the stars were) or advised "
-        "(the heading the device would suggest from its prior, the rule of the second press: "
-        "what the heading advisor on would do)",
+        default="advised",
+        help="the first press's heading: advised (the heading the device suggests from its "
+        "prior, as shipped: far enough for the map, clear of the run's Sun, its crests lit; "
+        "the rule of the second press) or drawn (uniform: wherever the stars were; --ideal "
+        "always draws)",
     )
     p.add_argument("--seed", type=int, default=0, help="random seed (the world and every run)")
     p.add_argument(

@@ -23,7 +23,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from horizon_nav.core.camera import CameraModel
 from horizon_nav.core.dem.terrain import Terrain
+from horizon_nav.core.frames import R_enu_from_body_radial
 from horizon_nav.core.planning.advise import advise_heading
+from horizon_nav.core.press_sun import SUN_CLEARANCE_DEG
 
 F64 = NDArray[np.float64]
 
@@ -38,6 +40,22 @@ class RetryHeading:
     median_range_m: float
     sigma_horizontal_m: float
     far_enough: bool
+
+
+def headings_clear_of_sun(p_body: ArrayLike, sun_dir_body: ArrayLike, step_deg: float = 10.0
+                          ) -> F64:  # fmt: skip
+    """Candidate azimuths (deg) every ``step_deg`` at ``p_body`` (body frame, m), without
+    those within ``180 - SUN_CLEARANCE_DEG`` of the Sun's azimuth while it is up
+    (``sun_dir_body``: towards the Sun): no glare in the horizon image, the slopes in view
+    lit from the front, and by day the turn that separates the accelerometer's bias."""
+    candidates: F64 = np.arange(0.0, 360.0, step_deg)
+    p = np.asarray(p_body, dtype=np.float64).reshape(3)
+    sun = R_enu_from_body_radial(p) @ np.asarray(sun_dir_body, dtype=np.float64).reshape(3)
+    if sun[2] > 0.0:
+        sun_az = math.degrees(math.atan2(float(sun[0]), float(sun[1])))
+        off = np.abs((candidates - sun_az + 180.0) % 360.0 - 180.0)
+        candidates = candidates[off >= SUN_CLEARANCE_DEG]
+    return candidates
 
 
 def retry_heading(
