@@ -198,9 +198,10 @@ class SolverSection:
     prior_sigma_m: float = 500.0
     # After the star image, guide the slew to the heading with the best predicted fix among
     # those whose horizon is far enough for the map and whose crests the Sun lights
-    # (core.planning.far_view, .illumination; the Sun kept behind). Rendered presses, 31 demo
-    # sites and 30 GLD100 sites: 100 % / 97 % available against 94 % / 90 % facing away from
-    # the Sun (BENCHMARKS.md, Integrity). False: toward the stars' azimuth.
+    # (core.planning.far_view, .illumination; the Sun kept behind). Rendered presses
+    # (`make bench-headings`): on GLD100 96.7 % available against 80 % facing away from the
+    # Sun, half the HPL; on the built-in terrain 95 % either way, the median 4.1 against
+    # 1.7 m. False: toward the stars' azimuth.
     advise_heading: bool = True
     # The map's height error (1 sigma, m) when known better than the press measures it from
     # the map's roughness (a survey-grade DTM); None: measured. 0: the map is the ground.
