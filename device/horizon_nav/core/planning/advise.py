@@ -1,4 +1,4 @@
-"""Where to point: the heading whose horizon gives the best predicted fix (issue 12).
+"""Where to point: the heading whose horizon gives the best predicted fix.
 
 One 360 degree horizon sweep at the site (``sweep_points_per_fov`` azimuths per horizontal
 FOV), then for every candidate heading the points inside a level camera's FOV go to
@@ -12,6 +12,8 @@ skyline there is lit ground below it. A heading whose crests are lit in less tha
 ``min_lit_fraction`` of its window gets no fix: on 20 rendered demo-terrain presses the
 advisor's headings failed their residual test at lit fractions of 0.83-0.98 and fixed at
 0.95-1.0 (the Sun 104-167 deg to the side); facing away from the Sun every crest is lit.
+0.97 was chosen on 31 demo sites (all then fixed); `make bench-headings` measures it on
+others. The lit test adds about 16 ms per site (1,536 crests) to the advisor.
 """
 
 from __future__ import annotations
