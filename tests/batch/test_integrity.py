@@ -419,10 +419,18 @@ def test_bench_section_and_region_of(tujunga_path: Path) -> None:
         "integrity_source": "covariance-only",
     }
     cfg = {**_config(tujunga_path, body="earth").to_json(), "commit": "abc"}
+    wide = {**rec, "status": "ambiguous", "nees2": 0.1}  # a mixture's covariance: pessimistic
+    retried = {**rec, "status": "fault", "nees2": None, "retry": {**rec, "nees2": 2.5}}
+    runs = [rec, rec, rec, wide, retried]
     text = integrity_section(
-        [{"config": cfg, "summary": summarise([rec] * 3), "runs": [rec] * 3}],
+        [{"config": cfg, "summary": summarise(runs), "runs": runs}],
         figures=[Path("docs/integrity/x_stanford.png")],
         commands=["make x"],
         machine="test",
     )
-    assert "| 3 | 100.0 % | 0 (0.0 %) |" in text and "x_stanford.png" in text
+    assert "| 5 | 80.0 % | 0 (0.0 %) |" in text and "x_stanford.png" in text
+    # NEES over the usable fixes, then over the unimodal (ok) ones alone; the retry's figures
+    assert "| 1.15 (" in text and " / 1.5 (" in text, text
+    assert "| 1: 100.0 %, 0 MI |" in text, text
+    s = summarise(runs)
+    assert s["nees2_mean_ok"] == 1.5 and s["nees2_mean"] == pytest.approx(1.15)

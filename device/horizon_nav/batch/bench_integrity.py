@@ -17,7 +17,7 @@ import shutil
 from pathlib import Path
 from typing import Any
 
-from horizon_nav.batch.integrity import attitude_label
+from horizon_nav.batch.integrity import USABLE, after_retry, attitude_label, nees2_figures
 
 DOCS = Path("docs/integrity")
 
@@ -64,17 +64,24 @@ def _case(d: dict[str, Any]) -> str:
     return ", ".join(parts)
 
 
+def _nees(mean: float | None, lo: float | None, hi: float | None) -> str:
+    return "n/a" if mean is None or lo is None or hi is None else f"{mean:.3g} ({lo:.2f}-{hi:.2f})"
+
+
 def row(d: dict[str, Any]) -> str:
     s, c = d["summary"], d["config"]
-    lo, hi = s["nees2_bounds"]
-    nees = "n/a" if s["nees2_mean"] is None else f"{s['nees2_mean']:.3g} ({lo:.2f}-{hi:.2f})"
+    runs = d.get("runs") or []
+    nees = " / ".join(_nees(*nees2_figures(runs, st)) for st in (USABLE, ("ok",)))
+    final = after_retry(runs) if runs else None
+    retried = "-" if not final or not final["retried"] else (
+        f"{final['retried']}: {_pct(final['availability'])}, {final['mi_count']} MI")  # fmt: skip
     n = max(s["runs"], 1)
     return (
         f"| {_case(d)} | {c.get('commit', '?')} | {s['runs']} | {_pct(s['availability'])} | "
         f"{s['mi_count']} ({_pct(s['mi_count'] / n)}) | {_pct(s['ambiguous_fraction'])} | "
         f"{_pct(s['fault_fraction'])} | {_pct(s.get('unavailable_fraction', 0.0))} | "
         f"{_fmt(s['median_horizontal_m'], ' m')} | {_fmt(s['p95_horizontal_m'], ' m')} | "
-        f"{_fmt(s['median_hpl_m'], ' m')} | {nees} | "
+        f"{_fmt(s['median_hpl_m'], ' m')} | {nees} | {retried} | "
         f"{_fmt(s.get('median_elapsed_s'), ' s')} | "
         f"{', '.join(s.get('integrity_sources') or []) or 'n/a'} |"
     )
@@ -175,8 +182,9 @@ def integrity_section(
         "",
         "| case | commit | runs | availability | MI (error > HPL) | ambiguous | fault | "
         "unavailable | median horizontal | p95 horizontal | median HPL | NEES mean "
-        "(95 % bounds) | time per run | HPL from |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "(95 % bounds): usable / ok only | guided retries: availability after, MI | "
+        "time per run | HPL from |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     lines += [row(d) for d in results]
     lines += ["", *_figures(results), *_ablations(results)]

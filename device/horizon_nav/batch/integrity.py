@@ -225,13 +225,25 @@ def after_retry(records: list[dict[str, Any]]) -> dict[str, Any]:
     }  # fmt: skip
 
 
+def nees2_figures(records: list[dict[str, Any]], statuses: tuple[str, ...] = USABLE
+                  ) -> tuple[float | None, float | None, float | None]:  # fmt: skip
+    """(mean horizontal NEES, its 95 % bounds) over the runs of these statuses. An ambiguous
+    fix's covariance holds its hypotheses' spread (a mixture, not a Gaussian), so ``("ok",)``
+    is the figure that tests the unimodal claim."""
+    nees = [r["nees2"] for r in records if r["status"] in statuses and r.get("nees2") is not None]
+    if not nees:
+        return None, None, None
+    lo, hi = chi2_mean_bounds(2, len(nees))
+    return float(np.mean(nees)), lo, hi
+
+
 def _summary(records: list[dict[str, Any]]) -> dict[str, Any]:
     n = len(records)
     usable = [r for r in records if r["status"] in USABLE]
     h = [r["horizontal_error_m"] for r in usable]
     hpl = [r["hpl_m"] for r in usable if r["hpl_m"] is not None]
-    nees = [r["nees2"] for r in usable if r["nees2"] is not None]
-    lo, hi = chi2_mean_bounds(2, len(nees)) if nees else (None, None)
+    nees, lo, hi = nees2_figures(records)
+    nees_ok, lo_ok, hi_ok = nees2_figures(records, ("ok",))
 
     def frac(status: str) -> float:
         return sum(r["status"] == status for r in records) / n if n else math.nan
@@ -246,8 +258,10 @@ def _summary(records: list[dict[str, Any]]) -> dict[str, Any]:
         "median_horizontal_m": float(np.median(h)) if h else None,
         "p95_horizontal_m": float(np.percentile(h, 95)) if h else None,
         "median_hpl_m": float(np.median(hpl)) if hpl else None,
-        "nees2_mean": float(np.mean(nees)) if nees else None,
+        "nees2_mean": nees,
         "nees2_bounds": [lo, hi],
+        "nees2_mean_ok": nees_ok,
+        "nees2_bounds_ok": [lo_ok, hi_ok],
         "median_elapsed_s": float(np.median([r["elapsed_s"] for r in records])) if n else None,
         "integrity_sources": sorted({r["integrity_source"] for r in usable}),
     }
