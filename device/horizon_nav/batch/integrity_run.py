@@ -384,7 +384,8 @@ def _suggested_view(
     if far.azimuth_deg is None:
         return "no horizon in the map around the prior"
     v = site_view_at(truth, site.lat_deg, site.lon_deg, far.azimuth_deg,
-                     config.height_above_ground_m, seen_by, config.observed_points)  # fmt: skip
+                     config.height_above_ground_m, seen_by, config.observed_points,
+                     pitch_to_horizon=True)  # fmt: skip
     if v is None:
         return f"no horizon in view facing {far.azimuth_deg:.0f} deg"
     return View(v.lat_deg, v.lon_deg, v.azimuth_deg, v.p_body, v.R, v.uv_px), far.median_range_m

@@ -24,7 +24,13 @@ from horizon_nav.core.camera import CameraModel, paper_camera
 from horizon_nav.core.dem.errors import DemOutsideCoverage
 from horizon_nav.core.dem.terrain import Terrain
 from horizon_nav.core.frames import R_cam_from_enu
-from horizon_nav.core.horizon.predict import observer_above_ground, predict_camera_horizon
+from horizon_nav.core.horizon.predict import (
+    HorizonOptions,
+    Observer,
+    horizon_profile,
+    observer_above_ground,
+    predict_camera_horizon,
+)
 from horizon_nav.core.pnp import so3_exp
 
 F64 = NDArray[np.float64]
@@ -139,15 +145,30 @@ def site_view_at(
     height_above_ground_m: float,
     camera: CameraModel,
     n_points: int,
+    pitch_to_horizon: bool = False,
 ) -> SiteView | None:
-    """The view of a level camera at this site and heading; None as `try_site_view`."""
+    """The view of a level camera at this site and heading; None as `try_site_view`.
+    ``pitch_to_horizon``: where a level camera sees no horizon (a canyon's wall above its
+    field), pitch it to the horizon's elevation at the heading, as a user told to face that
+    heading does (the slew guidance shows it)."""
     lat, lon, az = float(lat_deg), float(lon_deg), float(azimuth_deg)
     try:
         obs = observer_above_ground(terrain, math.radians(lat), math.radians(lon),
                                     height_above_ground_m=height_above_ground_m)  # fmt: skip
     except DemOutsideCoverage:
         return None
-    R = R_cam_from_enu(math.radians(az), 0.0) @ obs.R_enu_from_body
+    view = _view(terrain, obs, lat, lon, az, 0.0, camera, n_points)
+    if view is None and pitch_to_horizon:
+        prof = horizon_profile(terrain, obs, np.array([math.radians(az)]), HorizonOptions())
+        if prof.ok[0]:
+            el = float(prof.elevation_rad[0])
+            view = _view(terrain, obs, lat, lon, az, el, camera, n_points)
+    return view
+
+
+def _view(terrain: Terrain, obs: Observer, lat: float, lon: float, az: float, el_rad: float,
+          camera: CameraModel, n_points: int) -> SiteView | None:  # fmt: skip
+    R = R_cam_from_enu(math.radians(az), el_rad) @ obs.R_enu_from_body
     hz = predict_camera_horizon(terrain, p_cam_body=obs.p_body, R_cam_from_body=R, camera=camera,
                                 n_points=n_points, fov_widening=1.0)  # fmt: skip
     uv = hz.image_px[hz.in_image]
