@@ -126,6 +126,8 @@ def commands(draw: st.DrawFn, stream: Stream | None = None) -> tuple[Stream, Mes
             msg.azimuth_hint_deg = draw(floats)
     elif stream is Stream.CMD_CANCEL:
         msg = pb.Cancel(request_id=draw(request_ids))
+    elif stream is Stream.CMD_CALIBRATE:
+        msg = pb.Calibrate(request_id=draw(request_ids), images=draw(st.integers(0, 2**32 - 1)))
     else:
         msg = pb.SetPrior(request_id=draw(request_ids), lat_deg=draw(floats),
                           lon_deg=draw(floats), sigma_m=draw(floats))  # fmt: skip
@@ -152,6 +154,9 @@ def valid_commands(draw: st.DrawFn) -> tuple[Stream, Message]:
             msg.azimuth_hint_deg = draw(st.floats(0.0, 360.0, exclude_max=True))
     elif stream is Stream.CMD_CANCEL:
         msg = pb.Cancel(header=header, request_id=draw(st.sampled_from(["", rid])))
+    elif stream is Stream.CMD_CALIBRATE:
+        n = draw(st.one_of(st.just(0), st.integers(6, 20)))
+        msg = pb.Calibrate(header=header, request_id=rid, images=n)
     else:
         msg = pb.SetPrior(
             header=header,
@@ -185,6 +190,11 @@ def bad_fields(m: Any) -> list[str]:
             bad.append("request_id")
         if m.HasField("azimuth_hint_deg") and not 0.0 <= m.azimuth_hint_deg < 360.0:
             bad.append("azimuth_hint_deg")
+    if isinstance(m, pb.Calibrate):
+        if m.request_id == "":
+            bad.append("request_id")
+        if m.images != 0 and not 6 <= m.images <= 20:
+            bad.append("images")
     if isinstance(m, pb.SetPrior):
         if not -90.0 <= m.lat_deg <= 90.0:
             bad.append("lat_deg")
@@ -218,6 +228,8 @@ def _check_use(msg: Any) -> None:
                                                lat_deg=math.nan, sigma_m=1.0)))  # fmt: skip
 @example(sm=(Stream.CMD_LOCATE, pb.Locate(header=pb.Header(device_id=DEVICE), request_id="r",
                                           azimuth_hint_deg=math.inf)))  # fmt: skip
+@example(sm=(Stream.CMD_CALIBRATE, pb.Calibrate(header=pb.Header(device_id=DEVICE),
+                                                request_id="r", images=5)))  # fmt: skip
 def test_out_of_range_fields_are_malformed_naming_the_field(sm: tuple[Stream, Message]) -> None:
     stream, msg = sm
     payload, enc = encode(msg, check=False)

@@ -11,7 +11,8 @@ from horizon_nav.msgs.v1 import messages_pb2 as pb
 
 SPEC_STREAMS = [
     "state", "imu", "image/star", "image/horizon", "horizon/points", "fix", "track", "health",
-    "config", "log", "cmd/locate", "cmd/cancel", "cmd/set_prior",
+    "config", "log", "calibration", "cmd/locate", "cmd/cancel", "cmd/set_prior",
+    "cmd/calibrate",
 ]  # fmt: skip
 
 

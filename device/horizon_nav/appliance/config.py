@@ -66,8 +66,10 @@ class ImuSection:
     baud: int = 921600
     rate_hz: float = 200.0
     sim_profile: str = "mems"  # mems | tactical
-    # The sky calibration (horizon-nav calibrate-imu --out FILE); "" for none: the press then
-    # takes the part's uncalibrated datasheet figures (a weak prior for the MEMS part).
+    # The sky calibration (horizon-nav calibrate-imu --out FILE); "": the one the device made
+    # itself (the GUI's Calibrate screen: imu_calibration.json beside storage.root), if any,
+    # else none, and the press takes the part's uncalibrated datasheet figures (a weak prior
+    # for the MEMS part). A calibration on the device overwrites the file named here.
     calibration_file: str = ""
 
     def validate(self) -> None:

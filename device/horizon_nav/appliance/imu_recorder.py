@@ -95,6 +95,17 @@ class ImuRecorder:
         self._thread.start()
         return self
 
+    def running(self) -> bool:
+        """Whether the recorder's thread drains the IMU (False: the caller polls it)."""
+        return self._thread is not None and self._thread.is_alive()
+
+    def keep_at_least(self, seconds: float) -> int:
+        """Keep at least ``seconds`` of samples from now on (a calibration session needs its
+        whole span); returns the previous ``keep_ns``, to restore it afterwards."""
+        previous = self.keep_ns
+        self.keep_ns = max(self.keep_ns, int(seconds * 1e9))
+        return previous
+
     def stop(self) -> None:
         self._stop.set()
         if self._thread is not None:

@@ -10,7 +10,11 @@ shorter when saturated), and keeps the device held for the rest of the hold. The
 directory gets ``star_NN.png`` (16-bit), ``camera.json``, ``imu.csv`` and ``session.json``
 with no star attitudes yet: the command solves them. A hold that never gets still, or a star
 image that fails its exposure, is recorded as a failed image with the reason (the solve
-leaves it out); the IMU going silent aborts the session with `HalError`.
+leaves it out); the IMU going silent aborts the session with `HalError`, and ``abort``
+(the user cancelled) with `SessionAborted`.
+
+The recorder is the one the device already drains the IMU with (the service's), or a new one
+for this session (the ``calibrate-imu --record`` command).
 """
 
 from __future__ import annotations
@@ -41,6 +45,10 @@ from horizon_nav.core.imu.sky_session import (
 
 log = logging.getLogger(__name__)
 S = 1_000_000_000
+
+
+class SessionAborted(RuntimeError):
+    """The session was stopped before its end (the reason is the message)."""
 
 
 @dataclass(frozen=True)
@@ -94,11 +102,26 @@ def _is_still(rec: ImuRecorder, now_ns: int, span_s: float, limit: float) -> boo
     return bool(float(w.gyro_rad_s.std(axis=0, ddof=1).max()) <= limit)
 
 
-def _wait_still(rec: ImuRecorder, clock: Clock, o: RecordOptions, limit: float) -> int | None:
+Abort = Callable[[], str | None]  # the reason to stop now, or None to go on
+
+
+def _never() -> str | None:
+    return None
+
+
+def _check_abort(abort: Abort) -> None:
+    why = abort()
+    if why is not None:
+        raise SessionAborted(why)
+
+
+def _wait_still(rec: ImuRecorder, clock: Clock, o: RecordOptions, limit: float,
+                abort: Abort = _never) -> int | None:  # fmt: skip
     """The time the device became still (held still for a quarter of the hold), or None."""
     t_end = clock.now_ns() + int(o.max_wait_s * S)
     span = 0.25 * o.hold_s
     while clock.now_ns() < t_end:
+        _check_abort(abort)
         now = clock.now_ns()
         if _is_still(rec, now, span, limit):
             return now - int(span * S)
@@ -123,10 +146,10 @@ def _star_frame(camera: Camera, o: ExposureOptions) -> tuple[Frame | None, str |
 
 
 def _one_image(index: int, camera: Camera, rec: ImuRecorder, clock: Clock, out_dir: Path,
-               o: RecordOptions, still_limit: float) -> SkyImage:  # fmt: skip
+               o: RecordOptions, still_limit: float, abort: Abort) -> SkyImage:  # fmt: skip
     import cv2
 
-    t_still = _wait_still(rec, clock, o, still_limit)
+    t_still = _wait_still(rec, clock, o, still_limit, abort)
     if t_still is None:
         now = clock.now_ns()
         return SkyImage(now, now, now, failure=f"not held still within {o.max_wait_s:g} s")
@@ -161,17 +184,24 @@ def record_session(
     say: Callable[[str], None] = print,
     temperature_c: float | None = None,
     options: RecordOptions = RecordOptions(),
+    recorder: ImuRecorder | None = None,
+    on_image: Callable[[PlannedOrientation, SkyImage], None] | None = None,
+    abort: Abort = _never,
 ) -> Path:
-    """Record the session into ``out_dir`` (created; must not hold a session already)."""
+    """Record the session into ``out_dir`` (created; must not hold a session already).
+    ``recorder``: the one already draining ``imu`` (None: a new one for the session);
+    ``on_image``: told of each image as it is taken; ``abort``: polled while waiting."""
     out_dir.mkdir(parents=True, exist_ok=True)
     if (out_dir / "session.json").exists():
         raise FileExistsError(f"{out_dir} holds a session already: choose a new directory")
     camera_model.save(out_dir / "camera.json")
     keep_s = len(plan) * (options.hold_s + options.max_wait_s) + 60.0
-    rec = ImuRecorder(imu, keep_s=keep_s, now_ns=clock.monotonic_ns)
-    if getattr(clock, "speed", 1.0) is None:  # a manual sim clock: drain inline
-        clock = _DrainingClock(clock, rec)
-    else:
+    own = recorder is None
+    rec = recorder or ImuRecorder(imu, keep_s=keep_s, now_ns=clock.monotonic_ns)
+    kept_ns = rec.keep_at_least(keep_s)
+    if getattr(clock, "speed", 1.0) is None and not rec.running():
+        clock = _DrainingClock(clock, rec)  # a manual sim clock: drain inline
+    elif own:
         rec.start()
     limit = options.still_rate_std_rad_s
     if limit is None:
@@ -180,15 +210,21 @@ def record_session(
     images = []
     try:
         for o in plan:
+            _check_abort(abort)
             say(o.instruction())
             point(o)
-            images.append(_one_image(o.index, camera, rec, clock, out_dir, options, limit))
+            images.append(_one_image(o.index, camera, rec, clock, out_dir, options, limit, abort))
             im = images[-1]
             say(f"  image {o.index + 1}: " + (im.failure or "taken, slew to the next"))
+            if on_image is not None:
+                on_image(o, im)
         clock.sleep(0.2)
         samples = rec.window(t0, clock.now_ns())
     finally:
-        rec.stop()
+        if own:
+            rec.stop()
+        else:
+            rec.keep_ns = kept_ns
     if samples is None:
         raise HalError("the IMU delivered no samples during the session: check its connection")
     session = SkySession(

@@ -86,6 +86,7 @@ from horizon_nav.core.ekf import EkfInputError, NavigationEkf
 from horizon_nav.core.frames import R_enu_from_body_radial, body_to_geodetic, geodetic_to_body
 from horizon_nav.core.horizon.predict import HorizonOptions, horizon_profile, observer_at
 from horizon_nav.core.imu import SlewFailed, integrate_gyro
+from horizon_nav.core.imu.calibration import ImuCalibration
 from horizon_nav.core.integrity import filter_takes
 from horizon_nav.core.locate_bundle import BundlePrior, locate_bundle
 from horizon_nav.core.planning.far_view import retry_heading
@@ -159,6 +160,9 @@ class RunnerSetup:
     config_snapshot: dict[str, Any] = field(default_factory=dict)
     imu_sensor: str = "imu"
     sim_user: Callable[[float], None] | None = None
+    # sim mode: points the simulated user at (azimuth, elevation, roll), radians, and returns
+    # once there (a calibration's orientations)
+    sim_point: Callable[[float, float, float], None] | None = None
     truth: Callable[[int, int], dict[str, Any]] | None = None
     options: CaptureOptions = CaptureOptions()
     advise_heading: bool = False  # suggest the best heading from the prior (core.planning)
@@ -256,6 +260,24 @@ class CaptureRunner:
 
     def load_star_database(self) -> None:
         self._db = load_star_database(self.setup.camera_model, self.setup.star_cache_dir)
+
+    def star_database(self) -> Any:
+        """The star pattern database (loaded now if the warm-up has not)."""
+        if self._db is None:
+            self.load_star_database()
+        return self._db
+
+    def prior_body(self) -> F64:
+        """The prior position on the terrain (body frame, eye height above the DEM)."""
+        return self._prior_position()
+
+    def use_imu_calibration(self, cal: ImuCalibration) -> None:
+        """Every later press uses this sky calibration of the IMU (a new calibration on the
+        device): its camera mount, and in the bundle's config snapshot its gyro and
+        accelerometer terms, which the solve applies to the samples."""
+        snapshot = {**self.setup.config_snapshot, "imu_calibration": cal.to_json()}
+        self.setup = dataclasses.replace(self.setup, R_imu_from_cam=cal.R_imu_from_cam,
+                                         config_snapshot=snapshot)  # fmt: skip
 
     def begin_warming(self) -> None:
         """Enter WARMING (the service does, until its start-up thread reports done)."""

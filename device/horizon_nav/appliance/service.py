@@ -2,8 +2,9 @@
 
 `TelemetryPublisher` turns what the runner reports (states, frames, fixes, the track) into
 `horizon_nav.v1` messages on Zenoh; `serve` runs the loop until stopped, taking button
-presses and the ``cmd/locate``, ``cmd/cancel``, ``cmd/set_prior`` commands, and publishing
-health every few seconds. A publication that fails is counted and logged: telemetry never
+presses and the ``cmd/locate``, ``cmd/cancel``, ``cmd/set_prior`` and ``cmd/calibrate``
+commands (a sky calibration of the IMU: `calibration_desk`), and publishing health every few
+seconds. A publication that fails is counted and logged: telemetry never
 stops a capture.
 """
 
@@ -19,6 +20,11 @@ from typing import Any
 import numpy as np
 
 from horizon_nav import __version__
+from horizon_nav.appliance.calibration_desk import (
+    CalibrationDesk,
+    calibrating_state,
+    calibration_message,
+)
 from horizon_nav.appliance.capture import CaptureState, Failure, Phase
 from horizon_nav.appliance.capture.model import Cancel, Guide, Press
 from horizon_nav.appliance.config import SCHEMA_VERSION, DeviceConfig
@@ -26,6 +32,7 @@ from horizon_nav.appliance.forwarders import ImuForwarder, LogForwarder
 from horizon_nav.appliance.power import PowerGuard
 from horizon_nav.appliance.runner import CaptureRunner
 from horizon_nav.appliance.sd_notify import Notifier
+from horizon_nav.appliance.sky_calibration_job import CalibrationPaths
 from horizon_nav.appliance.startup import StartUp
 from horizon_nav.appliance.telemetry import Telemetry
 from horizon_nav.appliance.time_quality import TimeQuality, TimeSource
@@ -155,6 +162,11 @@ class TelemetryPublisher:
             self._last_guide_s = time.monotonic()
             payload, kind = self._state, "state"
         h = self.header()
+        if kind == "calibration":
+            return Stream.CALIBRATION, calibration_message(payload, h)
+        if kind == "calibrating":
+            progress, started_ns = payload
+            return Stream.STATE, calibrating_state(progress, started_ns, h)
         if kind == "state":
             self._state = payload
             return Stream.STATE, state_message(payload, h, self.request_id, self.guide)
@@ -307,7 +319,7 @@ _STATUS = {"ok": pb.DEVICE_STATUS_OK, "degraded": pb.DEVICE_STATUS_DEGRADED,
 IMU_STALE_S = 1.0  # the newest sample older than this (device clock): the IMU is not live
 
 
-def _imu_status(runner: CaptureRunner) -> tuple[int, str]:
+def _imu_status(runner: CaptureRunner) -> tuple[pb.DeviceStatus, str]:
     """FAULT (recorder fault, or no sample for IMU_STALE_S), DEGRADED (reads failed since
     start), OK; and the detail for the screen."""
     rec = runner.recorder.health()
@@ -338,9 +350,22 @@ def publish_config(telemetry: Telemetry, pub: TelemetryPublisher, config: Device
 
 
 def handle_command(runner: CaptureRunner, pub: TelemetryPublisher, stream: Stream,
-                   msg: Any) -> None:  # fmt: skip
-    """A validated command from Zenoh, as an event of the runner (or a new prior)."""
-    if stream is Stream.CMD_LOCATE:
+                   msg: Any, desk: CalibrationDesk | None = None) -> None:  # fmt: skip
+    """A validated command from Zenoh, as an event of the runner (or a new prior, or a
+    calibration for ``desk``). While a calibration runs, Cancel stops it and Locate waits."""
+    if desk is not None and desk.active and stream in (Stream.CMD_LOCATE, Stream.CMD_CANCEL):
+        if stream is Stream.CMD_CANCEL:
+            desk.cancel("cancelled")
+        else:
+            log.warning("locate %s refused: a calibration is running (cancel it first)",
+                        msg.request_id)  # fmt: skip
+        return
+    if stream is Stream.CMD_CALIBRATE:
+        if desk is None:
+            log.warning("calibrate %s refused: this service cannot calibrate", msg.request_id)
+        else:
+            desk.start(msg.request_id, msg.images)
+    elif stream is Stream.CMD_LOCATE:
         pub.request_id = msg.request_id
         hint = msg.azimuth_hint_deg if msg.HasField("azimuth_hint_deg") else None
         runner.poll([Press(msg.request_id, None if hint is None else math.radians(hint))])
@@ -370,6 +395,8 @@ def serve(
     clean shutdown (`appliance.power`)."""
     started = time.monotonic()
     last_health = 0.0
+    desk = CalibrationDesk(runner, CalibrationPaths.for_config(config.imu.calibration_file,
+                                                               config.storage.root))  # fmt: skip
     if telemetry is not None:
         publish_config(telemetry, pub, config)
     notifier = Notifier()  # systemd's READY / WATCHDOG / STATUS; a no-op outside systemd
@@ -395,7 +422,7 @@ def serve(
                 _report_start_up(notifier, startup, runner, config.device.id)
                 if startup.done:
                     startup = None
-            _serve_once(runner, pub, telemetry, events)
+            _serve_once(runner, pub, telemetry, events, desk)
             if power is not None and _poll_power(power, runner):
                 notifier.status(power.shutdown_reason or "powering off")
                 stop.set()
@@ -423,15 +450,19 @@ def _report_start_up(notifier: Notifier, startup: StartUp, runner: CaptureRunner
 
 
 def _serve_once(runner: CaptureRunner, pub: TelemetryPublisher, telemetry: Telemetry | None,
-                events: list[Any]) -> None:  # fmt: skip
-    """Commands, then one runner turn, behind the loop's supervision boundary: whatever
-    escapes fails the press in progress (INTERNAL_ERROR) and the loop goes on."""
+                events: list[Any], desk: CalibrationDesk | None = None) -> None:  # fmt: skip
+    """Commands, then one runner turn (or the calibration's, while one runs), behind the
+    loop's supervision boundary: whatever escapes fails the press in progress
+    (INTERNAL_ERROR) and the loop goes on."""
     try:
         if telemetry is not None:
             while not telemetry.commands.empty():
                 cmd = telemetry.commands.get_nowait()
-                handle_command(runner, pub, cmd.stream, cmd.message)
-        runner.poll(events)
+                handle_command(runner, pub, cmd.stream, cmd.message, desk)
+        if desk is not None and desk.active:
+            desk.poll()
+        else:
+            runner.poll(events)
     except Exception as exc:  # the boundary: the service outlives any one press
         log.exception("internal error in the device loop")
         runner.fail_internal("the device loop", exc)

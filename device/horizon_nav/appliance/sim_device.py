@@ -32,6 +32,7 @@ from horizon_nav.sim.imu import PROFILES, ImuUnitErrors
 from horizon_nav.sim.scenario import sunlit_time_ns
 
 DEFAULT_SEARCH_START_NS = 1_798_761_600_000_000_000  # 2027-01-01T00:00Z
+CALIBRATION_SLEW_S = 4.0  # the sim user's slew between a calibration's orientations
 
 
 @dataclass(frozen=True)
@@ -147,6 +148,11 @@ def build_sim_device(
     def user_slews(azimuth_rad: float) -> None:
         world.slew_to(azimuth_rad, None, duration_s=options.slew_s)
 
+    def user_points(azimuth_rad: float, elevation_rad: float, roll_rad: float) -> None:
+        plan = world.slew_to(azimuth_rad, elevation_rad, duration_s=CALIBRATION_SLEW_S,
+                             roll_rad=roll_rad)  # fmt: skip
+        clock.sleep(max(0.0, (plan.end_ns - clock.now_ns()) * 1e-9))
+
     cal = options.resolved_calibration(terrain.body.name, cache_dir)
     snapshot: dict[str, Any] = {"imu": {"temperature_c": options.temperature_c}}
     if cal is not None:
@@ -155,7 +161,7 @@ def build_sim_device(
         terrain=terrain, camera_model=cam,
         R_imu_from_cam=world.R_imu_from_cam_nominal if cal is None else cal.R_imu_from_cam,
         device_id="sim", prior=prior, star_cache_dir=cache_dir, config_snapshot=snapshot,
-        imu_sensor=f"sim {options.imu_profile}", sim_user=user_slews,
+        imu_sensor=f"sim {options.imu_profile}", sim_user=user_slews, sim_point=user_points,
         truth=lambda t0, t1: world.truth_json(star_t_ns=t0, horizon_t_ns=t1),
         options=sim_capture_options(options.speed),
     )  # fmt: skip

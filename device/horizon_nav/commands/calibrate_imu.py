@@ -116,36 +116,6 @@ def _plan(n_images: int) -> dict[str, Any]:
     }
 
 
-def _solve_star_images(session: Any, directory: Path) -> Any:
-    """Star attitudes for images recorded without one (the session's ``camera`` file and the
-    star pipeline); images that fail keep their reason."""
-    import dataclasses
-
-    from horizon_nav.commands.stars import read_grey_image
-    from horizon_nav.commands.terrain_source import cache_dir
-    from horizon_nav.core.camera import CameraModel
-    from horizon_nav.core.stars import StarAttitude, load_star_database, solve_star_attitude
-
-    todo = [i for i, im in enumerate(session.images)
-            if not im.ok and im.failure is None and im.image_file]  # fmt: skip
-    if not todo:
-        return session
-    if not session.camera_file:
-        raise ValueError(f"{directory}: images to solve but session.json names no camera file")
-    camera = CameraModel.load(directory / session.camera_file)
-    database = load_star_database(camera, cache_dir())
-    images = list(session.images)
-    for i in todo:
-        im = images[i]
-        out = solve_star_attitude(read_grey_image(directory / im.image_file), camera, database)
-        if isinstance(out, StarAttitude):
-            images[i] = dataclasses.replace(im, R_cam_from_icrs=out.R_cam_from_icrs,
-                                            covariance_rad2=out.covariance_rad2)  # fmt: skip
-        else:
-            images[i] = dataclasses.replace(im, failure=f"stars: {out.reason}")
-    return dataclasses.replace(session, images=tuple(images))
-
-
 def _simulated(args: argparse.Namespace) -> tuple[Any, dict[str, Any] | None, Any]:
     """(session, None, truth) of a simulated session of the sim device ``--seed``."""
     from horizon_nav.commands.terrain_source import cache_dir
@@ -260,6 +230,8 @@ def _hardware_recording(args: argparse.Namespace, config: Any) -> Any:
 def calibrate(args: argparse.Namespace) -> dict[str, Any]:
     """The command's JSON object: ``ok``, ``reason``, ``summary``, ``dropped``, ``fit``, and for
     simulated sessions ``truth_errors``; ``calibration_file`` when written."""
+    from horizon_nav.commands.terrain_source import cache_dir
+    from horizon_nav.core.imu.session_stars import solve_session_stars
     from horizon_nav.core.imu.sky_calibration import SkyCalibration, calibrate_on_sky
     from horizon_nav.core.imu.sky_session import read_session
 
@@ -268,7 +240,7 @@ def calibrate(args: argparse.Namespace) -> dict[str, Any]:
         session, _, truth = _simulated(args)
     else:
         d = args.session if args.record is None else _record(args)
-        session = _solve_star_images(read_session(d), d)
+        session = solve_session_stars(read_session(d), d, cache_dir=cache_dir())
     created = datetime.now(UTC).isoformat(timespec="seconds")
     out = calibrate_on_sky(session, created_utc=created)
     if not isinstance(out, SkyCalibration):

@@ -208,8 +208,17 @@ def imu_self_test_at_start(imu: Any) -> Any:
 
 
 def _imu_calibration(config: DeviceConfig, sim: bool = False) -> ImuCalibration | None:
-    """The sky calibration ``imu.calibration_file`` names (None when it names none); a
-    missing or bad file is a `CalibrationError` saying what to do."""
+    """The sky calibration ``imu.calibration_file`` names, else the one the device made
+    itself (the GUI's calibration, beside the bundle store), else None; a missing or bad
+    named file is a `CalibrationError` saying what to do."""
+    from horizon_nav.appliance.sky_calibration_job import CalibrationPaths
+
+    own = CalibrationPaths.for_config("", config.storage.root).calibration_file
+    if not config.imu.calibration_file and own.exists():
+        cal = load_calibration(own)
+        log.info("IMU calibration %s (made on this device %s, %d images)", own,
+                 cal.created_utc, cal.n_images)  # fmt: skip
+        return cal
     if not config.imu.calibration_file and sim:
         log.info("sim: the IMU calibrated by a simulated sky session of its unit"
                  if config.sim.imu_calibrated else "sim: the IMU uncalibrated")  # fmt: skip

@@ -13,6 +13,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from horizon_nav.core.stars.image_file import read_grey_image
+
 if TYPE_CHECKING:  # the core is imported when the command runs, not for --help
     from horizon_nav.core.camera import CameraModel
     from horizon_nav.core.stars import StarAttitude, StarAttitudeFailed
@@ -67,27 +69,6 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser], formatt
         "--fov-deg", type=float, metavar="F", help="horizontal field of view (pinhole camera)"
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-
-
-def read_grey_image(path: Path) -> np.ndarray:
-    """The image as one channel at its own bit depth (colour averaged by OpenCV's weights)."""
-    import cv2
-
-    if not path.is_file():
-        raise OSError(f"image {str(path)!r} does not exist or is not a file")
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if img is None:
-        raise ValueError(f"cannot read {str(path)!r} as an image (OpenCV does not know it)")
-    if img.ndim == 3 and img.shape[2] == 1:
-        img = img[:, :, 0]
-    elif img.ndim == 3 and img.shape[2] in (3, 4):
-        code = cv2.COLOR_BGR2GRAY if img.shape[2] == 3 else cv2.COLOR_BGRA2GRAY
-        img = cv2.cvtColor(img, code)
-    if img.ndim != 2:
-        raise ValueError(f"{str(path)!r}: unsupported image layout {img.shape}")
-    if img.dtype not in (np.uint8, np.uint16, np.float32, np.float64):
-        raise ValueError(f"{str(path)!r}: unsupported pixel type {img.dtype}; use 8 or 16 bit")
-    return np.ascontiguousarray(img)
 
 
 def camera_for(image: np.ndarray, camera_file: Path | None, fov_deg: float | None) -> CameraModel:

@@ -75,7 +75,7 @@ FIX_GREEN, TRUTH_RED, OBSERVED, PREDICTED = (
 TRACK_POINTS_KEPT = 5_000  # per device: 4 h of presses every 3 s
 IMU_CHUNK_S = 2.0  # the IMU plot's samples go out in chunks of this much device time
 COMMAND_NAMES = {Stream.CMD_LOCATE: "locate", Stream.CMD_CANCEL: "cancel",
-                 Stream.CMD_SET_PRIOR: "set_prior"}  # fmt: skip
+                 Stream.CMD_SET_PRIOR: "set_prior", Stream.CMD_CALIBRATE: "calibrate"}  # fmt: skip
 
 
 def _status(h: Any) -> str | None:
@@ -111,6 +111,7 @@ class Bridge:
         self._track: dict[str, list[Any]] = {}
         self._imu_buf: dict[str, list[tuple[Any, Any, float]]] = {}  # (t, gyro, ground clock)
         self._slow: dict[str, tuple[float, float]] = {}  # entity -> (last value, its time)
+        self._calibration_step: dict[str, tuple[int, int, str]] = {}  # device -> last logged
         self._t = 0.0  # the message being drawn: its header time, s
         self._wall = 0.0  # and the ground's clock when it arrived
         self.devices: list[str] = []
@@ -483,6 +484,28 @@ class Bridge:
         text = f"{msg.logger}: {msg.message}" if msg.logger else msg.message
         self._rr(f"{dev}/log", rr.TextLog(text, level=LEVELS.get(msg.level, "INFO")))
 
+    def _calibration(self, dev: str, msg: pb.Calibration) -> None:
+        """A sky calibration's steps in the device's log (once per step: the device repeats
+        the current one every second); the stored result as a document."""
+        import rerun as rr
+
+        phase = pb.CalibrationPhase.Name(msg.phase).removeprefix("CALIBRATION_PHASE_").lower()
+        step = (msg.phase, msg.image, msg.message)
+        if self._calibration_step.get(dev) == step:
+            return
+        self._calibration_step[dev] = step
+        level = "WARN" if msg.phase == pb.CALIBRATION_PHASE_FAILED else "INFO"
+        self._rr(f"{dev}/log", rr.TextLog(f"calibration {phase}: {msg.message}", level=level))
+        if msg.HasField("result"):
+            r = msg.result
+            lines = [f"gyro scale (ppm): {', '.join(f'{v:+.0f}' for v in r.gyro_scale_ppm)}",
+                     f"gyro matrix 1-sigma, worst term: {r.gyro_matrix_sigma_ppm_max:.0f} ppm",
+                     "mount 1-sigma (arcsec): "
+                     + ", ".join(f"{v:.1f}" for v in r.mount_sigma_arcsec),
+                     f"images used: {r.images_used}, still windows: {r.stills_used}",
+                     f"stored in {r.calibration_file}"]  # fmt: skip
+            self._rr(f"{dev}/imu_calibration", rr.TextDocument("\n".join(lines)))
+
     def _config(self, dev: str, msg: pb.Config) -> None:
         import rerun as rr
 
@@ -525,6 +548,7 @@ _HANDLERS: dict[Stream, Callable[[Bridge, str, Any], None]] = {
     Stream.HEALTH: Bridge._health,
     Stream.LOG: Bridge._log_record,
     Stream.CONFIG: Bridge._config,
+    Stream.CALIBRATION: Bridge._calibration,
 }
 
 

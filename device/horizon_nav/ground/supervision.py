@@ -106,6 +106,8 @@ class Supervisor:
             detail = f"toward {msg.azimuth_hint_deg:.0f} deg"
         elif command == "set_prior":
             detail = f"{msg.lat_deg:.5f}, {msg.lon_deg:.5f} +- {msg.sigma_m:.0f} m"
+        elif command == "calibrate":
+            detail = f"{msg.images or 'default'} orientations"
         rec = CommandRecord(device, command, msg.request_id, msg.header.device_id, wall_s,
                             detail)  # fmt: skip
         self.commands.sent(rec)

@@ -15,9 +15,11 @@ track              Track           device -> all
 health             Health          device -> all
 config             Config          device -> all
 log                Log             device -> all
+calibration        Calibration     device -> all
 cmd/locate         Locate          GUI / ground -> device
 cmd/cancel         Cancel          GUI / ground -> device
 cmd/set_prior      SetPrior        GUI / ground -> device
+cmd/calibrate      Calibrate       GUI / ground -> device
 =================  ==============  =====================================================
 
 A device id is 1-64 characters of ``a-z``, ``0-9``, ``-`` and ``_``, starting with a letter or
@@ -53,9 +55,11 @@ class Stream(StrEnum):
     HEALTH = "health"
     CONFIG = "config"
     LOG = "log"
+    CALIBRATION = "calibration"
     CMD_LOCATE = "cmd/locate"
     CMD_CANCEL = "cmd/cancel"
     CMD_SET_PRIOR = "cmd/set_prior"
+    CMD_CALIBRATE = "cmd/calibrate"
 
 
 STREAM_MESSAGE: dict[Stream, type[Message]] = {
@@ -69,13 +73,17 @@ STREAM_MESSAGE: dict[Stream, type[Message]] = {
     Stream.HEALTH: pb.Health,
     Stream.CONFIG: pb.Config,
     Stream.LOG: pb.Log,
+    Stream.CALIBRATION: pb.Calibration,
     Stream.CMD_LOCATE: pb.Locate,
     Stream.CMD_CANCEL: pb.Cancel,
     Stream.CMD_SET_PRIOR: pb.SetPrior,
+    Stream.CMD_CALIBRATE: pb.Calibrate,
 }
 """The message type each stream carries."""
 
-COMMAND_STREAMS = frozenset({Stream.CMD_LOCATE, Stream.CMD_CANCEL, Stream.CMD_SET_PRIOR})
+COMMAND_STREAMS = frozenset(
+    {Stream.CMD_LOCATE, Stream.CMD_CANCEL, Stream.CMD_SET_PRIOR, Stream.CMD_CALIBRATE}
+)
 
 # Image streams: the Image.kind their messages must have.
 IMAGE_STREAM_KIND: dict[Stream, int] = {

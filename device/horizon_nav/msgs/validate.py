@@ -28,6 +28,7 @@ from horizon_nav.msgs.keys import InvalidKey, validate_device_id
 from horizon_nav.msgs.v1 import messages_pb2 as pb
 
 MAX_REQUEST_ID_CHARS = 256
+CALIBRATION_IMAGES = (6, 20)  # orientations a Calibrate may ask for (0: the device's default)
 
 
 class _Checker:
@@ -347,6 +348,41 @@ def _cancel(c: _Checker, m: pb.Cancel) -> None:
     _request_id(c, m.request_id)
 
 
+def _calibrate(c: _Checker, m: pb.Calibrate) -> None:
+    c.require(m.request_id != "", "request_id is empty (the sender chooses one)")
+    _request_id(c, m.request_id)
+    c.require(m.images == 0 or CALIBRATION_IMAGES[0] <= m.images <= CALIBRATION_IMAGES[1],
+              f"images = {m.images}: use {CALIBRATION_IMAGES[0]}-{CALIBRATION_IMAGES[1]} "
+              "orientations, or 0 for the device's default")  # fmt: skip
+
+
+def _calibration(c: _Checker, m: pb.Calibration) -> None:
+    c.known_enum("phase", m.phase)
+    c.require(m.since_t_ns >= 0, f"since_t_ns = {m.since_t_ns} is before 1970")
+    c.require(m.image <= m.images, f"image {m.image} above images {m.images}")
+    if m.HasField("target"):
+        t = m.target
+        c.finite("target.azimuth_deg", t.azimuth_deg, low=0.0, high=360.0)
+        c.require(t.azimuth_deg < 360.0, "target.azimuth_deg not in [0, 360)")
+        c.finite("target.elevation_deg", t.elevation_deg, low=-90.0, high=90.0)
+        c.finite("target.roll_deg", t.roll_deg, low=-180.0, high=180.0)
+    for im in m.taken:
+        c.require(1 <= im.image <= max(m.images, 1), f"taken image {im.image} outside the plan")
+        c.require(im.ok == (im.failure == ""), f"taken image {im.image}: ok and failure disagree")
+    if m.HasField("result"):
+        c.require(m.phase == pb.CALIBRATION_PHASE_DONE, "result outside phase DONE")
+        r = m.result
+        for name, values in (("gyro_scale_ppm", r.gyro_scale_ppm),
+                             ("mount_sigma_arcsec", r.mount_sigma_arcsec),
+                             ("accel_bias_mg", r.accel_bias_mg)):  # fmt: skip
+            c.length(f"result.{name}", values, [3])
+            c.values(f"result.{name}", values)
+        c.finite("result.gyro_matrix_sigma_ppm_max", r.gyro_matrix_sigma_ppm_max, low=0.0)
+        c.finite("result.residual_rms_arcsec", r.residual_rms_arcsec, low=0.0)
+    elif m.phase == pb.CALIBRATION_PHASE_DONE:
+        raise c.fail("phase DONE without a result")
+
+
 def _set_prior(c: _Checker, m: pb.SetPrior) -> None:
     _request_id(c, m.request_id)
     c.finite("lat_deg", m.lat_deg, low=-90.0, high=90.0)
@@ -368,4 +404,6 @@ _CHECKS: dict[str, Callable[[_Checker, Any], None]] = {
     "horizon_nav.v1.Locate": _locate,
     "horizon_nav.v1.Cancel": _cancel,
     "horizon_nav.v1.SetPrior": _set_prior,
+    "horizon_nav.v1.Calibrate": _calibrate,
+    "horizon_nav.v1.Calibration": _calibration,
 }

@@ -365,6 +365,42 @@ def build_vectors() -> dict[str, dict[str, Message]]:
         "cancel_any": pb.Cancel(header=_header(5, T0 + SEC, "gui")),
     }
 
+    v["Calibrate"] = {
+        "default_images": pb.Calibrate(header=_header(8, T0, "gui"), request_id="gui-9"),
+        "twelve": pb.Calibrate(header=_header(9, T0, "ground-1"), request_id="ground-1-0002",
+                               images=12),
+    }  # fmt: skip
+
+    v["Calibration"] = {
+        "point": pb.Calibration(
+            header=_header(30, T0 + 5 * SEC), request_id="gui-9",
+            phase=pb.CALIBRATION_PHASE_POINT, image=3, images=10,
+            target=pb.CalibrationTarget(azimuth_deg=220.0, elevation_deg=45.0, roll_deg=-60.0),
+            message="Point at azimuth 220 deg, elevation 45 deg, roll -60 deg; then press",
+            taken=[pb.CalibrationImage(image=1, ok=True),
+                   pb.CalibrationImage(image=2, failure="not held still within 60 s")],
+            since_t_ns=T0 + 4 * SEC,
+        ),
+        "done": pb.Calibration(
+            header=_header(31, T0 + 90 * SEC), request_id="gui-9",
+            phase=pb.CALIBRATION_PHASE_DONE, images=10,
+            message="Calibrated: every press uses it",
+            taken=[pb.CalibrationImage(image=i, ok=True) for i in range(1, 11)],
+            result=pb.CalibrationResult(
+                gyro_scale_ppm=[812.5, -403.0, 1250.0], gyro_matrix_sigma_ppm_max=96.0,
+                mount_sigma_arcsec=[12.5, 14.0, 9.5], accel_bias_mg=[3.25, -8.0, 1.5],
+                images_used=10, stills_used=10, residual_rms_arcsec=21.0,
+                calibration_file="/var/lib/horizon-nav/imu_calibration.json",
+                session_dir="/var/lib/horizon-nav/calibration_sessions/20260308T200000Z"),
+            since_t_ns=T0 + 88 * SEC,
+        ),
+        "failed": pb.Calibration(
+            header=_header(32, T0 + 40 * SEC), phase=pb.CALIBRATION_PHASE_FAILED, images=6,
+            message="cancelled: the previous calibration stays in use",
+            since_t_ns=T0 + 40 * SEC,
+        ),
+    }  # fmt: skip
+
     v["SetPrior"] = {
         "typical": pb.SetPrior(header=_header(6, T0, "gui"), request_id="gui-8",
                                lat_deg=25.5, lon_deg=30.5, sigma_m=500.0),

@@ -73,18 +73,19 @@ class PlannedOrientation:
     elevation_deg: float
     roll_deg: float
 
-    def instruction(self) -> str:
-        """One line of guidance for the user."""
+    def pointing(self) -> str:
+        """Where to point, in words: "azimuth 335 deg, elevation 40 deg, camera level"."""
         roll = (
             "camera level"
             if abs(self.roll_deg) < 0.5
             else f"rolled {abs(self.roll_deg):.0f} deg "
             + ("clockwise" if self.roll_deg > 0 else "counter-clockwise")
         )
-        return (
-            f"image {self.index + 1:2d}: point at azimuth {self.azimuth_deg:5.1f} deg, "
-            f"elevation {self.elevation_deg:4.1f} deg, {roll}; hold still {HOLD_S:.0f} s, press"
-        )
+        return f"azimuth {self.azimuth_deg:.0f} deg, elevation {self.elevation_deg:.0f} deg, {roll}"
+
+    def instruction(self) -> str:
+        """One line of guidance for the user."""
+        return f"image {self.index + 1:2d}: point at {self.pointing()}; hold still {HOLD_S:.0f} s"
 
 
 _ELEVATIONS_DEG = (40.0, 75.0, 55.0, 30.0, 65.0)

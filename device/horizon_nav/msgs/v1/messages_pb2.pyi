@@ -34,6 +34,7 @@ class CaptureState(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     CAPTURE_STATE_FIX: _ClassVar[CaptureState]
     CAPTURE_STATE_FAILED: _ClassVar[CaptureState]
     CAPTURE_STATE_WARMING: _ClassVar[CaptureState]
+    CAPTURE_STATE_CALIBRATING: _ClassVar[CaptureState]
 
 class ImageKind(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     __slots__ = ()
@@ -81,6 +82,15 @@ class LogLevel(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     LOG_LEVEL_WARNING: _ClassVar[LogLevel]
     LOG_LEVEL_ERROR: _ClassVar[LogLevel]
     LOG_LEVEL_CRITICAL: _ClassVar[LogLevel]
+
+class CalibrationPhase(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
+    __slots__ = ()
+    CALIBRATION_PHASE_UNSPECIFIED: _ClassVar[CalibrationPhase]
+    CALIBRATION_PHASE_POINT: _ClassVar[CalibrationPhase]
+    CALIBRATION_PHASE_HOLD: _ClassVar[CalibrationPhase]
+    CALIBRATION_PHASE_SOLVING: _ClassVar[CalibrationPhase]
+    CALIBRATION_PHASE_DONE: _ClassVar[CalibrationPhase]
+    CALIBRATION_PHASE_FAILED: _ClassVar[CalibrationPhase]
 FAILURE_KIND_NONE: FailureKind
 FAILURE_KIND_STARS: FailureKind
 FAILURE_KIND_SLEW: FailureKind
@@ -103,6 +113,7 @@ CAPTURE_STATE_SOLVE: CaptureState
 CAPTURE_STATE_FIX: CaptureState
 CAPTURE_STATE_FAILED: CaptureState
 CAPTURE_STATE_WARMING: CaptureState
+CAPTURE_STATE_CALIBRATING: CaptureState
 IMAGE_KIND_UNSPECIFIED: ImageKind
 IMAGE_KIND_STAR: ImageKind
 IMAGE_KIND_HORIZON: ImageKind
@@ -132,6 +143,12 @@ LOG_LEVEL_INFO: LogLevel
 LOG_LEVEL_WARNING: LogLevel
 LOG_LEVEL_ERROR: LogLevel
 LOG_LEVEL_CRITICAL: LogLevel
+CALIBRATION_PHASE_UNSPECIFIED: CalibrationPhase
+CALIBRATION_PHASE_POINT: CalibrationPhase
+CALIBRATION_PHASE_HOLD: CalibrationPhase
+CALIBRATION_PHASE_SOLVING: CalibrationPhase
+CALIBRATION_PHASE_DONE: CalibrationPhase
+CALIBRATION_PHASE_FAILED: CalibrationPhase
 
 class Header(_message.Message):
     __slots__ = ("device_id", "seq", "t_ns")
@@ -561,6 +578,72 @@ class Log(_message.Message):
     message: str
     def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., t_ns: _Optional[int] = ..., level: _Optional[_Union[LogLevel, str]] = ..., logger: _Optional[str] = ..., message: _Optional[str] = ...) -> None: ...
 
+class CalibrationTarget(_message.Message):
+    __slots__ = ("azimuth_deg", "elevation_deg", "roll_deg")
+    AZIMUTH_DEG_FIELD_NUMBER: _ClassVar[int]
+    ELEVATION_DEG_FIELD_NUMBER: _ClassVar[int]
+    ROLL_DEG_FIELD_NUMBER: _ClassVar[int]
+    azimuth_deg: float
+    elevation_deg: float
+    roll_deg: float
+    def __init__(self, azimuth_deg: _Optional[float] = ..., elevation_deg: _Optional[float] = ..., roll_deg: _Optional[float] = ...) -> None: ...
+
+class CalibrationImage(_message.Message):
+    __slots__ = ("image", "ok", "failure")
+    IMAGE_FIELD_NUMBER: _ClassVar[int]
+    OK_FIELD_NUMBER: _ClassVar[int]
+    FAILURE_FIELD_NUMBER: _ClassVar[int]
+    image: int
+    ok: bool
+    failure: str
+    def __init__(self, image: _Optional[int] = ..., ok: _Optional[bool] = ..., failure: _Optional[str] = ...) -> None: ...
+
+class CalibrationResult(_message.Message):
+    __slots__ = ("gyro_scale_ppm", "gyro_matrix_sigma_ppm_max", "mount_sigma_arcsec", "accel_bias_mg", "images_used", "stills_used", "residual_rms_arcsec", "calibration_file", "session_dir")
+    GYRO_SCALE_PPM_FIELD_NUMBER: _ClassVar[int]
+    GYRO_MATRIX_SIGMA_PPM_MAX_FIELD_NUMBER: _ClassVar[int]
+    MOUNT_SIGMA_ARCSEC_FIELD_NUMBER: _ClassVar[int]
+    ACCEL_BIAS_MG_FIELD_NUMBER: _ClassVar[int]
+    IMAGES_USED_FIELD_NUMBER: _ClassVar[int]
+    STILLS_USED_FIELD_NUMBER: _ClassVar[int]
+    RESIDUAL_RMS_ARCSEC_FIELD_NUMBER: _ClassVar[int]
+    CALIBRATION_FILE_FIELD_NUMBER: _ClassVar[int]
+    SESSION_DIR_FIELD_NUMBER: _ClassVar[int]
+    gyro_scale_ppm: _containers.RepeatedScalarFieldContainer[float]
+    gyro_matrix_sigma_ppm_max: float
+    mount_sigma_arcsec: _containers.RepeatedScalarFieldContainer[float]
+    accel_bias_mg: _containers.RepeatedScalarFieldContainer[float]
+    images_used: int
+    stills_used: int
+    residual_rms_arcsec: float
+    calibration_file: str
+    session_dir: str
+    def __init__(self, gyro_scale_ppm: _Optional[_Iterable[float]] = ..., gyro_matrix_sigma_ppm_max: _Optional[float] = ..., mount_sigma_arcsec: _Optional[_Iterable[float]] = ..., accel_bias_mg: _Optional[_Iterable[float]] = ..., images_used: _Optional[int] = ..., stills_used: _Optional[int] = ..., residual_rms_arcsec: _Optional[float] = ..., calibration_file: _Optional[str] = ..., session_dir: _Optional[str] = ...) -> None: ...
+
+class Calibration(_message.Message):
+    __slots__ = ("header", "request_id", "phase", "image", "images", "target", "message", "taken", "result", "since_t_ns")
+    HEADER_FIELD_NUMBER: _ClassVar[int]
+    REQUEST_ID_FIELD_NUMBER: _ClassVar[int]
+    PHASE_FIELD_NUMBER: _ClassVar[int]
+    IMAGE_FIELD_NUMBER: _ClassVar[int]
+    IMAGES_FIELD_NUMBER: _ClassVar[int]
+    TARGET_FIELD_NUMBER: _ClassVar[int]
+    MESSAGE_FIELD_NUMBER: _ClassVar[int]
+    TAKEN_FIELD_NUMBER: _ClassVar[int]
+    RESULT_FIELD_NUMBER: _ClassVar[int]
+    SINCE_T_NS_FIELD_NUMBER: _ClassVar[int]
+    header: Header
+    request_id: str
+    phase: CalibrationPhase
+    image: int
+    images: int
+    target: CalibrationTarget
+    message: str
+    taken: _containers.RepeatedCompositeFieldContainer[CalibrationImage]
+    result: CalibrationResult
+    since_t_ns: int
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., request_id: _Optional[str] = ..., phase: _Optional[_Union[CalibrationPhase, str]] = ..., image: _Optional[int] = ..., images: _Optional[int] = ..., target: _Optional[_Union[CalibrationTarget, _Mapping]] = ..., message: _Optional[str] = ..., taken: _Optional[_Iterable[_Union[CalibrationImage, _Mapping]]] = ..., result: _Optional[_Union[CalibrationResult, _Mapping]] = ..., since_t_ns: _Optional[int] = ...) -> None: ...
+
 class Locate(_message.Message):
     __slots__ = ("header", "request_id", "azimuth_hint_deg")
     HEADER_FIELD_NUMBER: _ClassVar[int]
@@ -592,3 +675,13 @@ class SetPrior(_message.Message):
     lon_deg: float
     sigma_m: float
     def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., request_id: _Optional[str] = ..., lat_deg: _Optional[float] = ..., lon_deg: _Optional[float] = ..., sigma_m: _Optional[float] = ...) -> None: ...
+
+class Calibrate(_message.Message):
+    __slots__ = ("header", "request_id", "images")
+    HEADER_FIELD_NUMBER: _ClassVar[int]
+    REQUEST_ID_FIELD_NUMBER: _ClassVar[int]
+    IMAGES_FIELD_NUMBER: _ClassVar[int]
+    header: Header
+    request_id: str
+    images: int
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., request_id: _Optional[str] = ..., images: _Optional[int] = ...) -> None: ...
