@@ -101,6 +101,7 @@ impl HorizonApp {
                         | CaptureState::HorizonExposure
                         | CaptureState::Solve
                         | CaptureState::Failed => self.screen = Screen::Capture,
+                        CaptureState::Calibrating => self.screen = Screen::Calibrate,
                         _ => {}
                     }
                 }
@@ -133,8 +134,7 @@ impl HorizonApp {
                     return;
                 }
                 let Some(device) = self.model.device.clone() else { return };
-                self.requests += 1;
-                let request_id = format!("{}-{}-{}", self.options.gui_id, self.session_tag, self.requests);
+                let request_id = self.next_request_id();
                 if self.link.send(Command::Locate {
                     device,
                     request_id: request_id.clone(),
@@ -152,7 +152,26 @@ impl HorizonApp {
                 let Some(device) = self.model.device.clone() else { return };
                 let _ = self.link.send(Command::Cancel { device, request_id: String::new() });
             }
+            Action::Calibrate => {
+                if !ui::calibrate::can_calibrate(&self.model, now) {
+                    return;
+                }
+                let Some(device) = self.model.device.clone() else { return };
+                let request_id = self.next_request_id();
+                if self.link.send(Command::Calibrate { device, request_id: request_id.clone(), images: 0 }) {
+                    self.model.command_sent(&request_id, now);
+                    self.screen = Screen::Calibrate;
+                } else {
+                    self.model.send_error = Some("the link thread is gone".into());
+                }
+            }
         }
+    }
+
+    /// "<gui id>-<start time, ms base 36>-<n>": unique per sender.
+    fn next_request_id(&mut self) -> String {
+        self.requests += 1;
+        format!("{}-{}-{}", self.options.gui_id, self.session_tag, self.requests)
     }
 
     fn keys(&mut self, ctx: &egui::Context) -> Vec<Action> {
@@ -230,10 +249,8 @@ impl HorizonApp {
                         ui::horizon::show(ui, &self.model, &mut self.textures);
                         None
                     }
-                    Screen::Health => {
-                        ui::health::show(ui, &self.model, now);
-                        None
-                    }
+                    Screen::Health => ui::health::show(ui, &self.model, now),
+                    Screen::Calibrate => ui::calibrate::show(ui, &self.model, now),
                 };
                 if let Some(a) = a {
                     actions.push(a);

@@ -1,6 +1,7 @@
 //! The commands the GUI publishes, as the device validates them
 //! (`horizon_nav/msgs/validate.py`): a header naming the sender (a valid device id, t_ns from
-//! 1970), `Locate.request_id` non-empty, an azimuth hint (if any) in [0, 360).
+//! 1970), `Locate.request_id` non-empty, an azimuth hint (if any) in [0, 360),
+//! `Calibrate` with a non-empty request id and 6-20 orientations (0: the device's default).
 
 use prost::Message;
 
@@ -22,6 +23,7 @@ pub enum CommandError {
     BadSenderId(String),
     EmptyRequestId,
     BadHint,
+    BadImages(u32),
 }
 
 impl std::fmt::Display for CommandError {
@@ -31,6 +33,9 @@ impl std::fmt::Display for CommandError {
             CommandError::BadSenderId(d) => write!(f, "invalid GUI id {d:?} (use a-z, 0-9, - and _)"),
             CommandError::EmptyRequestId => f.write_str("empty request id"),
             CommandError::BadHint => f.write_str("azimuth hint not in [0, 360)"),
+            CommandError::BadImages(n) => {
+                write!(f, "{n} orientations: use 6-20, or 0 for the device's default")
+            }
         }
     }
 }
@@ -94,6 +99,34 @@ pub fn cancel(
     })
 }
 
+/// `Calibrate` on `horizon_nav/<device>/cmd/calibrate`: a sky calibration of the IMU with
+/// `images` orientations (0: the device's default).
+pub fn calibrate(
+    device: &str,
+    sender: &str,
+    seq: u64,
+    t_ns: i64,
+    request_id: &str,
+    images: u32,
+) -> Result<Outgoing, CommandError> {
+    if request_id.is_empty() {
+        return Err(CommandError::EmptyRequestId);
+    }
+    if images != 0 && !(6..=20).contains(&images) {
+        return Err(CommandError::BadImages(images));
+    }
+    let msg = proto::Calibrate {
+        header: Some(header(sender, seq, t_ns)?),
+        request_id: request_id.to_owned(),
+        images,
+    };
+    Ok(Outgoing {
+        key: target(device, Stream::CmdCalibrate)?,
+        encoding: Stream::CmdCalibrate.encoding(),
+        payload: msg.encode_to_vec(),
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -115,5 +148,16 @@ mod tests {
         assert_eq!(locate("demo", "gui", 0, 0, "r", Some(360.0)), Err(CommandError::BadHint));
         assert!(matches!(locate("de/mo", "gui", 0, 0, "r", None), Err(CommandError::BadDeviceId(_))));
         assert!(matches!(cancel("demo", "GUI", 0, 0, ""), Err(CommandError::BadSenderId(_))));
+        assert_eq!(calibrate("demo", "gui", 0, 0, "r", 5), Err(CommandError::BadImages(5)));
+        assert_eq!(calibrate("demo", "gui", 0, 0, "", 10), Err(CommandError::EmptyRequestId));
+    }
+
+    #[test]
+    fn calibrate_round_trips() {
+        let out = calibrate("demo", "gui", 4, 1_773_000_000_000_000_000, "gui-2", 0).unwrap();
+        assert_eq!(out.key, "horizon_nav/demo/cmd/calibrate");
+        assert_eq!(out.encoding, "application/protobuf;horizon_nav.v1.Calibrate");
+        let m = proto::Calibrate::decode(out.payload.as_slice()).unwrap();
+        assert_eq!((m.request_id.as_str(), m.images), ("gui-2", 0));
     }
 }

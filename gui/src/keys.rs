@@ -22,14 +22,16 @@ pub enum Stream {
     Health,
     Config,
     Log,
+    Calibration,
     CmdLocate,
     CmdCancel,
     CmdSetPrior,
+    CmdCalibrate,
 }
 
 impl Stream {
     /// Every stream this version knows.
-    pub const ALL: [Stream; 13] = [
+    pub const ALL: [Stream; 15] = [
         Stream::State,
         Stream::Imu,
         Stream::ImageStar,
@@ -40,9 +42,11 @@ impl Stream {
         Stream::Health,
         Stream::Config,
         Stream::Log,
+        Stream::Calibration,
         Stream::CmdLocate,
         Stream::CmdCancel,
         Stream::CmdSetPrior,
+        Stream::CmdCalibrate,
     ];
 
     /// The stream's name in the key (`"image/star"`).
@@ -58,9 +62,11 @@ impl Stream {
             Stream::Health => "health",
             Stream::Config => "config",
             Stream::Log => "log",
+            Stream::Calibration => "calibration",
             Stream::CmdLocate => "cmd/locate",
             Stream::CmdCancel => "cmd/cancel",
             Stream::CmdSetPrior => "cmd/set_prior",
+            Stream::CmdCalibrate => "cmd/calibrate",
         }
     }
 
@@ -76,9 +82,11 @@ impl Stream {
             Stream::Health => "Health",
             Stream::Config => "Config",
             Stream::Log => "Log",
+            Stream::Calibration => "Calibration",
             Stream::CmdLocate => "Locate",
             Stream::CmdCancel => "Cancel",
             Stream::CmdSetPrior => "SetPrior",
+            Stream::CmdCalibrate => "Calibrate",
         }
     }
 
@@ -89,7 +97,7 @@ impl Stream {
 
     /// A command (GUI or ground to device).
     pub fn is_command(self) -> bool {
-        matches!(self, Stream::CmdLocate | Stream::CmdCancel | Stream::CmdSetPrior)
+        matches!(self, Stream::CmdLocate | Stream::CmdCancel | Stream::CmdSetPrior | Stream::CmdCalibrate)
     }
 
     /// The stream named `name`, or `None` for one this version does not know.

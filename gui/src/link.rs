@@ -63,6 +63,12 @@ pub enum Command {
         device: String,
         request_id: String,
     },
+    /// A sky calibration of the IMU (`images` 0: the device's default).
+    Calibrate {
+        device: String,
+        request_id: String,
+        images: u32,
+    },
     /// End the thread.
     Stop,
 }
@@ -230,6 +236,7 @@ fn what(c: &Command) -> String {
     match c {
         Command::Locate { request_id, .. } => format!("Locate {request_id}"),
         Command::Cancel { .. } => "Cancel".to_owned(),
+        Command::Calibrate { request_id, .. } => format!("Calibrate {request_id}"),
         Command::Stop => "Stop".to_owned(),
     }
 }
@@ -299,6 +306,9 @@ fn connected(
                     }
                     Command::Cancel { device, request_id } => {
                         commands::cancel(device, &config.gui_id, *seq, t_ns, request_id)
+                    }
+                    Command::Calibrate { device, request_id, images } => {
+                        commands::calibrate(device, &config.gui_id, *seq, t_ns, request_id, *images)
                     }
                     Command::Stop => continue,
                 };

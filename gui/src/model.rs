@@ -8,7 +8,7 @@ use std::collections::{HashMap, VecDeque};
 use prost::Message;
 
 use crate::keys::{self, KeyError, Stream};
-use crate::proto::{self, CaptureState};
+use crate::proto::{self, CalibrationPhase, CaptureState};
 use crate::thumbnail::{self, Gray};
 
 /// A device is "silent" when nothing came from it for this long (it publishes State about
@@ -143,6 +143,8 @@ pub struct Model {
     pub health: Option<Received<proto::Health>>,
     pub config: Option<Received<proto::Config>>,
     pub horizon_points: Option<Received<proto::HorizonPoints>>,
+    /// The last word of the device's sky calibration of its IMU (stream "calibration").
+    pub calibration: Option<Received<proto::Calibration>>,
     pub horizon_image: Option<Picture>,
     pub star_image: Option<Picture>,
     /// The last warning-or-worse log lines of the device (newest last).
@@ -183,6 +185,7 @@ impl Model {
             health: None,
             config: None,
             horizon_points: None,
+            calibration: None,
             horizon_image: None,
             star_image: None,
             log: VecDeque::new(),
@@ -258,6 +261,26 @@ impl Model {
                 | CaptureState::HorizonExposure
                 | CaptureState::Solve
         )
+    }
+
+    /// A sky calibration of the IMU runs on the device (the state says so; a device heard
+    /// only on "calibration" so far: its last step is not the end).
+    pub fn calibrating(&self) -> bool {
+        match self.capture_state() {
+            CaptureState::Calibrating => true,
+            CaptureState::Unspecified => self.calibration_running(),
+            _ => false,
+        }
+    }
+
+    /// The last Calibration is a step, not the end (DONE or FAILED).
+    pub fn calibration_running(&self) -> bool {
+        self.calibration.as_ref().is_some_and(|c| {
+            matches!(
+                CalibrationPhase::try_from(c.msg.phase),
+                Ok(CalibrationPhase::Point | CalibrationPhase::Hold | CalibrationPhase::Solving)
+            )
+        })
     }
 
     /// Seconds left until the fix, counted down from the last State's estimate.
@@ -469,7 +492,17 @@ impl Model {
                 let m = proto::ImuBatch::decode(bytes).map_err(bad)?;
                 check_header(device, m.header.as_ref())?;
             }
-            Stream::CmdLocate | Stream::CmdCancel | Stream::CmdSetPrior => {}
+            Stream::Calibration => {
+                let m = proto::Calibration::decode(bytes).map_err(bad)?;
+                check_header(device, m.header.as_ref())?;
+                check_calibration(&m)?;
+                self.saw_header(m.header.as_ref(), now_ns);
+                if self.pending.as_ref().is_some_and(|p| p.request_id == m.request_id) {
+                    self.pending = None;
+                }
+                self.calibration = Some(Received { msg: m, rx_ns: now_ns });
+            }
+            Stream::CmdLocate | Stream::CmdCancel | Stream::CmdSetPrior | Stream::CmdCalibrate => {}
         }
         Ok(())
     }
@@ -530,6 +563,27 @@ fn check_state(m: &proto::State) -> Result<(), String> {
         ];
         if all.iter().any(|v| !v.is_finite()) {
             return Err("State.guidance: a value is not finite".to_owned());
+        }
+    }
+    Ok(())
+}
+
+fn check_calibration(m: &proto::Calibration) -> Result<(), String> {
+    if m.phase == CalibrationPhase::Unspecified as i32 {
+        return Err("Calibration: phase is not set (UNSPECIFIED)".to_owned());
+    }
+    if m.image > m.images {
+        return Err(format!("Calibration: image {} above images {}", m.image, m.images));
+    }
+    if let Some(t) = &m.target {
+        if ![t.azimuth_deg, t.elevation_deg, t.roll_deg].iter().all(|v| v.is_finite()) {
+            return Err("Calibration.target: a value is not finite".to_owned());
+        }
+    }
+    if let Some(r) = &m.result {
+        let threes = [&r.gyro_scale_ppm, &r.mount_sigma_arcsec, &r.accel_bias_mg];
+        if threes.iter().any(|v| v.len() != 3 || v.iter().any(|x| !x.is_finite())) {
+            return Err("Calibration.result: a per-axis figure is not 3 finite values".to_owned());
         }
     }
     Ok(())
@@ -677,6 +731,29 @@ mod tests {
         let n = Ellipse::from_covariance(&[1.0, 0.0, 0.0, 0.0, 4.0, 0.0, 0.0, 0.0, 1.0]).unwrap();
         assert!(n.azimuth_deg.abs() < 1e-9, "major axis north-south");
         assert!(Ellipse::from_covariance(&[1.0; 4]).is_none());
+    }
+
+    #[test]
+    fn a_calibration_step_means_calibrating_until_its_end() {
+        let mut m = Model::new(Some("d".into()));
+        let step = proto::Calibration {
+            header: header("d"),
+            request_id: "gui-1".into(),
+            phase: CalibrationPhase::Hold as i32,
+            image: 2,
+            images: 10,
+            ..Default::default()
+        };
+        m.command_sent("gui-1", 0);
+        m.apply(Event::Sample(Sample::of("d", Stream::Calibration, &step)), 1);
+        assert!(m.calibrating() && m.pending.is_none(), "the step echoes the Calibrate");
+        let done = proto::Calibration { phase: CalibrationPhase::Failed as i32, ..step.clone() };
+        m.apply(Event::Sample(Sample::of("d", Stream::Calibration, &done)), 2);
+        assert!(!m.calibrating());
+        let bad = proto::Calibration { image: 11, ..step };
+        m.apply(Event::Sample(Sample::of("d", Stream::Calibration, &bad)), 3);
+        assert_eq!(m.counters.malformed, 1);
+        assert!(!m.calibrating(), "a malformed step changes nothing");
     }
 
     #[test]

@@ -38,7 +38,12 @@ fn starting_up_shows_progress_and_takes_a_queued_press() {
     rig.connect();
     rig.state(CaptureState::Warming, |s| {
         s.message = "starting up: compiled horizon sweep (62 s) (1/7)".into();
-        s.warm_up = Some(proto::WarmUp { step: 1, steps: 7, what: "compiled horizon sweep (62 s)".into(), press_queued: false });
+        s.warm_up = Some(proto::WarmUp {
+            step: 1,
+            steps: 7,
+            what: "compiled horizon sweep (62 s)".into(),
+            press_queued: false,
+        });
     });
     assert!(rig.has_label("Starting up"));
     assert!(rig.has_label("compiled horizon sweep (62 s)"));
@@ -47,7 +52,12 @@ fn starting_up_shows_progress_and_takes_a_queued_press() {
     rig.harness.run();
     assert!(matches!(rig.commands().as_slice(), [Command::Locate { .. }]));
     rig.state(CaptureState::Warming, |s| {
-        s.warm_up = Some(proto::WarmUp { step: 3, steps: 7, what: "loading horizon sweep".into(), press_queued: true });
+        s.warm_up = Some(proto::WarmUp {
+            step: 3,
+            steps: 7,
+            what: "loading horizon sweep".into(),
+            press_queued: true,
+        });
     });
     assert!(rig.has_label("Your press is queued: it starts when ready"));
 }
@@ -333,4 +343,114 @@ fn a_fault_says_no_fix_and_why_in_red() {
     assert!(rig.has_label("the camera may have moved between the images: press again"));
     assert!(rig.has_label("Cause: position solve"));
     rig.harness.snapshot("fix_fault");
+}
+
+fn calibration(
+    h: Option<proto::Header>,
+    request_id: &str,
+    phase: proto::CalibrationPhase,
+    f: impl FnOnce(&mut proto::Calibration),
+) -> proto::Calibration {
+    let mut c = proto::Calibration {
+        header: h,
+        request_id: request_id.into(),
+        phase: phase as i32,
+        images: 10,
+        ..Default::default()
+    };
+    f(&mut c);
+    c
+}
+
+#[test]
+fn calibrate_the_imu_from_health_through_to_the_result() {
+    let mut rig = Rig::new();
+    rig.connect();
+    rig.state(CaptureState::Idle, |_| {});
+    rig.harness.get_by_role_and_label(Role::Button, "Health").click();
+    rig.harness.run();
+    rig.harness.get_by_role_and_label(Role::Button, "Calibrate the IMU...").click();
+    rig.harness.run();
+    assert!(rig.has_label("Calibrate the IMU"));
+    rig.harness.get_by_role_and_label(Role::Button, "START").click();
+    rig.harness.run();
+    let cmds = rig.commands();
+    let [Command::Calibrate { device, request_id, images: 0 }] = cmds.as_slice() else {
+        panic!("expected one Calibrate, got {cmds:?}");
+    };
+    assert_eq!(device, DEV);
+    let rid = request_id.clone();
+
+    // The device runs it: the state, then a step with the orientation to point at.
+    rig.state(CaptureState::Calibrating, |s| {
+        s.message = "Image 3 of 10: point at azimuth 220 deg, elevation 45 deg".into();
+        s.request_id = rid.clone();
+    });
+    let h = rig.header();
+    let step = calibration(h, &rid, proto::CalibrationPhase::Point, |c| {
+        c.image = 3;
+        c.message = "Image 3 of 10: point at azimuth 220 deg, elevation 45 deg, rolled 60 deg \
+                     counter-clockwise, hold still and press the button"
+            .into();
+        c.target =
+            Some(proto::CalibrationTarget { azimuth_deg: 220.0, elevation_deg: 45.0, roll_deg: -60.0 });
+        c.taken = vec![
+            proto::CalibrationImage { image: 1, ok: true, failure: String::new() },
+            proto::CalibrationImage { image: 2, ok: false, failure: "not held still within 60 s".into() },
+        ];
+    });
+    rig.publish(Stream::Calibration, &step);
+    assert_eq!(rig.harness.state().screen, Screen::Calibrate);
+    assert!(rig.has_label("Image 3 of 10"));
+    assert!(rig.has_label("Image 2: not held still within 60 s"));
+    let now = rig.harness.state().now_ns();
+    let locate_blocked = !horizon_gui::ui::locate::can_locate(&rig.harness.state().model, now);
+    assert!(locate_blocked, "no press while calibrating");
+    rig.harness.snapshot("calibrate_point");
+
+    rig.harness.get_by_role_and_label(Role::Button, "CANCEL").click();
+    rig.harness.run();
+    assert!(matches!(rig.commands().last(), Some(Command::Cancel { .. })));
+
+    // Done: the figures the device stored.
+    let h = rig.header();
+    let done = calibration(h, &rid, proto::CalibrationPhase::Done, |c| {
+        c.message =
+            "Calibrated from 10 images: gyro to 96 ppm, mount to 14\" (1 sigma); every press uses it".into();
+        c.result = Some(proto::CalibrationResult {
+            gyro_scale_ppm: vec![812.5, -403.0, 1250.0],
+            gyro_matrix_sigma_ppm_max: 96.0,
+            mount_sigma_arcsec: vec![12.5, 14.0, 9.5],
+            accel_bias_mg: vec![3.25, -8.0, 1.5],
+            images_used: 10,
+            stills_used: 10,
+            residual_rms_arcsec: 21.0,
+            calibration_file: "/var/lib/horizon-nav/imu_calibration.json".into(),
+            session_dir: String::new(),
+        });
+    });
+    rig.publish(Stream::Calibration, &done);
+    rig.state(CaptureState::Idle, |_| {});
+    assert!(rig.has_label("Calibrated"));
+    assert!(rig.has_label("gyro sigma  96 ppm, worst term"));
+    assert!(rig.has_label("gyro scale  +812/-403/+1250 ppm"));
+    rig.harness.snapshot("calibrate_done");
+}
+
+#[test]
+fn a_refused_calibration_shows_why() {
+    let mut rig = Rig::new();
+    rig.connect();
+    rig.state(CaptureState::Idle, |_| {});
+    let h = rig.header();
+    let refused = calibration(h, "gui-x", proto::CalibrationPhase::Failed, |c| {
+        c.message = "a press is running: wait for its fix (or cancel it), then calibrate".into();
+    });
+    rig.publish(Stream::Calibration, &refused);
+    rig.harness.get_by_role_and_label(Role::Button, "Health").click();
+    rig.harness.run();
+    rig.harness.get_by_role_and_label(Role::Button, "Calibrate the IMU...").click();
+    rig.harness.run();
+    assert!(rig.has_label("Calibration failed"));
+    assert!(rig.has_label("a press is running: wait for its fix (or cancel it), then calibrate"));
 }

@@ -472,6 +472,45 @@ fn check(msg: &str, name: &str, bytes: &[u8], j: &Value) -> (Stream, String) {
             same(m.sigma_m, f(j, "sigma_m"), "sigma_m");
             (Stream::CmdSetPrior, m.header.unwrap().device_id)
         }
+        "Calibrate" => {
+            let m: proto::Calibrate = decode_exact(bytes, name);
+            header(j, &m.header);
+            assert_eq!(m.request_id, s(j, "request_id"));
+            assert_eq!(m.images, u32_(j, "images"));
+            (Stream::CmdCalibrate, m.header.unwrap().device_id)
+        }
+        "Calibration" => {
+            let m: proto::Calibration = decode_exact(bytes, name);
+            header(j, &m.header);
+            assert_eq!(m.request_id, s(j, "request_id"));
+            assert_eq!(m.phase().as_str_name(), e(j, "phase", "CALIBRATION_PHASE_UNSPECIFIED"));
+            assert_eq!((m.image, m.images), (u32_(j, "image"), u32_(j, "images")));
+            assert_eq!(m.message, s(j, "message"));
+            assert_eq!(m.since_t_ns, i(j, "since_t_ns"));
+            assert_eq!(m.target.is_some(), has(j, "target"));
+            if let Some(t) = &m.target {
+                same(t.azimuth_deg, f(j, "target.azimuth_deg"), "target.azimuth_deg");
+                same(t.elevation_deg, f(j, "target.elevation_deg"), "target.elevation_deg");
+                same(t.roll_deg, f(j, "target.roll_deg"), "target.roll_deg");
+            }
+            let taken = get(j, "taken").and_then(|v| v.as_array()).cloned().unwrap_or_default();
+            assert_eq!(m.taken.len(), taken.len());
+            for (t, tj) in m.taken.iter().zip(&taken) {
+                assert_eq!(t.image, u32_(tj, "image"));
+                assert_eq!(t.ok, b(tj, "ok"));
+                assert_eq!(t.failure, s(tj, "failure"));
+            }
+            assert_eq!(m.result.is_some(), has(j, "result"));
+            if let Some(r) = &m.result {
+                same_all(&r.gyro_scale_ppm, &floats(j, "result.gyro_scale_ppm"), "gyro_scale_ppm");
+                same_all(&r.mount_sigma_arcsec, &floats(j, "result.mount_sigma_arcsec"), "mount");
+                same_all(&r.accel_bias_mg, &floats(j, "result.accel_bias_mg"), "accel_bias_mg");
+                same(r.gyro_matrix_sigma_ppm_max, f(j, "result.gyro_matrix_sigma_ppm_max"), "sigma");
+                assert_eq!(r.images_used, u32_(j, "result.images_used"));
+                assert_eq!(r.calibration_file, s(j, "result.calibration_file"));
+            }
+            (Stream::Calibration, m.header.unwrap().device_id)
+        }
         other => panic!("a vector directory this test does not know: {other} (add it here)"),
     }
 }
@@ -496,6 +535,8 @@ fn every_vector_decodes_reencodes_and_matches_its_json() {
         assert_eq!(model.counters.malformed, 0, "{name}: the model dropped it: {:?}", model.last_drop);
     }
     let want = [
+        "Calibrate",
+        "Calibration",
         "Cancel",
         "Config",
         "Fix",

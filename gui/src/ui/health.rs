@@ -1,5 +1,6 @@
 //! Health: the GUI's link, the device's camera, IMU, disk, link and battery, and the counts of
-//! messages received, dropped as malformed, or from streams this GUI does not know.
+//! messages received, dropped as malformed, or from streams this GUI does not know; and the
+//! way to the IMU's sky calibration.
 
 use egui::{Color32, RichText, Ui};
 
@@ -7,8 +8,14 @@ use crate::model::{LinkState, Model};
 use crate::proto::DeviceHealth;
 use crate::theme;
 
-pub fn show(ui: &mut Ui, m: &Model, now_ns: i64) {
+pub fn show(ui: &mut Ui, m: &Model, now_ns: i64) -> Option<super::Action> {
+    let mut action = None;
     egui::ScrollArea::vertical().auto_shrink([false, false]).show(ui, |ui| {
+        let b = egui::Button::new(RichText::new("Calibrate the IMU...").size(theme::BODY))
+            .min_size(egui::vec2(260.0, theme::TOUCH));
+        if ui.add(b).clicked() {
+            action = Some(super::Action::Show(super::Screen::Calibrate));
+        }
         egui::Grid::new("health")
             .num_columns(2)
             .min_row_height(34.0)
@@ -162,6 +169,7 @@ pub fn show(ui: &mut Ui, m: &Model, now_ns: i64) {
             }
         }
     });
+    action
 }
 
 fn row(ui: &mut Ui, name: &str, value: &str, colour: Color32) {

@@ -14,7 +14,7 @@ pub const PENDING_TIMEOUT_S: f64 = 5.0;
 /// Whether the Locate button takes a press now.
 pub fn can_locate(m: &Model, now_ns: i64) -> bool {
     let pending = m.pending.as_ref().is_some_and(|p| (now_ns - p.sent_ns) as f64 * 1e-9 < PENDING_TIMEOUT_S);
-    m.device.is_some() && m.device_online(now_ns) && !m.capturing() && !pending
+    m.device.is_some() && m.device_online(now_ns) && !m.capturing() && !m.calibrating() && !pending
 }
 
 pub fn show(ui: &mut Ui, m: &Model, now_ns: i64) -> Option<Action> {
@@ -100,9 +100,11 @@ fn warming(ui: &mut Ui, m: &Model) {
         }
     }
     ui.label(
-        RichText::new("The first start after an update prepares the solver (minutes); later starts take seconds.")
-            .size(theme::SMALL)
-            .color(theme::DIM),
+        RichText::new(
+            "The first start after an update prepares the solver (minutes); later starts take seconds.",
+        )
+        .size(theme::SMALL)
+        .color(theme::DIM),
     );
 }
 

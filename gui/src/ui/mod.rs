@@ -1,6 +1,7 @@
 //! The screens. Each takes the model and the time and draws; what the user asks for comes back
 //! as an [`Action`] for the app to carry out.
 
+pub mod calibrate;
 pub mod fix;
 pub mod guidance;
 pub mod health;
@@ -27,9 +28,13 @@ pub enum Screen {
     Horizon,
     /// Device and link health.
     Health,
+    /// The IMU's sky calibration: reached from Health, and shown while one runs (not a tab:
+    /// it is done once, not every press).
+    Calibrate,
 }
 
 impl Screen {
+    /// The tab bar's screens.
     pub const ALL: [Screen; 5] =
         [Screen::Capture, Screen::Guide, Screen::Fix, Screen::Horizon, Screen::Health];
 
@@ -41,6 +46,7 @@ impl Screen {
             Screen::Fix => "Fix",
             Screen::Horizon => "Horizon",
             Screen::Health => "Health",
+            Screen::Calibrate => "Calibrate",
         }
     }
 }
@@ -50,6 +56,8 @@ impl Screen {
 pub enum Action {
     Locate,
     Cancel,
+    /// Start a sky calibration of the IMU (the device's default orientations).
+    Calibrate,
     Show(Screen),
 }
 
@@ -83,6 +91,7 @@ pub fn state_title(s: CaptureState) -> &'static str {
         CaptureState::Solve => "Computing the position",
         CaptureState::Fix => "Position found",
         CaptureState::Failed => "Capture failed",
+        CaptureState::Calibrating => "Calibrating the IMU",
     }
 }
 
