@@ -41,7 +41,7 @@ log = logging.getLogger(__name__)
 # What a late joiner gets at once: the last of each (the horizon image and its points too,
 # so a GUI that (re)connects after a capture still shows it).
 CACHED = (Stream.STATE, Stream.FIX, Stream.TRACK, Stream.HEALTH, Stream.CONFIG,
-          Stream.IMAGE_HORIZON, Stream.HORIZON_POINTS)  # fmt: skip
+          Stream.IMAGE_HORIZON, Stream.HORIZON_POINTS, Stream.CALIBRATION)  # fmt: skip
 
 
 def zenoh_config(section: ZenohSection) -> Any:
