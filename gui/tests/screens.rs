@@ -454,3 +454,32 @@ fn a_refused_calibration_shows_why() {
     assert!(rig.has_label("Calibration failed"));
     assert!(rig.has_label("a press is running: wait for its fix (or cancel it), then calibrate"));
 }
+
+#[test]
+fn health_shows_the_clock_and_a_low_battery_shutdown() {
+    let mut rig = Rig::new();
+    rig.connect();
+    rig.state(CaptureState::Idle, |_| {});
+    let mut h = health(rig.header());
+    h.time = Some(proto::TimeQuality {
+        source: proto::TimeSource::Rtc as i32,
+        uncertainty_s: Some(2.0),
+        synchronized: false,
+        detail: "RV-3028 at boot, 10 ppm".into(),
+    });
+    if let Some(b) = h.battery.as_mut() {
+        b.charge_fraction = Some(0.04);
+        b.shutdown_reason = "battery at 4 % on battery: powering off in 30 s".into();
+    }
+    rig.publish(Stream::Health, &h);
+    rig.harness.get_by_role_and_label(Role::Button, "Health").click();
+    rig.harness.run();
+    assert!(rig.has_label("RTC, within 2 s (RV-3028 at boot, 10 ppm)"));
+    assert!(rig.has_label("battery at 4 % on battery: powering off in 30 s"));
+    assert!(rig.has_label("Powering off"), "the status bar says it on every screen");
+    let mut unset = health(rig.header());
+    unset.time = Some(proto::TimeQuality { source: proto::TimeSource::None as i32, ..Default::default() });
+    rig.publish(Stream::Health, &unset);
+    assert!(rig.has_label("never set, unbounded"));
+    assert!(!rig.has_label("Powering off"));
+}

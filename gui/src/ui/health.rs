@@ -5,7 +5,7 @@
 use egui::{Color32, RichText, Ui};
 
 use crate::model::{LinkState, Model};
-use crate::proto::DeviceHealth;
+use crate::proto::{DeviceHealth, TimeQuality, TimeSource};
 use crate::theme;
 
 pub fn show(ui: &mut Ui, m: &Model, now_ns: i64) -> Option<super::Action> {
@@ -102,6 +102,15 @@ pub fn show(ui: &mut Ui, m: &Model, now_ns: i64) -> Option<super::Action> {
                             }
                         };
                         row(ui, "Battery", &battery.0, battery.1);
+                        if let Some(why) =
+                            h.battery.as_ref().map(|b| &b.shutdown_reason).filter(|r| !r.is_empty())
+                        {
+                            row(ui, "Shutdown", why, theme::BAD);
+                        }
+                        if let Some(t) = &h.time {
+                            let (text, colour) = time_quality(t);
+                            row(ui, "Time (UTC)", &text, colour);
+                        }
                         if let Some(t) = h.cpu_temperature_c {
                             let c = if t > 80.0 {
                                 theme::BAD
@@ -170,6 +179,39 @@ pub fn show(ui: &mut Ui, m: &Model, now_ns: i64) -> Option<super::Action> {
         }
     });
     action
+}
+
+/// The device clock's UTC: where it comes from, how far off it may be, what is wrong. The star
+/// attitude turns with it (Earth 15"/s, Moon 0.55"/s): unbounded is red, over 10 s amber.
+pub fn time_quality(t: &TimeQuality) -> (String, Color32) {
+    let source = match TimeSource::try_from(t.source) {
+        Ok(TimeSource::Unspecified) | Ok(TimeSource::Unknown) => "unknown source",
+        Ok(TimeSource::None) => "never set",
+        Ok(TimeSource::Rtc) => "RTC",
+        Ok(TimeSource::Gnss) => "GNSS",
+        Ok(TimeSource::GnssPps) => "GNSS + PPS",
+        Ok(TimeSource::Network) => "network",
+        Err(_) => "newer source",
+    };
+    let mut text = source.to_owned();
+    match t.uncertainty_s {
+        Some(u) if u < 1e-3 => text += &format!(", within {:.0} \u{b5}s", u * 1e6),
+        Some(u) if u < 1.0 => text += &format!(", within {:.0} ms", u * 1e3),
+        Some(u) => text += &format!(", within {}", super::duration(u)),
+        None => text += ", unbounded",
+    }
+    if t.synchronized {
+        text += ", disciplined";
+    }
+    if !t.detail.is_empty() {
+        text += &format!(" ({})", t.detail);
+    }
+    let colour = match t.uncertainty_s {
+        None => theme::BAD,
+        Some(u) if u > 10.0 => theme::WARN,
+        Some(_) => theme::FG,
+    };
+    (text, colour)
 }
 
 fn row(ui: &mut Ui, name: &str, value: &str, colour: Color32) {

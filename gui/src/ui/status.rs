@@ -1,4 +1,5 @@
-//! The status bar across the top: the link and the device, the capture state, the battery.
+//! The status bar across the top: the link and the device, the capture state, the battery
+//! (and "Powering off" once a low-battery shutdown is under way).
 
 use egui::{RichText, Ui};
 
@@ -12,7 +13,11 @@ pub fn show(ui: &mut Ui, m: &Model, now_ns: i64) {
         ui.painter().circle_filled(rect.center(), 9.0, color);
         ui.label(RichText::new(text).size(theme::BODY).color(color));
         ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| {
-            if let Some(b) = m.health.as_ref().and_then(|h| h.msg.battery.as_ref()) {
+            let battery = m.health.as_ref().and_then(|h| h.msg.battery.as_ref());
+            if battery.is_some_and(|b| !b.shutdown_reason.is_empty()) {
+                ui.label(RichText::new("Powering off").color(theme::BAD));
+            }
+            if let Some(b) = battery {
                 if let Some(c) = b.charge_fraction {
                     let color = if c < 0.15 {
                         theme::BAD
