@@ -433,6 +433,7 @@ def serve(
                     _publish_health(runner, pub, started, telemetry, power)
             stop.wait(0.01)
     finally:
+        desk.cancel("the device service stopped")  # the session on disk stays, unsolved
         notifier.stopping()
         notifier.close()
         logs.uninstall()
