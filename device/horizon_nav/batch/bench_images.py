@@ -252,9 +252,11 @@ def _format(single: list[dict[str, Any]], stars: dict[str, Any], ext: dict[str, 
         done = [r["error_m"] for r in single if r["imu"] == SHIPPED and r["error_m"] is not None]
         final = statistics.median(done)
         lines.append("| median horizontal error | " + " | ".join(cells) + f" | {final:.2f} m |")
-    reasons = [r["reason"] for r in single if not r["ok"]]
-    if reasons:
-        lines += ["", "Failures: " + "; ".join(sorted(set(x[:100] for x in reasons)))]
+    failed = [r for r in single if not r["ok"]]
+    if failed:
+        lines += ["", "Failures:", ""]
+        lines += [f"- site {r['site']} ({r['lat']:.4f}, {r['lon']:.4f}, facing "
+                  f"{r['az']:.0f} deg), {r['imu']}: {r['reason']}" for r in failed]  # fmt: skip
     lines += [
         "",
         "The paper: 400 m -> 73 m after 20 iterations (SQPnP, one rendered image). The press "
