@@ -354,3 +354,43 @@ def test_a_live_demo_with_planted_faults_raises_their_alarms(tmp_path: Path) -> 
     assert "rover-2" in table and "demo" in table
     assert "Points2D:positions" in seen["/map/devices/demo/fix"]
     assert "LineStrips2D:strips" in seen["/map/traverse/all/path"]
+
+
+def test_a_calibration_logs_each_step_once_and_its_result(tmp_path: Path) -> None:
+    """The device repeats the current step every second: the ground's log keeps one line per
+    step, and the stored calibration's figures as a document."""
+    import rerun as rr
+
+    from horizon_nav.ground.bridge import Bridge
+
+    rrd = tmp_path / "calibration.rrd"
+    rec = rr.RecordingStream("test-calibration")
+    rec.save(str(rrd))
+    bridge = Bridge(rec)
+    h = pb.Header(device_id="dev-1", seq=1, t_ns=1_800_000_000_000_000_000)
+    step = pb.Calibration(header=h, request_id="g-1", phase=pb.CALIBRATION_PHASE_POINT,
+                          image=1, images=6, message="Image 1 of 6: point at azimuth 10 deg")  # fmt: skip
+    done = pb.Calibration(header=h, request_id="g-1", phase=pb.CALIBRATION_PHASE_DONE, images=6,
+                          message="Calibrated from 6 images")  # fmt: skip
+    done.result.gyro_scale_ppm.extend([500.0, -20.0, 3.0])
+    done.result.mount_sigma_arcsec.extend([12.0, 14.0, 9.0])
+    done.result.accel_bias_mg.extend([1.0, 2.0, 3.0])
+    done.result.gyro_matrix_sigma_ppm_max = 140.0
+    done.result.calibration_file = "/var/lib/horizon-nav/imu_calibration.json"
+    failed = pb.Calibration(header=h, phase=pb.CALIBRATION_PHASE_FAILED, images=10,
+                            message="a press is running: wait for its fix")  # fmt: skip
+    for m in (step, step, step, done, failed):
+        bridge.log("dev-1", Stream.CALIBRATION, m)
+    rec.flush()
+    rec.disconnect()
+    seen = _read(rrd)
+    log = seen["/devices/dev-1/log"]
+    entries = list(zip(_texts(log["TextLog:text"]), _texts(log["TextLog:level"]), strict=True))
+    assert entries == [
+        ("calibration point: Image 1 of 6: point at azimuth 10 deg", "INFO"),
+        ("calibration done: Calibrated from 6 images", "INFO"),
+        ("calibration failed: a press is running: wait for its fix", "WARN"),
+    ]
+    doc = _texts(seen["/devices/dev-1/imu_calibration"]["TextDocument:text"])[0]
+    assert "gyro matrix 1-sigma, worst term: 140 ppm" in doc and "imu_calibration.json" in doc
+    assert bridge.malformed == 0
