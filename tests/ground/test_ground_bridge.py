@@ -368,8 +368,8 @@ def test_a_calibration_logs_each_step_once_and_its_result(tmp_path: Path) -> Non
     rec.save(str(rrd))
     bridge = Bridge(rec)
     h = pb.Header(device_id="dev-1", seq=1, t_ns=1_800_000_000_000_000_000)
-    step = pb.Calibration(header=h, request_id="g-1", phase=pb.CALIBRATION_PHASE_POINT,
-                          image=1, images=6, message="Image 1 of 6: point at azimuth 10 deg")  # fmt: skip
+    step = pb.Calibration(header=h, request_id="g-1", phase=pb.CALIBRATION_PHASE_POINT, image=1,
+                          images=6, message="Image 1 of 6: point at azimuth 10 deg")  # fmt: skip
     done = pb.Calibration(header=h, request_id="g-1", phase=pb.CALIBRATION_PHASE_DONE, images=6,
                           message="Calibrated from 6 images")  # fmt: skip
     done.result.gyro_scale_ppm.extend([500.0, -20.0, 3.0])
