@@ -7,8 +7,7 @@ from horizon_nav.batch.bench_speed import CASES, speed_section
 
 def _runs(ms: list[float], iterations: list[int], failed: int = 0) -> list[dict[str, object]]:
     return [
-        {"elapsed_s": t / 1e3, "iterations": n, "failed": i < failed,
-         "elapsed_per_iteration_s": t / 1e3 / n}
+        {"elapsed_s": t / 1e3, "iterations": n, "failed": i < failed, "predictions": 10 * n}
         for i, (t, n) in enumerate(zip(ms, iterations, strict=True))
     ]  # fmt: skip
 
@@ -25,5 +24,7 @@ def test_rows_hold_median_p95_max_and_judge_the_goals() -> None:
     assert "| 5 / 200 / 200 |" in moon_row and "| 50 / 2000 / 2000 |" in moon_row
     assert "median <= 100 ms: yes" in moon_row and "p95 <= 300 ms: **no**" in moon_row
     assert "6.5 / 9.0 ms (**no**)" in moon_row  # the worst heading misses 5 ms
+    # predictions 10x the iterations here: 50 / 2000 / 2000, 1 ms each
+    assert "| 50 / 2000 / 2000 | 50 / 2000 / 2000 | 1.0 / 1.0 / 1.0 |" in moon_row
     assert "| 2 | 50% |" in earth_row and "p95 <= 400 ms: yes" in earth_row
     assert "load average 0.5" in text

@@ -92,6 +92,8 @@ def test_fit_recovers_the_position_from_a_prior_400_m_off(scene) -> None:  # typ
     assert err < 5.0, f"{err:.2f} m after {len(fit.iterations)} iterations"
     assert fit.rms_px < 0.2
     assert fit.grid_evaluations == 25
+    # every prediction counted: the grid's and at least the descent's first and final ones
+    assert fit.predictions >= fit.grid_evaluations + 2
     assert fit.covariance_horizontal_enu_m2 is not None
     assert np.all(np.linalg.eigvalsh(fit.covariance_horizontal_enu_m2) > 0.0)
     assert all(it.elapsed_s is not None for it in fit.iterations)

@@ -113,8 +113,9 @@ def _row(res: dict[str, Any]) -> str:
     runs = res["runs"]
     ok = [r for r in runs if not r["failed"]]
     it = [float(r["iterations"]) for r in runs]
+    preds = [float(r["predictions"]) for r in ok if r.get("predictions")]
     ms = [r["elapsed_s"] for r in runs]
-    per_it = [r["elapsed_per_iteration_s"] for r in ok if r.get("elapsed_per_iteration_s")]
+    per_pred = [r["elapsed_s"] / r["predictions"] for r in ok if r.get("predictions")]
     goal_med, goal_p95 = GOALS[case.body]
     met = []
     if goal_med is not None:
@@ -126,8 +127,9 @@ def _row(res: dict[str, Any]) -> str:
           f" ({'yes' if max(sweep) <= SWEEP_GOAL_S else '**no**'})") if sweep else "-"  # fmt: skip
     failed = 1.0 - len(ok) / len(runs)
     return (
-        f"| {case.label} | {len(runs)} | {failed:.0%} | {_dist(it)} | {_dist(ms, 1e3)} | "
-        f"{_dist(per_it, 1e3, '{:.1f}')} | {sw} | {'; '.join(met)} | {BEFORE[case.body]} |"
+        f"| {case.label} | {len(runs)} | {failed:.0%} | {_dist(it)} | {_dist(preds)} | "
+        f"{_dist(ms, 1e3)} | {_dist(per_pred, 1e3, '{:.1f}')} | {sw} | {'; '.join(met)} | "
+        f"{BEFORE[case.body]} |"
     )
 
 
@@ -141,16 +143,19 @@ def speed_section(results: list[dict[str, Any]], *, commit: str, machine: str, l
         f"are per fix on one core); load average {load:.1f} at the start",
         "- made by `make bench-speed` (`horizon-nav bench --speed`)",
         "",
-        "| case | fixes | failed | iterations median / p95 / max | ms per fix median / p95 / "
-        "max | ms per iteration median / p95 / max | sweep 512 pts, 30 deg: median / worst "
-        "heading (<= 5 ms) | goals | before |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| case | fixes | failed | iterations median / p95 / max | predictions median / p95 / "
+        "max | ms per fix median / p95 / max | ms per prediction median / p95 / max | sweep 512 "
+        "pts, 30 deg: median / worst heading (<= 5 ms) | goals | before |",
+        "|---|---|---|---|---|---|---|---|---|---|",
         *[_row(r) for r in results],
         "",
         "A fix here is the horizon-profile fit (TDLT) from a prior 500 m off (uniform) on 512 "
         "horizon points ray-traced at the true pose with 0.1 px noise, the map the truth: its "
         "coarse grid, descents and ambiguity check, the part of a press that grows with the "
-        "terrain. An iteration is one horizon prediction and solve. The sweep column times "
+        "terrain. An iteration is one LM step of a descent (accepted or not); a prediction is "
+        "one horizon prediction of any kind (coarse-grid points, LM trials, the ambiguity "
+        "check's descents, the covariance): the work, and ms per prediction is a fix's time "
+        "over its predictions (Python around the kernels included). The sweep column times "
         f"eight headings at the first {SWEEP_SITES} sites of each case (warm, best of 3). "
         "Goals: the whole press (star ID and extraction add about 45 ms, the Image pipeline "
         "section) p95 <= 250 ms on the Moon and <= 400 ms on Earth; the batch fit <= 100 ms "

@@ -191,6 +191,7 @@ def _record(sc: Scenario, fix: LocateFix, elapsed: float, *, six_dof: bool) -> d
         "reason": None,
         "elapsed_s": elapsed,
         "iterations": fix.iterations,
+        "predictions": fix.predictions,
         "elapsed_per_iteration_s": float(np.mean(per_it)) if per_it else None,
         "sigma_horizontal_m": sig_h,
     }

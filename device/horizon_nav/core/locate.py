@@ -125,6 +125,7 @@ class LocateFix:
     elapsed_s: float | None
     method: str = "bootstrap"
     grid_evaluations: int = 0  # coarse-start predictions (locate_profile), not iterations
+    predictions: int = 0  # every horizon prediction the fit made (locate_profile)
     integrity: Integrity | None = None  # status, protection level, hypotheses (profile fit)
 
     @property

@@ -383,6 +383,7 @@ def _solve(
         "method": fix.method,
         "iterations": fix.iterations,
         "grid_evaluations": fix.grid_evaluations,
+        "predictions": fix.predictions,
         "rms_px": fix.rms_px,
         # the position after each iteration (LM trial, accepted or not: then unchanged)
         "track_body_m": [s.position_body_m.tolist() for s in fix.steps],

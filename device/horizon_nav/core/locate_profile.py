@@ -157,6 +157,7 @@ def locate_profile(
         elapsed_s=elapsed(),
         method=f"profile+{solved.method}",
         grid_evaluations=fit.grid_evaluations,
+        predictions=fit.predictions,
         integrity=integrity,
     )
 

@@ -235,6 +235,9 @@ class ProfileFit:
     hypotheses: tuple[FitHypothesis, ...] = ()  # every kept minimum, best (the fit) first
     point_errors: PointErrors | None = None  # the DEM's per-point errors at the fit
     covariance_pixel_only_enu_m2: F64 | None = None  # (2, 2) without the considered biases
+    # horizon predictions made (grid points, LM trials, other valleys, covariance): the work,
+    # which ``iterations`` (the descents' accepted and rejected LM steps) undercounts
+    predictions: int = 0
 
 
 def fit_position(
@@ -320,9 +323,13 @@ def fit_position(
                 if d.quality < best.quality:
                     best = d
     if best is None or best.res is None:
-        return _failed(first_start, problem, n_grid=n_grid, history=history)
-    return _finish(terrain, camera, evaluate, best, candidates, level0_starts, o, timer, R,
+        return replace(
+            _failed(first_start, problem, n_grid=n_grid, history=history),
+            predictions=n_grid + evaluate.predictions,
+        )
+    fit = _finish(terrain, camera, evaluate, best, candidates, level0_starts, o, timer, R,
                    history, n_grid, C)  # fmt: skip
+    return replace(fit, predictions=n_grid + evaluate.predictions)
 
 
 def _finish(
