@@ -471,15 +471,28 @@ fn health_shows_the_clock_and_a_low_battery_shutdown() {
         b.charge_fraction = Some(0.04);
         b.shutdown_reason = "battery at 4 % on battery: powering off in 30 s".into();
     }
+    h.imu_calibration = Some(proto::ImuCalibrationStatus { calibrated: false, ..Default::default() });
     rig.publish(Stream::Health, &h);
     rig.harness.get_by_role_and_label(Role::Button, "Health").click();
     rig.harness.run();
     assert!(rig.has_label("RTC, within 2 s (RV-3028 at boot, 10 ppm)"));
+    assert!(rig.has_label("none: presses use the datasheet figures; calibrate it (button above)"));
     assert!(rig.has_label("battery at 4 % on battery: powering off in 30 s"));
     assert!(rig.has_label("Powering off"), "the status bar says it on every screen");
     let mut unset = health(rig.header());
     unset.time = Some(proto::TimeQuality { source: proto::TimeSource::None as i32, ..Default::default() });
+    unset.imu_calibration = Some(proto::ImuCalibrationStatus {
+        calibrated: true,
+        created_utc: "2026-12-24T13:20:00+00:00".into(),
+        images: 10,
+        gyro_matrix_sigma_ppm_max: 114.3,
+        mount_sigma_arcsec_max: 14.7,
+        source: "/var/lib/horizon-nav/imu_calibration.json".into(),
+    });
     rig.publish(Stream::Health, &unset);
     assert!(rig.has_label("never set, unbounded"));
+    assert!(rig.has_label(
+        "2026-12-24, 10 images: gyro 114 ppm, mount 15 arcsec (1 sigma), /var/lib/horizon-nav/imu_calibration.json"
+    ));
     assert!(!rig.has_label("Powering off"));
 }

@@ -384,6 +384,15 @@ fn check(msg: &str, name: &str, bytes: &[u8], j: &Value) -> (Stream, String) {
             device_health(j, "camera", &m.camera);
             device_health(j, "imu", &m.imu);
             device_health(j, "gnss", &m.gnss);
+            assert_eq!(m.imu_calibration.is_some(), has(j, "imu_calibration"));
+            if let Some(k) = &m.imu_calibration {
+                assert_eq!(k.calibrated, b(j, "imu_calibration.calibrated"));
+                assert_eq!(k.created_utc, s(j, "imu_calibration.created_utc"));
+                assert_eq!(k.images, u32_(j, "imu_calibration.images"));
+                same(k.gyro_matrix_sigma_ppm_max, f(j, "imu_calibration.gyro_matrix_sigma_ppm_max"), "gyro");
+                same(k.mount_sigma_arcsec_max, f(j, "imu_calibration.mount_sigma_arcsec_max"), "mount");
+                assert_eq!(k.source, s(j, "imu_calibration.source"));
+            }
             assert_eq!(
                 (m.disk_free_bytes, m.disk_total_bytes),
                 (u(j, "disk_free_bytes"), u(j, "disk_total_bytes"))

@@ -17,7 +17,12 @@ from horizon_nav.appliance.calibration_desk import CalibrationDesk
 from horizon_nav.appliance.capture import Phase
 from horizon_nav.appliance.capture.model import CaptureState
 from horizon_nav.appliance.runner import CaptureRunner
-from horizon_nav.appliance.service import TelemetryPublisher, _serve_once, handle_command
+from horizon_nav.appliance.service import (
+    TelemetryPublisher,
+    _serve_once,
+    handle_command,
+    health_message,
+)
 from horizon_nav.appliance.sim_device import SimDeviceOptions, build_sim_device
 from horizon_nav.appliance.sky_calibration_job import CalibrationPaths
 from horizon_nav.appliance.storage import BundleStore
@@ -85,6 +90,7 @@ def test_a_calibration_from_the_gui_is_stored_and_used_by_the_next_press(
 ) -> None:
     runner, _sim, pub, tel, desk = _service(gld100_site, star_cache_dir, tmp_path)
     try:
+        assert not health_message(runner, pub, 0.0, None).imu_calibration.calibrated
         handle_command(runner, pub, Stream.CMD_CALIBRATE,
                        pb.Calibrate(request_id="gui-1", images=7), desk)  # fmt: skip
         assert desk.active
@@ -111,6 +117,9 @@ def test_a_calibration_from_the_gui_is_stored_and_used_by_the_next_press(
         assert Path(done.result.calibration_file) == tmp_path / "imu_cal.json"
         assert (Path(done.result.session_dir) / "session.json").exists()
         np.testing.assert_allclose(runner.setup.R_imu_from_cam, cal.R_imu_from_cam)
+        k = health_message(runner, pub, 0.0, None).imu_calibration  # what Health says now
+        assert k.calibrated and k.images == 7 and k.source == str(tmp_path / "imu_cal.json")
+        assert k.created_utc == cal.created_utc and 0 < k.mount_sigma_arcsec_max < 60
         rec = runner.capture(timeout_s=180)
         assert rec.bundle is not None and rec.result is not None, rec.states[-1].message
         stored = read_bundle(rec.bundle).info.config["imu_calibration"]

@@ -166,6 +166,9 @@ class RunnerSetup:
     truth: Callable[[int, int], dict[str, Any]] | None = None
     options: CaptureOptions = CaptureOptions()
     advise_heading: bool = False  # suggest the best heading from the prior (core.planning)
+    # where the IMU calibration in ``config_snapshot`` came from (Health says it): its file,
+    # or "simulated sky session"; "" without one
+    imu_calibration_source: str = ""
 
 
 @dataclass
@@ -271,13 +274,14 @@ class CaptureRunner:
         """The prior position on the terrain (body frame, eye height above the DEM)."""
         return self._prior_position()
 
-    def use_imu_calibration(self, cal: ImuCalibration) -> None:
+    def use_imu_calibration(self, cal: ImuCalibration, source: str = "") -> None:
         """Every later press uses this sky calibration of the IMU (a new calibration on the
         device): its camera mount, and in the bundle's config snapshot its gyro and
         accelerometer terms, which the solve applies to the samples."""
         snapshot = {**self.setup.config_snapshot, "imu_calibration": cal.to_json()}
         self.setup = dataclasses.replace(self.setup, R_imu_from_cam=cal.R_imu_from_cam,
-                                         config_snapshot=snapshot)  # fmt: skip
+                                         config_snapshot=snapshot,
+                                         imu_calibration_source=source)  # fmt: skip
 
     def begin_warming(self) -> None:
         """Enter WARMING (the service does, until its start-up thread reports done)."""

@@ -261,6 +261,7 @@ def health_message(runner: CaptureRunner, pub: TelemetryPublisher, started: floa
         _battery(msg, power)
     if runner.dev.time_quality is not None:
         _time(msg, runner.dev.time_quality.read())
+    _imu_calibration(msg.imu_calibration, runner)
     c = msg.counters
     c.malformed_received = telemetry.malformed if telemetry else 0
     c.commands_received = telemetry.commands_received if telemetry else 0
@@ -303,6 +304,28 @@ TIME_SOURCE = {TimeSource.UNKNOWN: pb.TIME_SOURCE_UNKNOWN, TimeSource.NONE: pb.T
                TimeSource.RTC: pb.TIME_SOURCE_RTC, TimeSource.GNSS: pb.TIME_SOURCE_GNSS,
                TimeSource.GNSS_PPS: pb.TIME_SOURCE_GNSS_PPS,
                TimeSource.NETWORK: pb.TIME_SOURCE_NETWORK}  # fmt: skip
+
+
+def _imu_calibration(out: pb.ImuCalibrationStatus, runner: CaptureRunner) -> None:
+    """The calibration the presses use, from the runner's config snapshot (what each bundle
+    stores), or calibrated false."""
+    from horizon_nav.core.imu.calibration import CalibrationError, calibration_from_config
+
+    out.SetInParent()
+    try:
+        cal = calibration_from_config(runner.setup.config_snapshot)
+    except CalibrationError as exc:  # a bug in building the snapshot: say so, do not stop
+        log.warning("health: the IMU calibration in use cannot be read: %s", exc)
+        return
+    if cal is None:
+        return
+    s = cal.summary()
+    out.calibrated = True
+    out.created_utc = cal.created_utc
+    out.images = cal.n_images
+    out.gyro_matrix_sigma_ppm_max = float(s["gyro_matrix_sigma_ppm_max"])
+    out.mount_sigma_arcsec_max = float(max(s["mount_sigma_arcsec"]))
+    out.source = runner.setup.imu_calibration_source
 
 
 def _time(msg: pb.Health, q: TimeQuality) -> None:

@@ -164,5 +164,7 @@ def build_sim_device(
         imu_sensor=f"sim {options.imu_profile}", sim_user=user_slews, sim_point=user_points,
         truth=lambda t0, t1: world.truth_json(star_t_ns=t0, horizon_t_ns=t1),
         options=sim_capture_options(options.speed),
+        imu_calibration_source="" if cal is None else (
+            "simulated sky session" if options.calibration is None else "given"),
     )  # fmt: skip
     return SimDevice(devices, world, button, indicator, imu, gnss), setup

@@ -223,7 +223,7 @@ class SkyCalibrationJob:
             raise SessionError(f"the session was rejected: {out.reason}"
                                + (f" (left out: {left})" if left else ""))  # fmt: skip
         self._store(out.calibration)
-        self.runner.use_imu_calibration(out.calibration)
+        self.runner.use_imu_calibration(out.calibration, str(self.paths.calibration_file))
         s = out.calibration.summary()
         result = {**s, "images_used": len(out.images_used), "stills_used": len(out.stills_used),
                   "calibration_file": str(self.paths.calibration_file),

@@ -56,7 +56,7 @@ def build_service(
     )
     cam = paper_camera()
     sim_device = None
-    calibration = _imu_calibration(config, sim)
+    calibration, calibration_source = _imu_calibration(config, sim)
     if sim:
         from horizon_nav.appliance.hal.gnss_sim import SimGnssOptions
         from horizon_nav.appliance.sim_device import SimDeviceOptions, build_sim_device
@@ -104,6 +104,7 @@ def build_service(
             solver=config.solver.solver,
             config_snapshot={**config.to_dict(), **setup.config_snapshot},
             advise_heading=config.solver.advise_heading,
+            imu_calibration_source=calibration_source or setup.imu_calibration_source,
         )
     else:
         from horizon_nav.appliance.hal import factory
@@ -149,6 +150,7 @@ def build_service(
             config_snapshot=snapshot,
             imu_sensor=config.imu.backend,
             advise_heading=s.advise_heading,
+            imu_calibration_source=calibration_source,
         )
     power = _attach_battery_and_time(config, devices, sim=sim)
     tel = Telemetry(config.zenoh, config.device.id) if telemetry else None
@@ -207,10 +209,11 @@ def imu_self_test_at_start(imu: Any) -> Any:
     return result
 
 
-def _imu_calibration(config: DeviceConfig, sim: bool = False) -> ImuCalibration | None:
+def _imu_calibration(config: DeviceConfig,
+                     sim: bool = False) -> tuple[ImuCalibration | None, str]:  # fmt: skip
     """The sky calibration ``imu.calibration_file`` names, else the one the device made
-    itself (the GUI's calibration, beside the bundle store), else None; a missing or bad
-    named file is a `CalibrationError` saying what to do."""
+    itself (the GUI's calibration, beside the bundle store), else None; and its file ("" for
+    none). A missing or bad named file is a `CalibrationError` saying what to do."""
     from horizon_nav.appliance.sky_calibration_job import CalibrationPaths
 
     own = CalibrationPaths.for_config("", config.storage.root).calibration_file
@@ -218,19 +221,20 @@ def _imu_calibration(config: DeviceConfig, sim: bool = False) -> ImuCalibration 
         cal = load_calibration(own)
         log.info("IMU calibration %s (made on this device %s, %d images)", own,
                  cal.created_utc, cal.n_images)  # fmt: skip
-        return cal
+        return cal, str(own)
     if not config.imu.calibration_file and sim:
         log.info("sim: the IMU calibrated by a simulated sky session of its unit"
                  if config.sim.imu_calibrated else "sim: the IMU uncalibrated")  # fmt: skip
-        return None
+        return None, ""
     if not config.imu.calibration_file:
         log.warning("no IMU calibration (imu.calibration_file): presses use the part's "
-                    "uncalibrated figures; run horizon-nav calibrate-imu")  # fmt: skip
-        return None
+                    "uncalibrated figures; calibrate it (the GUI's Health screen, or "
+                    "horizon-nav calibrate-imu)")  # fmt: skip
+        return None, ""
     cal = load_calibration(Path(config.imu.calibration_file))
     log.info("IMU calibration %s (%s, %d images)", config.imu.calibration_file,
              cal.created_utc, cal.n_images)  # fmt: skip
-    return cal
+    return cal, config.imu.calibration_file
 
 
 def run(config: DeviceConfig, *, sim: bool) -> int:

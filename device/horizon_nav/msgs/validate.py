@@ -301,6 +301,13 @@ def _health(c: _Checker, m: pb.Health) -> None:
     c.finite("uptime_s", m.uptime_s, low=0.0)
     if m.HasField("time"):
         _time_quality(c, m.time)
+    if m.HasField("imu_calibration"):
+        k = m.imu_calibration
+        c.finite("imu_calibration.gyro_matrix_sigma_ppm_max", k.gyro_matrix_sigma_ppm_max,
+                 low=0.0)  # fmt: skip
+        c.finite("imu_calibration.mount_sigma_arcsec_max", k.mount_sigma_arcsec_max, low=0.0)
+        c.require(k.calibrated or (k.images == 0 and k.created_utc == ""),
+                  "imu_calibration: figures without calibrated")  # fmt: skip
 
 
 def _time_quality(c: _Checker, t: pb.TimeQuality) -> None:

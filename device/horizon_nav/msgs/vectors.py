@@ -297,6 +297,10 @@ def build_vectors() -> dict[str, dict[str, Message]]:
             battery_monitor=pb.DeviceHealth(status=pb.DEVICE_STATUS_OK, backend="max17048"),
             time=pb.TimeQuality(source=pb.TIME_SOURCE_GNSS_PPS, uncertainty_s=2.5e-6,
                                 synchronized=True, detail="chrony: PPS, stratum 1, +-2.5e-06 s"),
+            imu_calibration=pb.ImuCalibrationStatus(
+                calibrated=True, created_utc="2026-03-08T19:40:00+00:00", images=10,
+                gyro_matrix_sigma_ppm_max=114.25, mount_sigma_arcsec_max=14.75,
+                source="/var/lib/horizon-nav/imu_calibration.json"),
         ),
         "low_battery_shutdown_rtc_time": pb.Health(
             header=_header(220, T0 + 1100 * SEC),
@@ -314,6 +318,7 @@ def build_vectors() -> dict[str, dict[str, Message]]:
             time=pb.TimeQuality(source=pb.TIME_SOURCE_RTC, uncertainty_s=27.0,
                                 detail="set from the RTC at boot, last synchronised 30.0 days "
                                 "ago (+-27.0 s at 10 ppm)"),
+            imu_calibration=pb.ImuCalibrationStatus(calibrated=False),
         ),
         "no_battery_camera_failed": pb.Health(
             header=_header(1, T0 + 5 * SEC),

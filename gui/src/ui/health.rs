@@ -5,7 +5,7 @@
 use egui::{Color32, RichText, Ui};
 
 use crate::model::{LinkState, Model};
-use crate::proto::{DeviceHealth, TimeQuality, TimeSource};
+use crate::proto::{DeviceHealth, ImuCalibrationStatus, TimeQuality, TimeSource};
 use crate::theme;
 
 pub fn show(ui: &mut Ui, m: &Model, now_ns: i64) -> Option<super::Action> {
@@ -51,6 +51,10 @@ pub fn show(ui: &mut Ui, m: &Model, now_ns: i64) -> Option<super::Action> {
                     Some(h) => {
                         part(ui, "Camera", h.camera.as_ref());
                         part(ui, "IMU", h.imu.as_ref());
+                        if let Some(k) = &h.imu_calibration {
+                            let (text, colour) = imu_calibration(k);
+                            row(ui, "IMU calibration", &text, colour);
+                        }
                         if h.gnss.is_some() {
                             part(ui, "GNSS", h.gnss.as_ref());
                         }
@@ -179,6 +183,22 @@ pub fn show(ui: &mut Ui, m: &Model, now_ns: i64) -> Option<super::Action> {
         }
     });
     action
+}
+
+/// The sky calibration the presses use, or amber "none" with what to do.
+pub fn imu_calibration(k: &ImuCalibrationStatus) -> (String, Color32) {
+    if !k.calibrated {
+        return ("none: presses use the datasheet figures; calibrate it (button above)".into(), theme::WARN);
+    }
+    let date = k.created_utc.split('T').next().unwrap_or("");
+    let mut text = format!(
+        "{date}, {} images: gyro {:.0} ppm, mount {:.0} arcsec (1 sigma)",
+        k.images, k.gyro_matrix_sigma_ppm_max, k.mount_sigma_arcsec_max
+    );
+    if !k.source.is_empty() {
+        text += &format!(", {}", k.source);
+    }
+    (text, theme::FG)
 }
 
 /// The device clock's UTC: where it comes from, how far off it may be, what is wrong. The star

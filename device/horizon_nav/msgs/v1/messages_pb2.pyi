@@ -521,7 +521,7 @@ class Counters(_message.Message):
     def __init__(self, malformed_received: _Optional[int] = ..., commands_received: _Optional[int] = ..., messages_published: _Optional[int] = ..., publish_errors: _Optional[int] = ..., imu_samples_dropped: _Optional[int] = ..., captures: _Optional[int] = ..., fixes_ok: _Optional[int] = ..., fixes_failed: _Optional[int] = ...) -> None: ...
 
 class Health(_message.Message):
-    __slots__ = ("header", "camera", "imu", "disk_free_bytes", "disk_total_bytes", "link", "battery", "cpu_temperature_c", "uptime_s", "counters", "gnss", "battery_monitor", "time")
+    __slots__ = ("header", "camera", "imu", "disk_free_bytes", "disk_total_bytes", "link", "battery", "cpu_temperature_c", "uptime_s", "counters", "gnss", "battery_monitor", "time", "imu_calibration")
     HEADER_FIELD_NUMBER: _ClassVar[int]
     CAMERA_FIELD_NUMBER: _ClassVar[int]
     IMU_FIELD_NUMBER: _ClassVar[int]
@@ -535,6 +535,7 @@ class Health(_message.Message):
     GNSS_FIELD_NUMBER: _ClassVar[int]
     BATTERY_MONITOR_FIELD_NUMBER: _ClassVar[int]
     TIME_FIELD_NUMBER: _ClassVar[int]
+    IMU_CALIBRATION_FIELD_NUMBER: _ClassVar[int]
     header: Header
     camera: DeviceHealth
     imu: DeviceHealth
@@ -548,7 +549,24 @@ class Health(_message.Message):
     gnss: DeviceHealth
     battery_monitor: DeviceHealth
     time: TimeQuality
-    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., camera: _Optional[_Union[DeviceHealth, _Mapping]] = ..., imu: _Optional[_Union[DeviceHealth, _Mapping]] = ..., disk_free_bytes: _Optional[int] = ..., disk_total_bytes: _Optional[int] = ..., link: _Optional[_Union[LinkHealth, _Mapping]] = ..., battery: _Optional[_Union[Battery, _Mapping]] = ..., cpu_temperature_c: _Optional[float] = ..., uptime_s: _Optional[float] = ..., counters: _Optional[_Union[Counters, _Mapping]] = ..., gnss: _Optional[_Union[DeviceHealth, _Mapping]] = ..., battery_monitor: _Optional[_Union[DeviceHealth, _Mapping]] = ..., time: _Optional[_Union[TimeQuality, _Mapping]] = ...) -> None: ...
+    imu_calibration: ImuCalibrationStatus
+    def __init__(self, header: _Optional[_Union[Header, _Mapping]] = ..., camera: _Optional[_Union[DeviceHealth, _Mapping]] = ..., imu: _Optional[_Union[DeviceHealth, _Mapping]] = ..., disk_free_bytes: _Optional[int] = ..., disk_total_bytes: _Optional[int] = ..., link: _Optional[_Union[LinkHealth, _Mapping]] = ..., battery: _Optional[_Union[Battery, _Mapping]] = ..., cpu_temperature_c: _Optional[float] = ..., uptime_s: _Optional[float] = ..., counters: _Optional[_Union[Counters, _Mapping]] = ..., gnss: _Optional[_Union[DeviceHealth, _Mapping]] = ..., battery_monitor: _Optional[_Union[DeviceHealth, _Mapping]] = ..., time: _Optional[_Union[TimeQuality, _Mapping]] = ..., imu_calibration: _Optional[_Union[ImuCalibrationStatus, _Mapping]] = ...) -> None: ...
+
+class ImuCalibrationStatus(_message.Message):
+    __slots__ = ("calibrated", "created_utc", "images", "gyro_matrix_sigma_ppm_max", "mount_sigma_arcsec_max", "source")
+    CALIBRATED_FIELD_NUMBER: _ClassVar[int]
+    CREATED_UTC_FIELD_NUMBER: _ClassVar[int]
+    IMAGES_FIELD_NUMBER: _ClassVar[int]
+    GYRO_MATRIX_SIGMA_PPM_MAX_FIELD_NUMBER: _ClassVar[int]
+    MOUNT_SIGMA_ARCSEC_MAX_FIELD_NUMBER: _ClassVar[int]
+    SOURCE_FIELD_NUMBER: _ClassVar[int]
+    calibrated: bool
+    created_utc: str
+    images: int
+    gyro_matrix_sigma_ppm_max: float
+    mount_sigma_arcsec_max: float
+    source: str
+    def __init__(self, calibrated: _Optional[bool] = ..., created_utc: _Optional[str] = ..., images: _Optional[int] = ..., gyro_matrix_sigma_ppm_max: _Optional[float] = ..., mount_sigma_arcsec_max: _Optional[float] = ..., source: _Optional[str] = ...) -> None: ...
 
 class Config(_message.Message):
     __slots__ = ("header", "toml", "sha256", "schema_version", "software_version")
