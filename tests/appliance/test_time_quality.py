@@ -153,7 +153,9 @@ def _stub_runner(tmp_path: Path, quality: tq.TimeQuality) -> SimpleNamespace:
                           time_quality=tq.SimTimeQuality(quality))  # fmt: skip
     return SimpleNamespace(recorder=recorder, store=SimpleNamespace(root=tmp_path),
                            camera_health=camera_health, dev=dev, imu_self_test=None,
-                           gnss_status=SimpleNamespace(backend=None))  # fmt: skip
+                           gnss_status=SimpleNamespace(backend=None),
+                           setup=SimpleNamespace(config_snapshot={},
+                                                 imu_calibration_source=""))  # fmt: skip
 
 
 def test_health_carries_the_battery_the_monitor_and_the_time(tmp_path: Path) -> None:
