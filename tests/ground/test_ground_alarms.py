@@ -23,7 +23,7 @@ T0 = 1_700_000_000.0  # 2023-11-14T22:13:20Z
 DEFAULT_NAMES = {"fix_age", "hpl", "battery", "disk", "cpu_temperature", "imu", "camera",
                  "link_status", "integrity", "link_loss", "path_deviation", "schedule",
                  "capture_failed", "battery_monitor", "battery_shutdown", "time_source",
-                 "time_uncertainty"}  # fmt: skip
+                 "time_uncertainty", "imu_calibration"}  # fmt: skip
 N, W, A = Severity.NORMAL, Severity.WARN, Severity.ALARM
 
 
@@ -48,10 +48,10 @@ def _write(tmp_path: Path, text: str) -> Path:
 # --- the limits --------------------------------------------------------------------------------
 
 
-def test_the_shipped_defaults_load_with_the_seventeen_names() -> None:
+def test_the_shipped_defaults_load_with_the_eighteen_names() -> None:
     limits = {lim.name: lim for lim in load_limits()}
     assert set(limits) == DEFAULT_NAMES
-    assert len(load_limits()) == 17
+    assert len(load_limits()) == 18
     battery = limits["battery"]
     assert (battery.quantity, battery.kind, battery.warn, battery.alarm, battery.deadband) == (
         "battery_fraction", "below", 0.25, 0.10, 0.02)  # fmt: skip

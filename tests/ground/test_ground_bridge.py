@@ -278,7 +278,7 @@ def _wrong_plan(tmp_path: Path) -> Path:
     return path
 
 
-def test_health_raises_battery_monitor_shutdown_and_time_alarms(tmp_path: Path) -> None:
+def test_health_raises_battery_monitor_shutdown_time_and_calibration_alarms(tmp_path: Path) -> None:
     import rerun as rr
 
     from horizon_nav.ground.bridge import Bridge
@@ -315,6 +315,11 @@ def test_health_raises_battery_monitor_shutdown_and_time_alarms(tmp_path: Path) 
                         "time_uncertainty": "ALARM"}  # fmt: skip
     health(2, time=pb.TimeQuality(source=pb.TIME_SOURCE_NONE))  # an older device: no battery
     assert active()["time_source"] == "ALARM"
+    assert "imu_calibration" not in active()  # a device that does not say: no alarm
+    health(3, imu_calibration=pb.ImuCalibrationStatus(calibrated=False))
+    assert active()["imu_calibration"] == "WARN"
+    health(4, imu_calibration=pb.ImuCalibrationStatus(calibrated=True, images=10))
+    assert "imu_calibration" not in active()
     rec.disconnect()
 
 

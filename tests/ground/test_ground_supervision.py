@@ -238,7 +238,7 @@ def test_shipped_limits_name_every_quantity_the_bridge_feeds() -> None:
            "imu_status", "camera_status", "link_status", "integrity_status", "link_age_s",
            "path_deviation_m", "schedule_deviation_abs_s", "capture_state",
            "battery_monitor_status", "battery_shutting_down", "time_source",
-           "time_uncertainty_s"}  # fmt: skip
+           "time_uncertainty_s", "imu_calibrated"}  # fmt: skip
     assert {lim.quantity for lim in load_limits()} == fed
 
 

@@ -210,7 +210,8 @@ def _calibrated(bundle: Bundle, press: _Press) -> Bundle:
         press.stages["imu_calibration"] = {
             "applied": False,
             "note": "uncalibrated IMU: the datasheet's scale, cross-axis and mount figures "
-            "(a weak attitude prior for a MEMS part); run horizon-nav calibrate-imu",
+            "(a weak attitude prior for a MEMS part); calibrate it (the GUI's Health screen, "
+            "or horizon-nav calibrate-imu)",
         }
         return bundle
     press.stages["imu_calibration"] = {"applied": True, **cal.summary(),

@@ -465,7 +465,8 @@ class Bridge:
 
     def _power_and_time(self, device: str, msg: pb.Health) -> None:
         """The battery monitor's status, a low-battery shutdown, the time source and its
-        uncertainty, to the alarm limits (each only when the device reports it)."""
+        uncertainty, and whether the IMU is calibrated, to the alarm limits (each only when
+        the device reports it)."""
         q = self.supervisor.quantity
         if msg.HasField("battery_monitor"):
             q(device, "battery_monitor_status", _status(msg.battery_monitor), self._t)
@@ -477,6 +478,9 @@ class Bridge:
             q(device, "time_source", source.lower(), self._t)
             if msg.time.HasField("uncertainty_s"):
                 q(device, "time_uncertainty_s", msg.time.uncertainty_s, self._t)
+        if msg.HasField("imu_calibration"):
+            q(device, "imu_calibrated", "yes" if msg.imu_calibration.calibrated else "no",
+              self._t)  # fmt: skip
 
     def _log_record(self, dev: str, msg: pb.Log) -> None:
         import rerun as rr
