@@ -215,9 +215,13 @@ class SkyCalibrationJob:
         self._taken = [dataclasses.replace(t, ok=False, failure=im.failure or "")
                        if t.ok and not im.ok else t
                        for t, im in zip(self._taken, session.images, strict=False)]  # fmt: skip
+        if self._cancelled is not None:  # a cancel while solving: nothing is stored
+            raise SessionAborted(self._cancelled)
         self._set(CalPhase.SOLVING, "Solving the calibration")
         created = datetime.now(UTC).isoformat(timespec="seconds")
         out = calibrate_on_sky(session, created_utc=created)
+        if self._cancelled is not None:
+            raise SessionAborted(self._cancelled)
         if not isinstance(out, SkyCalibration):
             left = "; ".join(out.dropped)
             raise SessionError(f"the session was rejected: {out.reason}"
