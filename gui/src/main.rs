@@ -24,6 +24,7 @@ enum ScreenArg {
     Fix,
     Horizon,
     Health,
+    Calibrate,
 }
 
 /// When `--screenshot` takes its picture.
@@ -252,6 +253,7 @@ fn main() -> std::process::ExitCode {
         ScreenArg::Fix => Screen::Fix,
         ScreenArg::Horizon => Screen::Horizon,
         ScreenArg::Health => Screen::Health,
+        ScreenArg::Calibrate => Screen::Calibrate,
     };
     let mut viewport = egui::ViewportBuilder::default().with_title("Horizon Nav").with_app_id("horizon-gui");
     viewport = if args.kiosk {
