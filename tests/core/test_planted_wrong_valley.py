@@ -21,7 +21,7 @@ from horizon_nav.core.locate import LocateFailed, LocateFix
 from horizon_nav.core.locate_profile import ProfileLocateOptions, locate_profile
 from horizon_nav.core.planning.discriminate import discriminating_heading
 from horizon_nav.core.planning.far_view import retry_heading
-from horizon_nav.core.profile_fit import ProfileFitOptions
+from horizon_nav.core.profile_fit import ProfileFitOptions, fit_position
 from horizon_nav.core.profile_fit.error_model import FitErrorModel
 
 ARCSEC = math.pi / (180.0 * 3600.0)
@@ -203,6 +203,34 @@ def test_a_horizon_nearer_than_the_map_resolves_is_a_fault(  # type: ignore[no-u
         assert np.linalg.norm(fix.position_body_m - obs.p_body) < 20.0
     with pytest.raises(ValueError, match="map_resolution_m"):
         FitErrorModel(map_resolution_m=0.0)
+
+
+def test_a_horizon_too_near_everywhere_ends_the_search_early(twin_craters) -> None:  # type: ignore[no-untyped-def]
+    """Where every grid point and the first descent see a horizon nearer than the map
+    resolves, the near-horizon test refuses any fix: the search stops there (no further
+    grid levels, local grids or other valleys) and the fit ends where it would have."""
+    terrain, m_per_deg = twin_craters
+    cam = paper_camera()
+    lon_true = -SPACING_M / 2 / m_per_deg + 60.0 / m_per_deg
+    obs = observer_above_ground(terrain, 0.0, math.radians(lon_true))
+    R = R_cam_from_enu(math.radians(180.0), 0.0) @ obs.R_enu_from_body
+    seen = predict_camera_horizon(terrain, p_cam_body=obs.p_body, R_cam_from_body=R, camera=cam,
+                                  n_points=256, fov_widening=1.0)  # fmt: skip
+    uv = seen.image_px[seen.in_image]
+    uv = uv + np.random.default_rng(4).normal(0.0, 0.1, uv.shape)
+    prior = obs.p_body + R_enu_from_body_radial(obs.p_body).T @ np.array([40.0, -30.0, 0.0])
+    fits = {}
+    for resolution_m in (150.0, 400.0):
+        errors = FitErrorModel(dem_vertical_sigma_m=0.5, map_resolution_m=resolution_m)
+        o = ProfileFitOptions(attitude_sigma_rad=30.0 * ARCSEC, errors=errors)
+        fits[resolution_m] = fit_position(
+            terrain, camera=cam, uv_observed_px=uv, R_cam_from_body=R,
+            prior_position_body_m=prior, prior_covariance_body_m2=np.eye(3) * 100.0**2, options=o,
+        )  # fmt: skip
+    resolved, unresolved = fits[150.0], fits[400.0]
+    assert resolved.ok and unresolved.ok
+    assert unresolved.predictions < resolved.predictions  # no ambiguity search (71 -> 56)
+    assert np.linalg.norm(unresolved.p_body - resolved.p_body) < 1.0
 
 
 def test_the_retry_heading_faces_a_horizon_far_enough_for_the_map() -> None:

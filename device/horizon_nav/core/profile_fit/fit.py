@@ -42,6 +42,7 @@ from horizon_nav.core.profile_fit.cost import (
 from horizon_nav.core.profile_fit.error_model import (
     FitErrorModel,
     PointErrors,
+    nearer_than_resolved,
     residual_test,
 )
 from horizon_nav.core.profile_fit.evaluator import Evaluator
@@ -286,9 +287,11 @@ def fit_position(
     n_grid = 0
     first_start: F64 = p0
     level0_starts: list[F64] = []
+    too_near = False  # every grid point and the first descent see a horizon the map cannot
     for level in range(o.grid_levels if o.grid_points > 1 else 1):
         points = (o.grid_points - 1) * 2**level + 1
-        starts, n, ranked = _grid_starts(terrain, camera, R, uv, normals, p0, C, o, points)
+        starts, n, ranked, all_near = _grid_starts(terrain, camera, R, uv, normals, p0, C, o,
+                                                   points)  # fmt: skip
         n_grid += n
         if level == 0:
             first_start = starts[0]
@@ -302,18 +305,23 @@ def fit_position(
             candidates.append(d)
             if best is None or d.quality < best.quality:
                 best = d
-            if _good(best, o):
+            too_near = level == 0 and all_near and nearer_than_resolved(
+                d.res, o.errors.map_resolution_m)  # fmt: skip
+            if _good(best, o) or too_near:
                 break
-        if best is not None and _good(best, o):
+        if best is not None and (_good(best, o) or too_near):
             break
     # Still not explained: the right valley may be narrower than the finest grid (a rim 100 m
-    # away) but close to the best fit. Search small grids around it.
+    # away) but close to the best fit. Search small grids around it. Not where the whole
+    # prior region sees a horizon nearer than the map resolves: the near-horizon test
+    # (`core.integrity.assess`) refuses any fix there, so the search (hundreds of
+    # predictions, seconds on a CM4) would only delay "face a farther horizon".
     for half_width in o.local_search_m:
-        if best is None or _good(best, o):
+        if best is None or _good(best, o) or too_near:
             break
         C_local = np.eye(3) * (half_width / o.grid_sigma) ** 2
-        starts, n, _ = _grid_starts(terrain, camera, R, uv, normals, best.p, C_local, o,
-                                    o.grid_points)  # fmt: skip
+        starts, n, _, _ = _grid_starts(terrain, camera, R, uv, normals, best.p, C_local, o,
+                                       o.grid_points)  # fmt: skip
         n_grid += n
         for start in starts[:2]:
             d = _descend_start(terrain, evaluate, start, o, timer, R)
@@ -327,8 +335,9 @@ def fit_position(
             _failed(first_start, problem, n_grid=n_grid, history=history),
             predictions=n_grid + evaluate.predictions,
         )
-    fit = _finish(terrain, camera, evaluate, best, candidates, level0_starts, o, timer, R,
-                   history, n_grid, C)  # fmt: skip
+    # Too near everywhere: no other valley to look for either (the fix is refused anyway).
+    fit = _finish(terrain, camera, evaluate, best, candidates, [] if too_near else level0_starts,
+                  o, timer, R, history, n_grid, C)  # fmt: skip
     return replace(fit, predictions=n_grid + evaluate.predictions)
 
 
@@ -753,15 +762,17 @@ def _grid_starts(
     C: F64,
     o: ProfileFitOptions,
     grid_points: int,
-) -> tuple[list[F64], int, list[F64]]:
+) -> tuple[list[F64], int, list[F64], bool]:
     """Start positions, best first: ``grid_points`` x ``grid_points`` positions by median
     |residual|, keeping only those at least 1.5 grid spacings from a better one (one start per
-    valley); the number of positions scored; and every scored position, best first (twin
-    valleys closer than 1.5 spacings are one start, but the ambiguity check must see both).
-    ``[p0]`` without a grid.
+    valley); the number of positions scored; every scored position, best first (twin
+    valleys closer than 1.5 spacings are one start, but the ambiguity check must see both);
+    and whether every scored position sees a horizon nearer than the map resolves
+    (`nearer_than_resolved`; False where the map's resolution is unknown). ``[p0]`` without a
+    grid.
     """
     if grid_points == 1:
-        return [p0], 0, [p0]
+        return [p0], 0, [p0], False
     E = R_enu_from_body_radial(p0)[:2]  # east, north in body axes
     Ch = E @ C @ E.T
     Ch = 0.5 * (Ch + Ch.T)
@@ -771,6 +782,7 @@ def _grid_starts(
     sub = _subsample(uv.shape[0], o.grid_sample_points)
     s = np.linspace(-o.grid_sigma, o.grid_sigma, grid_points)
     scored: list[tuple[float, F64]] = []
+    all_near = o.errors.map_resolution_m is not None
     for a in s:
         for b in s:
             offset_en = evecs @ (np.sqrt(evals) * np.array([a, b]))
@@ -779,15 +791,16 @@ def _grid_starts(
                 continue
             res = profile_residuals(terrain, camera, R, q, uv[sub], normals[sub], o.horizon)
             scored.append((median_abs_residual(res, o.missing_px), q))
+            all_near = all_near and nearer_than_resolved(res, o.errors.map_resolution_m)
     if not scored:
-        return [p0], 0, [p0]
+        return [p0], 0, [p0], False
     scored.sort(key=lambda t: t[0])
     spacing = _grid_spacing_m(p0, C, o, grid_points)
     starts: list[F64] = []
     for _c, q in scored:
         if all(np.linalg.norm(q - k) > 1.5 * spacing for k in starts):
             starts.append(q)
-    return starts, len(scored), [q for _c, q in scored]
+    return starts, len(scored), [q for _c, q in scored], all_near
 
 
 def _failed(
