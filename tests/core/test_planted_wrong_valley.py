@@ -169,13 +169,10 @@ def test_the_true_valley_stays_a_hypothesis_when_the_map_is_off_there(  # type: 
         assert near < 200.0, near
 
 
-@pytest.mark.parametrize("resolution_m", [None, 150.0, 400.0])
-def test_a_horizon_nearer_than_the_map_resolves_is_a_fault(  # type: ignore[no-untyped-def]
-    twin_craters, resolution_m: float | None
-) -> None:
-    """From a crater floor the horizon is its rim, about 500 m away. A map that resolves
-    400 m cannot draw it (the limit is twice that): a fault that says to face a farther
-    horizon. One that resolves 150 m can; an unknown resolution is not tested."""
+def _crater_floor_view(twin_craters):  # type: ignore[no-untyped-def]
+    """(terrain, camera, observer, attitude, observed pixels, prior) on the west crater's
+    floor, 60 m east of its centre, facing south: its rim, about 500 m away, is the horizon;
+    0.1 px noise, the prior 50 m off."""
     terrain, m_per_deg = twin_craters
     cam = paper_camera()
     lon_true = -SPACING_M / 2 / m_per_deg + 60.0 / m_per_deg
@@ -185,8 +182,18 @@ def test_a_horizon_nearer_than_the_map_resolves_is_a_fault(  # type: ignore[no-u
                                   n_points=256, fov_widening=1.0)  # fmt: skip
     uv = seen.image_px[seen.in_image]
     uv = uv + np.random.default_rng(4).normal(0.0, 0.1, uv.shape)
-    E = R_enu_from_body_radial(obs.p_body)
-    prior = obs.p_body + E.T @ np.array([40.0, -30.0, 0.0])
+    prior = obs.p_body + R_enu_from_body_radial(obs.p_body).T @ np.array([40.0, -30.0, 0.0])
+    return terrain, cam, obs, R, uv, prior
+
+
+@pytest.mark.parametrize("resolution_m", [None, 150.0, 400.0])
+def test_a_horizon_nearer_than_the_map_resolves_is_a_fault(  # type: ignore[no-untyped-def]
+    twin_craters, resolution_m: float | None
+) -> None:
+    """From a crater floor the horizon is its rim, about 500 m away. A map that resolves
+    400 m cannot draw it (the limit is twice that): a fault that says to face a farther
+    horizon. One that resolves 150 m can; an unknown resolution is not tested."""
+    terrain, cam, obs, R, uv, prior = _crater_floor_view(twin_craters)
     errors = FitErrorModel(dem_vertical_sigma_m=0.5, map_resolution_m=resolution_m)
     fit = ProfileFitOptions(attitude_sigma_rad=30.0 * ARCSEC, errors=errors)
     fix = locate_profile(terrain, camera=cam, uv_observed_px=uv, R_cam_from_body=R,
@@ -209,16 +216,7 @@ def test_a_horizon_too_near_everywhere_ends_the_search_early(twin_craters) -> No
     """Where every grid point and the first descent see a horizon nearer than the map
     resolves, the near-horizon test refuses any fix: the search stops there (no further
     grid levels, local grids or other valleys) and the fit ends where it would have."""
-    terrain, m_per_deg = twin_craters
-    cam = paper_camera()
-    lon_true = -SPACING_M / 2 / m_per_deg + 60.0 / m_per_deg
-    obs = observer_above_ground(terrain, 0.0, math.radians(lon_true))
-    R = R_cam_from_enu(math.radians(180.0), 0.0) @ obs.R_enu_from_body
-    seen = predict_camera_horizon(terrain, p_cam_body=obs.p_body, R_cam_from_body=R, camera=cam,
-                                  n_points=256, fov_widening=1.0)  # fmt: skip
-    uv = seen.image_px[seen.in_image]
-    uv = uv + np.random.default_rng(4).normal(0.0, 0.1, uv.shape)
-    prior = obs.p_body + R_enu_from_body_radial(obs.p_body).T @ np.array([40.0, -30.0, 0.0])
+    terrain, cam, _obs, R, uv, prior = _crater_floor_view(twin_craters)
     fits = {}
     for resolution_m in (150.0, 400.0):
         errors = FitErrorModel(dem_vertical_sigma_m=0.5, map_resolution_m=resolution_m)
