@@ -201,3 +201,22 @@ def test_a_calibrate_the_device_cannot_take_now_is_answered_with_the_reason(
     ((kind, p),) = published
     assert kind == "calibration" and p.phase.value == "failed" and said in p.message
     assert p.request_id == "gui-4" and p.images == 10
+
+
+def test_a_corrupt_own_calibration_falls_back_and_never_stops_the_service(tmp_path: Path) -> None:
+    """The GUI, which needs the service running, is how to calibrate again: a device-made
+    file that cannot be read gives the previous one, else none (datasheet figures)."""
+    from horizon_nav.appliance.config import load
+    from horizon_nav.commands.device import _imu_calibration
+    from horizon_nav.sim.device_calibration import SimCalibrationRequest, sim_device_calibration
+
+    config = load(None, [f'storage.root="{tmp_path / "captures"}"'])
+    own = tmp_path / "imu_calibration.json"
+    own.write_text("{ truncated")
+    assert _imu_calibration(config) == (None, "")
+    good = sim_device_calibration(SimCalibrationRequest(profile="mems", seed=1, body="moon"), None)
+    assert good is not None
+    good.save(tmp_path / "imu_calibration.previous.json")
+    cal, source = _imu_calibration(config)
+    assert cal is not None and source.endswith("imu_calibration.previous.json")
+    assert cal.created_utc == good.created_utc

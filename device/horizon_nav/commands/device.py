@@ -20,7 +20,7 @@ from horizon_nav.appliance.telemetry import Telemetry
 from horizon_nav.commands.terrain_source import cache_dir, choose_terrain
 from horizon_nav.core.camera import paper_camera
 from horizon_nav.core.dem.site import load_site_terrain
-from horizon_nav.core.imu.calibration import ImuCalibration, load_calibration
+from horizon_nav.core.imu.calibration import CalibrationError, ImuCalibration, load_calibration
 from horizon_nav.core.locate_bundle import BundlePrior
 
 log = logging.getLogger(__name__)
@@ -218,10 +218,7 @@ def _imu_calibration(config: DeviceConfig,
 
     own = CalibrationPaths.for_config("", config.storage.root).calibration_file
     if not config.imu.calibration_file and own.exists():
-        cal = load_calibration(own)
-        log.info("IMU calibration %s (made on this device %s, %d images)", own,
-                 cal.created_utc, cal.n_images)  # fmt: skip
-        return cal, str(own)
+        return _own_calibration(own)
     if not config.imu.calibration_file and sim:
         log.info("sim: the IMU calibrated by a simulated sky session of its unit"
                  if config.sim.imu_calibrated else "sim: the IMU uncalibrated")  # fmt: skip
@@ -235,6 +232,24 @@ def _imu_calibration(config: DeviceConfig,
     log.info("IMU calibration %s (%s, %d images)", config.imu.calibration_file,
              cal.created_utc, cal.n_images)  # fmt: skip
     return cal, config.imu.calibration_file
+
+
+def _own_calibration(own: Path) -> tuple[ImuCalibration | None, str]:
+    """The calibration the device made itself, else its previous one; a file that cannot be
+    read does not stop the service (the GUI, which needs it running, is how to calibrate
+    again): presses then take the datasheet's figures, and the log and Health say so."""
+    for path in (own, own.with_name(own.stem + ".previous.json")):
+        if not path.exists():
+            continue
+        try:
+            cal = load_calibration(path)
+        except CalibrationError as exc:
+            log.error("IMU calibration: %s; calibrate again (the GUI's Health screen)", exc)
+            continue
+        log.info("IMU calibration %s (made on this device %s, %d images)", path,
+                 cal.created_utc, cal.n_images)  # fmt: skip
+        return cal, str(path)
+    return None, ""
 
 
 def run(config: DeviceConfig, *, sim: bool) -> int:
