@@ -289,3 +289,52 @@ def test_a_camera_knocked_between_the_images_is_a_fault(  # type: ignore[no-unty
     assert isinstance(fix, LocateFailed), (fix.integrity, fix.position_body_m - obs.p_body)
     assert fix.integrity is not None and fix.integrity.fault == "attitude", fix.reason
     assert "retake both" in fix.reason and "turned" in fix.reason
+
+
+def test_no_search_grid_is_finer_than_the_map_resolves(twin_craters) -> None:  # type: ignore[no-untyped-def]
+    """A horizon no place explains (the rim raised 30 px, and the DEM model's explanation, whose
+    Huber-clipped test passes it, switched off: the search runs every grid it may) searches
+    grids down to half the map's resolution and no finer: a valley narrower than the map
+    draws is not worth seconds of search on a CM4. The prior's 100 m sigma gives grid
+    spacings of 100, 50 and 25 m and local grids of 40 and 15 m."""
+    terrain, cam, _obs, R, uv, prior = _crater_floor_view(twin_craters)
+    raised = uv - np.array([0.0, 30.0])
+    scored = {}
+    for resolution_m in (None, 60.0, 150.0):
+        errors = FitErrorModel(dem_vertical_sigma_m=0.5, map_resolution_m=resolution_m)
+        fit = fit_position(
+            terrain, camera=cam, uv_observed_px=raised, R_cam_from_body=R,
+            prior_position_body_m=prior, prior_covariance_body_m2=np.eye(3) * 100.0**2,
+            options=ProfileFitOptions(errors=errors, accept_explained=False),
+        )  # fmt: skip
+        assert fit.ok and fit.mean_loss > 0.65  # a best position, explaining nothing
+        scored[resolution_m] = fit.grid_evaluations
+    assert scored[150.0] == 25  # the first grid only (the next, 50 m, is under 75 m)
+    assert scored[60.0] == 25 + 81 + 25  # 100 and 50 m grids and the 40 m local grid
+    assert scored[None] == 25 + 81 + 289 + 25 + 25  # the resolution unknown: every grid
+    unlimited = ProfileFitOptions(min_grid_spacing_resolutions=0.0)
+    assert unlimited.min_grid_spacing_resolutions == 0.0
+    with pytest.raises(ValueError, match="min_grid_spacing_resolutions"):
+        ProfileFitOptions(min_grid_spacing_resolutions=-1.0)
+
+
+def test_a_horizon_the_solve_cannot_fit_is_a_residual_fault_with_a_remedy(twin_craters) -> None:  # type: ignore[no-untyped-def]
+    """A third of the rim 10 px high (ground the map does not hold): the Huber-clipped
+    residual test lets it through, the solve's RMS gate does not. That is the horizon's
+    misfit, so the press is a residual fault that tells the user what to do (the device's
+    retry guidance acts on it), not a bare solver message."""
+    terrain, cam, _obs, R, uv, prior = _crater_floor_view(twin_craters)
+    raised = uv.copy()
+    raised[: int(0.3 * uv.shape[0]), 1] -= 10.0
+    errors = FitErrorModel(dem_vertical_sigma_m=0.5, map_resolution_m=100.0)
+    fix = locate_profile(
+        terrain, camera=cam, uv_observed_px=raised, R_cam_from_body=R,
+        prior_position_body_m=prior, prior_covariance_body_m2=np.eye(3) * 100.0**2,
+        options=ProfileLocateOptions(fit=ProfileFitOptions(attitude_sigma_rad=30.0 * ARCSEC,
+                                                           errors=errors)),
+    )  # fmt: skip
+    assert not isinstance(fix, LocateFix)
+    assert fix.integrity is not None and fix.integrity.status == "fault", fix.reason
+    assert fix.integrity.fault == "residual"
+    assert "reprojection rms" in fix.reason and "face a more distant horizon" in fix.reason
+    assert fix.integrity.test_statistic <= fix.integrity.threshold  # the test itself passed

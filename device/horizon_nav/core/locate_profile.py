@@ -35,7 +35,7 @@ from numpy.typing import ArrayLike, NDArray
 from horizon_nav.core.camera import CameraModel
 from horizon_nav.core.dem.terrain import Terrain
 from horizon_nav.core.frames import R_enu_from_body_radial, body_to_geodetic
-from horizon_nav.core.integrity.assess import IntegrityOptions, assess_fit
+from horizon_nav.core.integrity.assess import IntegrityOptions, assess_fit, solve_fault
 from horizon_nav.core.locate import BootstrapStep, LocateFailed, LocateFix
 from horizon_nav.core.pnp import (
     GateOptions,
@@ -134,13 +134,16 @@ def locate_profile(
     info = _pair_information(uv, res.r_px, options)[ok]
     R_fit = R if fit.R_cam_from_body is None else fit.R_cam_from_body
     start = Pose.from_camera_position(fit.p_body, R_fit)
-    solved = _solve(camera, X, uvo, info, start, solver, _gates(fit, options))
+    gates = _gates(fit, options)
+    solved = _solve(camera, X, uvo, info, start, solver, gates)
     if not solved.ok or solved.pose is None:
-        return LocateFailed(
-            reason=f"{solved.method} on the fitted horizon: {solved.reason}",
-            steps=steps,
-            elapsed_s=elapsed(),
-        )
+        failed = f"{solved.method} on the fitted horizon: {solved.reason}"
+        if not solved.rms_px > gates.max_rms_px:  # not the horizon's misfit: say what failed
+            return LocateFailed(reason=failed, steps=steps, elapsed_s=elapsed())
+        # the misfit the Huber-clipped residual test let through: a residual fault
+        fault = solve_fault(integrity, failed)
+        return LocateFailed(reason=f"integrity: {fault.reason}", steps=steps,
+                            elapsed_s=elapsed(), integrity=fault)  # fmt: skip
     p, pose, cov = _reported_position(terrain, fit, solved, solver, options)
     lat, lon, h = body_to_geodetic(p, terrain.body)
     R_enu = R_enu_from_body_radial(p)

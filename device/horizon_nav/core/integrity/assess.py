@@ -43,7 +43,7 @@ near horizon matters: a wrong valley can sit behind a near slope that the right 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -213,14 +213,28 @@ def assess_fit(
                      dof=dof, fault=fault)  # fmt: skip
 
 
+def solve_fault(integrity: Integrity, solve_reason: str) -> Integrity:
+    """``integrity`` as a residual fault: the fit passed its residual test, Huber-clipped so
+    that a few wild points cannot fail it, but the solve on the fitted pairs failed its RMS
+    gate (``solve_reason``): a large part of the horizon lies far from the map's. What the
+    user can do is what a failed residual test asks for."""
+    reason = (f"the horizon does not match the map at the best position ({solve_reason}): "
+              f"{_CAUSES_AND_REMEDIES}")  # fmt: skip
+    return replace(integrity, status="fault", fault="residual", reason=reason)
+
+
+_CAUSES_AND_REMEDIES = (
+    "the attitude may be wrong (a star mismatch, the camera moved between the images), the "
+    "position may be outside the prior, or ground near the camera that the map does not hold "
+    "(a rise, a rim or rocks within a few hundred metres) hides the mapped horizon; face a "
+    "more distant horizon and press again, retake both images, or widen the prior"
+)
+
+
 def _fault_reason(T: float, threshold: float) -> str:
     """What a failed residual test may mean, and what to do about each cause."""
     return (f"the horizon does not match the map at the best position (residual test {T:.0f} > "
-            f"{threshold:.0f}): the attitude may be wrong (a star mismatch, the camera moved "
-            "between the images), the position may be outside the prior, or ground near the "
-            "camera that the map does not hold (a rise, a rim or rocks within a few hundred "
-            "metres) hides the mapped horizon; face a more distant horizon and press again, "
-            "retake both images, or widen the prior")  # fmt: skip
+            f"{threshold:.0f}): {_CAUSES_AND_REMEDIES}")  # fmt: skip
 
 
 def _hypothesis(p: F64, cost: float, cov: F64, body: Body) -> Hypothesis:

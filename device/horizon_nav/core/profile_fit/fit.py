@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -82,7 +82,12 @@ class ProfileFitOptions:
     grid is refined (spacing halved, up to ``grid_levels`` (3) levels: 5, 9, 17 points per axis):
     near horizons (a crater rim 100 m away) have valleys narrower than the coarse spacing.
     Then, if still none is accepted, grids of these half-widths (``local_search_m``, 80 and 30
-    m) around the best fit so far, two descents each.
+    m) around the best fit so far, two descents each. ``min_grid_spacing_resolutions`` (0.5;
+    0 turns it off): where the map's effective resolution is known
+    (``FitErrorModel.map_resolution_m``) no grid, refined or local, is finer than this many
+    resolutions: it would look for valleys narrower than the map can draw, whose horizons
+    the near-horizon test refuses anyway (realistic GLD100, 150 runs: a faulted press's
+    search 6.2 -> 2.8 s with the same availability; `_finer_than_map`).
     ``coarse_points`` (128; 0 turns it off): the descent first runs on this many observed
     pixels until its step is below ``coarse_convergence_m`` (2 m), then on all of them.
     ``attitude_sigma_rad`` (None): 1-sigma of the given attitude per axis; set, the descent also
@@ -139,6 +144,7 @@ class ProfileFitOptions:
     attitude_covariance_rad2: tuple[tuple[float, float, float], ...] | None = None
     grid_levels: int = 3
     local_search_m: tuple[float, ...] = (80.0, 30.0)
+    min_grid_spacing_resolutions: float = 0.5
     accept_loss: float = 0.65
     ambiguity_check: bool = True
     ambiguity_starts: int = 3
@@ -162,6 +168,9 @@ class ProfileFitOptions:
             raise ValueError(
                 f"explained_false_alarm must be in (0, 0.5), got {self.explained_false_alarm}"
             )
+        if not self.min_grid_spacing_resolutions >= 0.0:
+            raise ValueError("min_grid_spacing_resolutions must be >= 0, got "
+                             f"{self.min_grid_spacing_resolutions}")  # fmt: skip
         if not self.reuse_range_fraction >= 0.0:
             raise ValueError(f"reuse_range_fraction must be >= 0, got {self.reuse_range_fraction}")
         if self.max_iterations < 1 or self.max_rejections < 1:
@@ -280,65 +289,106 @@ def fit_position(
     evaluate = Evaluator(terrain, camera, R, uv, normals, coarse, o.horizon, o.pixel_sigma_px,
                          o.errors, o.reuse_range_fraction)  # fmt: skip
 
-    history: list[FitIteration] = []
-    candidates: list[_Descent] = []
-    best: _Descent | None = None
-    problem = "no start position"
-    n_grid = 0
-    first_start: F64 = p0
-    level0_starts: list[F64] = []
-    too_near = False  # every grid point and the first descent see a horizon the map cannot
-    for level in range(o.grid_levels if o.grid_points > 1 else 1):
-        points = (o.grid_points - 1) * 2**level + 1
-        starts, n, ranked, all_near = _grid_starts(terrain, camera, R, uv, normals, p0, C, o,
-                                                   points)  # fmt: skip
-        n_grid += n
-        if level == 0:
-            first_start = starts[0]
-            level0_starts = ranked if n else []  # every grid point, best first
-        for start in starts[: o.max_starts]:
-            d = _descend_start(terrain, evaluate, start, o, timer, R)
-            history.extend(d.iterations)
-            if d.res is None or d.res.n_ok < o.min_points:
-                problem = d.problem
-                continue
-            candidates.append(d)
-            if best is None or d.quality < best.quality:
-                best = d
-            too_near = level == 0 and all_near and nearer_than_resolved(
-                d.res, o.errors.map_resolution_m)  # fmt: skip
-            if _good(best, o) or too_near:
-                break
-        if best is not None and (_good(best, o) or too_near):
-            break
-    # Still not explained: the right valley may be narrower than the finest grid (a rim 100 m
-    # away) but close to the best fit. Search small grids around it. Not where the whole
-    # prior region sees a horizon nearer than the map resolves: the near-horizon test
-    # (`core.integrity.assess`) refuses any fix there, so the search (hundreds of
-    # predictions, seconds on a CM4) would only delay "face a farther horizon".
-    for half_width in o.local_search_m:
-        if best is None or _good(best, o) or too_near:
-            break
-        C_local = np.eye(3) * (half_width / o.grid_sigma) ** 2
-        starts, n, _, _ = _grid_starts(terrain, camera, R, uv, normals, best.p, C_local, o,
-                                       o.grid_points)  # fmt: skip
-        n_grid += n
-        for start in starts[:2]:
-            d = _descend_start(terrain, evaluate, start, o, timer, R)
-            history.extend(d.iterations)
-            if d.res is not None and d.res.n_ok >= o.min_points:
-                candidates.append(d)
-                if d.quality < best.quality:
-                    best = d
+    search = _Search(terrain, camera, evaluate, uv, normals, R, o, timer, first_start=p0)
+    _grid_search(search, p0, C)
+    _local_search(search)
+    best = search.best
     if best is None or best.res is None:
         return replace(
-            _failed(first_start, problem, n_grid=n_grid, history=history),
-            predictions=n_grid + evaluate.predictions,
-        )
+            _failed(search.first_start, search.problem, n_grid=search.n_grid,
+                    history=search.history),
+            predictions=search.n_grid + evaluate.predictions,
+        )  # fmt: skip
     # Too near everywhere: no other valley to look for either (the fix is refused anyway).
-    fit = _finish(terrain, camera, evaluate, best, candidates, [] if too_near else level0_starts,
-                  o, timer, R, history, n_grid, C)  # fmt: skip
-    return replace(fit, predictions=n_grid + evaluate.predictions)
+    level0 = [] if search.too_near else search.level0_starts
+    fit = _finish(terrain, camera, evaluate, best, search.candidates, level0, o, timer, R,
+                  search.history, search.n_grid, C)  # fmt: skip
+    return replace(fit, predictions=search.n_grid + evaluate.predictions)
+
+
+@dataclass
+class _Search:
+    """The search's inputs and what it has found so far (`_grid_search`, `_local_search`)."""
+
+    terrain: Terrain
+    camera: CameraModel
+    evaluate: Evaluator
+    uv: F64
+    normals: F64
+    R: F64
+    o: ProfileFitOptions
+    timer: Callable[[], float] | None
+    first_start: F64
+    history: list[FitIteration] = field(default_factory=list)
+    candidates: list[_Descent] = field(default_factory=list)
+    best: _Descent | None = None
+    problem: str = "no start position"
+    n_grid: int = 0
+    level0_starts: list[F64] = field(default_factory=list)
+    too_near: bool = False  # every grid point and the first descent see a horizon the map cannot
+
+    def done(self) -> bool:
+        return self.best is not None and (_good(self.best, self.o) or self.too_near)
+
+    def descend(self, start: F64) -> _Descent | None:
+        """One descent from ``start``, kept as a candidate (and the best when it is)."""
+        d = _descend_start(self.terrain, self.evaluate, start, self.o, self.timer, self.R)
+        self.history.extend(d.iterations)
+        if d.res is None or d.res.n_ok < self.o.min_points:
+            self.problem = d.problem
+            return None
+        self.candidates.append(d)
+        if self.best is None or d.quality < self.best.quality:
+            self.best = d
+        return d
+
+    def starts(self, centre: F64, C: F64, points: int) -> tuple[list[F64], list[F64], bool]:
+        starts, n, ranked, all_near = _grid_starts(
+            self.terrain, self.camera, self.R, self.uv, self.normals, centre, C, self.o, points
+        )
+        self.n_grid += n
+        return starts, ranked if n else [], all_near
+
+
+def _grid_search(s: _Search, p0: F64, C: F64) -> None:
+    """Grids over the prior, refined level by level until a descent is good (`_good`), or
+    every grid point sees a horizon the map cannot draw, or the next level would be finer
+    than the map (`_finer_than_map`)."""
+    o = s.o
+    for level in range(o.grid_levels if o.grid_points > 1 else 1):
+        points = (o.grid_points - 1) * 2**level + 1
+        if level > 0 and _finer_than_map(_grid_spacing_m(p0, C, o, points), o):
+            return
+        starts, ranked, all_near = s.starts(p0, C, points)
+        if level == 0:
+            s.first_start = starts[0]
+            s.level0_starts = ranked  # every grid point, best first
+        for start in starts[: o.max_starts]:
+            d = s.descend(start)
+            if d is None or d.res is None:
+                continue
+            s.too_near = level == 0 and all_near and nearer_than_resolved(
+                d.res, o.errors.map_resolution_m)  # fmt: skip
+            if s.done():
+                return
+
+
+def _local_search(s: _Search) -> None:
+    """Still not explained: the right valley may be narrower than the finest grid (a rim 100 m
+    away) but close to the best fit, so small grids round it, two descents each. Not where
+    the whole prior region sees a horizon nearer than the map resolves: the near-horizon test
+    (`core.integrity.assess`) refuses any fix there, so the search (hundreds of predictions,
+    seconds on a CM4) would only delay "face a farther horizon"."""
+    o = s.o
+    for half_width in o.local_search_m:
+        if s.best is None or s.done():
+            return
+        if _finer_than_map(2.0 * half_width / max(o.grid_points - 1, 1), o):
+            continue
+        C_local = np.eye(3) * (half_width / o.grid_sigma) ** 2
+        starts, _ranked, _near = s.starts(s.best.p, C_local, o.grid_points)
+        for start in starts[:2]:
+            s.descend(start)
 
 
 def _finish(
@@ -750,6 +800,13 @@ def _grid_spacing_m(p0: F64, C: F64, o: ProfileFitOptions, grid_points: int) -> 
     E = R_enu_from_body_radial(p0)[:2]
     ev = np.linalg.eigvalsh(0.5 * (E @ C @ E.T + (E @ C @ E.T).T))
     return 2.0 * o.grid_sigma * math.sqrt(max(float(ev[0]), 0.0)) / max(grid_points - 1, 1)
+
+
+def _finer_than_map(spacing_m: float, o: ProfileFitOptions) -> bool:
+    """A grid of this spacing looks for valleys narrower than the map resolves
+    (``min_grid_spacing_resolutions``; never where the resolution is unknown)."""
+    res = o.errors.map_resolution_m
+    return res is not None and spacing_m < o.min_grid_spacing_resolutions * res
 
 
 def _grid_starts(
