@@ -291,12 +291,13 @@ def test_a_camera_knocked_between_the_images_is_a_fault(  # type: ignore[no-unty
     assert "retake both" in fix.reason and "turned" in fix.reason
 
 
-def test_no_search_grid_is_finer_than_the_map_resolves(twin_craters) -> None:  # type: ignore[no-untyped-def]
+def test_no_grid_over_the_prior_is_finer_than_the_map_resolves(twin_craters) -> None:  # type: ignore[no-untyped-def]
     """A horizon no place explains (the rim raised 30 px, and the DEM model's explanation, whose
-    Huber-clipped test passes it, switched off: the search runs every grid it may) searches
-    grids down to half the map's resolution and no finer: a valley narrower than the map
-    draws is not worth seconds of search on a CM4. The prior's 100 m sigma gives grid
-    spacings of 100, 50 and 25 m and local grids of 40 and 15 m."""
+    Huber-clipped test passes it, switched off: the search runs every grid it may) refines
+    the grid over the prior down to half the map's resolution and no finer: a valley
+    narrower than the map draws is not worth seconds of search on a CM4. The prior's 100 m
+    sigma gives grid spacings of 100, 50 and 25 m; the two local grids round the best fit
+    (25 points each) always run."""
     terrain, cam, _obs, R, uv, prior = _crater_floor_view(twin_craters)
     raised = uv - np.array([0.0, 30.0])
     scored = {}
@@ -309,9 +310,10 @@ def test_no_search_grid_is_finer_than_the_map_resolves(twin_craters) -> None:  #
         )  # fmt: skip
         assert fit.ok and fit.mean_loss > 0.65  # a best position, explaining nothing
         scored[resolution_m] = fit.grid_evaluations
-    assert scored[150.0] == 25  # the first grid only (the next, 50 m, is under 75 m)
-    assert scored[60.0] == 25 + 81 + 25  # 100 and 50 m grids and the 40 m local grid
-    assert scored[None] == 25 + 81 + 289 + 25 + 25  # the resolution unknown: every grid
+    local = 25 + 25
+    assert scored[150.0] == 25 + local  # the first grid only (the next, 50 m, is under 75 m)
+    assert scored[60.0] == 25 + 81 + local  # the 100 and 50 m grids
+    assert scored[None] == 25 + 81 + 289 + local  # the resolution unknown: every grid
     unlimited = ProfileFitOptions(min_grid_spacing_resolutions=0.0)
     assert unlimited.min_grid_spacing_resolutions == 0.0
     with pytest.raises(ValueError, match="min_grid_spacing_resolutions"):

@@ -84,10 +84,11 @@ class ProfileFitOptions:
     Then, if still none is accepted, grids of these half-widths (``local_search_m``, 80 and 30
     m) around the best fit so far, two descents each. ``min_grid_spacing_resolutions`` (0.5;
     0 turns it off): where the map's effective resolution is known
-    (``FitErrorModel.map_resolution_m``) no grid, refined or local, is finer than this many
-    resolutions: it would look for valleys narrower than the map can draw, whose horizons
-    the near-horizon test refuses anyway (realistic GLD100, 150 runs: a faulted press's
-    search 6.2 -> 2.8 s with the same availability; `_finer_than_map`).
+    (``FitErrorModel.map_resolution_m``) no refined grid over the prior is finer than this
+    many resolutions: it would look for valleys narrower than the map can draw (realistic
+    GLD100, 150 runs: a faulted press's search 6.2 -> 2.8 s with the same availability;
+    `_finer_than_map`). The local grids stay: round the best fit they are cheap, and where
+    the map is the ground (the simulated device) they find the valley a coarse grid missed.
     ``coarse_points`` (128; 0 turns it off): the descent first runs on this many observed
     pixels until its step is below ``coarse_convergence_m`` (2 m), then on all of them.
     ``attitude_sigma_rad`` (None): 1-sigma of the given attitude per axis; set, the descent also
@@ -383,8 +384,6 @@ def _local_search(s: _Search) -> None:
     for half_width in o.local_search_m:
         if s.best is None or s.done():
             return
-        if _finer_than_map(2.0 * half_width / max(o.grid_points - 1, 1), o):
-            continue
         C_local = np.eye(3) * (half_width / o.grid_sigma) ** 2
         starts, _ranked, _near = s.starts(s.best.p, C_local, o.grid_points)
         for start in starts[:2]:
