@@ -205,19 +205,22 @@ bench-ground: setup ## ground station: a 4-hour 3-device EVA (memory, .rrd size)
 	$(RUN) python -m horizon_nav.ground.bench_ground --out BENCHMARKS.md --workdir $(B)/ground
 
 FILTER_RUNS ?= 1000
-FILTER := $(RUN) horizon-nav filter-mc --no-progress --workers 2 --dem $(GLD100) --region 25 26 30 31 --runs $(FILTER_RUNS)
+FILTER_REAL_RUNS ?= 100
+FILTER := $(RUN) horizon-nav filter-mc --no-progress --workers 2 --dem $(GLD100) --region 25 26 30 31
 FILTER_CMDS := \
-  for s in traverse rotation; do $(FILTER) --scenario $$s --json $(B)/filter_$${s}_pipeline.json --report $(B)/filter_$$s; done; \
-  for s in traverse rotation; do $(FILTER) --scenario $$s --fixes gaussian --json $(B)/filter_$${s}_gaussian.json; done; \
-  $(FILTER) --scenario rotation --fixes gaussian --accel-noise 0.005 --json $(B)/filter_rotation_gaussian_q0005.json
+  for s in traverse rotation; do $(FILTER) --runs $(FILTER_REAL_RUNS) --scenario $$s --json $(B)/filter_$${s}_realistic.json --report $(B)/filter_$$s; done; \
+  for s in traverse rotation; do $(FILTER) --runs $(FILTER_RUNS) --scenario $$s --ideal --json $(B)/filter_$${s}_pipeline.json; done; \
+  for s in traverse rotation; do $(FILTER) --runs $(FILTER_RUNS) --scenario $$s --fixes gaussian --json $(B)/filter_$${s}_gaussian.json; done; \
+  $(FILTER) --runs $(FILTER_RUNS) --scenario rotation --fixes gaussian --accel-noise 0.005 --json $(B)/filter_rotation_gaussian_q0005.json
 
-bench-filter: setup ## the navigation filter's Monte Carlo (about an hour on 2 cores) -> BENCHMARKS.md
+bench-filter: setup ## the navigation filter's Monte Carlo, realistic and ideal fixes (about 3 hours on 2 cores) -> BENCHMARKS.md
 	mkdir -p $(B)
 	set -e; $(FILTER_CMDS)
-	$(RUN) horizon-nav bench --out BENCHMARKS.md --filter $(B)/filter_traverse_pipeline.json \
+	$(RUN) horizon-nav bench --out BENCHMARKS.md --filter $(B)/filter_traverse_realistic.json \
+	  $(B)/filter_rotation_realistic.json $(B)/filter_traverse_pipeline.json \
 	  $(B)/filter_rotation_pipeline.json $(B)/filter_traverse_gaussian.json \
 	  $(B)/filter_rotation_gaussian.json $(B)/filter_rotation_gaussian_q0005.json \
-	  --batch-command "make bench-filter FILTER_RUNS=$(FILTER_RUNS)  # see the Makefile: FILTER_CMDS"
+	  --batch-command "make bench-filter FILTER_REAL_RUNS=$(FILTER_REAL_RUNS) FILTER_RUNS=$(FILTER_RUNS)  # see the Makefile: FILTER_CMDS"
 
 proto: setup ## regenerate the Python protobuf code (horizon_nav/msgs/v1) from device/proto
 	$(RUN) python -m horizon_nav.msgs.codegen

@@ -60,13 +60,37 @@ def test_gaussian_fixes_give_a_consistent_filter(gld100_path: Path) -> None:
 
 
 def test_pipeline_fixes_track_a_short_traverse(gld100_path: Path) -> None:
-    cfg = _config(gld100_path, scenario="traverse", fixes="pipeline", duration_s=6.0)
+    """The paper's set-up (--ideal: the map is the truth): metres after four fixes."""
+    cfg = _config(gld100_path, scenario="traverse", fixes="pipeline", duration_s=6.0, ideal=True)
     rec = run_one(cfg, 0)
     assert not rec["failed"], rec["reason"]
     assert len(rec["epochs"]) == 4
     assert all(e["fix_elapsed_s"] is not None for e in rec["epochs"])
     e = rec["epochs"][-1]["error_enu_m"]
     assert math.hypot(e[0], e[1]) < 10.0
+    assert rec["world"] == {"truth": "the DEM as given (truth = map)"}
+    assert "focal_error_ppm" not in rec
+
+
+def test_realistic_pipeline_fixes_are_the_default_and_bounded(gld100_path: Path) -> None:
+    """By default the fixes see a world that is not their map (the DEM plus the relief it
+    does not hold), a focal length off by the run's draw, drawn pixel noise and the MEMS
+    star-and-slew attitude chain: the run records those draws and what the truth was, each
+    fix says its integrity, and the filter's error stays within 3 of its sigmas."""
+    cfg = _config(gld100_path, scenario="traverse", fixes="pipeline", duration_s=6.0)
+    assert FilterMcConfig.from_json(cfg).ideal is False
+    rec = run_one(cfg, 0)
+    assert not rec["failed"], rec["reason"]
+    assert "relief" in rec["world"]["truth"] and rec["world"]["relief_sigma_m"] > 0.0
+    assert rec["focal_error_ppm"] != 0.0 and 0.1 <= rec["pixel_sigma_px"] <= 0.3
+    assert all(e["integrity"] in ("ok", "ambiguous", "fault", None) for e in rec["epochs"])
+    last = rec["epochs"][-1]
+    assert last["status"] != "failed" or last["reason"]
+    e, s = last["error_enu_m"], last["sigma_enu_m"]
+    assert abs(e[0]) < 3.0 * s[0] and abs(e[1]) < 3.0 * s[1], (e, s)
+    assert run_one(cfg, 0)["focal_error_ppm"] == rec["focal_error_ppm"]  # drawn per run
+    with pytest.raises(ValueError, match="--imu"):
+        FilterMcConfig(**{**FilterMcConfig.from_json(cfg).to_json(), "imu": "fog"})
 
 
 def test_cli_contract(
@@ -145,10 +169,15 @@ def test_bench_section_from_results(gld100_path: Path, tmp_path: Path) -> None:
         p.write_text(json.dumps(d))
         paths.append(p)
     text = filter_section(paths, commit="abc", machine="m", commands=["make bench-filter"])
-    assert "| traverse | pipeline | 0.05 | 3 |" in text
+    assert "| traverse | pipeline, realistic (mems) | 0.05 | 3 |" in text
     assert "| rotation | gaussian | 0.05 | 3 |" in text
-    assert "traverse: median horizontal after 60 s <= 3 m" in text
-    assert "With pipeline fixes, traverse: mean NEES" in text
+    assert "traverse, pipeline, realistic (mems): median horizontal after 60 s <= 3 m" in text
+    assert "With pipeline fixes, traverse (pipeline, realistic (mems)): mean NEES" in text
+    ideal = json.loads(paths[0].read_text())
+    ideal["config"]["ideal"] = True
+    paths[0].write_text(json.dumps(ideal))
+    text = filter_section(paths, commit="abc", machine="m", commands=["make bench-filter"])
+    assert "| traverse | pipeline, ideal (map = truth) | 0.05 | 3 |" in text
     bench = tmp_path / "B.md"
     bench.write_text("# Benchmarks\n\n<!-- section: filter -->\nSTALE-TEXT\n<!-- end: filter -->\n")
     new = replace_section(bench, "filter", text)

@@ -19,11 +19,21 @@ examples:
   horizon-nav filter-mc --dem DEM.tif --scenario rotation --runs 200 --fixes gaussian \\
       --json rot_gauss.json
 
+  # the paper's set-up: the map is the truth, 0.1 px, 5" attitude noise
+  horizon-nav filter-mc --dem DEM.tif --scenario rotation --runs 200 --ideal --json ideal.json
+
 Scenarios (the paper's): `traverse` walks at --speed-m-s toward the highest point on the
 horizon, the camera on it; `rotation` stands still and turns 360 deg. One image every
 --interval-s for --duration-s (2 s, 60 s: 31 fixes). `pipeline` fixes run the horizon fit
 on the horizon ray-traced at every true pose, with the filter's prediction as prior and the
 solver's covariance as R; `gaussian` fixes are truth + N(0, R), a quick test of the filter.
+
+Pipeline fixes are realistic by default, as the integrity benchmark draws them: the truth is
+the DEM plus the relief it does not hold (the map is the DEM as given), the focal length is
+off by a draw from its stated uncertainty, the pixel noise is drawn in 0.1-0.3 px, and every
+image's attitude comes from a star image and a 3-5 s slew through the --imu model (default
+the BOM's MEMS part, sky-calibrated). --ideal is the paper's set-up: truth = map,
+--pixel-noise-px, --attitude-noise-arcsec (both used only then).
 
 OUT holds {"scenario", "runs", "fixes", "final_error_horizontal_m": {"median", "p95"},
 "final_error_3d_m": {"median", "p95"}, "nees_mean", "nees_bounds": [lo, hi],
@@ -67,9 +77,17 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser], formatt
     p.add_argument("--surface-constraint", action="store_true",
                    help="also apply 'height above DEM = eye height' in the filter (pipeline "
                    "fixes already hold it: for gaussian fixes)")  # fmt: skip
-    p.add_argument("--pixel-noise-px", type=float, default=0.1, help="observed pixel noise")
+    p.add_argument("--ideal", action="store_true",
+                   help="pipeline fixes in the paper's set-up (the map is the truth, the "
+                   "noise below) instead of the realistic default")  # fmt: skip
+    p.add_argument("--imu", choices=["mems", "tactical"], default="mems",
+                   help="realistic fixes: the IMU model of the slew (mems: the BOM's "
+                   "ICM-42688-P; tactical: an LN-200S-class unit)")  # fmt: skip
+    p.add_argument("--pixel-noise-px", type=float, default=0.1,
+                   help="--ideal: observed pixel noise")  # fmt: skip
     p.add_argument("--attitude-noise-arcsec", type=float, default=5.0,
-                   help="attitude error per image, 1 sigma per axis (fit refines it)")  # fmt: skip
+                   help="--ideal: attitude error per image, 1 sigma per axis (fit refines "
+                   "it)")  # fmt: skip
     p.add_argument("--gaussian-sigma-m", nargs=3, type=float, default=[2.0, 1.0, 5.0],
                    metavar=("LATERAL", "VERTICAL", "BORESIGHT"),
                    help="gaussian fixes: sigma in the camera frame")  # fmt: skip
@@ -112,6 +130,7 @@ def run(args: argparse.Namespace) -> int:
         attitude_noise_arcsec=args.attitude_noise_arcsec,
         gaussian_sigma_cam_m=tuple(args.gaussian_sigma_m),  # type: ignore[arg-type]
         observed_points=args.observed_points, max_range_m=args.max_range_m,
+        ideal=args.ideal, imu=args.imu,
     )  # fmt: skip
     _check_writable(args.json)
     bar = None

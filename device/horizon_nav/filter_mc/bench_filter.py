@@ -35,6 +35,17 @@ def _held(d: dict[str, Any], s: dict[str, Any]) -> str:
     return f"{100 * s['held_fixes_fraction']:.2f} % / {s['fix_mi']}"
 
 
+def fixes_label(d: dict[str, Any]) -> str:
+    """The fixes column: Gaussian, or pipeline with its set-up (results made before the
+    realistic default were the ideal one)."""
+    if d["fixes"] != "pipeline":
+        return str(d["fixes"])
+    c = d.get("config", {})
+    if c.get("ideal", "imu" not in c):
+        return "pipeline, ideal (map = truth)"
+    return f"pipeline, realistic ({c.get('imu', 'mems')})"
+
+
 def _nees_reading(paths: list[Path]) -> str:
     """What the pipeline rows' NEES says, from the figures themselves."""
     words = []
@@ -50,7 +61,7 @@ def _nees_reading(paths: list[Path]) -> str:
             how = "above its bounds: the filter is optimistic (errors larger than its sigma)"
         else:
             how = "inside its bounds"
-        words.append(f"{d['scenario']}: mean NEES {s['nees_mean']:.3g}, {how}")
+        words.append(f"{d['scenario']} ({fixes_label(d)}): mean NEES {s['nees_mean']:.3g}, {how}")
     return ("With pipeline fixes, " + "; ".join(words) + ".") if words else ""
 
 
@@ -75,7 +86,7 @@ def filter_section(paths: list[Path], *, commit: str, machine: str, commands: li
         p99 = float(np.percentile(final_h, 99)) if final_h else None
         q = d["config"].get("accel_noise_horizontal")
         rows.append(
-            f"| {d['scenario']} | {d['fixes']} | {_f(q)} | {s['runs_used']} | "
+            f"| {d['scenario']} | {fixes_label(d)} | {_f(q)} | {s['runs_used']} | "
             f"{_f(h['median'])} m | "
             f"{_f(h['p95'])} m | {_f(p99)} m | {_f(s['final_error_3d_m']['median'])} m | "
             f"{_f(s['nees_mean'])} ({lo:.2f}-{hi:.2f}) | {_f(float(np.median(per_run)))} | "
@@ -87,9 +98,10 @@ def filter_section(paths: list[Path], *, commit: str, machine: str, commands: li
         if d["fixes"] == "pipeline":
             ok_h = h["median"] is not None and h["median"] <= 3.0
             ok_n = lo <= s["nees_mean"] <= hi
-            goals.append(f"| {d['scenario']}: median horizontal after 60 s <= 3 m | "
+            case = f"{d['scenario']}, {fixes_label(d)}"
+            goals.append(f"| {case}: median horizontal after 60 s <= 3 m | "
                          f"{_f(h['median'])} m | {'yes' if ok_h else '**no**'} |")  # fmt: skip
-            goals.append(f"| {d['scenario']}: mean NEES inside the 95 % bounds | "
+            goals.append(f"| {case}: mean NEES inside the 95 % bounds | "
                          f"{_f(s['nees_mean'])} | {'yes' if ok_n else '**no**'} |")  # fmt: skip
     lines = [
         "## Navigation filter",
@@ -117,10 +129,13 @@ def filter_section(paths: list[Path], *, commit: str, machine: str, commands: li
         "An image every 2 s for 60 s (31 fixes), GLD100 sites uniform in 25-26 N 30-31 E; the "
         "filter starts 100 m (1 sigma, horizontal) off. NEES is of the 6-dof state after each "
         "update; its 95 % bounds are those of a per-epoch mean over the runs. `pipeline` "
-        'fixes run the horizon-profile fit (TDLT, attitude refined within 5", ambiguity '
-        "check on) on the horizon ray-traced at the true pose (0.1 px noise), with the "
-        "filter's prediction as the prior and the fit's covariance as R; **the map is the "
-        "truth** there (the ideal set-up: the realistic single fix is the Integrity section's). "
+        "fixes run the horizon-profile fit (TDLT, attitude refined within its prior, "
+        "ambiguity check on) on the horizon ray-traced at the true pose, with the filter's "
+        "prediction as the prior and the fit's covariance as R. **Realistic** (the default, "
+        "`filter_mc.realism`, the Integrity section's model): the truth is the DEM plus the "
+        "relief it does not hold, the focal length off by a draw per run, 0.1-0.3 px, each "
+        "image's attitude from a star image and a 3-5 s slew through the named IMU; "
+        '**ideal** (`--ideal`): the map is the truth, 0.1 px, 5" attitude noise. '
         "A fix the fit reports `ambiguous` is held from the filter, as the device holds it "
         "(`core.integrity.filter_takes`); an `ok` fix whose error exceeds its HPL is "
         "misleading information. `gaussian` fixes are truth + N(0, R), R = diag(2, 1, 5 m) in "

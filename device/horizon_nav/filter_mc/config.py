@@ -16,11 +16,15 @@ class FilterMcConfig:
     """One scenario's Monte Carlo.
 
     ``fixes``: ``pipeline`` runs the horizon-profile fix and solver on the horizon ray-traced
-    at the true pose of every epoch (pixel noise ``pixel_noise_px``, attitude noise
-    ``attitude_noise_arcsec``), with the filter's prediction as its prior and the solver's
-    covariance as R; ``gaussian`` draws each fix as truth + N(0, R) with R diagonal in the
-    camera frame (``gaussian_sigma_cam_m``: lateral, vertical, boresight), a quick mode that
-    tests the filter, not the pipeline.
+    at the true pose of every epoch, with the filter's prediction as its prior and the
+    solver's covariance as R; ``gaussian`` draws each fix as truth + N(0, R) with R diagonal
+    in the camera frame (``gaussian_sigma_cam_m``: lateral, vertical, boresight), a quick mode
+    that tests the filter, not the pipeline.
+    Pipeline fixes are realistic by default (`filter_mc.realism`: the truth is the map plus
+    the relief it does not hold, the focal length off, pixel noise drawn in
+    ``pixel_noise_range_px``, each image's attitude from the star-and-slew chain through the
+    ``imu`` model); ``ideal`` is the paper's set-up (truth = map, pixel noise
+    ``pixel_noise_px``, attitude noise ``attitude_noise_arcsec``).
     The filter starts at truth + N(0, P0): ``prior_sigma_m`` horizontal per axis,
     ``prior_vertical_sigma_m``, ``velocity_sigma_m_s`` per axis.
     """
@@ -51,6 +55,9 @@ class FilterMcConfig:
     height_above_ground_m: float = 1.7
     max_range_m: float = 150_000.0
     map_dem: str | None = None
+    ideal: bool = False
+    imu: str = "mems"
+    pixel_noise_range_px: tuple[float, float] = (0.1, 0.3)
 
     def __post_init__(self) -> None:
         if self.scenario not in SCENARIOS:
@@ -83,14 +90,21 @@ class FilterMcConfig:
                              f"{self.observed_points}, {self.max_range_m}")  # fmt: skip
         if self.speed_m_s < 0 or self.pixel_noise_px < 0 or self.attitude_noise_arcsec < 0:
             raise ValueError("--speed-m-s, pixel and attitude noise must be >= 0")
+        if self.imu not in ("mems", "tactical"):
+            raise ValueError(f"--imu must be mems or tactical, got {self.imu!r}")
+        lo, hi = self.pixel_noise_range_px
+        if not 0.0 <= lo <= hi:
+            raise ValueError(f"pixel noise range must be 0 <= lo <= hi, got ({lo}, {hi})")
 
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
         d["region"] = list(self.region)
         d["gaussian_sigma_cam_m"] = list(self.gaussian_sigma_cam_m)
+        d["pixel_noise_range_px"] = list(self.pixel_noise_range_px)
         return d
 
     @classmethod
     def from_json(cls, d: dict[str, Any]) -> FilterMcConfig:
-        return cls(**{**d, "region": tuple(d["region"]),
-                      "gaussian_sigma_cam_m": tuple(d["gaussian_sigma_cam_m"])})  # fmt: skip
+        tuples: dict[str, Any] = {k: tuple(d[k]) for k in ("region", "gaussian_sigma_cam_m",
+                                           "pixel_noise_range_px") if k in d}  # fmt: skip
+        return cls(**{**d, **tuples})

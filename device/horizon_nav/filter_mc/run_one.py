@@ -15,8 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from horizon_nav.batch.run_one import region_terrains
-from horizon_nav.core.camera import CameraModel, paper_camera
+from horizon_nav.core.camera import CameraModel
 from horizon_nav.core.dem.errors import DemError, DemOutsideCoverage
 from horizon_nav.core.dem.terrain import Terrain
 from horizon_nav.core.ekf import (
@@ -31,9 +30,8 @@ from horizon_nav.core.horizon.predict import predict_camera_horizon
 from horizon_nav.core.integrity import filter_takes
 from horizon_nav.core.locate import LocateFix
 from horizon_nav.core.locate_profile import ProfileLocateOptions, locate_profile
-from horizon_nav.core.pnp import so3_exp
-from horizon_nav.core.profile_fit import ProfileFitOptions
 from horizon_nav.filter_mc.config import FilterMcConfig
+from horizon_nav.filter_mc.realism import FixWorld, fix_world, given_attitude
 from horizon_nav.sim.trajectories import (
     TruthEpoch,
     epoch_times,
@@ -88,39 +86,35 @@ def draw_trajectory(
 
 
 def _pipeline_fix(
-    truth: Terrain, chart: Terrain, camera: CameraModel, config: FilterMcConfig,
-    epoch: TruthEpoch, prior_p: F64, prior_cov: F64, rng: np.random.Generator,
+    w: FixWorld, config: FilterMcConfig, epoch: TruthEpoch, prior_p: F64, prior_cov: F64,
+    rng: np.random.Generator,
 ) -> _Fix:  # fmt: skip
-    """Ray-trace the horizon at the true pose, add the noise, locate from the prior."""
+    """Ray-trace the horizon at the true pose, add the noise, locate from the prior: the
+    attitude refined within its prior (so that the fix's covariance holds the attitude's
+    share of the error), the ambiguity check on (a wrong valley must not claim a small
+    covariance)."""
     seen = predict_camera_horizon(
-        truth, p_cam_body=epoch.p_body, R_cam_from_body=epoch.R_cam_from_body, camera=camera,
-        n_points=config.observed_points, fov_widening=1.0,
+        w.truth, p_cam_body=epoch.p_body, R_cam_from_body=epoch.R_cam_from_body,
+        camera=w.seen_by, n_points=config.observed_points, fov_widening=1.0,
     )  # fmt: skip
     uv = seen.image_px[seen.in_image]
     # Draw the noise whatever happens, so later epochs see the same numbers.
-    noise = rng.normal(0.0, config.pixel_noise_px, uv.shape)
+    noise = rng.normal(0.0, w.pixel_sigma_px, uv.shape)
     omega = rng.normal(0.0, config.attitude_noise_arcsec * ARCSEC, 3)
     if uv.shape[0] < MIN_POINTS:
         return _Fix(None, None, f"only {uv.shape[0]} horizon points in the image", 0.0)
-    R_given = so3_exp(omega) @ epoch.R_cam_from_body
+    att = given_attitude(w, config, epoch.R_cam_from_body, epoch.p_body, omega)
+    if isinstance(att, str):
+        return _Fix(None, None, f"attitude: {att}", 0.0)
+    R_given, fit_options = att
     t0 = time.perf_counter()
     try:
         fix = locate_profile(
-            chart, camera=camera, uv_observed_px=uv + noise, R_cam_from_body=R_given,
+            w.chart, camera=w.nominal, uv_observed_px=uv + noise, R_cam_from_body=R_given,
             prior_position_body_m=prior_p,
             prior_covariance_body_m2=prior_cov + np.eye(3) * config.fit_prior_floor_m**2,
             solver=config.solver,  # type: ignore[arg-type]
-            options=ProfileLocateOptions(
-                fit=ProfileFitOptions(
-                    pixel_sigma_px=max(config.pixel_noise_px, 0.01),
-                    ambiguity_check=True,  # a wrong valley must not claim a small covariance
-                    # the attitude is refined within its noise, so that the fix's covariance
-                    # holds the attitude's share of the error
-                    attitude_sigma_rad=config.attitude_noise_arcsec * ARCSEC
-                    if config.attitude_noise_arcsec > 0
-                    else None,
-                )
-            ),
+            options=ProfileLocateOptions(fit=fit_options),
         )  # fmt: skip
     except (ValueError, DemError) as exc:
         return _Fix(None, None, f"error: {exc}", time.perf_counter() - t0)
@@ -186,11 +180,10 @@ def run_one(config_json: dict[str, Any], index: int) -> dict[str, Any]:
     """One run as a JSON record: the site, and per epoch the post-update ENU error and
     sigma, NEES, the fix's outcome (accepted / rejected / reset / failed) and NIS."""
     config = FilterMcConfig.from_json(config_json)
-    truth, chart = region_terrains(config.dem, config.map_dem, config.region, config.max_range_m)
-    camera = paper_camera()
+    w = fix_world(config, index)
     rng = np.random.default_rng([config.seed, index])
     try:
-        lat, lon, epochs = draw_trajectory(truth, config, rng, camera)
+        lat, lon, epochs = draw_trajectory(w.truth, config, rng, w.seen_by)
     except DemError as exc:
         return {"index": index, "failed": True, "reason": f"scenario: {exc}", "epochs": []}
     ekf = NavigationEkf(
@@ -207,13 +200,13 @@ def run_one(config_json: dict[str, Any], index: int) -> dict[str, Any]:
         t_ns = round(ep.t_s * 1e9)
         pred = ekf.predict(t_ns)
         if config.fixes == "pipeline":
-            fix = _pipeline_fix(truth, chart, camera, config, ep, pred.x[:3], pred.P[:3, :3], rng)
+            fix = _pipeline_fix(w, config, ep, pred.x[:3], pred.P[:3, :3], rng)
         else:
             fix = _gaussian_fix(config, ep, rng)
         row = _weigh_fix(ekf, t_ns, ep, fix)
         if config.surface_constraint:
             try:
-                surface_update(ekf, chart, eye_height_m=config.height_above_ground_m,
+                surface_update(ekf, w.chart, eye_height_m=config.height_above_ground_m,
                                sigma_m=config.surface_sigma_m)  # fmt: skip
             except EkfInputError as exc:
                 row["surface"] = str(exc)
@@ -229,5 +222,13 @@ def run_one(config_json: dict[str, Any], index: int) -> dict[str, Any]:
             nees_position=_r(float(nees(e[:3], s.P[:3, :3]))),
         )
         rows.append(row)
-    return {"index": index, "failed": False, "reason": None, "lat_deg": lat, "lon_deg": lon,
-            "azimuth0_deg": math.degrees(epochs[0].azimuth_rad), "epochs": rows}  # fmt: skip
+    out: dict[str, Any] = {"index": index, "failed": False, "reason": None, "lat_deg": lat,
+                           "lon_deg": lon, "azimuth0_deg": math.degrees(epochs[0].azimuth_rad),
+                           "epochs": rows}  # fmt: skip
+    if w.chain_rng is not None:  # the run's drawn calibration and noise (realistic fixes)
+        out["focal_error_ppm"] = w.info.get("focal_error_ppm")
+        out["pixel_sigma_px"] = w.pixel_sigma_px
+    if index == 0:
+        out["world"] = {k: v for k, v in w.info.items() if k not in ("focal_error_ppm",
+                                                                     "pixel_sigma_px")}  # fmt: skip
+    return out
