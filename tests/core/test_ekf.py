@@ -14,6 +14,7 @@ from horizon_nav.core.ekf import (
     ConstantVelocity,
     EkfInputError,
     NavigationEkf,
+    SharedFixError,
     chi2_mean_bounds,
     nees,
     surface_update,
@@ -171,6 +172,51 @@ def test_nees_of_a_tuned_filter_is_inside_its_bounds_and_of_a_mistuned_one_is_no
     assert lo <= last <= hi
     told_too_good, _ = _monte_carlo_nees(runs, 0.25)  # the fixes claimed 2x better
     assert told_too_good > hi
+
+
+def _shared_error_runs(runs: int, turn_deg: float, told: bool) -> tuple[float, float]:
+    """(mean position NEES after the last fix, its mean final sigma (m, trace / 3)): 20
+    fixes 2 s apart of a device known to stand still turning ``turn_deg`` between them; each fix off by a
+    map error of 10 m (1 sigma) shared by the fixes of one view (a new draw once the turn
+    leaves no overlap: a 30 deg view, here the same for every fix of a run when ``turn_deg``
+    is 0, fresh for every fix when it is 30 or more) and by 1 m of its own; ``told``: the fixes
+    say which part is shared."""
+    B, r = np.eye(3) * 100.0, np.eye(3) * 1.0
+    width = math.radians(30.0)
+    values, sig = [], []
+    for run in range(runs):
+        rng = np.random.default_rng([11, run])
+        ekf = _still_filter()
+        ekf.initialize(0, np.zeros(3), np.eye(3) * 1e4, velocity_covariance=np.eye(3) * 1e-10)
+        bias = rng.multivariate_normal(np.zeros(3), B)
+        for k in range(20):
+            if turn_deg >= 30.0 and k > 0:
+                bias = rng.multivariate_normal(np.zeros(3), B)
+            z = bias + rng.multivariate_normal(np.zeros(3), r)
+            shared = SharedFixError(B, math.radians(k * turn_deg), width) if told else None
+            assert ekf.update_position(k * 2 * S, z, B + r, shared).accepted
+        values.append(nees(ekf.state.x[:3], ekf.state.P[:3, :3]))
+        sig.append(math.sqrt(np.trace(ekf.state.P[:3, :3]) / 3.0))
+    return float(np.mean(values)), float(np.mean(sig))
+
+
+def test_the_error_fixes_of_one_view_share_is_not_averaged_away() -> None:
+    """Twenty fixes of one view share its map error: taken as independent the filter claims
+    a fifth of one fix's sigma while its error stays one fix's (NEES far above 3); told the
+    shared part, it keeps one view's sigma and its NEES is chi-square. Facing a new view at
+    every fix the errors are independent and the sigma falls as sqrt(20) either way."""
+    runs = 200
+    lo, hi = chi2_mean_bounds(3, runs, 0.95)
+    naive, naive_sigma = _shared_error_runs(runs, 0.0, told=False)
+    assert naive > 3.0 * hi and naive_sigma < 3.0
+    nees_told, sigma_told = _shared_error_runs(runs, 0.0, told=True)
+    assert lo <= nees_told <= hi and sigma_told == pytest.approx(10.0, rel=0.05)
+    turning, sigma_turning = _shared_error_runs(runs, 40.0, told=True)
+    assert lo <= turning <= hi
+    assert sigma_turning == pytest.approx(math.sqrt(101.0 / 20.0), rel=0.05)
+    with pytest.raises(ValueError, match="view width"):
+        SharedFixError(B := np.eye(3), 0.0, 0.0)
+    assert B.shape == (3, 3)
 
 
 def test_chi2_mean_bounds_known_values() -> None:

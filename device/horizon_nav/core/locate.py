@@ -27,6 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from horizon_nav.core.camera import CameraModel
 from horizon_nav.core.dem.terrain import Terrain
+from horizon_nav.core.ekf.shared_error import SharedFixError
 from horizon_nav.core.frames import body_to_geodetic
 from horizon_nav.core.horizon.predict import (
     HorizonOptions,
@@ -127,6 +128,8 @@ class LocateFix:
     grid_evaluations: int = 0  # coarse-start predictions (locate_profile), not iterations
     predictions: int = 0  # every horizon prediction the fit made (locate_profile)
     integrity: Integrity | None = None  # status, protection level, hypotheses (profile fit)
+    # the part of the covariance the next fix of this view shares (the map's; profile fit)
+    shared_error: SharedFixError | None = None
 
     @property
     def iterations(self) -> int:

@@ -24,7 +24,9 @@ class FilterMcConfig:
     the relief it does not hold, the focal length off, pixel noise drawn in
     ``pixel_noise_range_px``, each image's attitude from the star-and-slew chain through the
     ``imu`` model); ``ideal`` is the paper's set-up (truth = map, pixel noise
-    ``pixel_noise_px``, attitude noise ``attitude_noise_arcsec``).
+    ``pixel_noise_px``, attitude noise ``attitude_noise_arcsec``). ``shared_fix_errors``
+    (True, as the device): the filter is told which part of each fix's error the next fix of
+    the same view shares (`core.ekf.shared_error`); False fuses the fixes as independent.
     The filter starts at truth + N(0, P0): ``prior_sigma_m`` horizontal per axis,
     ``prior_vertical_sigma_m``, ``velocity_sigma_m_s`` per axis.
     """
@@ -58,6 +60,7 @@ class FilterMcConfig:
     ideal: bool = False
     imu: str = "mems"
     pixel_noise_range_px: tuple[float, float] = (0.1, 0.3)
+    shared_fix_errors: bool = True
 
     def __post_init__(self) -> None:
         if self.scenario not in SCENARIOS:

@@ -22,6 +22,7 @@ from horizon_nav.core.ekf import (
     ConstantVelocity,
     EkfInputError,
     NavigationEkf,
+    SharedFixError,
     nees,
     surface_update,
 )
@@ -54,6 +55,7 @@ class _Fix:
     elapsed_s: float
     integrity: str | None = None  # the fix's status (`core.integrity`); None: no test ran
     hpl_m: float | None = None
+    shared: SharedFixError | None = None  # the part the next fix of this view shares
 
 
 def draw_trajectory(
@@ -127,7 +129,8 @@ def _pipeline_fix(
     integ = fix.integrity
     return _Fix(fix.position_body_m, fix.covariance_body_m2, None, elapsed,
                 integrity=integ.status if integ is not None else None,
-                hpl_m=integ.hpl_m if integ is not None else None)  # fmt: skip
+                hpl_m=integ.hpl_m if integ is not None else None,
+                shared=fix.shared_error if config.shared_fix_errors else None)  # fmt: skip
 
 
 def _gaussian_fix(config: FilterMcConfig, epoch: TruthEpoch, rng: np.random.Generator) -> _Fix:
@@ -155,7 +158,7 @@ def _weigh_fix(ekf: NavigationEkf, t_ns: int, ep: TruthEpoch, fix: _Fix) -> dict
         row.update(status="held", reason=f"{fix.integrity} fix held from the filter", nis=None)
         return row
     try:
-        out = ekf.update_position(t_ns, fix.z, fix.R)
+        out = ekf.update_position(t_ns, fix.z, fix.R, fix.shared)
     except EkfInputError as exc:
         row.update(status="failed", reason=f"filter refused the fix: {exc}", nis=None,
                    fix_error_horizontal_m=None)  # fmt: skip

@@ -14,6 +14,10 @@ horizon matched in different places) and leave the track alone.
 
 Covariances are symmetrised after every step and updates use the Joseph form, which keeps
 ``P`` positive definite in floating point whatever the gain.
+
+A fix may say which part of its error the next fix of the same view shares (the map's,
+`shared_error`): the filter then carries that part as a bias of the fixes, estimated with the
+state, so that many images of one view do not claim more than the map lets one view know.
 """
 
 from __future__ import annotations
@@ -27,6 +31,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from horizon_nav.core.chi2 import chi2_ppf
 from horizon_nav.core.ekf.model import ConstantVelocity
+from horizon_nav.core.ekf.shared_error import (
+    SharedBias,
+    SharedFixError,
+    carried,
+    independent_part,
+)
 
 F64 = NDArray[np.float64]
 
@@ -133,6 +143,7 @@ class NavigationEkf:
         self._state: FilterState | None = None
         self._rejected: list[tuple[int, F64, F64]] = []  # consecutive rejected fixes
         self._confirmed = 0  # fixes accepted since the track started or was widened
+        self._shared: SharedBias | None = None  # the fixes' shared error (`shared_error`)
 
     # -- state -------------------------------------------------------------------------------
 
@@ -170,7 +181,13 @@ class NavigationEkf:
         self._state = FilterState(int(t_ns), np.concatenate((p, v)), P)
         self._rejected = []
         self._confirmed = 0
+        self._shared = None
         return self._state
+
+    @property
+    def shared_bias(self) -> SharedBias | None:
+        """The fixes' shared error as estimated now (None: no fix brought one)."""
+        return self._shared
 
     # -- propagation -------------------------------------------------------------------------
 
@@ -191,20 +208,38 @@ class NavigationEkf:
         Q = self.model.process_noise(dt, up_body=s.x[:3] if np.any(s.x[:3]) else None)
         P = F @ s.P @ F.T + Q
         self._state = FilterState(t_ns, F @ s.x, 0.5 * (P + P.T))
+        if self._shared is not None:  # the bias stays; its correlation moves with the state
+            sb = self._shared
+            self._shared = SharedBias(sb.b, sb.P_bb, F @ sb.P_xb, sb.view_azimuth_rad,
+                                      sb.view_width_rad)  # fmt: skip
         return self._state
 
     # -- measurements ------------------------------------------------------------------------
 
     def update_position(
-        self, t_ns: int, position_body_m: ArrayLike, covariance_m2: ArrayLike
+        self,
+        t_ns: int,
+        position_body_m: ArrayLike,
+        covariance_m2: ArrayLike,
+        shared: SharedFixError | None = None,
     ) -> UpdateOutcome:
-        """A position fix (body frame, m) with its covariance (3, 3), at ``t_ns``."""
+        """A position fix (body frame, m) with its covariance (3, 3), at ``t_ns``; ``shared``:
+        the part of that covariance the next fix of the same view shares (module docstring)."""
         z = _check_vector(position_body_m, 3, "fix position_body_m")
         R = _check_covariance(covariance_m2, 3, "fix covariance_m2")
         s = self.predict(t_ns)
         H = np.zeros((3, 6))
         H[:, :3] = np.eye(3)
-        out = self.apply(t_ns, z - s.x[:3], H, R, kind="fix")
+        before = self._shared
+        H_bias = None
+        if shared is not None:
+            B = _check_covariance(shared.covariance_m2 + np.eye(3) * 1e-12, 3,
+                                  "fix shared covariance_m2")  # fmt: skip
+            self._shared = carried(self._shared, replace(shared, covariance_m2=B))
+            R, H_bias = independent_part(R, B), np.eye(3)
+        out = self.apply(t_ns, z - s.x[:3], H, R, kind="fix", H_bias=H_bias)
+        if not out.accepted:
+            self._shared = before  # a refused fix does not move the bias to its view
         if out.accepted:
             self._rejected = []
             self._confirmed += 1
@@ -233,7 +268,9 @@ class NavigationEkf:
         self._state = FilterState(st.t_ns, st.x.copy(), P)
         self._rejected = []
         self._confirmed = 0
-        taken = self.apply(t_ns, d, H, R, kind="fix", gate=False)
+        # the widened track starts its shared error afresh from this fix's view
+        self._shared = None if shared is None else carried(None, shared)
+        taken = self.apply(t_ns, d, H, R, kind="fix", gate=False, H_bias=H_bias)
         return replace(
             taken, accepted=False, reset=True, nis=out.nis, gate=out.gate,
             reason=f"{out.reason}; {n} fixes in a row agree with each other but not with "
@@ -253,14 +290,26 @@ class NavigationEkf:
         return True
 
     def apply(
-        self, t_ns: int, innovation: F64, H: F64, R: F64, *, kind: str, gate: bool = True
+        self,
+        t_ns: int,
+        innovation: F64,
+        H: F64,
+        R: F64,
+        *,
+        kind: str,
+        gate: bool = True,
+        H_bias: F64 | None = None,
     ) -> UpdateOutcome:
         """A measurement already linearised at the current state (``t_ns`` must be the state's
-        time: call `predict` first): innovation (m,), Jacobian H (m, 6), noise R (m, m)."""
+        time: call `predict` first): innovation (m,), Jacobian H (m, 6), noise R (m, m);
+        ``H_bias`` (m, 3) how it sees the fixes' shared bias (None: not at all). With a bias
+        held the update is of the state and the bias together."""
         s = self.state
         if int(t_ns) != s.t_ns:
             raise EkfInputError(f"apply() at {t_ns} ns but the state is at {s.t_ns} ns: "
                                 "predict to the measurement time first")  # fmt: skip
+        if self._shared is not None:
+            return self._apply_with_bias(innovation, H, R, kind, gate, H_bias)
         m = innovation.shape[0]
         S = H @ s.P @ H.T + R
         S = 0.5 * (S + S.T)
@@ -281,3 +330,38 @@ class NavigationEkf:
         P = I_KH @ s.P @ I_KH.T + K @ R @ K.T
         self._state = FilterState(s.t_ns, s.x + K @ innovation, 0.5 * (P + P.T))
         return UpdateOutcome(kind, s.t_ns, True, innovation, S, d2, limit)
+
+    def _apply_with_bias(
+        self, innovation: F64, H: F64, R: F64, kind: str, gate: bool, H_bias: F64 | None
+    ) -> UpdateOutcome:
+        """`apply` on the state and the shared bias together (9 states)."""
+        s, sb = self.state, self._shared
+        assert sb is not None
+        m = innovation.shape[0]
+        Hb = np.zeros((m, 3)) if H_bias is None else H_bias
+        Ha = np.concatenate((H, Hb), axis=1)
+        Pa = np.block([[s.P, sb.P_xb], [sb.P_xb.T, sb.P_bb]])
+        nu = innovation - Hb @ sb.b
+        S = Ha @ Pa @ Ha.T + R
+        S = 0.5 * (S + S.T)
+        d2 = float(nu @ np.linalg.solve(S, nu))
+        limit = math.inf
+        if gate and self.gate_probability is not None:
+            limit = float(chi2_ppf(self.gate_probability, m))
+        if not d2 <= limit:
+            sig = np.sqrt(np.diag(S))
+            return UpdateOutcome(
+                kind, s.t_ns, False, nu, S, d2, limit,
+                reason=(f"{kind} rejected: innovation chi2 {d2:.1f} > gate {limit:.1f} "
+                        f"(|innovation| {np.linalg.norm(nu):.1f} m, predicted sigma "
+                        f"{', '.join(f'{v:.1f}' for v in sig)} m)"),
+            )  # fmt: skip
+        K = np.linalg.solve(S, Ha @ Pa).T
+        I_KH = np.eye(9) - K @ Ha
+        P = I_KH @ Pa @ I_KH.T + K @ R @ K.T
+        P = 0.5 * (P + P.T)
+        xa = np.concatenate((s.x, sb.b)) + K @ nu
+        self._state = FilterState(s.t_ns, xa[:6], P[:6, :6])
+        self._shared = SharedBias(xa[6:], P[6:, 6:], P[:6, 6:], sb.view_azimuth_rad,
+                                  sb.view_width_rad)  # fmt: skip
+        return UpdateOutcome(kind, s.t_ns, True, nu, S, d2, limit)
