@@ -434,6 +434,15 @@ def test_closed_loop_capture_from_the_sim_backends_locates(
     e = E @ (np.asarray(result["position_body_m"]) - p_body)
     print(f"closed loop: fix error east {e[0]:.1f} m, north {e[1]:.1f} m, up {e[2]:.1f} m")
     assert math.hypot(e[0], e[1]) < 20.0
+    # What the next fix of this view shares (the map's part), for the filter: at most the
+    # fix's own covariance, the view the camera looked at.
+    shared = result["shared_error"]
+    C, B = np.asarray(result["covariance_enu_m2"]), np.asarray(shared["covariance_enu_m2"])
+    assert np.linalg.eigvalsh(C - B).min() > -1e-6 and np.trace(B) > 0.0
+    off = (shared["view_azimuth_deg"] - AZ_DEG + 180.0) % 360.0 - 180.0
+    assert abs(off) < 1.0 and shared["view_width_deg"] == pytest.approx(
+        math.degrees(SMALL.hfov_rad)
+    )
     # The overlay: observed points, and the prediction at the fix lying on them.
     hp = result["horizon_points"]
     obs = np.asarray(hp["observed_uv_px"])

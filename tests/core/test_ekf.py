@@ -176,11 +176,11 @@ def test_nees_of_a_tuned_filter_is_inside_its_bounds_and_of_a_mistuned_one_is_no
 
 def _shared_error_runs(runs: int, turn_deg: float, told: bool) -> tuple[float, float]:
     """(mean position NEES after the last fix, its mean final sigma (m, trace / 3)): 20
-    fixes 2 s apart of a device known to stand still turning ``turn_deg`` between them; each fix off by a
-    map error of 10 m (1 sigma) shared by the fixes of one view (a new draw once the turn
-    leaves no overlap: a 30 deg view, here the same for every fix of a run when ``turn_deg``
-    is 0, fresh for every fix when it is 30 or more) and by 1 m of its own; ``told``: the fixes
-    say which part is shared."""
+    fixes 2 s apart of a device known to stand still, turning ``turn_deg`` between them; each
+    fix off by a map error of 10 m (1 sigma) shared by the fixes of one view (a 30 deg view:
+    the same draw for every fix of a run when ``turn_deg`` is 0, a fresh one for every fix
+    when it is 30 or more) and by 1 m of its own; ``told``: the fixes say which part is
+    shared."""
     B, r = np.eye(3) * 100.0, np.eye(3) * 1.0
     width = math.radians(30.0)
     values, sig = [], []
@@ -217,6 +217,22 @@ def test_the_error_fixes_of_one_view_share_is_not_averaged_away() -> None:
     with pytest.raises(ValueError, match="view width"):
         SharedFixError(B := np.eye(3), 0.0, 0.0)
     assert B.shape == (3, 3)
+
+
+def test_a_fix_json_s_shared_error_reads_into_the_body_frame_or_is_none() -> None:
+    from horizon_nav.core.ekf.shared_error import shared_fix_error
+
+    R = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # ENU from body
+    C = np.diag([4.0, 9.0, 0.0])
+    d = {"shared_error": {"covariance_enu_m2": C.tolist(), "view_azimuth_deg": 90.0,
+                          "view_width_deg": 30.0}}  # fmt: skip
+    se = shared_fix_error(d, R)
+    assert se is not None
+    np.testing.assert_allclose(R @ se.covariance_m2 @ R.T, C, atol=1e-12)
+    assert se.view_azimuth_rad == pytest.approx(math.pi / 2)
+    for bad in ({}, {"shared_error": None}, {"shared_error": {"covariance_enu_m2": [1, 2]}},
+                {"shared_error": {**d["shared_error"], "view_width_deg": 0.0}}):  # fmt: skip
+        assert shared_fix_error(bad, R) is None
 
 
 def test_chi2_mean_bounds_known_values() -> None:

@@ -47,7 +47,7 @@ from horizon_nav.core.attitude_prior import (
 )
 from horizon_nav.core.bundle import Bundle
 from horizon_nav.core.dem.terrain import Terrain
-from horizon_nav.core.frames import R_enu_from_body, geodetic_to_body
+from horizon_nav.core.frames import R_enu_from_body, R_enu_from_body_radial, geodetic_to_body
 from horizon_nav.core.horizon.extract import (
     HorizonExtraction,
     HorizonExtractOptions,
@@ -411,6 +411,7 @@ def _fix_json(fix: LocateFix, cam: Any, press: _Press) -> dict[str, Any]:
         if fix.covariance_enu_m2 is None
         else fix.covariance_enu_m2.tolist(),
         "integrity": None if fix.integrity is None else fix.integrity.to_json(),
+        "shared_error": _shared_error_json(fix),
         "stages": press.stages,
         "elapsed_s": press.elapsed,
         "horizon_points": press.points,
@@ -424,6 +425,18 @@ def _fix_json(fix: LocateFix, cam: Any, press: _Press) -> dict[str, Any]:
             "height_px": cam.height_px,
         },
     }
+
+
+def _shared_error_json(fix: LocateFix) -> dict[str, Any] | None:
+    """The part of the fix's covariance the next fix of the same view shares (ENU m^2, the
+    view's azimuth and width in degrees: `core.ekf.shared_error`), None without one."""
+    se = fix.shared_error
+    if se is None:
+        return None
+    R = R_enu_from_body_radial(fix.position_body_m)
+    return {"covariance_enu_m2": (R @ se.covariance_m2 @ R.T).tolist(),
+            "view_azimuth_deg": math.degrees(se.view_azimuth_rad) % 360.0,
+            "view_width_deg": math.degrees(se.view_width_rad)}  # fmt: skip
 
 
 def attitude_fit_options(prior: AttitudePrior) -> ProfileFitOptions:

@@ -163,30 +163,30 @@ def locate_profile(
         grid_evaluations=fit.grid_evaluations,
         predictions=fit.predictions,
         integrity=integrity,
-        shared_error=_shared_error(
-            fix_cov_body=cov, fit=fit, p=p, R_cam=pose.R_cam_from_body, camera=camera
-        ),
+        shared_error=_shared_error(terrain, fit, p, pose.R_cam_from_body, camera)
+        if solver == "tdlt" and cov is not None
+        else None,
     )
 
 
 def _shared_error(
-    *, fix_cov_body: F64 | None, fit: ProfileFit, p: F64, R_cam: F64, camera: CameraModel
+    terrain: Terrain, fit: ProfileFit, p: F64, R_cam: F64, camera: CameraModel
 ) -> SharedFixError | None:
-    """The part of the fix's horizontal covariance that is not the pixel noise (with the
-    attitude prior of this press): the map's height error, the camera's calibration, the
-    polish's move and the other hypotheses, which the next image of the same view shares
-    (`core.ekf.shared_error`). None without both covariances."""
+    """The part of the fix's covariance that is not the pixel noise (with the attitude prior
+    of this press): the map's height error, the camera's calibration, the polish's move and
+    the other hypotheses, which the next image of the same view shares
+    (`core.ekf.shared_error`), carried along the ground as the fix's own covariance is
+    (`_profile_covariance`). None without both horizontal covariances."""
     full, pix = fit.covariance_horizontal_enu_m2, fit.covariance_pixel_only_enu_m2
-    if fix_cov_body is None or full is None or pix is None:
+    if full is None or pix is None:
         return None
     w, V = np.linalg.eigh(0.5 * ((full - pix) + (full - pix).T))
     B_en = (V * np.maximum(w, 0.0)) @ V.T
-    R_enu = R_enu_from_body_radial(p)
-    B = np.zeros((3, 3))
-    B[:2, :2] = B_en
-    boresight = R_enu @ (np.asarray(R_cam).T @ np.array([0.0, 0.0, 1.0]))
+    T = ground_tangent_basis(terrain, p)
+    boresight = R_enu_from_body_radial(p) @ (np.asarray(R_cam).T @ np.array([0.0, 0.0, 1.0]))
     azimuth = math.atan2(float(boresight[0]), float(boresight[1]))
-    return SharedFixError(R_enu.T @ B @ R_enu, azimuth, camera.hfov_rad)
+    B = T @ B_en @ T.T
+    return SharedFixError(0.5 * (B + B.T), azimuth, camera.hfov_rad)
 
 
 def _reported_position(
