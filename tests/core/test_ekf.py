@@ -219,22 +219,6 @@ def test_the_error_fixes_of_one_view_share_is_not_averaged_away() -> None:
     assert B.shape == (3, 3)
 
 
-def test_a_fix_json_s_shared_error_reads_into_the_body_frame_or_is_none() -> None:
-    from horizon_nav.core.ekf.shared_error import shared_fix_error
-
-    R = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # ENU from body
-    C = np.diag([4.0, 9.0, 0.0])
-    d = {"shared_error": {"covariance_enu_m2": C.tolist(), "view_azimuth_deg": 90.0,
-                          "view_width_deg": 30.0}}  # fmt: skip
-    se = shared_fix_error(d, R)
-    assert se is not None
-    np.testing.assert_allclose(R @ se.covariance_m2 @ R.T, C, atol=1e-12)
-    assert se.view_azimuth_rad == pytest.approx(math.pi / 2)
-    for bad in ({}, {"shared_error": None}, {"shared_error": {"covariance_enu_m2": [1, 2]}},
-                {"shared_error": {**d["shared_error"], "view_width_deg": 0.0}}):  # fmt: skip
-        assert shared_fix_error(bad, R) is None
-
-
 def test_chi2_mean_bounds_known_values() -> None:
     lo, hi = chi2_mean_bounds(3, 1, 0.95)
     assert lo == pytest.approx(0.2158, abs=1e-4) and hi == pytest.approx(9.3484, abs=1e-4)

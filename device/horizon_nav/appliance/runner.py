@@ -83,7 +83,6 @@ from horizon_nav.core.bundle import write_result as save_result
 from horizon_nav.core.camera import CameraModel
 from horizon_nav.core.dem.terrain import Terrain
 from horizon_nav.core.ekf import EkfInputError, NavigationEkf
-from horizon_nav.core.ekf.shared_error import shared_fix_error
 from horizon_nav.core.frames import R_enu_from_body_radial, body_to_geodetic, geodetic_to_body
 from horizon_nav.core.horizon.predict import HorizonOptions, horizon_profile, observer_at
 from horizon_nav.core.imu import SlewFailed, integrate_gyro
@@ -710,8 +709,7 @@ class CaptureRunner:
                 self.ekf.initialize(t_ns, p, 0.5 * (C + C.T))
                 outcome = None
             else:
-                outcome = self.ekf.update_position(t_ns, p, 0.5 * (C + C.T),
-                                                   shared_fix_error(result, R))  # fmt: skip
+                outcome = self.ekf.update_position(t_ns, p, 0.5 * (C + C.T))
         except EkfInputError as exc:
             log.warning("filter refused the fix: %s", exc)
             return

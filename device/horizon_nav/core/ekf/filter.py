@@ -106,6 +106,21 @@ def _check_covariance(C: ArrayLike, n: int, name: str) -> F64:
     return out
 
 
+def _check_shared(B: ArrayLike, R: F64) -> F64:
+    """A fix's shared covariance: finite, symmetric, positive semi-definite (a fix's map error
+    is horizontal: rank 2 is normal)."""
+    M = np.asarray(B, dtype=np.float64)
+    if M.shape != (3, 3) or not np.isfinite(M).all():
+        raise EkfInputError(f"fix shared covariance_m2 must be a finite (3, 3), got {M.shape}")
+    M = 0.5 * (M + M.T)
+    scale = max(float(np.linalg.eigvalsh(R)[-1]), 1e-12)
+    if float(np.linalg.eigvalsh(M)[0]) < -1e-9 * scale:
+        raise EkfInputError("fix shared covariance_m2 has a negative eigenvalue: it must be "
+                            "a part of the fix's covariance (positive semi-definite)")  # fmt: skip
+    out: F64 = M
+    return out
+
+
 def _check_vector(v: ArrayLike, n: int, name: str) -> F64:
     a = np.asarray(v, dtype=np.float64).reshape(-1)
     if a.shape != (n,) or not np.isfinite(a).all():
@@ -233,8 +248,7 @@ class NavigationEkf:
         before = self._shared
         H_bias = None
         if shared is not None:
-            B = _check_covariance(shared.covariance_m2 + np.eye(3) * 1e-12, 3,
-                                  "fix shared covariance_m2")  # fmt: skip
+            B = _check_shared(shared.covariance_m2, R)
             self._shared = carried(self._shared, replace(shared, covariance_m2=B))
             R, H_bias = independent_part(R, B), np.eye(3)
         out = self.apply(t_ns, z - s.x[:3], H, R, kind="fix", H_bias=H_bias)

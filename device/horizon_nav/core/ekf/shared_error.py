@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -82,21 +81,3 @@ def independent_part(R: F64, shared: F64) -> F64:
     floor = 1e-4 * max(float(np.linalg.eigvalsh(R)[-1]), 1e-12)
     out: F64 = (V * np.maximum(w, floor)) @ V.T
     return 0.5 * (out + out.T)
-
-
-def shared_fix_error(result: dict[str, Any], R_enu_from_body: F64) -> SharedFixError | None:
-    """The ``shared_error`` of a fix's JSON (`core.locate_bundle`) in the body frame; None
-    where the fix has none (older results, solvers other than the profile fit) or it is not
-    well formed (the fix is then weighed as independent, as before)."""
-    d = result.get("shared_error")
-    if not isinstance(d, dict):
-        return None
-    try:
-        C_enu = np.asarray(d["covariance_enu_m2"], dtype=np.float64).reshape(3, 3)
-        az, width = math.radians(float(d["view_azimuth_deg"])), math.radians(
-            float(d["view_width_deg"]))  # fmt: skip
-        if not np.isfinite(C_enu).all():
-            return None
-        return SharedFixError(R_enu_from_body.T @ C_enu @ R_enu_from_body, az, width)
-    except (KeyError, TypeError, ValueError):
-        return None
