@@ -59,6 +59,27 @@ def map_runs(
 
 def _init_worker() -> None:
     os.environ.update(SINGLE_THREAD_ENV)
+    _die_with_parent()
+
+
+PR_SET_PDEATHSIG = 1  # prctl(2)
+
+
+def _die_with_parent() -> None:
+    """On Linux, ask for SIGTERM when the parent dies: a killed benchmark (Ctrl-C, a
+    timeout, `kill`) must not leave its workers computing for minutes on the cores the next
+    run needs. Elsewhere a no-op (the pool's own shutdown still ends them on a clean exit)."""
+    import ctypes
+    import signal
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+    except (OSError, AttributeError):
+        return
 
 
 def _local(
