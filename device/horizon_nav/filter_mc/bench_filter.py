@@ -43,7 +43,8 @@ def fixes_label(d: dict[str, Any]) -> str:
     c = d.get("config", {})
     if c.get("ideal", "imu" not in c):
         return "pipeline, ideal (map = truth)"
-    return f"pipeline, realistic ({c.get('imu', 'mems')})"
+    shared = ", shared fix errors" if c.get("shared_fix_errors") else ""
+    return f"pipeline, realistic ({c.get('imu', 'mems')}{shared})"
 
 
 def _nees_reading(paths: list[Path]) -> str:

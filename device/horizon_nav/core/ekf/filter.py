@@ -324,26 +324,10 @@ class NavigationEkf:
                                 "predict to the measurement time first")  # fmt: skip
         if self._shared is not None:
             return self._apply_with_bias(innovation, H, R, kind, gate, H_bias)
-        m = innovation.shape[0]
-        S = H @ s.P @ H.T + R
-        S = 0.5 * (S + S.T)
-        d2 = float(innovation @ np.linalg.solve(S, innovation))
-        limit = math.inf
-        if gate and self.gate_probability is not None:
-            limit = float(chi2_ppf(self.gate_probability, m))
-        if not d2 <= limit:
-            sig = np.sqrt(np.diag(S))
-            return UpdateOutcome(
-                kind, s.t_ns, False, innovation, S, d2, limit,
-                reason=(f"{kind} rejected: innovation chi2 {d2:.1f} > gate {limit:.1f} "
-                        f"(|innovation| {np.linalg.norm(innovation):.1f} m, predicted sigma "
-                        f"{', '.join(f'{v:.1f}' for v in sig)} m)"),
-            )  # fmt: skip
-        K = np.linalg.solve(S, H @ s.P).T  # P H^T S^-1 (S and P symmetric)
-        I_KH = np.eye(6) - K @ H
-        P = I_KH @ s.P @ I_KH.T + K @ R @ K.T
-        self._state = FilterState(s.t_ns, s.x + K @ innovation, 0.5 * (P + P.T))
-        return UpdateOutcome(kind, s.t_ns, True, innovation, S, d2, limit)
+        out, x, P = self._update(s.t_ns, s.x, s.P, innovation, H, R, kind, gate)
+        if out.accepted:
+            self._state = FilterState(s.t_ns, x, P)
+        return out
 
     def _apply_with_bias(
         self, innovation: F64, H: F64, R: F64, kind: str, gate: bool, H_bias: F64 | None
@@ -351,12 +335,23 @@ class NavigationEkf:
         """`apply` on the state and the shared bias together (9 states)."""
         s, sb = self.state, self._shared
         assert sb is not None
-        m = innovation.shape[0]
-        Hb = np.zeros((m, 3)) if H_bias is None else H_bias
-        Ha = np.concatenate((H, Hb), axis=1)
+        Hb = np.zeros((innovation.shape[0], 3)) if H_bias is None else H_bias
         Pa = np.block([[s.P, sb.P_xb], [sb.P_xb.T, sb.P_bb]])
-        nu = innovation - Hb @ sb.b
-        S = Ha @ Pa @ Ha.T + R
+        xa0 = np.concatenate((s.x, sb.b))
+        out, xa, P = self._update(s.t_ns, xa0, Pa, innovation - Hb @ sb.b,
+                                  np.concatenate((H, Hb), axis=1), R, kind, gate)  # fmt: skip
+        if out.accepted:
+            self._state = FilterState(s.t_ns, xa[:6], P[:6, :6])
+            self._shared = SharedBias(xa[6:], P[6:, 6:], P[:6, 6:], sb.view_azimuth_rad,
+                                      sb.view_width_rad)  # fmt: skip
+        return out
+
+    def _update(
+        self, t_ns: int, x: F64, P: F64, nu: F64, H: F64, R: F64, kind: str, gate: bool
+    ) -> tuple[UpdateOutcome, F64, F64]:
+        """(outcome, state, covariance) of one gated Joseph-form update of ``x``, ``P``."""
+        m = nu.shape[0]
+        S = H @ P @ H.T + R
         S = 0.5 * (S + S.T)
         d2 = float(nu @ np.linalg.solve(S, nu))
         limit = math.inf
@@ -365,17 +360,13 @@ class NavigationEkf:
         if not d2 <= limit:
             sig = np.sqrt(np.diag(S))
             return UpdateOutcome(
-                kind, s.t_ns, False, nu, S, d2, limit,
+                kind, t_ns, False, nu, S, d2, limit,
                 reason=(f"{kind} rejected: innovation chi2 {d2:.1f} > gate {limit:.1f} "
                         f"(|innovation| {np.linalg.norm(nu):.1f} m, predicted sigma "
                         f"{', '.join(f'{v:.1f}' for v in sig)} m)"),
-            )  # fmt: skip
-        K = np.linalg.solve(S, Ha @ Pa).T
-        I_KH = np.eye(9) - K @ Ha
-        P = I_KH @ Pa @ I_KH.T + K @ R @ K.T
-        P = 0.5 * (P + P.T)
-        xa = np.concatenate((s.x, sb.b)) + K @ nu
-        self._state = FilterState(s.t_ns, xa[:6], P[:6, :6])
-        self._shared = SharedBias(xa[6:], P[6:, 6:], P[:6, 6:], sb.view_azimuth_rad,
-                                  sb.view_width_rad)  # fmt: skip
-        return UpdateOutcome(kind, s.t_ns, True, nu, S, d2, limit)
+            ), x, P  # fmt: skip
+        K = np.linalg.solve(S, H @ P).T  # P H^T S^-1 (S and P symmetric)
+        I_KH = np.eye(x.shape[0]) - K @ H
+        P_new = I_KH @ P @ I_KH.T + K @ R @ K.T
+        return UpdateOutcome(kind, t_ns, True, nu, S, d2, limit), x + K @ nu, 0.5 * (
+            P_new + P_new.T)  # fmt: skip
