@@ -12,9 +12,9 @@ from horizon_nav.commands.run_args import add_run_options
 
 EPILOG = """\
 examples:
-  # 1,000 traverses with fixes from the pipeline (about 25 min on 2 cores)
+  # 100 traverses with realistic fixes from the pipeline (about 50 min on 2 cores)
   horizon-nav filter-mc --dem ../shared/data/moon/gld100_taurus_serenitatis_18N30N_24E36E.tif \\
-      --scenario traverse --runs 1000 --region 25 26 30 31 --json traverse.json --report rep_t
+      --scenario traverse --runs 100 --region 25 26 30 31 --json traverse.json --report rep_t
   # a quick check of the filter alone: Gaussian fixes (truth + noise), 200 runs in seconds
   horizon-nav filter-mc --dem DEM.tif --scenario rotation --runs 200 --fixes gaussian \\
       --json rot_gauss.json
