@@ -29,7 +29,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -40,6 +40,9 @@ from horizon_nav.core.pnp import so3_exp
 from horizon_nav.core.profile_fit import ProfileFitOptions
 from horizon_nav.core.profile_fit.error_model import FitErrorModel
 from horizon_nav.filter_mc.config import FilterMcConfig
+
+if TYPE_CHECKING:
+    from horizon_nav.batch.integrity import IntegrityConfig
 
 F64 = NDArray[np.float64]
 ARCSEC = math.pi / (180.0 * 3600.0)
@@ -89,7 +92,7 @@ def fix_world(config: FilterMcConfig, index: int) -> FixWorld:
                     {**info, "focal_error_ppm": ppm, "pixel_sigma_px": sigma_px})  # fmt: skip
 
 
-def integrity_config(config: FilterMcConfig) -> Any:
+def integrity_config(config: FilterMcConfig) -> IntegrityConfig:
     """The integrity benchmark's set-up of the same map, region and seed: its realistic world
     is the filter's (one builder, cached per worker)."""
     from horizon_nav.batch.integrity import IntegrityConfig

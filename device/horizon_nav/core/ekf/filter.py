@@ -199,11 +199,6 @@ class NavigationEkf:
         self._shared = None
         return self._state
 
-    @property
-    def shared_bias(self) -> SharedBias | None:
-        """The fixes' shared error as estimated now (None: no fix brought one)."""
-        return self._shared
-
     # -- propagation -------------------------------------------------------------------------
 
     def predict(self, t_ns: int) -> FilterState:

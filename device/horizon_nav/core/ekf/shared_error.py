@@ -11,6 +11,10 @@ attitude of that press) and the direction it looked. Between two fixes ``b`` kee
 fraction of the view they have in common: ``rho = max(0, 1 - |delta azimuth| / view
 width)``, ``b <- rho b``, its covariance ``rho^2 P_bb + (1 - rho^2) B`` (a first-order
 Gauss-Markov in the turn: one view's fixes share one map error, a new view brings a new one).
+
+Opt-in (`filter-mc --shared-fix-errors`; the device does not pass it yet): on realistic
+traverses "everything but the pixel noise" as shared leaves too little independent error and
+the gate refuses good fixes (BENCHMARKS.md, navigation filter).
 """
 
 from __future__ import annotations
