@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from horizon_nav.appliance.capture import CaptureOptions, Failure, Phase
@@ -57,6 +58,10 @@ def test_a_press_on_simulated_hardware_gives_a_fix(gld100_site, star_cache_dir, 
     kinds = {k for k, _ in published}
     assert {"state", "image/star", "image/horizon", "fix", "track"} <= kinds
     assert runner.ekf.initialized
+    # The track carries the map's share of the fix's error, so later fixes of this view
+    # do not average it away (`core.ekf.shared_error`).
+    assert rec.result["shared_error"] is not None
+    assert np.trace(runner.ekf.shared_position_covariance_m2) > 0.0
     assert [p for _t, p in sim.indicator.history][-1] == "ok"
 
 

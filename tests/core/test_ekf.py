@@ -20,6 +20,7 @@ from horizon_nav.core.ekf import (
     surface_update,
 )
 from horizon_nav.core.frames import body_to_geodetic, geodetic_to_body
+from horizon_nav.core.locate_bundle import shared_error_from_json
 from horizon_nav.core.raytrace import terrain_heights
 
 S = 1_000_000_000  # ns per second
@@ -177,12 +178,12 @@ def test_nees_of_a_tuned_filter_is_inside_its_bounds_and_of_a_mistuned_one_is_no
 def _shared_error_runs(runs: int, turn_deg: float, told: bool) -> tuple[float, float]:
     """(mean position NEES after the last fix, its mean final sigma (m, trace / 3)): 20
     fixes 2 s apart of a device known to stand still, turning ``turn_deg`` between them; each
-    fix off by a map error of 10 m (1 sigma) shared by the fixes of one view (a 30 deg view:
+    fix off by a map error of 10 m (1 sigma) shared by the fixes of one view (a 15 deg view:
     the same draw for every fix of a run when ``turn_deg`` is 0, a fresh one for every fix
-    when it is 30 or more) and by 1 m of its own; ``told``: the fixes say which part is
+    when it is 15 or more) and by 1 m of its own; ``told``: the fixes say which part is
     shared."""
     B, r = np.eye(3) * 100.0, np.eye(3) * 1.0
-    width = math.radians(30.0)
+    width = math.radians(15.0)
     values, sig = [], []
     for run in range(runs):
         rng = np.random.default_rng([11, run])
@@ -190,7 +191,7 @@ def _shared_error_runs(runs: int, turn_deg: float, told: bool) -> tuple[float, f
         ekf.initialize(0, np.zeros(3), np.eye(3) * 1e4, velocity_covariance=np.eye(3) * 1e-10)
         bias = rng.multivariate_normal(np.zeros(3), B)
         for k in range(20):
-            if turn_deg >= 30.0 and k > 0:
+            if turn_deg >= 15.0 and k > 0:
                 bias = rng.multivariate_normal(np.zeros(3), B)
             z = bias + rng.multivariate_normal(np.zeros(3), r)
             shared = SharedFixError(B, math.radians(k * turn_deg), width) if told else None
@@ -204,19 +205,59 @@ def test_the_error_fixes_of_one_view_share_is_not_averaged_away() -> None:
     """Twenty fixes of one view share its map error: taken as independent the filter claims
     a fifth of one fix's sigma while its error stays one fix's (NEES far above 3); told the
     shared part, it keeps one view's sigma and its NEES is chi-square. Facing a new view at
-    every fix the errors are independent and the sigma falls as sqrt(20) either way."""
+    every fix (18 deg turns, never back to an earlier view) the errors are independent and
+    the sigma falls as sqrt(20) either way."""
     runs = 200
     lo, hi = chi2_mean_bounds(3, runs, 0.95)
     naive, naive_sigma = _shared_error_runs(runs, 0.0, told=False)
     assert naive > 3.0 * hi and naive_sigma < 3.0
     nees_told, sigma_told = _shared_error_runs(runs, 0.0, told=True)
     assert lo <= nees_told <= hi and sigma_told == pytest.approx(10.0, rel=0.05)
-    turning, sigma_turning = _shared_error_runs(runs, 40.0, told=True)
+    turning, sigma_turning = _shared_error_runs(runs, 18.0, told=True)
     assert lo <= turning <= hi
     assert sigma_turning == pytest.approx(math.sqrt(101.0 / 20.0), rel=0.05)
     with pytest.raises(ValueError, match="view width"):
         SharedFixError(B := np.eye(3), 0.0, 0.0)
     assert B.shape == (3, 3)
+
+
+def test_a_shared_error_that_drifts_keeps_the_filter_consistent_and_refuses_nothing() -> None:
+    """The map error a rover carries along a traverse drifts (here an AR(1), correlation
+    0.8 from fix to fix): neither shared nor independent. Split covariance intersection
+    assumes nothing about that correlation, so the filter told the shared part stays
+    consistent (NEES at most chi-square) and takes every fix, where a bias state learnt from
+    the first fixes made the gate refuse later, good ones."""
+    runs, rho = 200, 0.8
+    B, r = np.eye(3) * 100.0, np.eye(3) * 1.0
+    _lo, hi = chi2_mean_bounds(3, runs, 0.95)
+    values, refused = [], 0
+    for run in range(runs):
+        rng = np.random.default_rng([12, run])
+        ekf = NavigationEkf(ConstantVelocity(0.0, 0.0), gate_probability=0.999)
+        ekf.initialize(0, np.zeros(3), np.eye(3) * 1e4, velocity_covariance=np.eye(3) * 1e-10)
+        bias = rng.multivariate_normal(np.zeros(3), B)
+        for k in range(20):
+            if k > 0:
+                bias = rho * bias + math.sqrt(1 - rho**2) * rng.multivariate_normal(np.zeros(3), B)
+            z = bias + rng.multivariate_normal(np.zeros(3), r)
+            out = ekf.update_position(k * 2 * S, z, B + r, SharedFixError(B, 0.0, 0.5))
+            refused += not out.accepted
+        values.append(nees(ekf.state.x[:3], ekf.state.P[:3, :3]))
+    assert refused == 0 and float(np.mean(values)) <= hi
+
+
+def test_a_malformed_shared_error_in_a_fix_result_is_a_clear_error() -> None:
+    result = {"position_body_m": [1737400.0, 0.0, 0.0],
+              "shared_error": {"covariance_enu_m2": [[1.0, 0.0], [0.0, 1.0]],
+                               "view_azimuth_deg": 10.0, "view_width_deg": 30.0}}  # fmt: skip
+    with pytest.raises(ValueError, match="3 x 3"):
+        shared_error_from_json(result)
+    result["shared_error"]["covariance_enu_m2"] = np.diag([4.0, 9.0, 0.0]).tolist()
+    got = shared_error_from_json(result)
+    assert got is not None and got.view_azimuth_rad == pytest.approx(math.radians(10.0))
+    # ENU (east, north, up) at (R, 0, 0) on the x axis: up is body x, east body y.
+    assert np.allclose(np.diag(got.covariance_m2), [0.0, 4.0, 9.0])
+    assert shared_error_from_json({"position_body_m": [1.0, 0.0, 0.0]}) is None
 
 
 def test_chi2_mean_bounds_known_values() -> None:

@@ -88,7 +88,7 @@ from horizon_nav.core.horizon.predict import HorizonOptions, horizon_profile, ob
 from horizon_nav.core.imu import SlewFailed, integrate_gyro
 from horizon_nav.core.imu.calibration import ImuCalibration
 from horizon_nav.core.integrity import filter_takes
-from horizon_nav.core.locate_bundle import BundlePrior, locate_bundle
+from horizon_nav.core.locate_bundle import BundlePrior, locate_bundle, shared_error_from_json
 from horizon_nav.core.planning.far_view import retry_heading
 from horizon_nav.core.press_errors import near_horizon_limit_m
 from horizon_nav.core.raytrace import terrain_heights
@@ -705,12 +705,13 @@ class CaptureRunner:
         R = R_enu_from_body_radial(p)
         C = R.T @ C_enu @ R
         try:
+            shared = shared_error_from_json(result)
             if not self.ekf.initialized or t_ns < self.ekf.state.t_ns:
-                self.ekf.initialize(t_ns, p, 0.5 * (C + C.T))
+                self.ekf.initialize(t_ns, p, 0.5 * (C + C.T), shared=shared)
                 outcome = None
             else:
-                outcome = self.ekf.update_position(t_ns, p, 0.5 * (C + C.T))
-        except EkfInputError as exc:
+                outcome = self.ekf.update_position(t_ns, p, 0.5 * (C + C.T), shared)
+        except (EkfInputError, ValueError) as exc:
             log.warning("filter refused the fix: %s", exc)
             return
         s = self.ekf.state

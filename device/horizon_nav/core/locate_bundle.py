@@ -47,6 +47,7 @@ from horizon_nav.core.attitude_prior import (
 )
 from horizon_nav.core.bundle import Bundle
 from horizon_nav.core.dem.terrain import Terrain
+from horizon_nav.core.ekf.shared_error import SharedFixError
 from horizon_nav.core.frames import R_enu_from_body, R_enu_from_body_radial, geodetic_to_body
 from horizon_nav.core.horizon.extract import (
     HorizonExtraction,
@@ -437,6 +438,22 @@ def _shared_error_json(fix: LocateFix) -> dict[str, Any] | None:
     return {"covariance_enu_m2": (R @ se.covariance_m2 @ R.T).tolist(),
             "view_azimuth_deg": math.degrees(se.view_azimuth_rad) % 360.0,
             "view_width_deg": math.degrees(se.view_width_rad)}  # fmt: skip
+
+
+def shared_error_from_json(result: dict[str, Any]) -> SharedFixError | None:
+    """The inverse of `_shared_error_json`: a fix result's shared error in the body frame at
+    its ``position_body_m``; None when the fix has none (the filter takes it as
+    independent). Raises ValueError on a malformed entry."""
+    se = result.get("shared_error")
+    if not se:
+        return None
+    B_enu = np.asarray(se["covariance_enu_m2"], dtype=np.float64)
+    if B_enu.shape != (3, 3) or not np.isfinite(B_enu).all():
+        raise ValueError(f"shared_error covariance_enu_m2 must be a finite 3 x 3, got {se}")
+    R = R_enu_from_body_radial(np.asarray(result["position_body_m"], dtype=np.float64))
+    B = R.T @ B_enu @ R
+    return SharedFixError(0.5 * (B + B.T), math.radians(float(se["view_azimuth_deg"])),
+                          math.radians(float(se["view_width_deg"])))  # fmt: skip
 
 
 def attitude_fit_options(prior: AttitudePrior) -> ProfileFitOptions:

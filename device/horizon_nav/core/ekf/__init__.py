@@ -4,8 +4,8 @@
 process (`ConstantVelocity`); fixes are position measurements with their covariance, applied
 in Joseph form behind an innovation chi-square gate; `surface_update` adds the "standing on
 the DEM" pseudo-measurement. `consistency` holds NEES / NIS and their chi-square bounds. A
-fix's error shared with the next fix of the same view (the map's) is carried as a bias
-(`shared_error`).
+fix's error shared with later fixes of the same view (the map's) is fused by split
+covariance intersection (`shared_error`).
 """
 
 from horizon_nav.core.ekf.consistency import chi2_mean_bounds, nees, nis

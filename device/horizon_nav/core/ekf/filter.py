@@ -15,9 +15,10 @@ horizon matched in different places) and leave the track alone.
 Covariances are symmetrised after every step and updates use the Joseph form, which keeps
 ``P`` positive definite in floating point whatever the gain.
 
-A fix may say which part of its error the next fix of the same view shares (the map's,
-`shared_error`): the filter then carries that part as a bias of the fixes, estimated with the
-state, so that many images of one view do not claim more than the map lets one view know.
+A fix may say which part of its error later fixes of the same view share (the map's,
+`shared_error`): the filter then carries its covariance split into an independent and a
+possibly correlated part and fuses such fixes by split covariance intersection, so that many
+images of one view do not claim more than the map lets one view know.
 """
 
 from __future__ import annotations
@@ -32,10 +33,11 @@ from numpy.typing import ArrayLike, NDArray
 from horizon_nav.core.chi2 import chi2_ppf
 from horizon_nav.core.ekf.model import ConstantVelocity
 from horizon_nav.core.ekf.shared_error import (
-    SharedBias,
     SharedFixError,
-    carried,
     independent_part,
+    intersection_weight,
+    psd,
+    seen_fraction,
 )
 
 F64 = NDArray[np.float64]
@@ -82,6 +84,7 @@ class UpdateOutcome:
     gate: float
     reason: str | None = None  # why it was rejected
     reset: bool = False  # the track was widened to take this fix (after rejections)
+    omega: float | None = None  # the split intersection's weight (`shared_error`); None: plain
 
 
 def _check_covariance(C: ArrayLike, n: int, name: str) -> F64:
@@ -158,7 +161,8 @@ class NavigationEkf:
         self._state: FilterState | None = None
         self._rejected: list[tuple[int, F64, F64]] = []  # consecutive rejected fixes
         self._confirmed = 0  # fixes accepted since the track started or was widened
-        self._shared: SharedBias | None = None  # the fixes' shared error (`shared_error`)
+        self._P_dep = np.zeros((6, 6))  # the part of P later fixes may share (`shared_error`)
+        self._views: list[tuple[float, float]] = []  # (azimuth, width) of the fused shared fixes
 
     # -- state -------------------------------------------------------------------------------
 
@@ -180,9 +184,11 @@ class NavigationEkf:
         position_covariance_m2: ArrayLike,
         velocity_body_m_s: ArrayLike = (0.0, 0.0, 0.0),
         velocity_covariance: ArrayLike | None = None,
+        shared: SharedFixError | None = None,
     ) -> FilterState:
         """Start (or restart) the track. ``velocity_covariance`` defaults to
-        ``reset_velocity_sigma_m_s``^2 per axis."""
+        ``reset_velocity_sigma_m_s``^2 per axis; ``shared``: the part of the position
+        covariance later fixes share, when the track starts from a fix (`shared_error`)."""
         p = _check_vector(position_body_m, 3, "position_body_m")
         v = _check_vector(velocity_body_m_s, 3, "velocity_body_m_s")
         Pp = _check_covariance(position_covariance_m2, 3, "position_covariance_m2")
@@ -196,7 +202,11 @@ class NavigationEkf:
         self._state = FilterState(int(t_ns), np.concatenate((p, v)), P)
         self._rejected = []
         self._confirmed = 0
-        self._shared = None
+        self._P_dep, self._views = np.zeros((6, 6)), []
+        if shared is not None:
+            B = _check_shared(shared.covariance_m2, Pp)
+            self._P_dep[:3, :3] = Pp - independent_part(Pp, B)
+            self._views = [(shared.view_azimuth_rad, shared.view_width_rad)]
         return self._state
 
     # -- propagation -------------------------------------------------------------------------
@@ -218,11 +228,14 @@ class NavigationEkf:
         Q = self.model.process_noise(dt, up_body=s.x[:3] if np.any(s.x[:3]) else None)
         P = F @ s.P @ F.T + Q
         self._state = FilterState(t_ns, F @ s.x, 0.5 * (P + P.T))
-        if self._shared is not None:  # the bias stays; its correlation moves with the state
-            sb = self._shared
-            self._shared = SharedBias(sb.b, sb.P_bb, F @ sb.P_xb, sb.view_azimuth_rad,
-                                      sb.view_width_rad)  # fmt: skip
+        self._P_dep = F @ self._P_dep @ F.T  # the process noise is independent of every fix
         return self._state
+
+    @property
+    def shared_position_covariance_m2(self) -> F64:
+        """The part of the position covariance that later fixes may share (`shared_error`)."""
+        out: F64 = self._P_dep[:3, :3].copy()
+        return out
 
     # -- measurements ------------------------------------------------------------------------
 
@@ -234,21 +247,15 @@ class NavigationEkf:
         shared: SharedFixError | None = None,
     ) -> UpdateOutcome:
         """A position fix (body frame, m) with its covariance (3, 3), at ``t_ns``; ``shared``:
-        the part of that covariance the next fix of the same view shares (module docstring)."""
+        the part of that covariance later fixes of the same view share (`shared_error`)."""
         z = _check_vector(position_body_m, 3, "fix position_body_m")
         R = _check_covariance(covariance_m2, 3, "fix covariance_m2")
         s = self.predict(t_ns)
         H = np.zeros((3, 6))
         H[:, :3] = np.eye(3)
-        before = self._shared
-        H_bias = None
         if shared is not None:
-            B = _check_shared(shared.covariance_m2, R)
-            self._shared = carried(self._shared, replace(shared, covariance_m2=B))
-            R, H_bias = independent_part(R, B), np.eye(3)
-        out = self.apply(t_ns, z - s.x[:3], H, R, kind="fix", H_bias=H_bias)
-        if not out.accepted:
-            self._shared = before  # a refused fix does not move the bias to its view
+            shared = replace(shared, covariance_m2=_check_shared(shared.covariance_m2, R))
+        out = self._take_fix(t_ns, z - s.x[:3], H, R, shared, gate=True)
         if out.accepted:
             self._rejected = []
             self._confirmed += 1
@@ -264,11 +271,21 @@ class NavigationEkf:
         if not self._agree(recent, out.gate):
             return replace(out, reason=f"{out.reason}; the last {n} rejected fixes disagree "
                            "with each other too: keeping the track")  # fmt: skip
-        # Widen the track to cover the fix (and let the velocity start again), then take the
-        # fix with its own covariance: a fix vague along some direction moves the track only
-        # along the others, where a hard restart at the fix would adopt its worst direction.
+        d = z - self.state.x[:3]
+        self._widen(d)
+        taken = self._take_fix(t_ns, d, H, R, shared, gate=False)
+        return replace(
+            taken, accepted=False, reset=True, nis=out.nis, gate=out.gate,
+            reason=f"{out.reason}; {n} fixes in a row agree with each other but not with "
+            "the track: widened the track to take this fix",
+        )  # fmt: skip
+
+    def _widen(self, d: F64) -> None:
+        """Widen the track to cover a fix ``d`` away (and let the velocity start again), so
+        that the fix is then taken with its own covariance: a fix vague along some direction
+        moves the track only along the others, where a hard restart at the fix would adopt
+        its worst direction. The widened track starts its shared error afresh."""
         st = self.state
-        d = z - st.x[:3]
         P = st.P.copy()
         P[:3, :3] += np.eye(3) * float(d @ d)  # isotropic: d dT would couple the axes
         P[3:, :] = 0.0
@@ -277,14 +294,23 @@ class NavigationEkf:
         self._state = FilterState(st.t_ns, st.x.copy(), P)
         self._rejected = []
         self._confirmed = 0
-        # the widened track starts its shared error afresh from this fix's view
-        self._shared = None if shared is None else carried(None, shared)
-        taken = self.apply(t_ns, d, H, R, kind="fix", gate=False, H_bias=H_bias)
-        return replace(
-            taken, accepted=False, reset=True, nis=out.nis, gate=out.gate,
-            reason=f"{out.reason}; {n} fixes in a row agree with each other but not with "
-            "the track: widened the track to take this fix",
-        )  # fmt: skip
+        self._P_dep, self._views = np.zeros((6, 6)), []
+
+    def _take_fix(
+        self, t_ns: int, nu: F64, H: F64, R: F64, shared: SharedFixError | None, gate: bool
+    ) -> UpdateOutcome:
+        """One fix through `apply`, its shared part split by how much of its view the track
+        has seen (`shared_error`)."""
+        if shared is None:
+            return self.apply(t_ns, nu, H, R, kind="fix", gate=gate)
+        R_ind = independent_part(R, shared.covariance_m2)
+        rho = seen_fraction(shared, self._views)
+        out = self.apply(t_ns, nu, H, R, kind="fix", gate=gate, R_shared=R - R_ind,
+                         R_correlated=rho * (R - R_ind))  # fmt: skip
+        if out.accepted or not gate:
+            self._views = [*self._views[-255:], (shared.view_azimuth_rad,
+                                                 shared.view_width_rad)]  # fmt: skip
+        return out
 
     def _agree(self, fixes: list[tuple[int, F64, F64]], gate: float) -> bool:
         """Do consecutive fixes agree, given the motion the track predicts between them?"""
@@ -307,44 +333,41 @@ class NavigationEkf:
         *,
         kind: str,
         gate: bool = True,
-        H_bias: F64 | None = None,
+        R_shared: F64 | None = None,
+        R_correlated: F64 | None = None,
     ) -> UpdateOutcome:
         """A measurement already linearised at the current state (``t_ns`` must be the state's
-        time: call `predict` first): innovation (m,), Jacobian H (m, 6), noise R (m, m);
-        ``H_bias`` (m, 3) how it sees the fixes' shared bias (None: not at all). With a bias
-        held the update is of the state and the bias together."""
+        time: call `predict` first): innovation (m,), Jacobian H (m, 6), noise R (m, m).
+        ``R_shared``: the part of R later measurements share (it joins the state's shared
+        part); ``R_correlated``: the part that may be correlated with the state's shared
+        part, weighed by split covariance intersection (`shared_error`). Both None: an
+        independent measurement."""
         s = self.state
         if int(t_ns) != s.t_ns:
             raise EkfInputError(f"apply() at {t_ns} ns but the state is at {s.t_ns} ns: "
                                 "predict to the measurement time first")  # fmt: skip
-        if self._shared is not None:
-            return self._apply_with_bias(innovation, H, R, kind, gate, H_bias)
-        out, x, P = self._update(s.t_ns, s.x, s.P, innovation, H, R, kind, gate)
+        m = innovation.shape[0]
+        R_sh = np.zeros((m, m)) if R_shared is None else R_shared
+        R_co = np.zeros((m, m)) if R_correlated is None else R_correlated
+        P_dep, P_ind = self._P_dep, s.P - self._P_dep
+        omega = intersection_weight(s.P, P_dep, H, R, R_co)
+        P1, R1 = s.P, R
+        if omega is not None:
+            P1, R1 = P_ind + P_dep / omega, (R - R_co) + R_co / (1.0 - omega)
+        out, x, P, K = self._update(s.t_ns, s.x, P1, innovation, H, R1, kind, gate)
+        out = replace(out, omega=omega)
         if out.accepted:
             self._state = FilterState(s.t_ns, x, P)
-        return out
-
-    def _apply_with_bias(
-        self, innovation: F64, H: F64, R: F64, kind: str, gate: bool, H_bias: F64 | None
-    ) -> UpdateOutcome:
-        """`apply` on the state and the shared bias together (9 states)."""
-        s, sb = self.state, self._shared
-        assert sb is not None
-        Hb = np.zeros((innovation.shape[0], 3)) if H_bias is None else H_bias
-        Pa = np.block([[s.P, sb.P_xb], [sb.P_xb.T, sb.P_bb]])
-        xa0 = np.concatenate((s.x, sb.b))
-        out, xa, P = self._update(s.t_ns, xa0, Pa, innovation - Hb @ sb.b,
-                                  np.concatenate((H, Hb), axis=1), R, kind, gate)  # fmt: skip
-        if out.accepted:
-            self._state = FilterState(s.t_ns, xa[:6], P[:6, :6])
-            self._shared = SharedBias(xa[6:], P[6:, 6:], P[:6, 6:], sb.view_azimuth_rad,
-                                      sb.view_width_rad)  # fmt: skip
+            I_KH = np.eye(6) - K @ H
+            P_ind_new = I_KH @ P_ind @ I_KH.T + K @ (R - R_sh) @ K.T
+            self._P_dep = psd(P - P_ind_new)
         return out
 
     def _update(
         self, t_ns: int, x: F64, P: F64, nu: F64, H: F64, R: F64, kind: str, gate: bool
-    ) -> tuple[UpdateOutcome, F64, F64]:
-        """(outcome, state, covariance) of one gated Joseph-form update of ``x``, ``P``."""
+    ) -> tuple[UpdateOutcome, F64, F64, F64]:
+        """(outcome, state, covariance, gain) of one gated Joseph-form update of ``x``,
+        ``P``; the gain is zero for a rejected measurement."""
         m = nu.shape[0]
         S = H @ P @ H.T + R
         S = 0.5 * (S + S.T)
@@ -359,9 +382,9 @@ class NavigationEkf:
                 reason=(f"{kind} rejected: innovation chi2 {d2:.1f} > gate {limit:.1f} "
                         f"(|innovation| {np.linalg.norm(nu):.1f} m, predicted sigma "
                         f"{', '.join(f'{v:.1f}' for v in sig)} m)"),
-            ), x, P  # fmt: skip
-        K = np.linalg.solve(S, H @ P).T  # P H^T S^-1 (S and P symmetric)
+            ), x, P, np.zeros((x.shape[0], m))  # fmt: skip
+        K = np.asarray(np.linalg.solve(S, H @ P).T, dtype=np.float64)  # P H^T S^-1
         I_KH = np.eye(x.shape[0]) - K @ H
         P_new = I_KH @ P @ I_KH.T + K @ R @ K.T
-        return UpdateOutcome(kind, t_ns, True, nu, S, d2, limit), x + K @ nu, 0.5 * (
-            P_new + P_new.T)  # fmt: skip
+        out = UpdateOutcome(kind, t_ns, True, nu, S, d2, limit)
+        return out, x + K @ nu, 0.5 * (P_new + P_new.T), K

@@ -1,20 +1,26 @@
-"""The part of a fix's error that the next fix shares: the map's.
+"""The part of a fix's error that later fixes share (the map's), and how the filter weighs it.
 
 A horizon fix is off mostly by what the map does not hold (relief below its resolution) and by
 the camera's calibration; both are the same for the next image of the same view. Fused as
 independent, ten fixes of one view would claim a third of one fix's sigma while their error
 stays that of one fix (realistic filter Monte Carlo, a traverse facing one landmark: the
-filter's final sigma 5-7 m against errors of 15-42 m). So the filter carries the shared error
-as a bias ``b`` (3,) of the fixes, ``z = p + b + n``: each fix brings its shared covariance
-``B`` (its own covariance less what is independent from image to image: pixel noise and the
-attitude of that press) and the direction it looked. Between two fixes ``b`` keeps the
-fraction of the view they have in common: ``rho = max(0, 1 - |delta azimuth| / view
-width)``, ``b <- rho b``, its covariance ``rho^2 P_bb + (1 - rho^2) B`` (a first-order
-Gauss-Markov in the turn: one view's fixes share one map error, a new view brings a new one).
+filter's final sigma 5-7 m against errors of 15-42 m).
 
-Opt-in (`filter-mc --shared-fix-errors`; the device does not pass it yet): on realistic
-traverses "everything but the pixel noise" as shared leaves too little independent error and
-the gate refuses good fixes (BENCHMARKS.md, navigation filter).
+How much two fixes share is not known well enough to estimate it as a bias: on a traverse the
+map error moves with the rover, and a bias state learnt from the first fixes made the filter
+refuse a third of the later, good ones. So the filter fuses by *split covariance
+intersection* (Julier and Uhlmann, 2001): its covariance is carried as an independent part
+and a part that may be correlated with later fixes, ``P = P_ind + P_dep``; a fix brings the
+same split, ``R = R_ind + R_dep`` (``R_dep`` = `SharedFixError.covariance_m2`, everything but
+the pixel noise of that press). The update weighs ``P_dep / omega`` against
+``R_dep / (1 - omega)`` with the ``omega`` that leaves the smallest covariance (determinant): the
+result is consistent whatever the correlation between the two dependent parts is.
+
+Only the part of the fix's view that an earlier fix has seen can be correlated with the
+track: ``rho = max(0, 1 - |delta azimuth| / view width)`` over the views fused since the track
+started. The fix's ``rho R_dep`` goes through the intersection, ``(1 - rho) R_dep`` is
+weighed as independent; afterwards all of ``R_dep``'s share of the update joins ``P_dep``,
+since the next fix of this view shares it.
 """
 
 from __future__ import annotations
@@ -24,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.optimize import minimize_scalar
 
 F64 = NDArray[np.float64]
 
@@ -46,35 +53,19 @@ class SharedFixError:
             )
 
 
-@dataclass(frozen=True)
-class SharedBias:
-    """The filter's estimate of the bias: ``b`` (3,), its covariance ``P_bb`` (3, 3), its
-    cross-covariance with the state ``P_xb`` (6, 3), and the last view's azimuth and width."""
-
-    b: F64
-    P_bb: F64
-    P_xb: F64
-    view_azimuth_rad: float
-    view_width_rad: float
-
-
 def view_overlap(a_rad: float, b_rad: float, width_rad: float) -> float:
     """The fraction of a view of ``width_rad`` two azimuths have in common (0 to 1)."""
     d = abs((a_rad - b_rad + math.pi) % (2.0 * math.pi) - math.pi)
     return max(0.0, 1.0 - d / width_rad)
 
 
-def carried(bias: SharedBias | None, fix: SharedFixError) -> SharedBias:
-    """The bias as this fix sees it (module docstring): a new one for a first fix."""
-    B = 0.5 * (fix.covariance_m2 + fix.covariance_m2.T)
-    if bias is None:
-        return SharedBias(np.zeros(3), B, np.zeros((6, 3)), fix.view_azimuth_rad,
-                          fix.view_width_rad)  # fmt: skip
-    width = max(bias.view_width_rad, fix.view_width_rad)
-    rho = view_overlap(bias.view_azimuth_rad, fix.view_azimuth_rad, width)
-    P_bb = rho * rho * bias.P_bb + (1.0 - rho * rho) * B
-    return SharedBias(rho * bias.b, 0.5 * (P_bb + P_bb.T), rho * bias.P_xb,
-                      fix.view_azimuth_rad, fix.view_width_rad)  # fmt: skip
+def seen_fraction(fix: SharedFixError, views: list[tuple[float, float]]) -> float:
+    """``rho``: the largest fraction of the fix's view that one of ``views`` (azimuth, width)
+    has in common with it (0 for a first fix or a new view)."""
+    rho = 0.0
+    for azimuth, width in views:
+        rho = max(rho, view_overlap(azimuth, fix.view_azimuth_rad, max(width, fix.view_width_rad)))
+    return rho
 
 
 def independent_part(R: F64, shared: F64) -> F64:
@@ -84,4 +75,36 @@ def independent_part(R: F64, shared: F64) -> F64:
     w, V = np.linalg.eigh(D)
     floor = 1e-4 * max(float(np.linalg.eigvalsh(R)[-1]), 1e-12)
     out: F64 = (V * np.maximum(w, floor)) @ V.T
+    return 0.5 * (out + out.T)
+
+
+def _negligible(M: F64, scale: F64) -> bool:
+    return float(np.max(np.abs(M))) <= 1e-12 * max(float(np.max(np.abs(scale))), 1e-300)
+
+
+def intersection_weight(P: F64, P_dep: F64, H: F64, R: F64, R_dep: F64) -> float | None:
+    """The split-intersection ``omega`` in (0, 1) that minimises the determinant of the
+    updated covariance (the whole state's: a position-only criterion would let the velocity's
+    share, which a position fix does not shrink, grow without bound); None when either
+    dependent part is nothing (a plain update)."""
+    if _negligible(P_dep, P) or _negligible(R_dep, R):
+        return None
+    P_ind, R_ind = P - P_dep, R - R_dep
+
+    def log_det(omega: float) -> float:
+        P1 = P_ind + P_dep / omega
+        S = H @ P1 @ H.T + R_ind + R_dep / (1.0 - omega)
+        HP = H @ P1
+        sign, value = np.linalg.slogdet(P1 - HP.T @ np.linalg.solve(S, HP))
+        return float(value) if sign > 0 else math.inf
+
+    best = minimize_scalar(log_det, bounds=(1e-3, 1.0 - 1e-3), method="bounded",
+                           options={"xatol": 1e-4})  # fmt: skip
+    return float(best.x)
+
+
+def psd(M: F64) -> F64:
+    """``M`` symmetrised with negative eigenvalues (round-off) set to zero."""
+    w, V = np.linalg.eigh(0.5 * (M + M.T))
+    out: F64 = (V * np.maximum(w, 0.0)) @ V.T
     return 0.5 * (out + out.T)
