@@ -708,7 +708,7 @@ def _emit(board, grid, netinfo, path, wide, width_mm=None):
 
 
 def _stitch(board, grid, pad, net, layers, core, netinfo):
-    """A short stub from an SMD pad to a via into its plane (BFS, <= 3 mm)."""
+    """A short stub from an SMD pad to a via into its plane (BFS, <= 3 mm beyond the pad)."""
     nx = grid.nx
     L = layers[0]
     start = core[len(core) // 2]
@@ -723,7 +723,9 @@ def _stitch(board, grid, pad, net, layers, core, netinfo):
         (ux, uy), _half = ap
         return ux * (i % nx - px) + uy * (i // nx - py)
 
-    for _depth in range(16):
+    # <= 3 mm past the pad's edge: a big pad (the coin cell's 10 mm contact) is left from its centre
+    reach = 16 + int(pcbnew.ToMM(max(pad.GetSize().x, pad.GetSize().y)) / 2 / G)
+    for _depth in range(reach):
         nxt = []
         cands = [i for i in frontier if grid.pad_owner[L][i] != net and grid.via_ok(i, net)]
         if cands:
