@@ -34,13 +34,17 @@ from horizon_nav.core.chi2 import chi2_ppf
 from horizon_nav.core.ekf.model import ConstantVelocity
 from horizon_nav.core.ekf.shared_error import (
     SharedFixError,
-    independent_part,
+    bounded_part,
     intersection_weight,
-    psd,
     seen_fraction,
 )
 
 F64 = NDArray[np.float64]
+
+
+# A fix's shared part is at most this fraction of its covariance: its pixel noise is never
+# nothing (and the intersection's R_dep / (1 - omega) stays finite in every direction).
+FIX_SHARED_AT_MOST = 1.0 - 1e-4
 
 
 class EkfInputError(ValueError):
@@ -205,7 +209,7 @@ class NavigationEkf:
         self._P_dep, self._views = np.zeros((6, 6)), []
         if shared is not None:
             B = _check_shared(shared.covariance_m2, Pp)
-            self._P_dep[:3, :3] = Pp - independent_part(Pp, B)
+            self._P_dep[:3, :3] = bounded_part(Pp, B, FIX_SHARED_AT_MOST)
             self._views = [(shared.view_azimuth_rad, shared.view_width_rad)]
         return self._state
 
@@ -303,10 +307,10 @@ class NavigationEkf:
         has seen (`shared_error`)."""
         if shared is None:
             return self.apply(t_ns, nu, H, R, kind="fix", gate=gate)
-        R_ind = independent_part(R, shared.covariance_m2)
+        R_sh = bounded_part(R, shared.covariance_m2, FIX_SHARED_AT_MOST)
         rho = seen_fraction(shared, self._views)
-        out = self.apply(t_ns, nu, H, R, kind="fix", gate=gate, R_shared=R - R_ind,
-                         R_correlated=rho * (R - R_ind))  # fmt: skip
+        out = self.apply(t_ns, nu, H, R, kind="fix", gate=gate, R_shared=R_sh,
+                         R_correlated=rho * R_sh)  # fmt: skip
         if out.accepted or not gate:
             self._views = [*self._views[-255:], (shared.view_azimuth_rad,
                                                  shared.view_width_rad)]  # fmt: skip
@@ -360,7 +364,7 @@ class NavigationEkf:
             self._state = FilterState(s.t_ns, x, P)
             I_KH = np.eye(6) - K @ H
             P_ind_new = I_KH @ P_ind @ I_KH.T + K @ (R - R_sh) @ K.T
-            self._P_dep = psd(P - P_ind_new)
+            self._P_dep = bounded_part(P, P - P_ind_new)
         return out
 
     def _update(

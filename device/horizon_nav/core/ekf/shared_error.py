@@ -68,13 +68,16 @@ def seen_fraction(fix: SharedFixError, views: list[tuple[float, float]]) -> floa
     return rho
 
 
-def independent_part(R: F64, shared: F64) -> F64:
-    """``R - shared`` kept positive definite: its eigenvalues at least 1e-4 of R's largest
-    (the pixel noise is never nothing)."""
-    D = 0.5 * ((R - shared) + (R - shared).T)
-    w, V = np.linalg.eigh(D)
-    floor = 1e-4 * max(float(np.linalg.eigvalsh(R)[-1]), 1e-12)
-    out: F64 = (V * np.maximum(w, floor)) @ V.T
+def bounded_part(total: F64, part: F64, at_most: float = 1.0) -> F64:
+    """``part`` projected so that ``0 <= part <= at_most * total`` (in the Loewner order:
+    its eigenvalues clipped to [0, at_most] in ``total``'s whitened frame), so that ``part``
+    and ``total - part`` are both covariances. A fix's shared part kept to at most
+    ``1 - 1e-4`` of its covariance leaves the pixel noise some weight; the filter's shared
+    part is kept inside its covariance against round-off."""
+    L = np.linalg.cholesky(0.5 * (total + total.T))
+    W = np.linalg.solve(L, np.linalg.solve(L, part).T)  # L^-1 part L^-T (part symmetric)
+    w, V = np.linalg.eigh(0.5 * (W + W.T))
+    out: F64 = L @ ((V * np.clip(w, 0.0, at_most)) @ V.T) @ L.T
     return 0.5 * (out + out.T)
 
 
@@ -101,10 +104,3 @@ def intersection_weight(P: F64, P_dep: F64, H: F64, R: F64, R_dep: F64) -> float
     best = minimize_scalar(log_det, bounds=(1e-3, 1.0 - 1e-3), method="bounded",
                            options={"xatol": 1e-4})  # fmt: skip
     return float(best.x)
-
-
-def psd(M: F64) -> F64:
-    """``M`` symmetrised with negative eigenvalues (round-off) set to zero."""
-    w, V = np.linalg.eigh(0.5 * (M + M.T))
-    out: F64 = (V * np.maximum(w, 0.0)) @ V.T
-    return 0.5 * (out + out.T)
