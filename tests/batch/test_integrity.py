@@ -434,3 +434,17 @@ def test_bench_section_and_region_of(tujunga_path: Path) -> None:
     assert "| 1: 100.0 %, 0 MI |" in text, text
     s = summarise(runs)
     assert s["nees2_mean_ok"] == 1.5 and s["nees2_mean"] == pytest.approx(1.15)
+
+
+def test_a_fit_on_a_line_of_sight_valley_is_not_ok_inside_a_metre(gld100_path: Path) -> None:
+    """Ideal GLD100 run 92 (seed 0): the horizon is far and the fit sits in a narrow well
+    133 m down the line of sight from the truth, where the horizon matches the true one to
+    0.01 px. It used to be ``ok`` with a 0.4 m sigma and a 1.9 m HPL; the other-valley
+    search now also starts along the covariance's weak axis, finds the truth's valley and
+    the fix is ambiguous with an HPL that holds the truth."""
+    cfg = IntegrityConfig(dem=str(gld100_path), region=(25.0, 26.0, 30.0, 31.0), runs=300,
+                          seed=0).as_ideal()  # fmt: skip
+    r = integrity_run.run_one(cfg.to_json(), 92)
+    assert r["horizontal_error_m"] > 50.0  # the narrow well is still where the fit stops
+    assert r["status"] != "ok" or r["hpl_m"] >= r["horizontal_error_m"]
+    assert not r["mi"] and r["hpl_m"] >= r["horizontal_error_m"]

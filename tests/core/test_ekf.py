@@ -19,6 +19,7 @@ from horizon_nav.core.ekf import (
     nees,
     surface_update,
 )
+from horizon_nav.core.ekf.shared_error import bounded_part
 from horizon_nav.core.frames import body_to_geodetic, geodetic_to_body
 from horizon_nav.core.locate_bundle import shared_error_from_json
 from horizon_nav.core.raytrace import terrain_heights
@@ -244,6 +245,18 @@ def test_a_shared_error_that_drifts_keeps_the_filter_consistent_and_refuses_noth
             refused += not out.accepted
         values.append(nees(ekf.state.x[:3], ekf.state.P[:3, :3]))
     assert refused == 0 and float(np.mean(values)) <= hi
+
+
+def test_a_shared_part_is_kept_inside_its_covariance() -> None:
+    """A rank-2 map error larger than the fix's small vertical sigma is clipped so that
+    both the shared part and the rest stay covariances (the rest keeps 1e-4 of R)."""
+    R = np.diag([400.0, 900.0, 1.0])
+    B = np.array([[500.0, 0.0, 20.0], [0.0, 800.0, 0.0], [20.0, 0.0, 0.5]])
+    part = bounded_part(R, B, 1.0 - 1e-4)
+    assert np.linalg.eigvalsh(part).min() >= -1e-9
+    assert np.linalg.eigvalsh(R - part).min() >= 1e-4 * 0.99
+    inside = np.diag([100.0, 200.0, 0.5])  # already inside: unchanged
+    assert np.allclose(bounded_part(R, inside, 1.0 - 1e-4), inside)
 
 
 def test_a_malformed_shared_error_in_a_fix_result_is_a_clear_error() -> None:

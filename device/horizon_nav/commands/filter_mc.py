@@ -83,10 +83,11 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser], formatt
     p.add_argument("--imu", choices=["mems", "tactical"], default="mems",
                    help="realistic fixes: the IMU model of the slew (mems: the BOM's "
                    "ICM-42688-P; tactical: an LN-200S-class unit)")  # fmt: skip
-    p.add_argument("--shared-fix-errors", action="store_true",
-                   help="tell the filter the part of each fix's error (the map's) that the "
-                   "next fix of one view shares, carried as a bias (experimental: see "
-                   "BENCHMARKS.md)")  # fmt: skip
+    p.add_argument("--independent-fixes", action="store_true",
+                   help="fuse the fixes as independent, as a filter that is not told the part "
+                   "of each fix's error (the map's) that later fixes of one view share; by "
+                   "default it is told and fuses them by split covariance intersection, as "
+                   "the device does")  # fmt: skip
     p.add_argument("--pixel-noise-px", type=float, default=0.1,
                    help="--ideal: observed pixel noise")  # fmt: skip
     p.add_argument("--attitude-noise-arcsec", type=float, default=5.0,
@@ -134,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
         attitude_noise_arcsec=args.attitude_noise_arcsec,
         gaussian_sigma_cam_m=tuple(args.gaussian_sigma_m),  # type: ignore[arg-type]
         observed_points=args.observed_points, max_range_m=args.max_range_m,
-        ideal=args.ideal, imu=args.imu, shared_fix_errors=args.shared_fix_errors,
+        ideal=args.ideal, imu=args.imu, shared_fix_errors=not args.independent_fixes,
     )  # fmt: skip
     _check_writable(args.json)
     bar = None

@@ -13,8 +13,9 @@
    so that the solvers are compared on the same pairs (their weakness on near-coplanar
    distant points shows).
 3. The user stands ``height_above_ground_m`` above the DEM: that is a pseudo-measurement of
-   the solved position's height with sigma ``surface_sigma_m`` (the DEM's vertical error plus
-   how well the height is known), fused by a Kalman update. None skips it.
+   the solved position's height with sigma ``surface_sigma_m`` (how well the stance is
+   known) combined with the map's height error under the camera (`map_height_sigma_m`, where
+   the map is known to differ from the ground), fused by a Kalman update. None skips it.
 4. The fix's covariance (TDLT, with the surface height): the fit's horizontal covariance,
    from the information of the profile residuals, carried along the ground, plus the height
    sigma. The weighted solve's own covariance holds the paired terrain points fixed and is
@@ -33,6 +34,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from horizon_nav.core.camera import CameraModel
+from horizon_nav.core.dem.height_error import height_sigma_m, terrain_slope
 from horizon_nav.core.dem.terrain import Terrain
 from horizon_nav.core.ekf.shared_error import SharedFixError
 from horizon_nav.core.frames import R_enu_from_body_radial, body_to_geodetic
@@ -163,20 +165,29 @@ def locate_profile(
         grid_evaluations=fit.grid_evaluations,
         predictions=fit.predictions,
         integrity=integrity,
-        shared_error=_shared_error(terrain, fit, p, pose.R_cam_from_body, camera)
+        shared_error=_shared_error(
+            terrain,
+            fit,
+            p,
+            pose.R_cam_from_body,
+            camera,
+            map_height_sigma_m(terrain, p, options.fit),
+        )
         if solver == "tdlt" and cov is not None
         else None,
     )
 
 
 def _shared_error(
-    terrain: Terrain, fit: ProfileFit, p: F64, R_cam: F64, camera: CameraModel
-) -> SharedFixError | None:
+    terrain: Terrain, fit: ProfileFit, p: F64, R_cam: F64, camera: CameraModel,
+    height_sigma: float,
+) -> SharedFixError | None:  # fmt: skip
     """The part of the fix's covariance that is not the pixel noise (with the attitude prior
     of this press): the map's height error, the camera's calibration, the polish's move and
     the other hypotheses, which the next image of the same view shares
     (`core.ekf.shared_error`), carried along the ground as the fix's own covariance is
-    (`_profile_covariance`). None without both horizontal covariances."""
+    (`_profile_covariance`), plus the map's ``height_sigma`` under the camera along the
+    vertical. None without both horizontal covariances."""
     full, pix = fit.covariance_horizontal_enu_m2, fit.covariance_pixel_only_enu_m2
     if full is None or pix is None:
         return None
@@ -185,8 +196,24 @@ def _shared_error(
     T = ground_tangent_basis(terrain, p)
     boresight = R_enu_from_body_radial(p) @ (np.asarray(R_cam).T @ np.array([0.0, 0.0, 1.0]))
     azimuth = math.atan2(float(boresight[0]), float(boresight[1]))
-    B = T @ B_en @ T.T
+    up = R_enu_from_body_radial(p)[2]
+    B = T @ B_en @ T.T + height_sigma**2 * np.outer(up, up)
     return SharedFixError(0.5 * (B + B.T), azimuth, camera.hfov_rad)
+
+
+def map_height_sigma_m(terrain: Terrain, p: F64, fit: ProfileFitOptions) -> float:
+    """The map's height error under the camera at ``p`` (`core.dem.height_error`: posting x
+    slope / sqrt(12) and the product's random error, the model the fit's points use), where
+    the map is known to differ from the ground (a stated vertical error); 0 otherwise. The
+    user stands on the ground, not on the map: the fix's height is no better than this, and
+    every fix taken here shares it."""
+    e = fit.errors
+    if not (e.dem_error and e.dem_vertical_sigma_m > 0.0):
+        return 0.0
+    posting = e.dem_posting_m or terrain.pixel_size_m
+    lat, lon, _h = body_to_geodetic(p, terrain.body)
+    slope = terrain_slope(terrain, np.atleast_1d(lat), np.atleast_1d(lon), posting)
+    return float(height_sigma_m(posting, slope, e.dem_vertical_sigma_m)[0])
 
 
 def _reported_position(
@@ -208,11 +235,11 @@ def _reported_position(
         p = fit.p_body
         pose = Pose.from_camera_position(p, pose.R_cam_from_body)
     if options.surface_sigma_m is not None and cov is not None:
-        p, cov = _fuse_surface_height(terrain, p, cov, options)
+        sigma = math.hypot(options.surface_sigma_m, map_height_sigma_m(terrain, p, options.fit))
+        p, cov = _fuse_surface_height(terrain, p, cov, replace(options, surface_sigma_m=sigma))
         pose = Pose.from_camera_position(p, pose.R_cam_from_body)
         if solver == "tdlt" and fit.covariance_horizontal_enu_m2 is not None:
-            cov = _profile_covariance(terrain, p, fit.covariance_horizontal_enu_m2,
-                                      options.surface_sigma_m)  # fmt: skip
+            cov = _profile_covariance(terrain, p, fit.covariance_horizontal_enu_m2, sigma)
     return p, pose, cov
 
 

@@ -43,7 +43,8 @@ def fixes_label(d: dict[str, Any]) -> str:
     c = d.get("config", {})
     if c.get("ideal", "imu" not in c):
         return "pipeline, ideal (map = truth)"
-    shared = ", shared fix errors" if c.get("shared_fix_errors") else ""
+    # runs from before the device fused shared errors have no key: they were independent
+    shared = "" if c.get("shared_fix_errors", False) else ", independent fixes"
     return f"pipeline, realistic ({c.get('imu', 'mems')}{shared})"
 
 

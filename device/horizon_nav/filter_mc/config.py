@@ -25,11 +25,10 @@ class FilterMcConfig:
     ``pixel_noise_range_px``, each image's attitude from the star-and-slew chain through the
     ``imu`` model); ``ideal`` is the paper's set-up (truth = map, pixel noise
     ``pixel_noise_px``, attitude noise ``attitude_noise_arcsec``). ``shared_fix_errors``
-    (False, as the device): True tells the filter which part of each fix's error the next
-    fix of the same view shares (`core.ekf.shared_error`: everything but the pixel noise and
-    the press's attitude); False fuses the fixes as independent. Not the default: on
-    realistic traverses that split left too little independent error, and the gate refused
-    good fixes (BENCHMARKS.md, navigation filter).
+    (True, as the device): the filter is told which part of each fix's error later fixes of
+    the same view share (`core.ekf.shared_error`: everything but the pixel noise and the
+    press's attitude, plus the map's height under the camera) and fuses them by split
+    covariance intersection; False fuses the fixes as independent (`--independent-fixes`).
     The filter starts at truth + N(0, P0): ``prior_sigma_m`` horizontal per axis,
     ``prior_vertical_sigma_m``, ``velocity_sigma_m_s`` per axis.
     """
@@ -63,7 +62,7 @@ class FilterMcConfig:
     ideal: bool = False
     imu: str = "mems"
     pixel_noise_range_px: tuple[float, float] = (0.1, 0.3)
-    shared_fix_errors: bool = False
+    shared_fix_errors: bool = True
 
     def __post_init__(self) -> None:
         if self.scenario not in SCENARIOS:

@@ -60,6 +60,9 @@ F64 = NDArray[np.float64]
 PROMISING_LOSS = 20.0  # x the acceptable loss: an alternative worth a full descent
 
 
+WEAK_AXIS_STARTS_M = (100.0, 300.0)  # `_along_weak_axis`
+
+
 @dataclass(frozen=True)
 class ProfileFitOptions:
     """Options of `fit_position`.
@@ -748,7 +751,7 @@ def _other_valleys(
         q
         for q in starts
         if mahalanobis(q) > 3.0 and float(np.linalg.norm(E @ (q - best.p))) > spacing
-    ][: o.ambiguity_starts]
+    ][: o.ambiguity_starts] + _along_weak_axis(terrain, best.p, cov_en, o)
     if not far:
         return None, []
     here = evaluate(best.p, True, best.res.R_cam_from_body if best.res else None)
@@ -786,6 +789,24 @@ def _other_valleys(
             return d.p, similar
         similar.append((d.p, d.res, d.quality))  # `keep_hypotheses` judges whether it stays
     return None, similar
+
+
+def _along_weak_axis(terrain: Terrain, p: F64, cov_en: F64, o: ProfileFitOptions) -> list[F64]:
+    """Starts 100 and 300 m either side of the fit along its covariance's weakest axis. A far
+    horizon seen along the line of sight barely changes over hundreds of metres there: the
+    grid's starts may all lie across that valley, while the fit sits in a narrow well on it
+    (ideal GLD100: a fix 133 m off with 0.4 m sigma along the axis, the horizon there
+    matching the true one to 0.01 px)."""
+    w, V = np.linalg.eigh(0.5 * (cov_en + cov_en.T))
+    axis = R_enu_from_body_radial(p)[:2].T @ V[:, 1]
+    out = []
+    for d in WEAK_AXIS_STARTS_M:
+        if d > 3.0 * math.sqrt(max(float(w[1]), 0.0)):
+            for sign in (1.0, -1.0):
+                q = on_ground(terrain, p + sign * d * axis, o.height_above_ground_m)
+                if q is not None:
+                    out.append(q)
+    return out
 
 
 def _subsample(n: int, k: int) -> NDArray[np.int64]:
