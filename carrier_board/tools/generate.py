@@ -564,11 +564,14 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sch-only", action="store_true")
     ap.add_argument("--no-route", action="store_true", help="PCB without the autorouter")
-    ap.add_argument("--router", choices=("ours", "freerouting"), default="ours",
-                    help="ours (default, the committed board): our router only; freerouting: our router "
-                    "pre-routes the DF40 escape, plane vias and coupled pairs, Freerouting (tools/freeroute.py, "
-                    "Java 25) the rest (README 'Routing': slower and less complete on this board)")
-    ap.add_argument("--passes", type=int, default=20, help="Freerouting's maximum passes")
+    ap.add_argument("--router", choices=("ours", "ours+freerouting", "freerouting"), default="ours+freerouting",
+                    help="ours+freerouting (default, the committed board): our router, then Freerouting "
+                    "(tools/freeroute.py, Java 25) for the connections it left, free to move the tracks of "
+                    "nets outside the planes and impedance classes; ours: our router only; freerouting: our router "
+                    "pre-routes the DF40 escape, plane vias and coupled pairs, Freerouting the rest "
+                    "(README 'Routing')")
+    ap.add_argument("--passes", type=int, default=5,
+                    help="Freerouting's maximum passes (5: on this board it gains nothing after the second)")
     ap.add_argument("--check", action="store_true",
                     help="regenerate the schematic side in memory and fail if a committed file differs")
     args = ap.parse_args()
@@ -594,14 +597,14 @@ def main() -> int:
     netlist.parent.mkdir(exist_ok=True)
     export_netlist(netlist)
     out = BOARD_DIR / f"{PROJECT}.kicad_pcb"
-    freerouting = args.router == "freerouting" and not args.no_route
-    stats = pcb.build(netlist, out, route=not args.no_route, pairs_only=freerouting)
+    freerouting = args.router != "ours" and not args.no_route
+    stats = pcb.build(netlist, out, route=not args.no_route, pairs_only=args.router == "freerouting")
     print(f"pcb: {len(stats['routed'])} nets routed by our router, {len(stats['unrouted'])} not: "
           f"{' '.join(sorted(stats['unrouted']))}")
     if freerouting:
         import freeroute
 
-        fr = freeroute.route(out, args.passes)
+        fr = freeroute.route(out, args.passes, movable=args.router == "ours+freerouting")
         pcb._prune_dangling_with_drc(out)
         print(f"freerouting: {fr['seconds']} s ({fr['passes']} passes max, 1 thread)")
     if stats.get("stitch_failed"):
