@@ -1,16 +1,17 @@
 #!/usr/bin/env python3
 """Route carrier_board.kicad_pcb with Freerouting (a design-time tool; CI never runs it).
 
-    /usr/bin/python3 carrier_board/tools/freeroute.py [board.kicad_pcb] [--passes N]
+    /usr/bin/python3 carrier_board/tools/freeroute.py [board.kicad_pcb] [--passes N] [--movable]
 
 Steps: fetch Freerouting 2.4.1 and its dependencies from Maven Central with `mvn` into
 ~/.cache/horizon-nav/freerouting (once; nothing lands in the repository), export the board
-as a Specctra DSN (pcbnew.ExportSpecctraDSN: tracks already on the board, i.e. our router's
-coupled differential pairs and plane vias, are locked first so they go out as fixed wiring),
-run Freerouting headless with one thread and a bounded number of passes, with no network
-(`unshare -rn`, a private network namespace: its analytics cannot leave the machine), import
-the session (pcbnew.ImportSpecctraSES), refill the zones and save. Prints a summary line
-(time, passes) for the README's router comparison.
+as a Specctra DSN (pcbnew.ExportSpecctraDSN; the tracks already on the board go out as fixed
+wiring, or with --movable only those of the planes' and impedance classes' nets; each track
+end inside a pad gets a stub to the pad centre and straight runs become one wire, so
+Freerouting sees that copper as connected), run Freerouting headless with one thread and a
+bounded number of passes, with no network (`unshare -rn`, a private network namespace: its
+analytics cannot leave the machine), import the session (pcbnew.ImportSpecctraSES), refill
+the zones and save. Prints a summary line (time, passes) for the README's router comparison.
 """
 
 from __future__ import annotations

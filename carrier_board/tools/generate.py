@@ -2,6 +2,7 @@
 """Generate the Horizon Nav carrier board KiCad 9 project from tools/design.py.
 
     /usr/bin/python3 carrier_board/tools/generate.py            # schematic + PCB
+    /usr/bin/python3 carrier_board/tools/generate.py --router ours  # without Freerouting
     /usr/bin/python3 carrier_board/tools/generate.py --sch-only # schematic only
 
 Steps (all our own code; symbols and footprints come from the installed KiCad libraries):
@@ -564,14 +565,15 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sch-only", action="store_true")
     ap.add_argument("--no-route", action="store_true", help="PCB without the autorouter")
-    ap.add_argument("--router", choices=("ours", "ours+freerouting", "freerouting"), default="ours+freerouting",
-                    help="ours+freerouting (default, the committed board): our router, then Freerouting "
-                    "(tools/freeroute.py, Java 25) for the connections it left, free to move the tracks of "
-                    "nets outside the planes and impedance classes; ours: our router only; freerouting: our router "
-                    "pre-routes the DF40 escape, plane vias and coupled pairs, Freerouting the rest "
-                    "(README 'Routing')")
+    ap.add_argument("--router", choices=("ours", "ours+freerouting", "freerouting"),
+                    default="ours+freerouting",
+                    help="ours+freerouting (default, the committed board): our router, then "
+                    "Freerouting (tools/freeroute.py, Java 25) for the connections it left, free to "
+                    "move the tracks of nets outside the planes and impedance classes; ours: our "
+                    "router only; freerouting: our router pre-routes the DF40 escape, plane vias "
+                    "and coupled pairs, Freerouting the rest (README 'Routing')")
     ap.add_argument("--passes", type=int, default=5,
-                    help="Freerouting's maximum passes (5: on this board it gains nothing after the second)")
+                    help="Freerouting's maximum passes (5: here it gains nothing after the second)")
     ap.add_argument("--check", action="store_true",
                     help="regenerate the schematic side in memory and fail if a committed file differs")
     args = ap.parse_args()
@@ -598,7 +600,8 @@ def main() -> int:
     export_netlist(netlist)
     out = BOARD_DIR / f"{PROJECT}.kicad_pcb"
     freerouting = args.router != "ours" and not args.no_route
-    stats = pcb.build(netlist, out, route=not args.no_route, pairs_only=args.router == "freerouting")
+    pairs_only = args.router == "freerouting"
+    stats = pcb.build(netlist, out, route=not args.no_route, pairs_only=pairs_only)
     print(f"pcb: {len(stats['routed'])} nets routed by our router, {len(stats['unrouted'])} not: "
           f"{' '.join(sorted(stats['unrouted']))}")
     if freerouting:
