@@ -104,7 +104,8 @@ class ProfileFitOptions:
     clamp (3 sigma in the Mahalanobis sense). An axis with a huge variance is estimated by the
     fit from the horizon alone. Stored as nested tuples (arrays are accepted).
     ``ambiguity_check`` (True; about +40 ms): after the fit, coarse descents from the
-    ``ambiguity_starts`` (3) best grid points more than 3 sigma away (`_other_valleys`): a
+    ``ambiguity_starts`` (3) best grid points more than 3 sigma away and 4 starts along the
+    covariance's weak axis (`_other_valleys`): a
     clearly better valley replaces the fit; one that explains the horizon about as well
     is kept as a hypothesis (``ambiguous``, `core.integrity`). Off only where speed matters
     more than knowing (a fix that does not look cannot say it is ambiguous).
@@ -731,7 +732,8 @@ def _other_valleys(
     residuals, mean loss on all pixels).
 
     Descents on the coarse pixels only (about a tenth of the fit's cost each) from the
-    ``ambiguity_starts`` best-scoring grid starts more than 3 sigma from the fit. A near,
+    ``ambiguity_starts`` best-scoring grid starts more than 3 sigma from the fit, and from
+    either side of it along its weak axis (`_along_weak_axis`). A near,
     featureless horizon can match in two places: a fix that only knows one of them claims a
     precision it does not have, and a filter that trusts it follows the wrong one. A valley
     clearly better than the fit's (the fit stopped in a local minimum that passed the
