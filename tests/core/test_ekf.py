@@ -271,6 +271,9 @@ def test_a_malformed_shared_error_in_a_fix_result_is_a_clear_error() -> None:
     # ENU (east, north, up) at (R, 0, 0) on the x axis: up is body x, east body y.
     assert np.allclose(np.diag(got.covariance_m2), [0.0, 4.0, 9.0])
     assert shared_error_from_json({"position_body_m": [1.0, 0.0, 0.0]}) is None
+    del result["shared_error"]["view_width_deg"]
+    with pytest.raises(ValueError, match="malformed shared_error"):
+        shared_error_from_json(result)
 
 
 def test_chi2_mean_bounds_known_values() -> None:

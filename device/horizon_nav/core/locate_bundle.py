@@ -447,13 +447,19 @@ def shared_error_from_json(result: dict[str, Any]) -> SharedFixError | None:
     se = result.get("shared_error")
     if not se:
         return None
-    B_enu = np.asarray(se["covariance_enu_m2"], dtype=np.float64)
+    try:
+        B_enu = np.asarray(se["covariance_enu_m2"], dtype=np.float64)
+        azimuth, width = float(se["view_azimuth_deg"]), float(se["view_width_deg"])
+        p = np.asarray(result["position_body_m"], dtype=np.float64)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"malformed shared_error in the fix result ({exc!r}): it needs "
+                         "covariance_enu_m2, view_azimuth_deg, view_width_deg and the fix's "
+                         "position_body_m") from None  # fmt: skip
     if B_enu.shape != (3, 3) or not np.isfinite(B_enu).all():
         raise ValueError(f"shared_error covariance_enu_m2 must be a finite 3 x 3, got {se}")
-    R = R_enu_from_body_radial(np.asarray(result["position_body_m"], dtype=np.float64))
+    R = R_enu_from_body_radial(p)
     B = R.T @ B_enu @ R
-    return SharedFixError(0.5 * (B + B.T), math.radians(float(se["view_azimuth_deg"])),
-                          math.radians(float(se["view_width_deg"])))  # fmt: skip
+    return SharedFixError(0.5 * (B + B.T), math.radians(azimuth), math.radians(width))
 
 
 def attitude_fit_options(prior: AttitudePrior) -> ProfileFitOptions:

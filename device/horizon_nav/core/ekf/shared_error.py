@@ -99,7 +99,8 @@ def intersection_weight(P: F64, P_dep: F64, H: F64, R: F64, R_dep: F64) -> float
         S = H @ P1 @ H.T + R_ind + R_dep / (1.0 - omega)
         HP = H @ P1
         sign, value = np.linalg.slogdet(P1 - HP.T @ np.linalg.solve(S, HP))
-        return float(value) if sign > 0 else math.inf
+        # a finite penalty: the bounded search's parabolic step turns inf - inf into NaN
+        return float(value) if sign > 0 else 1e300
 
     best = minimize_scalar(log_det, bounds=(1e-3, 1.0 - 1e-3), method="bounded",
                            options={"xatol": 1e-4})  # fmt: skip
