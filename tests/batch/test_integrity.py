@@ -448,3 +448,22 @@ def test_a_fit_on_a_line_of_sight_valley_is_not_ok_inside_a_metre(gld100_path: P
     assert r["horizontal_error_m"] > 50.0  # the narrow well is still where the fit stops
     assert r["status"] != "ok" or r["hpl_m"] >= r["horizontal_error_m"]
     assert not r["mi"] and r["hpl_m"] >= r["horizontal_error_m"]
+
+
+def test_a_press_whose_horizon_near_ground_partly_hides_is_a_bounded_fix(
+    gld100_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Realistic GLD100 run 38 (seed 0): relief the map does not hold stands in front of a
+    stretch of the far horizon, the rest matches the map. With the fit's allowance for that
+    (`profile_fit.occlusion`) the press is a fix inside its bound; without it, the same press
+    is a residual fault, as it was."""
+    from horizon_nav.core.profile_fit.error_model import FitErrorModel
+
+    cfg = IntegrityConfig(dem=str(gld100_path), region=(25.0, 26.0, 30.0, 31.0), runs=300,
+                          seed=0, retry=False)  # fmt: skip
+    r = integrity_run.run_one(cfg.to_json(), 38)
+    assert r["status"] == "ok", r["reason"]
+    assert r["horizontal_error_m"] <= r["hpl_m"] and not r["mi"]
+    monkeypatch.setattr(FitErrorModel, "occlusion", property(lambda self: False))
+    r = integrity_run.run_one(cfg.to_json(), 38)
+    assert r["status"] == "fault" and r["fault"] == "residual", r

@@ -321,14 +321,16 @@ def test_no_grid_over_the_prior_is_finer_than_the_map_resolves(twin_craters) -> 
 
 
 def test_a_horizon_the_solve_cannot_fit_is_a_residual_fault_with_a_remedy(twin_craters) -> None:  # type: ignore[no-untyped-def]
-    """A third of the rim 10 px high (ground the map does not hold): the Huber-clipped
-    residual test lets it through, the solve's RMS gate does not. That is the horizon's
-    misfit, so the press is a residual fault that tells the user what to do (the device's
-    retry guidance acts on it), not a bare solver message."""
+    """A third of the rim 10 px high (ground the map does not hold; the fit's allowance for
+    it, `profile_fit.occlusion`, switched off): the Huber-clipped residual test lets it
+    through, the solve's RMS gate does not. That is the horizon's misfit, so the press is a
+    residual fault that tells the user what to do (the device's retry guidance acts on it),
+    not a bare solver message."""
     terrain, cam, _obs, R, uv, prior = _crater_floor_view(twin_craters)
     raised = uv.copy()
     raised[: int(0.3 * uv.shape[0]), 1] -= 10.0
-    errors = FitErrorModel(dem_vertical_sigma_m=0.5, map_resolution_m=100.0)
+    errors = FitErrorModel(dem_vertical_sigma_m=0.5, map_resolution_m=100.0,
+                           near_occlusion=False)  # fmt: skip
     fix = locate_profile(
         terrain, camera=cam, uv_observed_px=raised, R_cam_from_body=R,
         prior_position_body_m=prior, prior_covariance_body_m2=np.eye(3) * 100.0**2,
@@ -340,3 +342,31 @@ def test_a_horizon_the_solve_cannot_fit_is_a_residual_fault_with_a_remedy(twin_c
     assert fix.integrity.fault == "residual"
     assert "reprojection rms" in fix.reason and "face a more distant horizon" in fix.reason
     assert fix.integrity.test_statistic <= fix.integrity.threshold  # the test itself passed
+
+
+def _locate(  # type: ignore[no-untyped-def]
+    twin, hidden_fraction: float, errors: FitErrorModel, shift_px: float = 10.0
+):
+    """The crater-floor press with the first ``hidden_fraction`` of the rim seen ``shift_px``
+    higher than the map draws it (a rise in front of it that the map does not hold)."""
+    terrain, cam, obs, R, uv, prior = _crater_floor_view(twin)
+    seen = uv.copy()
+    seen[: int(hidden_fraction * uv.shape[0]), 1] -= shift_px
+    fit = ProfileFitOptions(attitude_sigma_rad=30.0 * ARCSEC, errors=errors)
+    fix = locate_profile(terrain, camera=cam, uv_observed_px=seen, R_cam_from_body=R,
+                         prior_position_body_m=prior, prior_covariance_body_m2=np.eye(3) * 100.0**2,
+                         options=ProfileLocateOptions(fit=fit))  # fmt: skip
+    return fix, obs.p_body
+
+
+@pytest.mark.parametrize("shift_px", [10.0, 20.0])
+def test_a_horizon_mostly_hidden_is_never_ok_outside_its_bound(  # type: ignore[no-untyped-def]
+    twin_craters, shift_px: float
+) -> None:
+    """Seven tenths of the rim seen higher than the map draws it: whether the fit sets them
+    aside (and then refuses: too little is left) or explains them by moving, it never
+    claims a fix its bound does not hold."""
+    fix, p_true = _locate(twin_craters, 0.7, FitErrorModel(dem_vertical_sigma_m=0.5,
+                                                            map_resolution_m=100.0),
+                          shift_px)  # fmt: skip
+    _bounded_or_fault(fix, p_true)

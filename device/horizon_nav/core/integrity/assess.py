@@ -29,6 +29,11 @@ device once fixed 190 m off with the camera turned 0.5 deg against a 49" prior. 
 prior's less the fit's); beyond its ``1 - false_alarm`` quantile the fix is a fault (a star
 mismatch, the camera moved between the images, or a valley the attitude rules out).
 
+**Hidden-horizon test.** Where the fit allows for near ground hiding the horizon
+(`profile_fit.occlusion`), the residual test and the covariance are those of the points left
+once the hidden ones are set aside; a fix with more than ``MAX_OCCLUDED_FRACTION`` of its
+horizon hidden is a near-horizon fault: the sliver left is matched by wrong places too.
+
 **Near-horizon test.** A horizon nearer than a few times the map's effective resolution is
 relief the map does not hold (a rise, a rim, boulders): the fit then learns next to nothing
 and its bound says so (realistic GLD100, 300 m resolution, 150 runs: with the horizon's median
@@ -59,6 +64,7 @@ from horizon_nav.core.profile_fit.error_model import (
     residual_test,
 )
 from horizon_nav.core.profile_fit.fit import ProfileFit, attitude_mahalanobis2
+from horizon_nav.core.profile_fit.occlusion import MAX_OCCLUDED_FRACTION, occluded_fraction
 from horizon_nav.core.stars.solve import angle_between_rad
 
 F64 = NDArray[np.float64]
@@ -163,6 +169,22 @@ def near_horizon_test(fit: ProfileFit, map_resolution_m: float | None) -> str | 
             "crater wall above the near ground) and press again")  # fmt: skip
 
 
+def hidden_horizon_test(fit: ProfileFit) -> str | None:
+    """Why too much of the horizon is hidden by near ground the map does not hold
+    (`profile_fit.occlusion`), or None."""
+    if fit.residuals is None:
+        return None
+    f = occluded_fraction(fit.residuals)
+    if f <= MAX_OCCLUDED_FRACTION:
+        return None
+    return (f"ground near the camera that the map does not hold (a rise, a rim or rocks) hides "
+            f"{100.0 * f:.0f} % of the horizon in view (at most "
+            f"{100.0 * MAX_OCCLUDED_FRACTION:.0f} % may be hidden): what is left is too little "
+            "to tell this place from others; face a direction where a distant ridge or "
+            "crater wall stands clear above the near ground, or step onto higher ground, and "
+            "press again")  # fmt: skip
+
+
 def assess_fit(
     fit: ProfileFit,
     *,
@@ -191,7 +213,7 @@ def assess_fit(
     if prior is not None:
         off_prior = prior_test(p_fix_body, fit.covariance_horizontal_enu_m2, prior[0], prior[1],
                                options.false_alarm)  # fmt: skip
-    too_near = near_horizon_test(fit, map_resolution_m)
+    too_near = near_horizon_test(fit, map_resolution_m) or hidden_horizon_test(fit)
     turned = None if attitude is None else attitude_test(fit, attitude[0], attitude[1],
                                                          options.false_alarm)  # fmt: skip
     if not threshold >= T:

@@ -16,17 +16,23 @@ from horizon_nav.core.profile_fit.residuals import ProfileResiduals
 F64 = NDArray[np.float64]
 
 
-def huber_rho(r: F64, threshold: float) -> F64:
-    """Huber loss of residuals ``r``: quadratic inside ``threshold``, linear outside."""
+def huber_rho(r: F64, threshold: float, occluding: bool = False) -> F64:
+    """Huber loss of residuals ``r``: quadratic inside ``threshold``, linear outside;
+    ``occluding``: constant below ``-threshold`` (near ground may hide the horizon there,
+    `occlusion`)."""
     aa = np.abs(r)
     out: F64 = np.where(aa <= threshold, 0.5 * aa**2, threshold * aa - 0.5 * threshold**2)
+    if occluding:
+        out = np.where(r < -threshold, 0.5 * threshold**2, out)
     return out
 
 
-def irls_weights(r: F64, threshold: float) -> F64:
-    """Iteratively-reweighted least-squares weights of the Huber loss."""
+def irls_weights(r: F64, threshold: float, occluding: bool = False) -> F64:
+    """Iteratively-reweighted least-squares weights of `huber_rho`."""
     aa = np.abs(r)
     out: F64 = np.where(aa <= threshold, 1.0, threshold / np.maximum(aa, 1e-300))
+    if occluding:
+        out = np.where(r < -threshold, 0.0, out)
     return out
 
 
@@ -46,7 +52,7 @@ def robust_cost(res: ProfileResiduals, threshold_px: float, missing_px: float) -
     costs as much as a ``missing_px`` residual."""
     n_missing = res.ok.size - res.n_ok
     missing = float(huber_rho(np.array([missing_px]), threshold_px)[0])
-    rho = huber_rho(scaled_residuals(res)[res.ok], threshold_px)
+    rho = huber_rho(scaled_residuals(res)[res.ok], threshold_px, res.occlusion)
     return float(np.sum(rho)) + n_missing * missing
 
 
@@ -63,7 +69,7 @@ def point_irls_weights(res: ProfileResiduals, threshold_px: float) -> F64:
     """(N,) IRLS weights of the scaled Huber cost, including the point weights (0 where no
     prediction)."""
     z = scaled_residuals(res)
-    w = irls_weights(z, threshold_px)
+    w = irls_weights(z, threshold_px, res.occlusion)
     if res.point_weight is not None:
         w = w * res.point_weight
     out: F64 = np.where(res.ok, w, 0.0)

@@ -65,7 +65,9 @@ class FitErrorModel:
     unknown) the smallest wavelength the map resolves, where it was measured with that error
     (`core.dem.roughness`): a horizon much nearer than it is not on the map
     (`core.integrity.assess.near_horizon_test`). Camera (1 sigma, not
-    estimated): ``focal_sigma_ppm``, ``principal_point_sigma_px``, ``k1_sigma``."""
+    estimated): ``focal_sigma_ppm``, ``principal_point_sigma_px``, ``k1_sigma``.
+    ``near_occlusion`` (True; when: `occlusion`): ground nearer than the map resolves may
+    hide the mapped horizon (`profile_fit.occlusion`)."""
 
     dem_error: bool = True
     dem_weights: bool = False
@@ -77,6 +79,7 @@ class FitErrorModel:
     focal_sigma_ppm: float = 0.0
     principal_point_sigma_px: float = 0.0
     k1_sigma: float = 0.0
+    near_occlusion: bool = True
 
     def __post_init__(self) -> None:
         for name in ("dem_vertical_sigma_m", "focal_sigma_ppm", "principal_point_sigma_px",
@@ -97,6 +100,13 @@ class FitErrorModel:
         loses accuracy (planner validation on GLD100: 0.84 m Monte Carlo sigma against
         0.49 m without it)."""
         return self.dem_error and self.dem_polish and self.dem_vertical_sigma_m > 0.0
+
+    @property
+    def occlusion(self) -> bool:
+        """Whether the fit allows for near ground hiding the horizon (``near_occlusion``):
+        only where the map is known to differ from the ground (a stated vertical error);
+        where the map is the ground nothing it lacks stands in front of its horizon."""
+        return self.near_occlusion and self.dem_vertical_sigma_m > 0.0
 
     @property
     def camera_covariance(self) -> F64:

@@ -12,6 +12,7 @@ from horizon_nav.core.camera import CameraModel
 from horizon_nav.core.dem.terrain import Terrain
 from horizon_nav.core.horizon.predict import HorizonOptions
 from horizon_nav.core.profile_fit.error_model import FitErrorModel, PointErrors, point_errors
+from horizon_nav.core.profile_fit.occlusion import set_aside_occluded
 from horizon_nav.core.profile_fit.residuals import (
     ProfileResiduals,
     profile_residuals,
@@ -71,6 +72,7 @@ class Evaluator:
         self.omega: F64 | None = None  # the point weights the fit's evaluations carry
         self.model_weights = errors.dem_error and errors.dem_weights  # set for the polish
         self.reuse_fraction = reuse_fraction
+        self.occlusion = errors.occlusion
         self._last: dict[bool, _Prediction] = {}  # per pixel set (coarse or not)
         self.predictions = 0
         self.reprojections = 0
@@ -91,6 +93,8 @@ class Evaluator:
             self.predictions += 1
             res = profile_residuals(self.terrain, self.camera, R, p, uv, normals, self.horizon)
             self._remember(coarse, res)
+        if self.occlusion:
+            res = replace(res, occlusion=True)
         return res if coarse or self.omega is None else replace(res, point_weight=self.omega)
 
     def fresh(self, res: ProfileResiduals, use_coarse: bool = False) -> ProfileResiduals:
@@ -114,3 +118,12 @@ class Evaluator:
                           self.errors)  # fmt: skip
         self.omega = pe.omega if self.model_weights else None
         return replace(res, point_weight=self.omega), pe
+
+    def matched(self, res: ProfileResiduals, k: float) -> tuple[ProfileResiduals, PointErrors]:
+        """`reweigh`, then without the points near ground hides (`occlusion`, more than ``k``
+        sigma above the predicted skyline) where the fit allows for it: the residuals a
+        covariance and a residual test are taken on."""
+        res_w, pe = self.reweigh(res)
+        if not self.occlusion:
+            return res_w, pe
+        return set_aside_occluded(res_w, pe, self.pixel_sigma_px, k), pe

@@ -54,6 +54,7 @@ from horizon_nav.core.profile_fit.hypotheses import (
 )
 from horizon_nav.core.profile_fit.normal_equations import normal_equations
 from horizon_nav.core.profile_fit.normals import curve_normals
+from horizon_nav.core.profile_fit.occlusion import MAX_OCCLUDED_FRACTION, occluded_fraction
 from horizon_nav.core.profile_fit.residuals import ProfileResiduals, profile_residuals
 
 F64 = NDArray[np.float64]
@@ -587,11 +588,12 @@ def _explained(evaluate: Evaluator, res: ProfileResiduals, o: ProfileFitOptions)
     """Whether the residuals pass the residual test a fix must pass (DEM model included) and
     that test has the power to tell (``accept_min_dof``): a horizon within a posting or two
     of the map (a near rise) passes at any pixel loss."""
-    res_w, pe = evaluate.reweigh(res)
+    res_w, pe = evaluate.matched(res, o.huber_k)
     n_params = 5 if o.refines_attitude else 2
     T, threshold, dof = residual_test(res_w, pe, o.pixel_sigma_px, o.huber_k, n_params,
                                       o.explained_false_alarm)  # fmt: skip
-    return bool(threshold >= T) and dof >= o.accept_min_dof
+    hidden = occluded_fraction(res_w) > MAX_OCCLUDED_FRACTION
+    return bool(threshold >= T) and dof >= o.accept_min_dof and not hidden
 
 
 def _lm(

@@ -78,8 +78,9 @@ def fit_covariance(
 ) -> tuple[F64 | None, F64 | None, ProfileResiduals, PointErrors]:
     """(east/north covariance with the considered biases, the same without them, the
     residuals re-weighted at this position, the per-point errors). None where singular.
-    ``res`` must be full-pixel residuals."""
-    res_w, pe = evaluate.reweigh(res)
+    ``res`` must be full-pixel residuals; the covariance is of the points near ground does
+    not hide (`Evaluator.matched`)."""
+    res_w, pe = evaluate.matched(res, o.huber_k)
     n_params = 5 if o.refines_attitude else 2
     scale = (
         dem_variance_scale(

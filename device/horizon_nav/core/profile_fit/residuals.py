@@ -49,6 +49,10 @@ class ProfileResiduals:
     point_weight: F64 | None = None  # (N,) in (0, 1]: pixel variance / the point's variance
     # Reprojected from a prediction made nearby (`residuals_from_points`), not predicted here.
     reprojected: bool = False
+    # The cost caps residuals on the observed-above side: near ground may hide the horizon
+    # (`occlusion`); ``occluded`` (N,) marks the points set aside as hidden, once sorted.
+    occlusion: bool = False
+    occluded: BoolArray | None = None
 
     @property
     def n_ok(self) -> int:
