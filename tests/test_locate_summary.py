@@ -36,6 +36,10 @@ def test_integrity_line_per_status() -> None:
         "between the images: press again"
     )
     assert integrity_line(_integrity("ok", hpl_m=None)) == "integrity: ok, HPL unbounded"
+    hidden = _integrity("ok", hidden_fraction=0.314)
+    assert integrity_line(hidden) == (
+        "integrity: ok, HPL 23.4 m, 31 % of the horizon hidden by near ground"
+    )
 
 
 def _result(ok: bool, integrity: dict[str, Any] | None) -> dict[str, Any]:

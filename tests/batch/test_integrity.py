@@ -464,6 +464,7 @@ def test_a_press_whose_horizon_near_ground_partly_hides_is_a_bounded_fix(
     r = integrity_run.run_one(cfg.to_json(), 38)
     assert r["status"] == "ok", r["reason"]
     assert r["horizontal_error_m"] <= r["hpl_m"] and not r["mi"]
+    assert 0.0 < r["hidden_fraction"] <= 0.5  # what the fix set aside, and says so
     monkeypatch.setattr(FitErrorModel, "occlusion", property(lambda self: False))
     r = integrity_run.run_one(cfg.to_json(), 38)
     assert r["status"] == "fault" and r["fault"] == "residual", r

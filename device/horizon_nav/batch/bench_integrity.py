@@ -61,6 +61,8 @@ def _case(d: dict[str, Any]) -> str:
         parts.append(f"map {Path(c['map_dem']).name}")
     if c.get("truth_dem"):
         parts.append(f"truth {Path(c['truth_dem']).name}")
+    if c.get("seed"):  # another draw of the same case: a check on what was tuned on seed 0
+        parts.append(f"seed {c['seed']}")
     return ", ".join(parts)
 
 

@@ -493,6 +493,7 @@ def _integrity_fields(j: dict[str, Any], source: str) -> dict[str, Any]:
         "n_hypotheses": len(j.get("hypotheses") or []),
         "integrity_risk": j.get("integrity_risk"),
         "integrity_source": source,
+        "hidden_fraction": j.get("hidden_fraction", 0.0),
     }
 
 

@@ -232,7 +232,9 @@ def assess_fit(
                   "press again facing another direction to tell them apart")  # fmt: skip
     return Integrity(status=status, hpl_m=hpl, integrity_risk=options.integrity_risk,
                      test_statistic=T, threshold=threshold, hypotheses=hyps, reason=reason,
-                     dof=dof, fault=fault)  # fmt: skip
+                     dof=dof, fault=fault,
+                     hidden_fraction=0.0 if fit.residuals is None
+                     else occluded_fraction(fit.residuals))  # fmt: skip
 
 
 def solve_fault(integrity: Integrity, solve_reason: str) -> Integrity:

@@ -74,6 +74,9 @@ class Integrity:
     reason: str | None = None
     dof: int = 0  # of the residual test
     fault: FaultKind | None = None  # why, with status "fault" (None: not known)
+    # of the predicted horizon, the share set aside as hidden by near ground the map does not
+    # hold (`profile_fit.occlusion`): the fix rests on the rest
+    hidden_fraction: float = 0.0
 
     def __post_init__(self) -> None:
         if self.status not in STATUSES:
@@ -102,6 +105,7 @@ class Integrity:
             "dof": self.dof,
             "fault": self.fault,
             "reason": self.reason,
+            "hidden_fraction": self.hidden_fraction,
             "hypotheses": [h.to_json() for h in self.hypotheses],
         }
 

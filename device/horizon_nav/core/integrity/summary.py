@@ -10,7 +10,8 @@ from typing import Any
 
 def integrity_line(integrity: Mapping[str, Any] | None) -> str | None:
     """The fix's integrity in one line for people (``integrity: ok, HPL 23.4 m``; ambiguous
-    adds the hypotheses and the reason, a fault the residual test and the reason); None when
+    adds the hypotheses and the reason, a fault the residual test and the reason, any the share
+    of the horizon near ground hid); None when
     the result has none (not computed)."""
     if integrity is None:
         return None
@@ -19,6 +20,9 @@ def integrity_line(integrity: Mapping[str, Any] | None) -> str | None:
     parts = [f"integrity: {status}"]
     if status != "fault" or hpl is not None:
         parts.append("HPL unbounded" if hpl is None else f"HPL {float(hpl):.1f} m")
+    hidden = float(integrity.get("hidden_fraction") or 0.0)
+    if hidden > 0.0:  # the fix rests on the rest of the horizon
+        parts.append(f"{100.0 * hidden:.0f} % of the horizon hidden by near ground")
     n = len(integrity.get("hypotheses") or [])
     if status == "ambiguous":
         parts.append(f"{n} hypotheses")
