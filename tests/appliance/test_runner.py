@@ -42,7 +42,10 @@ def _runner(gld100_site, star_cache_dir: Path, tmp_path: Path, *, imu_thread: bo
 
 
 def test_a_press_on_simulated_hardware_gives_a_fix(gld100_site, star_cache_dir, tmp_path) -> None:  # type: ignore[no-untyped-def]
-    runner, sim, _setup, published = _runner(gld100_site, star_cache_dir, tmp_path)
+    # on the manual clock: with wall-clock threads the press's attitude, and so whether its
+    # fix is ok or ambiguous (held from the filter: no track), varies with the machine's load
+    runner, sim, _setup, published = _runner(gld100_site, star_cache_dir, tmp_path,
+                                             imu_thread=False, speed=None)  # fmt: skip
     try:
         rec = runner.capture(timeout_s=120)
     finally:
@@ -168,3 +171,47 @@ def test_on_a_manual_clock_a_seed_gives_the_same_press_under_any_load(
     assert len(set(a.state_t_ns)) > len({s.phase for s in a.states})  # guidance has own times
     assert a.result is not None and b.result is not None
     assert a.result["lat_deg"] == b.result["lat_deg"] and a.result["lon_deg"] == b.result["lon_deg"]
+
+
+def test_a_press_refines_the_imu_calibration_the_next_press_uses(  # type: ignore[no-untyped-def]
+    gld100_site, star_cache_dir, tmp_path, monkeypatch
+) -> None:
+    """The sim unit's sky calibration (its simulated session), refined by one press: the star
+    and the horizon fit's attitudes bound the slew's error, the mount's and the gyro matrix's
+    covariance shrink, and the device runs the next press with the refined calibration. A
+    calibration file is written over (the old one kept); one that cannot be written loses
+    nothing."""
+    from horizon_nav.appliance.press_calibration import store_refined
+    from horizon_nav.core.imu.calibration import ImuCalibration, load_calibration
+
+    runner, _sim, setup, _pub = _runner(gld100_site, star_cache_dir, tmp_path, imu_thread=False,
+                                        speed=None)  # fmt: skip
+    before = ImuCalibration.from_json(setup.config_snapshot["imu_calibration"], "sim")
+    try:
+        rec = runner.capture(timeout_s=300)
+    finally:
+        runner.close()
+    assert rec.result is not None and rec.result["ok"], rec.result
+    stage = rec.result["stages"]["imu_refinement"]
+    assert stage["accepted"], stage["reason"]
+    after = ImuCalibration.from_json(runner.setup.config_snapshot["imu_calibration"], "runner")
+    assert "refined by presses: 1" in after.notes
+    assert np.trace(after.mount_covariance_rad2) < np.trace(before.mount_covariance_rad2)
+    assert np.trace(after.gyro_matrix_covariance) <= np.trace(before.gyro_matrix_covariance)
+    assert np.allclose(runner.setup.R_imu_from_cam, after.R_imu_from_cam)
+    # the device's calibration file takes it, the old one kept beside it
+    path = tmp_path / "imu_calibration.json"
+    before.save(path)
+    assert store_refined(after, str(path)) is None
+    assert load_calibration(path).notes == after.notes
+    assert load_calibration(path.with_name("imu_calibration.previous.json")).notes == before.notes
+    import errno
+
+    def full_disk(self, path):  # type: ignore[no-untyped-def]
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(ImuCalibration, "save", full_disk)
+    problem = store_refined(after, str(path))
+    assert problem is not None and "stays in use until power-off" in problem, problem
+    assert load_calibration(path).notes == after.notes  # the file as it was: nothing lost
+    assert store_refined(after, "simulated sky session") is None  # nothing to write

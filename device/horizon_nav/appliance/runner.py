@@ -69,6 +69,7 @@ from horizon_nav.appliance.hal.base import (
 )
 from horizon_nav.appliance.health import CameraHealth
 from horizon_nav.appliance.imu_recorder import ImuRecorder
+from horizon_nav.appliance.press_calibration import refined_calibration, store_refined
 from horizon_nav.appliance.retry_guidance import (
     guide_next_press,
     headings_away_from_sun,
@@ -169,6 +170,9 @@ class RunnerSetup:
     # where the IMU calibration in ``config_snapshot`` came from (Health says it): its file,
     # or "simulated sky session"; "" without one
     imu_calibration_source: str = ""
+    # each ok press's accepted IMU refinement becomes the next press's calibration (off where
+    # the presses replay one recording: it would count one press's data again and again)
+    refine_imu_calibration: bool = True
 
 
 @dataclass
@@ -273,6 +277,13 @@ class CaptureRunner:
     def prior_body(self) -> F64:
         """The prior position on the terrain (body frame, eye height above the DEM)."""
         return self._prior_position()
+
+    def start_over(self) -> None:
+        """The next press starts as the first did: no heading asked for, the set-up's prior.
+        A replay loop presses one recording again and again; it cannot turn where the last
+        press's guidance (after an ambiguous fix, say) asks."""
+        self._retry_az = None
+        self.prior = self.setup.prior
 
     def use_imu_calibration(self, cal: ImuCalibration, source: str = "") -> None:
         """Every later press uses this sky calibration of the IMU (a new calibration on the
@@ -379,9 +390,9 @@ class CaptureRunner:
         self._poll_gnss()
         self._check_imu()
         if self.state.phase is Phase.SLEW:
-            ev = self._slew_update()
-            if ev is not None:
-                self.events.append(ev)
+            turned = self._slew_update()
+            if turned is not None:
+                self.events.append(turned)
         now = self.dev.clock.now_ns()
         if now - self._last_tick > S // 2:
             self._last_tick = now
@@ -573,7 +584,8 @@ class CaptureRunner:
         if cid is None or self._R_cam0 is None or "star" not in self.frames:
             return None
         t_star = self.frames["star"].t_ns
-        samples = self.recorder.window(t_star - 2 * STILL_WINDOW_S * S, self.dev.clock.now_ns())
+        samples = self.recorder.window(t_star - int(2 * STILL_WINDOW_S * S),
+                                       self.dev.clock.now_ns())  # fmt: skip
         if samples is None or int(samples.t_ns[-1]) <= t_star:
             return None
         slew = integrate_gyro(samples, t_star, int(samples.t_ns[-1]))
@@ -683,11 +695,24 @@ class CaptureRunner:
         self.record.result = result
         if result.get("ok"):
             self._filter(bundle.info.horizon.t_ns, result)
+            self._keep_refined_calibration(result)
         self.publish("fix", (bundle.info.bundle_id, result, bundle.info.horizon.t_ns))
         if result.get("horizon_points") is not None:
             points = (bundle.info.bundle_id, bundle.info.horizon.t_ns, result["horizon_points"])
             self.publish("horizon/points", points)
         self.events.append(Solved(capture_id, result))
+
+    def _keep_refined_calibration(self, result: dict[str, Any]) -> None:
+        """The press's accepted IMU refinement is the next press's calibration
+        (`appliance.press_calibration`)."""
+        cal = refined_calibration(result) if self.setup.refine_imu_calibration else None
+        if cal is None:
+            return
+        source = self.setup.imu_calibration_source
+        self.use_imu_calibration(cal, source)
+        problem = store_refined(cal, source)
+        if problem:
+            log.warning("%s", problem)
 
     def _filter(self, t_ns: int, result: dict[str, Any]) -> None:
         """The EKF update; the next press starts from the filter's position. An ambiguous fix

@@ -139,8 +139,11 @@ def _replay_runner(bundle_path: Path, setup: RunnerSetup, out_dir: Path,
     clock = SimClock(int(bundle.info.star.t_ns) - int(LEAD_S * S), speed=None)
     loop = LoopingReplay(bundle, clock)
     devices = Devices(camera=loop.camera, imu=loop.imu, clock=clock)  # type: ignore[arg-type]
-    replay_setup = replace(setup, sim_user=None, truth=None, options=CaptureOptions(
-        exposure=ExposureOptions(max_tries=1), settle_s=0.0))  # fmt: skip
+    # every press replays one recording: refining the IMU calibration on it would count that
+    # one press's data again at every press (and the presses would stop being alike)
+    replay_setup = replace(setup, sim_user=None, truth=None, refine_imu_calibration=False,
+                           options=CaptureOptions(exposure=ExposureOptions(max_tries=1),
+                                                  settle_s=0.0))  # fmt: skip
     retention = RetentionOptions(max_bundles=options.presses + 10, min_free_bytes=0)
     store = BundleStore(out_dir / "captures", retention)
     telemetry = None
@@ -160,6 +163,7 @@ def _one_press(runner: CaptureRunner, loop: LoopingReplay, options: SoakOptions)
     """Rewind, press, step device time until FIX or FAILED: 'fix', a failure kind, 'hung'."""
     loop.rewind()
     loop.camera.reset()
+    runner.start_over()
     runner.record = CaptureRecord()
     runner.poll([Press()])
     clock = loop.clock

@@ -130,6 +130,9 @@ class LocateFix:
     integrity: Integrity | None = None  # status, protection level, hypotheses (profile fit)
     # the part of the covariance the next fix of this view shares (the map's; profile fit)
     shared_error: SharedFixError | None = None
+    # the fitted attitude's covariance from the horizon alone (rad^2, camera axes; profile fit
+    # with the attitude refined): what the IMU's per-press refinement takes it for
+    attitude_covariance_horizon_rad2: F64 | None = None
 
     @property
     def iterations(self) -> int:

@@ -18,6 +18,9 @@
    the protection level and the hypotheses (`core.integrity`); a fix that fails the test is
    ``ok: false`` with that object kept. Axes whose prior sigma exceeds
    `WEAK_AXIS_SIGMA_RAD` are named in ``stages["solve"]["notes"]`` (estimated by the fit).
+5. **imu_refinement**: after an ``ok`` fix, the sky calibration refined by the press (the star
+   and the horizon fit's attitudes bound the slew's error; `core.press_refinement`), behind a
+   gate; the device adopts an accepted one for its next presses. Never fails the press.
 
 A stage that fails stops the pipeline with its reason (``{"ok": false, "reason": ...}``); the
 stages that ran keep their diagnostics. core reads no clock: pass ``timer``.
@@ -55,6 +58,7 @@ from horizon_nav.core.horizon.extract import (
     extract_horizon,
 )
 from horizon_nav.core.imu import (
+    Slew,
     SlewFailed,
     SlewOptions,
     estimate_gyro_bias,
@@ -114,6 +118,11 @@ class _Press:
     stages: dict[str, Any] = field(default_factory=dict)
     elapsed: dict[str, float] = field(default_factory=dict)
     points: dict[str, Any] | None = None
+    # for the calibration's refinement (stage 5): the slew, its bias's standard error, and
+    # the attitude it started from with its covariance
+    slew: Slew | None = None
+    bias_sigma_rad_s: F64 | None = None
+    start: tuple[F64, F64] | None = None
 
     def now(self) -> float:
         return self.timer() if self.timer else 0.0
@@ -185,8 +194,23 @@ def locate_bundle(
         return press.failed(f.reason, f.integrity, t_all)
     assert press.points is not None
     press.points.update(_predicted_points(terrain, bundle.info.camera, fix, ext.uv_px, used))
+    press.stages["imu_refinement"] = _refinement(bundle, fix, press)
     press.lap("total", t_all)
     return _fix_json(fix, bundle.info.camera, press)
+
+
+def _refinement(bundle: Bundle, fix: LocateFix, press: _Press) -> dict[str, Any]:
+    """Stage 5: the IMU's sky calibration refined by this press (`core.press_refinement`);
+    never a reason for the press to fail."""
+    from horizon_nav.core.press_refinement import refine_stage
+
+    if press.start is None:
+        return {"accepted": False, "reason": "no attitude at the start of the slew"}
+    try:
+        return refine_stage(bundle.info, press.calibration, press.slew, press.bias_sigma_rad_s,
+                            press.start, fix)  # fmt: skip
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        return {"accepted": False, "reason": f"the refinement could not be computed: {exc}"}
 
 
 def _stated_map_sigma(bundle: Bundle, given: float | None) -> float | None:
@@ -304,6 +328,8 @@ def _slew(
         first = _InitialAttitude(sun.R_cam0, sun.covariance_rad2, _SUN_SOURCE, sun)
     R_cam1 = M @ first.R_cam0
     att_prior = prior_from(first.covariance_rad2, first.source)
+    press.slew, press.start = slew, (first.R_cam0, first.covariance_rad2)
+    press.bias_sigma_rad_s = np.asarray(still.sigma_rad_s) if still.still else None
     sun_cam = None if first.sun_cam0 is None else M @ first.sun_cam0
     weak = describe_weak_axes(att_prior, sun_cam=sun_cam)
     press.stages["attitude_prior"] = {**att_prior.to_json(), "estimated_by_fit": weak,

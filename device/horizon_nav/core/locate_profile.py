@@ -175,6 +175,7 @@ def locate_profile(
         )
         if solver == "tdlt" and cov is not None
         else None,
+        attitude_covariance_horizon_rad2=fit.attitude_covariance_horizon_rad2,
     )
 
 

@@ -251,6 +251,8 @@ class ProfileFit:
     hypotheses: tuple[FitHypothesis, ...] = ()  # every kept minimum, best (the fit) first
     point_errors: PointErrors | None = None  # the DEM's per-point errors at the fit
     covariance_pixel_only_enu_m2: F64 | None = None  # (2, 2) without the considered biases
+    # the fitted attitude's covariance from the horizon alone (`FitCovariance`), camera axes
+    attitude_covariance_horizon_rad2: F64 | None = None
     # horizon predictions made (grid points, LM trials, other valleys, covariance): the work,
     # which ``iterations`` (the descents' accepted and rejected LM steps) undercounts
     predictions: int = 0
@@ -429,7 +431,7 @@ def _finish(
     if o.errors.polishes and not evaluate.model_weights:
         best = _polish(terrain, evaluate, best, o, timer, R, history)
     assert best.res is not None
-    cov, cov_pix, res, pe = fit_covariance(terrain, camera, evaluate, best.res, o, R)
+    cov, cov_pix, res, pe, att_horizon = fit_covariance(terrain, camera, evaluate, best.res, o, R)
     if cov is not None:  # two estimates of one valley differ by model error: count it
         moved = R_enu_from_body_radial(best.p)[:2] @ (best.p - p_search)
         cov = cov + np.outer(moved, moved)
@@ -461,6 +463,7 @@ def _finish(
         hypotheses=hyps,
         point_errors=pe,
         covariance_pixel_only_enu_m2=cov_pix,
+        attitude_covariance_horizon_rad2=att_horizon,
     )
 
 

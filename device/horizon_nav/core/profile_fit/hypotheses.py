@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -68,6 +68,19 @@ class FitHypothesis:
     covariance_horizontal_enu_m2: F64
 
 
+class FitCovariance(NamedTuple):
+    """`fit_covariance`'s answer. ``attitude_from_horizon`` (3, 3) rad^2, camera axes: the
+    fitted attitude's covariance from the horizon alone (no attitude prior; an axis the
+    horizon does not determine gets a variance of about a radian squared): what the IMU's
+    per-press refinement may take the fit's attitude for (`core.imu.sky_calibration`)."""
+
+    enu_m2: F64 | None
+    pixel_only_enu_m2: F64 | None
+    residuals: ProfileResiduals
+    point_errors: PointErrors
+    attitude_from_horizon: F64 | None = None
+
+
 def fit_covariance(
     terrain: Terrain,
     camera: CameraModel,
@@ -75,11 +88,12 @@ def fit_covariance(
     res: ProfileResiduals,
     o: ProfileFitOptions,
     R_given: F64,
-) -> tuple[F64 | None, F64 | None, ProfileResiduals, PointErrors]:
-    """(east/north covariance with the considered biases, the same without them, the
-    residuals re-weighted at this position, the per-point errors). None where singular.
-    ``res`` must be full-pixel residuals; the covariance is of the points near ground does
-    not hide (`Evaluator.matched`)."""
+) -> FitCovariance:
+    """The east/north covariance with the considered biases, the same without them, the
+    residuals re-weighted at this position, the per-point errors (and, when the attitude is
+    refined, its covariance from the horizon alone). None where singular. ``res`` must be
+    full-pixel residuals; the covariance is of the points near ground does not hide
+    (`Evaluator.matched`)."""
     res_w, pe = evaluate.matched(res, o.huber_k)
     n_params = 5 if o.refines_attitude else 2
     scale = (
@@ -94,18 +108,16 @@ def fit_covariance(
     # the variance of each residual: pixel noise plus the DEM's part (scaled to what the
     # residuals support), per posting as the weights would count it
     v = o.pixel_sigma_px**2 / scaled_point_weights(pe, o.pixel_sigma_px, scale)
-    H = (A * w[:, None]).T @ A
-    meat = (A * (w**2 * v)[:, None]).T @ A
+    H_data = (A * w[:, None]).T @ A
+    meat_data = (A * (w**2 * v)[:, None]).T @ A
+    H, meat = H_data.copy(), meat_data.copy()
     info_att = o.attitude_information()
     if A.shape[1] == 5 and info_att is not None:
         H[2:, 2:] += info_att
         meat[2:, 2:] += info_att
-    try:
-        H_inv: F64 = np.asarray(np.linalg.inv(H), dtype=np.float64)
-    except np.linalg.LinAlgError:
-        return None, None, res_w, pe
-    if not np.isfinite(H_inv).all():
-        return None, None, res_w, pe
+    H_inv = _inverse(H)
+    if H_inv is None:
+        return FitCovariance(None, None, res_w, pe)
     up = res_w.p_body / np.linalg.norm(res_w.p_body)
     b = np.concatenate((camera_sensitivity(res_w, camera), (res_w.J @ up)[:, None]), axis=1)
     S = np.zeros((5, 5))
@@ -115,7 +127,37 @@ def fit_covariance(
     C = C_info + consider_covariance(H_inv, A, w, b, S)
     cov: F64 = 0.5 * (C[:2, :2] + C[:2, :2].T)
     pix: F64 = 0.5 * (H_inv[:2, :2] + H_inv[:2, :2].T)  # pixel noise only
-    return cov, pix, res_w, pe
+    att = None
+    if A.shape[1] == 5:
+        att = _horizon_only_attitude(H_data, meat_data, A, w, b, S)
+    return FitCovariance(cov, pix, res_w, pe, att)
+
+
+# What the horizon-only attitude covariance assumes where the horizon says nothing: a radian
+# (rad^-2), and a position known to 10 km (m^-2), so that the inverse exists.
+_WEAK_ATTITUDE_INFO = 1.0
+_WEAK_POSITION_INFO = 1e-8
+
+
+def _horizon_only_attitude(H_data: F64, meat_data: F64, A: F64, w: F64, b: F64, S: F64
+                           ) -> F64 | None:  # fmt: skip
+    """(3, 3) the attitude block of the sandwich and consider covariance without the
+    attitude prior (`FitCovariance.attitude_from_horizon`)."""
+    reg = np.diag([_WEAK_POSITION_INFO] * 2 + [_WEAK_ATTITUDE_INFO] * 3)
+    Hi = _inverse(H_data + reg)
+    if Hi is None:
+        return None
+    C = Hi @ meat_data @ Hi + consider_covariance(Hi, A, w, b, S)
+    out: F64 = 0.5 * (C[2:, 2:] + C[2:, 2:].T)
+    return out
+
+
+def _inverse(H: F64) -> F64 | None:
+    try:
+        H_inv: F64 = np.asarray(np.linalg.inv(H), dtype=np.float64)
+    except np.linalg.LinAlgError:
+        return None
+    return H_inv if np.isfinite(H_inv).all() else None
 
 
 def keep_hypotheses(
@@ -147,7 +189,7 @@ def keep_hypotheses(
             res = evaluate(p, False, res.R_cam_from_body)
             if res.n_ok < o.min_points:
                 continue
-        cov, _pix, res_w, pe = fit_covariance(terrain, camera, evaluate, res, o, R_given)
+        cov, _pix, res_w, pe, _att = fit_covariance(terrain, camera, evaluate, res, o, R_given)
         if cov is None:
             continue
         if not q <= limit and not nearer_than_resolved(res_w, o.errors.map_resolution_m):
