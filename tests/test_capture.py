@@ -37,8 +37,10 @@ def test_locates_a_simulated_capture(capture: Path, gld100_path: Path, capsys) -
     code, res = _locate(capture, gld100_path, capsys)
     assert code == 0 and res["ok"], res["reason"]
     assert set(res["stages"]) == {"imu_calibration", "stars", "imu", "attitude_prior", "horizon",
-                                  "solve"}  # fmt: skip
+                                  "solve", "imu_refinement"}  # fmt: skip
     assert res["stages"]["imu_calibration"]["applied"]  # the simulated device's sky session
+    refined = res["stages"]["imu_refinement"]  # the press refines that session's calibration
+    assert refined["accepted"] or "ambiguous" in refined["reason"], refined
     assert res["stages"]["stars"]["matched"] >= 10
     assert res["stages"]["horizon"]["points"] > 500
     assert res["truth_error_m"]["horizontal"] < 10.0, res["truth_error_m"]

@@ -209,11 +209,11 @@ def integrity(status: str, n_hypotheses: int = 1, **kw: Any) -> dict[str, Any]:
 def test_integrity_of_an_ok_fix_round_trips(status: str, n: int, reason: str | None,
                                             want: int) -> None:  # fmt: skip
     res = ok_result()
-    res["integrity"] = integrity(status, n, reason=reason)
+    res["integrity"] = integrity(status, n, reason=reason, hidden_fraction=0.25)
     fix = over_the_wire(convert.fix_from_locate_result(res, header=hdr(), t_ns=T0))
     g = fix.integrity
     assert fix.HasField("integrity") and g.status == want and len(g.hypotheses) == n
-    assert (g.hpl_m, g.integrity_risk, g.dof) == (23.4, 1e-5, 1450)
+    assert (g.hpl_m, g.integrity_risk, g.dof, g.hidden_fraction) == (23.4, 1e-5, 1450, 0.25)
     assert list(g.hypotheses[-1].covariance_enu_m2) == [4.0 + n - 1, 0.5, 0.5, 6.25]
     assert convert.locate_result_from_fix(fix)["integrity"] == res["integrity"]
 

@@ -25,7 +25,6 @@ from horizon_nav.core.imu.integrate import Slew
 from horizon_nav.core.locate import LocateFix
 
 F64 = NDArray[np.float64]
-ARCSEC = np.pi / (180.0 * 3600.0)
 
 
 def refine_stage(

@@ -208,8 +208,8 @@ def _finite(value: Any) -> float | None:
 
 def integrity_from_json(d: Mapping[str, Any]) -> pb.Integrity:
     """The `Integrity` of an ``integrity`` object (``Integrity.to_json``: status, hpl_m,
-    integrity_risk, test_statistic, threshold, dof, fault, reason, hypotheses[] of lat_deg, lon_deg,
-    cost, covariance_enu_m2 (2, 2)); null numbers are left absent. Not validated here: the
+    integrity_risk, test_statistic, threshold, dof, fault, reason, hidden_fraction, hypotheses[]
+    of lat_deg, lon_deg, cost, covariance_enu_m2 (2, 2)); null numbers are left absent. Not validated here: the
     `Fix` it goes into is."""
     status = INTEGRITY_STATUS.get(str(d.get("status")))
     if status is None:
@@ -217,7 +217,8 @@ def integrity_from_json(d: Mapping[str, Any]) -> pb.Integrity:
                                f"one of {', '.join(INTEGRITY_STATUS)}")  # fmt: skip
     msg = pb.Integrity(status=status, integrity_risk=float(d["integrity_risk"]),
                        dof=int(d.get("dof") or 0), reason=str(d.get("reason") or ""),
-                       fault=str(d.get("fault") or ""))  # fmt: skip
+                       fault=str(d.get("fault") or ""),
+                       hidden_fraction=float(d.get("hidden_fraction") or 0.0))  # fmt: skip
     for name in ("hpl_m", "test_statistic", "threshold"):
         value = _finite(d.get(name))
         if value is not None:
@@ -248,6 +249,7 @@ def integrity_json_from_message(msg: pb.Integrity) -> dict[str, Any]:
         "dof": msg.dof,
         "fault": msg.fault or None,
         "reason": msg.reason or None,
+        "hidden_fraction": msg.hidden_fraction,
         "hypotheses": [_hypothesis_json(h) for h in msg.hypotheses],
     }
 

@@ -381,7 +381,7 @@ class Hypothesis(_message.Message):
     def __init__(self, lat_deg: _Optional[float] = ..., lon_deg: _Optional[float] = ..., cost: _Optional[float] = ..., covariance_enu_m2: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class Integrity(_message.Message):
-    __slots__ = ("status", "hpl_m", "integrity_risk", "test_statistic", "threshold", "dof", "reason", "hypotheses", "fault")
+    __slots__ = ("status", "hpl_m", "integrity_risk", "test_statistic", "threshold", "dof", "reason", "hypotheses", "fault", "hidden_fraction")
     STATUS_FIELD_NUMBER: _ClassVar[int]
     HPL_M_FIELD_NUMBER: _ClassVar[int]
     INTEGRITY_RISK_FIELD_NUMBER: _ClassVar[int]
@@ -391,6 +391,7 @@ class Integrity(_message.Message):
     REASON_FIELD_NUMBER: _ClassVar[int]
     HYPOTHESES_FIELD_NUMBER: _ClassVar[int]
     FAULT_FIELD_NUMBER: _ClassVar[int]
+    HIDDEN_FRACTION_FIELD_NUMBER: _ClassVar[int]
     status: IntegrityStatus
     hpl_m: float
     integrity_risk: float
@@ -400,7 +401,8 @@ class Integrity(_message.Message):
     reason: str
     hypotheses: _containers.RepeatedCompositeFieldContainer[Hypothesis]
     fault: str
-    def __init__(self, status: _Optional[_Union[IntegrityStatus, str]] = ..., hpl_m: _Optional[float] = ..., integrity_risk: _Optional[float] = ..., test_statistic: _Optional[float] = ..., threshold: _Optional[float] = ..., dof: _Optional[int] = ..., reason: _Optional[str] = ..., hypotheses: _Optional[_Iterable[_Union[Hypothesis, _Mapping]]] = ..., fault: _Optional[str] = ...) -> None: ...
+    hidden_fraction: float
+    def __init__(self, status: _Optional[_Union[IntegrityStatus, str]] = ..., hpl_m: _Optional[float] = ..., integrity_risk: _Optional[float] = ..., test_statistic: _Optional[float] = ..., threshold: _Optional[float] = ..., dof: _Optional[int] = ..., reason: _Optional[str] = ..., hypotheses: _Optional[_Iterable[_Union[Hypothesis, _Mapping]]] = ..., fault: _Optional[str] = ..., hidden_fraction: _Optional[float] = ...) -> None: ...
 
 class PinholeIntrinsics(_message.Message):
     __slots__ = ("fx_px", "fy_px", "cx_px", "cy_px", "width_px", "height_px")
