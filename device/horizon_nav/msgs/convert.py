@@ -209,8 +209,8 @@ def _finite(value: Any) -> float | None:
 def integrity_from_json(d: Mapping[str, Any]) -> pb.Integrity:
     """The `Integrity` of an ``integrity`` object (``Integrity.to_json``: status, hpl_m,
     integrity_risk, test_statistic, threshold, dof, fault, reason, hidden_fraction, hypotheses[]
-    of lat_deg, lon_deg, cost, covariance_enu_m2 (2, 2)); null numbers are left absent. Not validated here: the
-    `Fix` it goes into is."""
+    of lat_deg, lon_deg, cost, covariance_enu_m2 (2, 2)); null numbers are left absent. Not
+    validated here: the `Fix` it goes into is."""
     status = INTEGRITY_STATUS.get(str(d.get("status")))
     if status is None:
         raise MalformedMessage(f"horizon_nav.v1.Integrity: status {d.get('status')!r} is not "
