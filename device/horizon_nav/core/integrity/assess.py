@@ -64,7 +64,11 @@ from horizon_nav.core.profile_fit.error_model import (
     residual_test,
 )
 from horizon_nav.core.profile_fit.fit import ProfileFit, attitude_mahalanobis2
-from horizon_nav.core.profile_fit.occlusion import MAX_OCCLUDED_FRACTION, occluded_fraction
+from horizon_nav.core.profile_fit.occlusion import (
+    MAX_OCCLUDED_FRACTION,
+    mostly_hidden,
+    occluded_fraction,
+)
 from horizon_nav.core.stars.solve import angle_between_rad
 
 F64 = NDArray[np.float64]
@@ -172,11 +176,9 @@ def near_horizon_test(fit: ProfileFit, map_resolution_m: float | None) -> str | 
 def hidden_horizon_test(fit: ProfileFit) -> str | None:
     """Why too much of the horizon is hidden by near ground the map does not hold
     (`profile_fit.occlusion`), or None."""
-    if fit.residuals is None:
+    if fit.residuals is None or not mostly_hidden(fit.residuals):
         return None
     f = occluded_fraction(fit.residuals)
-    if f <= MAX_OCCLUDED_FRACTION:
-        return None
     return (f"ground near the camera that the map does not hold (a rise, a rim or rocks) hides "
             f"{100.0 * f:.0f} % of the horizon in view (at most "
             f"{100.0 * MAX_OCCLUDED_FRACTION:.0f} % may be hidden): what is left is too little "

@@ -54,7 +54,7 @@ from horizon_nav.core.profile_fit.hypotheses import (
 )
 from horizon_nav.core.profile_fit.normal_equations import normal_equations
 from horizon_nav.core.profile_fit.normals import curve_normals
-from horizon_nav.core.profile_fit.occlusion import MAX_OCCLUDED_FRACTION, occluded_fraction
+from horizon_nav.core.profile_fit.occlusion import mostly_hidden
 from horizon_nav.core.profile_fit.residuals import ProfileResiduals, profile_residuals
 
 F64 = NDArray[np.float64]
@@ -595,8 +595,7 @@ def _explained(evaluate: Evaluator, res: ProfileResiduals, o: ProfileFitOptions)
     n_params = 5 if o.refines_attitude else 2
     T, threshold, dof = residual_test(res_w, pe, o.pixel_sigma_px, o.huber_k, n_params,
                                       o.explained_false_alarm)  # fmt: skip
-    hidden = occluded_fraction(res_w) > MAX_OCCLUDED_FRACTION
-    return bool(threshold >= T) and dof >= o.accept_min_dof and not hidden
+    return bool(threshold >= T) and dof >= o.accept_min_dof and not mostly_hidden(res_w)
 
 
 def _lm(

@@ -73,3 +73,8 @@ def occluded_fraction(res: ProfileResiduals) -> float:
     n_occ = int(np.count_nonzero(res.occluded))
     total = res.n_ok + n_occ
     return n_occ / total if total else 0.0
+
+
+def mostly_hidden(res: ProfileResiduals) -> bool:
+    """More than `MAX_OCCLUDED_FRACTION` of the horizon set aside: too little left to fix on."""
+    return occluded_fraction(res) > MAX_OCCLUDED_FRACTION
