@@ -41,7 +41,8 @@ def test_demo_presses_locates_publishes_and_plots(
     out = tmp_path / "demo"
     codes: list[int] = []
     t = threading.Thread(target=lambda: codes.append(
-        main(["demo", "--out", str(out), "--zenoh-listen", endpoint, "--json"])))  # fmt: skip
+        main(["demo", "--out", str(out), "--zenoh-listen", endpoint, "--json",
+              "--wait-for-viewer-s", "30"])))  # fmt: skip
     t.start()
     t.join(timeout=240)
     time.sleep(0.2)
@@ -62,8 +63,8 @@ def test_demo_presses_locates_publishes_and_plots(
     assert result["startup_s"] > 0.0
     assert Path(result["bundle"], "result.json").is_file()
     streams = {k.split("/", 2)[2] for k, _ in seen}
-    # The watcher may connect after the first publications (the star image): not after these.
-    assert {"state", "image/horizon", "fix", "track"} <= streams, streams
+    # The press waited for the watcher's subscription: it saw the star image too.
+    assert {"state", "image/star", "image/horizon", "fix", "track"} <= streams, streams
     fix = next(r.message for k, r in seen if k.endswith("/fix"))  # type: ignore[attr-defined]
     assert fix.ok and abs(fix.lat_deg - result["lat_deg"]) < 1e-9
     terrain = json.loads((out / "terrain.json").read_text())

@@ -134,6 +134,14 @@ def _add_demo(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="wait for a press from the GUI (cmd/locate) instead of pressing at once",
     )
     p.add_argument(
+        "--wait-for-viewer-s",
+        type=float,
+        default=1.0,
+        metavar="S",
+        help="before pressing, wait up to S seconds for a viewer (GUI, ground station) to "
+        "subscribe, so it sees the press from the start; 0 presses at once",
+    )
+    p.add_argument(
         "--stay-s",
         type=float,
         default=0.0,
@@ -597,6 +605,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         imu_calibrated=not args.uncalibrated,
         terrain_plots=not args.no_terrain_plots,
         wait_for_press=args.wait_for_press,
+        wait_for_viewer_s=args.wait_for_viewer_s,
         stay_s=args.stay_s,
     )
     if args.json:

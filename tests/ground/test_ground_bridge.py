@@ -93,8 +93,9 @@ def test_the_bridge_records_a_live_press_and_survives_garbage(tmp_path: Path) ->
     rrd = tmp_path / "live.rrd"
     session, finish, _bridge = _bridge_thread(endpoint, rrd)
     try:
+        # The press waits for the bridge's subscription: its first state is in the record.
         code = main(["demo", "--out", str(tmp_path / "demo"), "--zenoh-listen", endpoint,
-                     "--no-terrain-plots"])  # fmt: skip
+                     "--no-terrain-plots", "--wait-for-viewer-s", "30"])  # fmt: skip
         assert code == 0
         # Garbage on a device stream, and a stream we do not know: counted and dropped.
         session.put("horizon_nav/demo/fix", b"\x00\xffnot protobuf",
@@ -336,7 +337,7 @@ def test_a_live_demo_with_planted_faults_raises_their_alarms(tmp_path: Path) -> 
     t_fault = 1_800_000_000_000_000_000
     try:
         assert main(["demo", "--out", str(tmp_path / "demo"), "--zenoh-listen", endpoint,
-                     "--no-terrain-plots"]) == 0  # fmt: skip
+                     "--no-terrain-plots", "--wait-for-viewer-s", "30"]) == 0  # fmt: skip
         ok = pb.DeviceHealth(status=pb.DEVICE_STATUS_OK)
         tel.publish(Stream.HEALTH, pb.Health(
             header=convert.make_header("rover-2", 0, t_fault - 10**9), camera=ok, imu=ok,

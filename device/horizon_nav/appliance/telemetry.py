@@ -19,13 +19,14 @@ import json
 import logging
 import queue
 import threading
+import time
 from dataclasses import dataclass
 from typing import Any
 
 from google.protobuf.message import Message
 
 from horizon_nav.appliance.config import ZenohSection
-from horizon_nav.msgs.encoding import decode, encode
+from horizon_nav.msgs.encoding import decode, encode, encoding_for
 from horizon_nav.msgs.errors import MalformedMessage
 from horizon_nav.msgs.keys import (
     COMMAND_STREAMS,
@@ -105,16 +106,31 @@ class Telemetry:
             return
         import zenoh
 
-        pub = self._publishers.get(stream)
-        if pub is None:
-            pub = self.session.declare_publisher(key(self.device_id, stream),
-                                                 encoding=zenoh.Encoding(encoding))  # fmt: skip
-            self._publishers[stream] = pub
-        pub.put(payload)
+        self._publisher(stream, zenoh.Encoding(encoding)).put(payload)
         self.published += 1
         if stream in CACHED:
             with self._lock:
                 self._latest[stream] = (payload, encoding)
+
+    def _publisher(self, stream: Stream, encoding: Any) -> Any:
+        pub = self._publishers.get(stream)
+        if pub is None:
+            pub = self.session.declare_publisher(key(self.device_id, stream), encoding=encoding)
+            self._publishers[stream] = pub
+        return pub
+
+    def wait_for_listener(self, stream: Stream, timeout_s: float) -> bool:
+        """True once a subscriber matches ``stream`` (a GUI, the ground bridge), False after
+        ``timeout_s``: a demo that presses at once then shows its viewer the whole press."""
+        import zenoh
+
+        pub = self._publisher(stream, zenoh.Encoding(encoding_for(STREAM_MESSAGE[stream])))
+        deadline = time.monotonic() + timeout_s
+        while not pub.matching_status.matching:
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.02)
+        return True
 
     def peers(self) -> int:
         """Zenoh peers and routers connected now (0 when the session is closed)."""

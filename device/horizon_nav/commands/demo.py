@@ -26,9 +26,11 @@ from typing import Any
 from horizon_nav.appliance.capture import Phase
 from horizon_nav.appliance.config import DeviceConfig, load
 from horizon_nav.appliance.service import serve
+from horizon_nav.appliance.telemetry import Telemetry
 from horizon_nav.commands.demo_terrain import terrain_report
 from horizon_nav.commands.device import build_service
 from horizon_nav.core.integrity.summary import integrity_line
+from horizon_nav.msgs.keys import Stream
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 
@@ -152,6 +154,15 @@ def _stage_lines(result: dict[str, Any]) -> list[str]:
     return lines
 
 
+def _wait_for_viewer(telemetry: Telemetry | None, timeout_s: float) -> None:
+    """Until a viewer (GUI, ground bridge) subscribes to the state stream, or ``timeout_s``: one
+    waiting on the endpoint then sees the press from its first state."""
+    if telemetry is None or timeout_s <= 0:
+        return
+    if telemetry.wait_for_listener(Stream.STATE, timeout_s):
+        time.sleep(0.2)  # a GUI declares several subscribers; the rest follow the first
+
+
 def run(
     *,
     out_dir: Path,
@@ -163,6 +174,7 @@ def run(
     imu_calibrated: bool = True,
     terrain_plots: bool = True,
     wait_for_press: bool = False,
+    wait_for_viewer_s: float = 1.0,
     stay_s: float = 0.0,
     timeout_s: float = 120.0,
     progress: bool = True,
@@ -186,7 +198,7 @@ def run(
             while service.runner.state.phase is Phase.IDLE:
                 time.sleep(0.05)
         else:
-            time.sleep(1.0)  # let viewers waiting on the endpoint connect before the press
+            _wait_for_viewer(service.telemetry, wait_for_viewer_s)
             service.sim.button.press()  # queued while the device warms up
             _wait_for_warm_up(service.runner, progress=progress)
         startup_s = time.perf_counter() - t0
