@@ -104,6 +104,28 @@ def test_cli_contract(gld100_path: Path, tmp_path: Path) -> None:
             assert math.isclose(r["horizontal_error_m"], math.hypot(*r["error_en_m"]))
 
 
+def test_a_stopped_cli_run_set_resumes_from_its_checkpoint(
+    gld100_path: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Run 0 stands in the checkpoint (as a stopped run set leaves it): asked for 2 runs, the
+    command makes run 1 only, keeps run 0 as it was, and drops the checkpoint once done."""
+    from horizon_nav.batch.checkpoint import checkpoint_path
+
+    out = tmp_path / "ideal.json"
+    assert main(_argv(gld100_path, out, "--runs", "1", "--ideal", "--seed", "3")) == 0
+    first = json.loads(out.read_text())
+    cfg = IntegrityConfig.from_json(first["config"]).to_json()
+    kept = {**first["runs"][0], "elapsed_s": 1234.5, "world": first["config"]["truth_terrain"]}
+    cp = checkpoint_path(out)
+    cp.write_text(json.dumps({"checkpoint_of": cfg}) + "\n" + json.dumps(kept) + "\n")
+    capsys.readouterr()
+    assert main(_argv(gld100_path, out, "--runs", "2", "--ideal", "--seed", "3")) == 0
+    assert "resuming: 1 of 2 runs" in capsys.readouterr().err
+    runs = json.loads(out.read_text())["runs"]
+    assert [r["index"] for r in runs] == [0, 1] and runs[0]["elapsed_s"] == 1234.5
+    assert runs[1]["elapsed_s"] != 1234.5 and not cp.exists()
+
+
 def test_relief_none_says_the_map_is_the_truth(gld100_path: Path, tmp_path: Path) -> None:
     """``--relief none``: every source realistic but the terrain; the set-up says so."""
     out = tmp_path / "map_truth.json"

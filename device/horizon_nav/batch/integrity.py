@@ -45,12 +45,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, replace
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from horizon_nav.core.ekf.consistency import chi2_mean_bounds
+
+if TYPE_CHECKING:
+    from horizon_nav.batch.checkpoint import RunCheckpoint
 
 F64 = NDArray[np.float64]
 INTEGRITY_RISK = 1e-4
@@ -274,15 +277,30 @@ def run_integrity(
     workers: int = 1,
     scheduler: Any = None,
     progress: Any = None,
+    checkpoint: RunCheckpoint | None = None,
 ) -> dict[str, Any]:
-    """``{"config", "summary", "runs"}`` for the first ``runs`` (default all) runs."""
+    """``{"config", "summary", "runs"}`` for the first ``runs`` (default all) runs; with a
+    ``checkpoint`` the runs it holds are reused and each new one is added as it finishes."""
     from horizon_nav import __version__
     from horizon_nav.batch.integrity_run import run_one
     from horizon_nav.batch.parallel import map_runs
 
     n = config.runs if runs is None else runs
     cfg = config.to_json()
-    records = map_runs(run_one, cfg, n, workers=workers, scheduler=scheduler, progress=progress)
+    done = None
+    if checkpoint is not None:
+        done = checkpoint.load()
+        checkpoint.start(cfg)
+    records = map_runs(
+        run_one,
+        cfg,
+        n,
+        workers=workers,
+        scheduler=scheduler,
+        progress=progress,
+        done=done,
+        on_record=None if checkpoint is None else checkpoint.append,
+    )
     truth = next((r.pop("world") for r in records if "world" in r), None)
     return {
         "config": {

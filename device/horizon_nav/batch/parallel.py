@@ -9,7 +9,7 @@ Used by the batch analysis and the filter Monte Carlo.
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any
 
@@ -32,6 +32,8 @@ def map_runs(
     workers: int = 1,
     scheduler: Any = None,
     progress: Progress | None = None,
+    done: Mapping[int, dict[str, Any]] | None = None,
+    on_record: Callable[[dict[str, Any]], None] | None = None,
 ) -> list[dict[str, Any]]:
     """``[fn(cfg, i) for i in range(runs)]`` (each record holding ``"index"``), in index order.
 
@@ -39,20 +41,32 @@ def map_runs(
     ``workers``: local processes (1 runs in this process). ``scheduler``: a Dask distributed
     scheduler address (``tcp://host:port``) or a `distributed.Client`-compatible object; when
     given, the runs go there and ``workers`` is ignored. ``progress`` is called with the number
-    of runs finished so far.
+    of runs finished so far. ``done``: records of an earlier, stopped run set by index, taken
+    as they are (`batch.checkpoint`); ``on_record`` sees each new record as it finishes.
     """
     if workers < 1:
         raise ValueError(f"--workers must be >= 1, got {workers}")
+    kept = [r for i, r in (done or {}).items() if 0 <= i < runs]
+    todo = [i for i in range(runs) if done is None or i not in done]
+
+    def tick(k: int) -> None:
+        if progress:
+            progress(len(kept) + k)
+
+    if todo and kept:
+        tick(0)
     if scheduler is not None:
-        records = list(_dask(fn, cfg, runs, scheduler, progress))
-    elif workers == 1:
-        records = []
-        for i in range(runs):
-            records.append(fn(cfg, i))
-            if progress:
-                progress(i + 1)
+        new = _dask(fn, cfg, todo, scheduler)
+    elif workers == 1 or len(todo) <= 1:
+        new = (fn(cfg, i) for i in todo)
     else:
-        records = list(_local(fn, cfg, runs, workers, progress))
+        new = _local(fn, cfg, todo, workers)
+    records = list(kept)
+    for k, rec in enumerate(new, start=1):
+        if on_record is not None:
+            on_record(rec)
+        records.append(rec)
+        tick(k)
     records.sort(key=lambda r: r["index"])
     return records
 
@@ -82,21 +96,21 @@ def _die_with_parent() -> None:
         return
 
 
-def _local(
-    fn: RunFn, cfg: dict[str, Any], n: int, workers: int, progress: Progress | None
-) -> Iterator[dict[str, Any]]:
+def _local(fn: RunFn, cfg: dict[str, Any], todo: list[int], workers: int
+           ) -> Iterator[dict[str, Any]]:  # fmt: skip
     import multiprocessing as mp
 
     saved = {k: os.environ.get(k) for k in SINGLE_THREAD_ENV}
     os.environ.update(SINGLE_THREAD_ENV)  # inherited by the spawned workers at import time
     try:
         ctx = mp.get_context("spawn")
-        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker) as pool:
-            futures = [pool.submit(fn, cfg, i) for i in range(n)]
-            for done, fut in enumerate(as_completed(futures), start=1):
+        pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker)
+        try:
+            futures = [pool.submit(fn, cfg, i) for i in todo]
+            for fut in as_completed(futures):
                 yield fut.result()
-                if progress:
-                    progress(done)
+        finally:  # stopped early (an error, a full disk): the queued runs must not go on
+            pool.shutdown(wait=True, cancel_futures=True)
     finally:
         for k, v in saved.items():
             if v is None:
@@ -105,20 +119,17 @@ def _local(
                 os.environ[k] = v
 
 
-def _dask(
-    fn: RunFn, cfg: dict[str, Any], n: int, scheduler: Any, progress: Progress | None
-) -> Iterator[dict[str, Any]]:
+def _dask(fn: RunFn, cfg: dict[str, Any], todo: list[int], scheduler: Any
+          ) -> Iterator[dict[str, Any]]:  # fmt: skip
     from distributed import Client
     from distributed import as_completed as dask_completed
 
     own = isinstance(scheduler, str)
-    client = Client(scheduler, timeout="30s") if own else scheduler
+    client = Client(scheduler, timeout="30s") if own else scheduler  # type: ignore[no-untyped-call]
     try:
-        futures = client.map(fn, [cfg] * n, range(n), pure=False)
-        for done, fut in enumerate(dask_completed(futures), start=1):
+        futures = client.map(fn, [cfg] * len(todo), todo, pure=False)
+        for fut in dask_completed(futures):  # type: ignore[no-untyped-call]
             yield fut.result()
-            if progress:
-                progress(done)
     finally:
         if own:
             client.close()

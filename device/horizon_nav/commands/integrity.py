@@ -199,6 +199,13 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser], formatt
         help="horizon search range (smaller loads less terrain)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--fresh",
+        action="store_true",
+        help="discard the runs an earlier, stopped run of this command kept in OUT.runs.jsonl "
+        "(by default they are reused and only the missing runs are made; more --runs than "
+        "before adds runs to the same set)",
+    )
 
 
 def _check_inputs(args: argparse.Namespace) -> str:
@@ -272,11 +279,12 @@ def run(args: argparse.Namespace) -> int:
     if args.report is not None:
         args.report.mkdir(parents=True, exist_ok=True)
     kw = {"workers": args.workers, "scheduler": args.scheduler}
+    checkpoint = _checkpoint(args, config)
     result = _with_bar(
         args,
         config.runs,
         f"integrity {config.stage}",
-        lambda tick: run_integrity(config, progress=tick, **kw),
+        lambda tick: run_integrity(config, progress=tick, checkpoint=checkpoint, **kw),
     )
     result["config"]["commit"] = _commit()
     if args.report is not None and config.relief:  # the ablation ends with the relief on
@@ -289,6 +297,7 @@ def run(args: argparse.Namespace) -> int:
             lambda tick: run_ablation(config, runs=n, reuse=reuse, progress=_offset(tick, n), **kw),
         )
     write_json_atomic(args.json, result)
+    checkpoint.remove()
     print(summary_text(result))
     print(f"json              {args.json}")
     if args.report is not None:
@@ -297,6 +306,22 @@ def run(args: argparse.Namespace) -> int:
         write_report(result, args.report)
         print(f"report            {args.report / 'summary.md'}")
     return 0
+
+
+def _checkpoint(args: argparse.Namespace, config: Any) -> Any:
+    """The run checkpoint beside ``--json`` (`batch.checkpoint`): a stopped run set goes on
+    where it stopped when the same command runs again; ``--fresh`` discards it."""
+    from horizon_nav.batch.checkpoint import RunCheckpoint, checkpoint_path
+
+    path = checkpoint_path(args.json)
+    if args.fresh:
+        path.unlink(missing_ok=True)
+    cp = RunCheckpoint(path, config.to_json())
+    done = sum(1 for i in cp.load() if i < config.runs)
+    if done:
+        print(f"resuming: {done} of {config.runs} runs already done in {path} (--fresh to "
+              "start again)", file=sys.stderr)  # fmt: skip
+    return cp
 
 
 def _offset(tick: Any, n: int) -> Any:
