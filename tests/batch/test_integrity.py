@@ -318,6 +318,40 @@ def test_faults_are_tallied_by_kind_and_the_retry_counts() -> None:
     assert a["median_horizontal_m"] == 4.0
 
 
+def test_the_summary_splits_by_where_the_true_skyline_lay() -> None:
+    """Runs whose true skyline was near ground the map does not hold are told apart from the
+    rest (what the map can give); runs without the flag (map = truth) are in neither."""
+    ok = {"status": "ok", "mi": False, "horizontal_error_m": 4.0, "hpl_m": 40.0, "nees2": 1.0,
+          "elapsed_s": 1.0, "integrity_source": "fix", "fault": None}  # fmt: skip
+    fault = {**ok, "status": "fault", "fault": "residual", "horizontal_error_m": None,
+             "nees2": None, "hpl_m": None}  # fmt: skip
+    runs = [{**ok, "true_skyline_near": False}, {**fault, "true_skyline_near": False},
+            {**fault, "true_skyline_near": True}, {**ok, "true_skyline_near": None}]  # fmt: skip
+    split = summarise(runs)["by_true_skyline"]
+    assert split["near"]["runs"] == 1 and split["near"]["availability"] == 0.0
+    assert split["far"]["runs"] == 2 and split["far"]["availability"] == 0.5
+    assert split["far"]["median_horizontal_m"] == 4.0
+    assert summarise([{**ok, "true_skyline_near": None}])["by_true_skyline"] == {}
+
+
+def test_a_view_records_where_its_true_skyline_lies(gld100_path: Path) -> None:
+    """The drawn view's skyline range is the truth's: its horizon points' median distance,
+    and the near flag follows the device's near-horizon rule for the map."""
+    from horizon_nav.core.camera import paper_camera
+
+    cfg = _config(gld100_path, runs=1, seed=0, region=(25.0, 26.0, 30.0, 31.0))
+    truth, _chart, _info = integrity_run.world(cfg)
+    view = integrity_run.draw_view(truth, cfg, 0, paper_camera())
+    fields = integrity_run._true_skyline(view, cfg)
+    assert fields["true_horizon_range_m"] is not None and fields["true_horizon_range_m"] > 10.0
+    resolution = integrity_run.map_figures(cfg)[1]
+    assert resolution is not None
+    limit = integrity_run.NEAR_HORIZON_RESOLUTIONS * resolution
+    assert fields["true_skyline_near"] == (fields["true_horizon_range_m"] < limit)
+    ideal = integrity_run._true_skyline(view, cfg.as_ideal())
+    assert ideal["true_skyline_near"] is None  # map = truth: the map holds every skyline
+
+
 def test_the_report_draws_and_tables_the_second_presses(tmp_path: Path) -> None:
     """--report with retries: the figures are drawn and summary.md holds the faults by kind
     and the figures after the retry."""

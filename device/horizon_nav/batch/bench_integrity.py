@@ -17,7 +17,13 @@ import shutil
 from pathlib import Path
 from typing import Any
 
-from horizon_nav.batch.integrity import USABLE, after_retry, attitude_label, nees2_figures
+from horizon_nav.batch.integrity import (
+    USABLE,
+    after_retry,
+    attitude_label,
+    by_true_skyline,
+    nees2_figures,
+)
 
 DOCS = Path("docs/integrity")
 
@@ -87,6 +93,36 @@ def row(d: dict[str, Any]) -> str:
         f"{_fmt(s.get('median_elapsed_s'), ' s')} | "
         f"{', '.join(s.get('integrity_sources') or []) or 'n/a'} |"
     )
+
+
+def _skyline_rows(results: list[dict[str, Any]]) -> list[str]:
+    """The first presses split by where the true skyline lay (`integrity.by_true_skyline`),
+    for the results whose runs record it."""
+    rows = []
+    for d in results:
+        split = by_true_skyline(d.get("runs") or [])
+        if not split:
+            continue
+        near, far = split.get("near"), split.get("far")
+        near_s = "-" if near is None else f"{near['runs']}: {_pct(near['availability'])}"
+        far_s = "-" if far is None else (
+            f"{far['runs']}: {_pct(far['availability'])}, {far['mi_count']} MI, median "
+            f"{_fmt(far['median_horizontal_m'], ' m')}, "
+            f"p95 {_fmt(far['p95_horizontal_m'], ' m')}")  # fmt: skip
+        rows.append(f"| {_case(d)} | {near_s} | {far_s} |")
+    if not rows:
+        return []
+    return [
+        "Where the true skyline lay (first presses). Near: the truth's skyline nearer than "
+        "the device's near-horizon rule for the map (2 x its effective resolution): ground the "
+        "map does not hold (a rise tens of metres off) hides the mapped horizon, and no fit "
+        "can match it. Far: what the map can give.",
+        "",
+        "| case | near: runs, availability | far: runs, availability, MI, median, p95 |",
+        "|---|---|---|",
+        *rows,
+        "",
+    ]
 
 
 def _figures(results: list[dict[str, Any]]) -> list[str]:
@@ -189,7 +225,7 @@ def integrity_section(
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     lines += [row(d) for d in results]
-    lines += ["", *_figures(results), *_ablations(results)]
+    lines += ["", *_skyline_rows(results), *_figures(results), *_ablations(results)]
     lines += [
         "Availability: runs with a usable fix (status ok or ambiguous) / runs. MI: a usable "
         "fix whose horizontal error exceeds its HPL. Until the fit reports its own "

@@ -198,6 +198,21 @@ def summarise(records: list[dict[str, Any]]) -> dict[str, Any]:
     out["mi_count"] += sum(bool((r.get("retry") or {}).get("mi")) for r in records)
     out["faults"] = fault_tally(records)
     out["after_retry"] = after_retry(records)
+    out["by_true_skyline"] = by_true_skyline(records)
+    return out
+
+
+def by_true_skyline(records: list[dict[str, Any]]) -> dict[str, Any]:
+    """The first presses split by where the true skyline lay (``true_skyline_near``): a
+    skyline of near ground the map does not hold (a rise tens of metres off) hides the map's
+    horizon, and no fit can match it; the ``far`` figures are what the map can give."""
+    out: dict[str, Any] = {}
+    for name, flag in (("near", True), ("far", False)):
+        rs = [r for r in records if r.get("true_skyline_near") is flag]
+        if rs:
+            s = _summary(rs)
+            out[name] = {k: s[k] for k in ("runs", "availability", "mi_count",
+                                           "median_horizontal_m", "p95_horizontal_m")}  # fmt: skip
     return out
 
 

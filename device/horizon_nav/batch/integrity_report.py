@@ -259,6 +259,18 @@ def _faults_and_retry_lines(s: dict[str, Any]) -> list[str]:
             lines.append(f"| {kind} | {f['count']} | {_fmt(f['withheld_median_m'])} m | "
                          f"{_fmt(f['withheld_p90_m'])} m |")  # fmt: skip
         lines.append("")
+    split = s.get("by_true_skyline") or {}
+    if split:
+        lines += ["## By where the true skyline lay", "",
+                  "Near: nearer than the device's near-horizon rule for the map (ground the map "
+                  "does not hold forms the skyline); far: the rest.", "",
+                  "| true skyline | runs | availability | MI | median horizontal | p95 |",
+                  "|---|---|---|---|---|---|"]  # fmt: skip
+        for name, f in split.items():
+            lines.append(f"| {name} | {f['runs']} | {_fmt(f['availability'])} | "
+                         f"{f['mi_count']} | {_fmt(f['median_horizontal_m'])} m | "
+                         f"{_fmt(f['p95_horizontal_m'])} m |")  # fmt: skip
+        lines.append("")
     a = s.get("after_retry") or {}
     if a.get("retried"):
         lines += [f"## After one guided retry ({a['retried']} runs pressed again)", "",

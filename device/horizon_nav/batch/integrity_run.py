@@ -60,6 +60,7 @@ class View:
     p_true_body: F64
     R_true: F64
     uv_px: F64
+    horizon_range_m: float = math.nan  # of the true skyline in view (median)
 
 
 def world(config: IntegrityConfig) -> tuple[Terrain, Terrain, dict[str, Any]]:
@@ -155,7 +156,7 @@ def draw_view(truth: Terrain, config: IntegrityConfig, index: int, camera: Camer
         v = try_site_view(truth, rng, config.region, config.height_above_ground_m, camera,
                           config.observed_points)  # fmt: skip
         if v is not None:
-            return View(v.lat_deg, v.lon_deg, v.azimuth_deg, v.p_body, v.R, v.uv_px)
+            return View(v.lat_deg, v.lon_deg, v.azimuth_deg, v.p_body, v.R, v.uv_px, v.range_m)
     raise DemOutsideCoverage(
         f"run {index}: no site with DEM heights and a horizon in view after {SITE_ATTEMPTS} "
         f"draws in region {config.region}; check that the region lies inside the DEM"
@@ -324,6 +325,7 @@ def _press(
     sigma_px, rng_p = noise
     uv = view.uv_px + rng_p.normal(0.0, sigma_px, view.uv_px.shape)
     rec["pixel_sigma_px"] = sigma_px
+    rec.update(_true_skyline(view, config))
     att = _attitude(view, config, index, nominal, attempt)
     if isinstance(att, str):
         return _unavailable(rec, f"attitude: {att}", t0), prior
@@ -350,6 +352,19 @@ def _press(
         return _unavailable(rec, f"error: {exc}", t0), prior
     rec["fit_s"] = time.perf_counter() - t_fit
     return _evaluate(rec, fix, view, t0), prior
+
+
+def _true_skyline(view: View, config: IntegrityConfig) -> dict[str, Any]:
+    """Where the true skyline in view lies (what the fit cannot know): its median range, and
+    whether that is nearer than the device's near-horizon rule allows for the map
+    (``NEAR_HORIZON_RESOLUTIONS`` x its effective resolution; None where map = truth). Near
+    ground the map does not hold then forms the skyline: the map's far horizon is hidden."""
+    r = view.horizon_range_m
+    if not math.isfinite(r):
+        return {"true_horizon_range_m": None, "true_skyline_near": None}
+    resolution = map_figures(config)[1]
+    near = None if resolution is None else bool(r < NEAR_HORIZON_RESOLUTIONS * resolution)
+    return {"true_horizon_range_m": r, "true_skyline_near": near}
 
 
 def _suggested_view(
@@ -388,7 +403,9 @@ def _suggested_view(
                      pitch_to_horizon=True)  # fmt: skip
     if v is None:
         return f"no horizon in view facing {far.azimuth_deg:.0f} deg"
-    return View(v.lat_deg, v.lon_deg, v.azimuth_deg, v.p_body, v.R, v.uv_px), far.median_range_m
+    return View(
+        v.lat_deg, v.lon_deg, v.azimuth_deg, v.p_body, v.R, v.uv_px, v.range_m
+    ), far.median_range_m
 
 
 def _advised_first(

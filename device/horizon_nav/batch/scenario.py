@@ -117,6 +117,9 @@ class SiteView:
     p_body: F64
     R: F64  # camera from body
     uv_px: F64
+    # the median distance to the horizon points in view: a skyline a few tens of metres off is
+    # ground no map holds, whatever the heading advisor predicted from the map
+    range_m: float = math.nan
 
 
 def try_site_view(
@@ -174,7 +177,8 @@ def _view(terrain: Terrain, obs: Observer, lat: float, lon: float, az: float, el
     uv = hz.image_px[hz.in_image]
     if uv.shape[0] < 16:
         return None
-    return SiteView(lat, lon, az, obs.p_body, R, uv)
+    rng = float(np.median(np.linalg.norm(hz.p_body[hz.in_image] - obs.p_body, axis=1)))
+    return SiteView(lat, lon, az, obs.p_body, R, uv, rng)
 
 
 def draw_scenario(

@@ -394,6 +394,11 @@ def _fault_lines(s: dict[str, Any]) -> list[str]:
         w = f.get("withheld_median_m")
         where = "" if w is None else f" (the refused fix {w:.3g} m off, median)"
         lines.append(f"fault {kind:<12} {f['count']}{where}")
+    for name, f in (s.get("by_true_skyline") or {}).items():
+        med = f.get("median_horizontal_m")
+        lines.append(f"true skyline {name:<4} {f['runs']} runs: availability "
+                     f"{100 * f['availability']:.1f} %, MI {f['mi_count']}, median "
+                     f"{'n/a' if med is None else f'{med:.3g} m'}")  # fmt: skip
     a = s.get("after_retry") or {}
     if a.get("retried"):
         med = a.get("median_horizontal_m")
