@@ -48,8 +48,10 @@ _PLACE = {
     "U3": (78.0, 26.0, 0), "U1": (14.0, 60.0, 0), "Q1": (5.0, 67.0, 0), "U2": (26.0, 60.0, 0),
     "U4": (33.8, 73.0, 0), "U5": (44.0, 58.0, 0), "SW1": (93.0, 14.0, 0), "SW2": (26.0, 67.0, 0),
     "D3": (88.0, 50.0, 0), "D4": (88.0, 53.0, 0), "D5": (88.0, 56.0, 0), "Q2": (74.0, 70.0, 0),
-    # battery sheet: charger and boost under the CM4's left half, protection next to the cells
-    "U6": (9.0, 50.0, 0), "L1": (16.0, 50.0, 0), "U9": (24.0, 50.0, 0), "L2": (31.0, 51.0, 0),
+    # battery sheet: charger and boost under the CM4's left half, protection next to the cells;
+    # U6 sits 2 mm below the row (y 52, not 50): its top pins (PMID, REGN, BTST, SW) then have a
+    # channel under the CSI-2 band's keep-out, and their capacitors room above it
+    "U6": (9.0, 52.0, 0), "L1": (16.0, 50.0, 0), "U9": (24.0, 50.0, 0), "L2": (31.0, 51.0, 0),
     "U10": (40.0, 50.0, 0), "U8": (47.0, 50.0, 0), "U7": (4.0, 57.0, 0), "Q3": (3.5, 61.5, 0),
     "SW3": (60.0, 76.5, 0),
     # RTC next to the protection; its CR1220 backup cell on the back, under BT1

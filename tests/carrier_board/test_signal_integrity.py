@@ -122,11 +122,10 @@ OVER_BUDGET: dict[tuple[str, str], str] = {
     ): "DSI1_D0 and DSI1_C uncoupled (the 15-pin FPC's lane order D1, C, D0 against the "
     "CM4's D0, D1, C needs a crossing); not length-matched",
     ("DSI1", "coupling"): "DSI1_D0 and DSI1_C: " + _UNCOUPLED,
-    ("Ethernet", "skew"): "ETH_TRD0..3: " + _UNCOUPLED + "; ETH_TRD1_N unrouted",
+    ("Ethernet", "skew"): "ETH_TRD0..3: " + _UNCOUPLED,
     ("Ethernet", "coupling"): "ETH_TRD0..3: " + _UNCOUPLED,
     ("USB 2.0", "skew"): "USB2: " + _UNCOUPLED,
     ("USB 2.0", "coupling"): "USB2: " + _UNCOUPLED,
-    ("Ethernet", "ETH_TRD1"): "ETH_TRD1_N is unrouted (carrier_board/UNROUTED.md)",
 }
 
 
