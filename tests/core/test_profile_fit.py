@@ -260,10 +260,8 @@ def test_a_weak_attitude_axis_is_estimated_and_widens_the_reported_covariance(sc
     """A 2,000" pitch error under a prior that knows pitch only to 3,000" (the rest to 5"):
     the fit estimates the pitch from the horizon; the reported covariance is the position's
     marginal of the joint (position, attitude) information: wider than with the attitude
-    held, and equal to the inverse of the Schur complement."""
+    held, and the inverse of the Schur complement (position columns measured, as the fit's)."""
     from horizon_nav.core.pnp import so3_exp
-    from horizon_nav.core.profile_fit.cost import huber_threshold_px
-    from horizon_nav.core.profile_fit.normal_equations import normal_equations
 
     terrain, obs, cam, R, uv = scene
     arcsec = math.radians(1.0 / 3600.0)
@@ -282,15 +280,36 @@ def test_a_weak_attitude_axis_is_estimated_and_widens_the_reported_covariance(sc
     assert pitch_left < 200.0, pitch_left  # estimated from the horizon, not held at 2,000"
     assert np.linalg.norm(fit.p_body - obs.p_body) < 10.0
     assert fit.residuals is not None and fit.covariance_horizontal_enu_m2 is not None
-    H = normal_equations(terrain, fit.residuals,
-                          huber_threshold_px(fit.residuals, o.huber_k * o.pixel_sigma_px,
-                                             o.huber_anneal), o, None, R_off)[0]  # fmt: skip
+    H = _measured_information(terrain, cam, uv, R_off, fit.residuals, o)
     schur = H[:2, :2] - H[:2, 2:] @ np.linalg.solve(H[2:, 2:], H[2:, :2])
     # the sandwich of the Huber weights equals the information's inverse but for the few
-    # points the Huber loss down-weights
-    assert np.allclose(fit.covariance_horizontal_enu_m2, np.linalg.inv(schur), rtol=1e-3)
+    # points the Huber loss down-weights, plus what the measured steps moved (its outer
+    # product: never less)
+    C_rep = fit.covariance_horizontal_enu_m2
+    extra = np.linalg.eigvalsh(C_rep - np.linalg.inv(schur))
+    assert extra.min() > -1e-3 * np.trace(C_rep), extra
+    assert np.trace(C_rep) < 1.5 * np.trace(np.linalg.inv(schur))
     held = np.linalg.inv(H[:2, :2])
-    assert np.trace(fit.covariance_horizontal_enu_m2) > 1.2 * np.trace(held)  # 0.80 vs 0.59 m²
+    assert np.trace(C_rep) > 1.2 * np.trace(held)
+
+
+def _measured_information(terrain, cam, uv, R_given, res, o):  # type: ignore[no-untyped-def]
+    """The fit's joint information at its residuals with the measured position columns."""
+    from horizon_nav.core.profile_fit.cost import huber_threshold_px
+    from horizon_nav.core.profile_fit.evaluator import Evaluator
+    from horizon_nav.core.profile_fit.hypotheses import measured_position_columns
+    from horizon_nav.core.profile_fit.normal_equations import design
+    from horizon_nav.core.profile_fit.normals import curve_normals
+
+    evaluate = Evaluator(terrain, cam, R_given, uv, curve_normals(uv), None, o.horizon,
+                         o.pixel_sigma_px, o.errors)  # fmt: skip
+    thr = huber_threshold_px(res, o.huber_k * o.pixel_sigma_px, o.huber_anneal)
+    A, w, _B = design(terrain, res, thr, o)
+    A = A.copy()
+    A[:, :2] = measured_position_columns(terrain, evaluate, res, o)
+    H = (A * w[:, None]).T @ A
+    H[2:, 2:] += o.attitude_information()
+    return H
 
 
 def test_a_step_close_by_reprojects_the_last_prediction(scene) -> None:  # type: ignore[no-untyped-def]
@@ -317,3 +336,45 @@ def test_a_step_close_by_reprojects_the_last_prediction(scene) -> None:  # type:
     assert np.median(d) < 0.005 and np.percentile(d, 99) < 0.03 and d.max() < 0.2
     far = ev(obs.p_body + 400.0 * E[1], False, reuse=True)  # beyond half a posting
     assert not far.reprojected and ev.predictions == 3
+
+
+def test_the_measured_columns_hold_where_the_analytic_ones_claim_too_much(gld100_path: Path
+                                                                         ) -> None:  # fmt: skip
+    """Where a rounded rise 86 m off forms part of the skyline (the ideal integrity set's run
+    41: GLD100, 25-26 N 30-31 E, seed 0) the analytic columns, which hold each horizon point
+    fixed on the terrain, predict a residual change along the fix's weak axis about -12 times
+    the real one; the measured columns the covariance uses predict it."""
+    from horizon_nav.batch import integrity_run as ir
+    from horizon_nav.batch.integrity import IntegrityConfig
+    from horizon_nav.core.profile_fit.evaluator import Evaluator
+    from horizon_nav.core.profile_fit.ground import ground_tangent_basis, on_ground
+    from horizon_nav.core.profile_fit.hypotheses import measured_position_columns
+
+    cfg = IntegrityConfig(dem=str(gld100_path), region=(25.0, 26.0, 30.0, 31.0), runs=300
+                          ).as_ideal()  # fmt: skip
+    truth, _map, _info = ir.world(cfg)
+    view = ir.draw_view(truth, cfg, 41, paper_camera())
+    o = ProfileFitOptions(errors=FitErrorModel(dem_error=False))
+    uv = view.uv_px
+    evaluate = Evaluator(truth, paper_camera(), view.R_true, uv, curve_normals(uv), None,
+                         o.horizon, o.pixel_sigma_px, o.errors)  # fmt: skip
+    p = view.p_true_body
+    res = evaluate(p, False, view.R_true)
+    cols = measured_position_columns(truth, evaluate, res, o)
+    assert cols is not None
+    B = ground_tangent_basis(truth, p)
+    A = res.J @ B
+    weak = np.linalg.eigh(A.T @ A)[1][:, 0]  # the analytic columns' weakest direction
+    q = on_ground(truth, p + B @ weak, o.height_above_ground_m)  # 1 m
+    assert q is not None
+    moved = evaluate(q, False, view.R_true)
+    ok = res.ok & moved.ok
+    step = np.linalg.lstsq(B, q - p, rcond=None)[0]
+    actual = (moved.r_px - res.r_px)[ok]
+
+    def gain(J: np.ndarray) -> float:
+        pred = J[ok] @ step
+        return float(actual @ pred / (pred @ pred))
+
+    assert abs(gain(cols) - 1.0) < 0.2  # measured: the change as it is
+    assert abs(gain(A) - 1.0) > 0.5  # analytic: far off here (the reason for measuring)

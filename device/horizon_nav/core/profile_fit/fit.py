@@ -14,10 +14,13 @@ the two horizontal coordinates:
    accepted one lowers the damping. Converged when an accepted step is below
    ``convergence_m`` or below ``convergence_sigma`` standard deviations of the current
    estimate.
+3. **Measured steps** (`_measured_steps`): up to two Gauss–Newton steps on position columns
+   measured by predicting again half a metre away, where the analytic Jacobian stopped the
+   descent short of the minimum.
 
-The result carries the horizontal covariance (the inverse of the Gauss–Newton information,
-IRLS weights at the solution), the residuals of the last prediction and per-iteration
-diagnostics.
+The result carries the horizontal covariance (the sandwich of the Gauss–Newton information on
+the measured columns, IRLS weights at the solution, `hypotheses.fit_covariance`), the
+residuals of the last prediction and per-iteration diagnostics.
 """
 
 from __future__ import annotations
@@ -51,8 +54,9 @@ from horizon_nav.core.profile_fit.hypotheses import (
     FitHypothesis,
     fit_covariance,
     keep_hypotheses,
+    measured_position_columns,
 )
-from horizon_nav.core.profile_fit.normal_equations import normal_equations
+from horizon_nav.core.profile_fit.normal_equations import design, normal_equations
 from horizon_nav.core.profile_fit.normals import curve_normals
 from horizon_nav.core.profile_fit.occlusion import mostly_hidden
 from horizon_nav.core.profile_fit.residuals import ProfileResiduals, profile_residuals
@@ -430,8 +434,10 @@ def _finish(
     p_search = best.p
     if o.errors.polishes and not evaluate.model_weights:
         best = _polish(terrain, evaluate, best, o, timer, R, history)
+    best = _measured_steps(terrain, evaluate, best, o, R)
     assert best.res is not None
-    cov, cov_pix, res, pe, att_horizon = fit_covariance(terrain, camera, evaluate, best.res, o, R)
+    cov, cov_pix, res, pe, att_horizon = fit_covariance(terrain, camera, evaluate, best.res, o, R,
+                                                        measured=True)  # fmt: skip
     if cov is not None:  # two estimates of one valley differ by model error: count it
         moved = R_enu_from_body_radial(best.p)[:2] @ (best.p - p_search)
         cov = cov + np.outer(moved, moved)
@@ -497,6 +503,47 @@ def _polish(
     # The valley's quality stays the search's (hypotheses are compared on one loss).
     return _Descent(best.start, p, replace(res, point_weight=None), best.iterations,
                     converged, best.quality, "")  # fmt: skip
+
+
+MEASURED_STEPS = 2
+
+
+def _measured_steps(
+    terrain: Terrain, evaluate: Evaluator, best: _Descent, o: ProfileFitOptions, R_given: F64
+) -> _Descent:
+    """Up to ``MEASURED_STEPS`` Gauss–Newton steps of the position on the measured columns
+    (`measured_position_columns`), each taken only when it lowers the cost. Where the
+    analytic Jacobian claims information the horizon does not hold the descent stops where
+    that Jacobian's gradient vanishes, short of the minimum (ideal GLD100: a fix 9.6 m off
+    whose cost fell further towards the truth); these steps finish it."""
+    for _ in range(MEASURED_STEPS):
+        res = best.res
+        if res is None or res.R_cam_from_body is None:
+            break
+        cols = measured_position_columns(terrain, evaluate, res, o)
+        if cols is None:
+            break
+        threshold = huber_threshold_px(res, o.huber_k * o.pixel_sigma_px, o.huber_anneal)
+        _A, w, B = design(terrain, res, threshold, o)
+        try:
+            delta = -np.linalg.solve((cols * w[:, None]).T @ cols, (cols * w[:, None]).T @ res.r_px)
+        except np.linalg.LinAlgError:
+            break
+        step = float(np.linalg.norm(delta))
+        if not math.isfinite(step) or step < o.convergence_m:
+            break
+        delta *= min(1.0, o.max_step_m / step)
+        cand = on_ground(terrain, res.p_body + B @ delta, o.height_above_ground_m)
+        if cand is None:
+            break
+        new = evaluate(cand, False, res.R_cam_from_body)
+        R = res.R_cam_from_body
+        if new.n_ok < o.min_points or not (
+            _total_cost(new, threshold, o, R, R_given) < _total_cost(res, threshold, o, R, R_given)
+        ):
+            break
+        best = replace(best, p=cand, res=new)  # its quality stays the search's, as `_polish`
+    return best
 
 
 def _descend_start(

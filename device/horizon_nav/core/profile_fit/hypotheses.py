@@ -4,7 +4,9 @@
 variance (pixel noise plus the DEM's per-point height error, its DEM part scaled to what the
 residuals support, `error_model.dem_variance_scale`), plus the considered biases of
 `error_model` (camera calibration, the DEM under the observer). With weights ``1 / v`` (the
-fit weighting by the DEM too) it is the inverse of the information.
+fit weighting by the DEM too) it is the inverse of the information. The reported fix's
+position columns are measured by predicting again half a metre away
+(`measured_position_columns`): the analytic ones can claim far more than the horizon holds.
 
 `keep_hypotheses`: every minimum the descents found that lies more than 3 sigma (combined
 covariance) from every hypothesis already kept and that the data cannot rule out, best first.
@@ -44,6 +46,7 @@ from horizon_nav.core.profile_fit.error_model import (
     residual_test,
     scaled_point_weights,
 )
+from horizon_nav.core.profile_fit.ground import ground_tangent_basis, on_ground
 from horizon_nav.core.profile_fit.normal_equations import design
 from horizon_nav.core.profile_fit.residuals import ProfileResiduals
 
@@ -88,12 +91,15 @@ def fit_covariance(
     res: ProfileResiduals,
     o: ProfileFitOptions,
     R_given: F64,
+    measured: bool = False,
 ) -> FitCovariance:
     """The east/north covariance with the considered biases, the same without them, the
     residuals re-weighted at this position, the per-point errors (and, when the attitude is
     refined, its covariance from the horizon alone). None where singular. ``res`` must be
     full-pixel residuals; the covariance is of the points near ground does not hide
-    (`Evaluator.matched`)."""
+    (`Evaluator.matched`). ``measured``: the position's columns of the design are measured
+    by predicting again a step away (`measured_position_columns`), as the reported fix's
+    covariance is; the search's screening keeps the analytic ones (no extra predictions)."""
     res_w, pe = evaluate.matched(res, o.huber_k)
     n_params = 5 if o.refines_attitude else 2
     scale = (
@@ -105,6 +111,11 @@ def fit_covariance(
     )
     threshold = huber_threshold_px(res_w, o.huber_k * o.pixel_sigma_px, o.huber_anneal)
     A, w, _B = design(terrain, res_w, threshold, o)
+    if measured:
+        cols = measured_position_columns(terrain, evaluate, res_w, o)
+        if cols is not None:
+            A = A.copy()
+            A[:, :2] = cols
     # the variance of each residual: pixel noise plus the DEM's part (scaled to what the
     # residuals support), per posting as the weights would count it
     v = o.pixel_sigma_px**2 / scaled_point_weights(pe, o.pixel_sigma_px, scale)
@@ -131,6 +142,43 @@ def fit_covariance(
     if A.shape[1] == 5:
         att = _horizon_only_attitude(H_data, meat_data, A, w, b, S)
     return FitCovariance(cov, pix, res_w, pe, att)
+
+
+# The step of `measured_position_columns`: where the residuals change linearly with the
+# position (ideal GLD100 fixes: the measured columns agree within 3 % from 0.1 to 2 m) and
+# well above the prediction's own resolution.
+MEASURED_STEP_M = 0.5
+
+
+def measured_position_columns(
+    terrain: Terrain, evaluate: Evaluator, res: ProfileResiduals, o: ProfileFitOptions
+) -> F64 | None:
+    """(N, 2) px/m: d r / d (east, north on the ground) at ``res``'s position, by forward
+    differences of fresh predictions ``MEASURED_STEP_M`` away (0 where a point is not
+    predicted at both), or None where a step leaves the DEM.
+
+    Why not the analytic Jacobian: it moves each horizon point as a fixed terrain point, and
+    where the skyline is a rounded rise near the camera the point that forms it slides along
+    the ground as the camera moves. There the analytic columns can claim many times the
+    information the horizon holds (ideal GLD100 runs: a fix 1.37 m off claimed 0.11 m, the
+    residuals changing by -0.085 times what the analytic column predicted along its weak
+    axis; 6 of 300 fixes outside their HPL, mean NEES 179)."""
+    B = ground_tangent_basis(terrain, res.p_body)
+    cols = []
+    ok = res.ok.copy()
+    for k in range(2):
+        q = on_ground(terrain, res.p_body + MEASURED_STEP_M * B[:, k], o.height_above_ground_m)
+        if q is None:
+            return None
+        moved = evaluate(q, False, res.R_cam_from_body)
+        ok &= moved.ok
+        # the step's own length along the ground: on_ground lifts it onto the slope
+        along = float(B[:, k] @ (q - res.p_body))
+        if not along > 0.0:
+            return None
+        cols.append((moved.r_px - res.r_px) / along)
+    out: F64 = np.where(ok[:, None], np.stack(cols, axis=1), 0.0)
+    return out
 
 
 # What the horizon-only attitude covariance assumes where the horizon says nothing: a radian

@@ -8,7 +8,9 @@ Jacobian: the horizon point is the highest point along its ray, so (envelope the
 order the elevation changes with the observer as if that terrain point were fixed:
 ``d r_i / d p = n_i^T d(uv)/d(p_cam) (-R)``. This is exact at first order even though a
 different terrain point becomes the horizon after a finite move, which is why the fit predicts
-again after every step.
+again after every step. Where a rounded rise near the camera forms the skyline its grazing
+point slides along the ground instead, and the columns can be many times too large; the
+covariance a fix reports uses measured columns (`hypotheses.measured_position_columns`).
 """
 
 from __future__ import annotations
