@@ -320,12 +320,19 @@ def test_no_grid_over_the_prior_is_finer_than_the_map_resolves(twin_craters) -> 
         ProfileFitOptions(min_grid_spacing_resolutions=-1.0)
 
 
-def test_a_horizon_the_solve_cannot_fit_is_a_residual_fault_with_a_remedy(twin_craters) -> None:  # type: ignore[no-untyped-def]
+def test_a_horizon_the_solve_cannot_fit_is_a_residual_fault_with_a_remedy(  # type: ignore[no-untyped-def]
+    twin_craters, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """A third of the rim 10 px high (ground the map does not hold; the fit's allowance for
     it, `profile_fit.occlusion`, switched off): the Huber-clipped residual test lets it
     through, the solve's RMS gate does not. That is the horizon's misfit, so the press is a
     residual fault that tells the user what to do (the device's retry guidance acts on it),
-    not a bare solver message."""
+    not a bare solver message. (The fit's measured steps find a place 24 m off whose horizon
+    passes the gate, inside its 148 m HPL; they are off here so that the gate's path is the
+    one tested.)"""
+    from horizon_nav.core.profile_fit import fit as profile_fit
+
+    monkeypatch.setattr(profile_fit, "MEASURED_STEPS", 0)
     terrain, cam, _obs, R, uv, prior = _crater_floor_view(twin_craters)
     raised = uv.copy()
     raised[: int(0.3 * uv.shape[0]), 1] -= 10.0
