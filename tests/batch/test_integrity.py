@@ -506,6 +506,19 @@ def test_a_fit_on_a_line_of_sight_valley_is_not_ok_inside_a_metre(gld100_path: P
     assert not r["mi"] and r["hpl_m"] >= r["horizontal_error_m"]
 
 
+def test_a_valley_tens_of_metres_down_the_weak_axis_is_kept(gld100_path: Path) -> None:
+    """Ideal GLD100 run 104 (seed 0): the fit sits in a well 0.01 x 1.1 m wide, 23 m down its
+    weak axis from the truth's valley, which explains the horizon about as well. With the
+    weak-axis starts at 100 and 300 m only it was ``ok`` inside an HPL of 4.8 m; the starts at
+    20 and 50 m find the other valley and the fix is ambiguous with an HPL that holds it."""
+    cfg = IntegrityConfig(dem=str(gld100_path), region=(25.0, 26.0, 30.0, 31.0), runs=300,
+                          seed=0).as_ideal()  # fmt: skip
+    r = integrity_run.run_one(cfg.to_json(), 104)
+    assert r["horizontal_error_m"] > 10.0  # the well is still where the fit stops
+    assert r["status"] != "ok"
+    assert not r["mi"] and r["hpl_m"] >= r["horizontal_error_m"]
+
+
 def test_a_press_whose_horizon_near_ground_partly_hides_is_a_bounded_fix(
     gld100_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

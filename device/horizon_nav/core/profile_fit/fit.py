@@ -65,7 +65,7 @@ F64 = NDArray[np.float64]
 PROMISING_LOSS = 20.0  # x the acceptable loss: an alternative worth a full descent
 
 
-WEAK_AXIS_STARTS_M = (100.0, 300.0)  # `_along_weak_axis`
+WEAK_AXIS_STARTS_M = (20.0, 50.0, 100.0, 300.0)  # `_along_weak_axis`
 
 
 @dataclass(frozen=True)
@@ -845,11 +845,12 @@ def _other_valleys(
 
 
 def _along_weak_axis(terrain: Terrain, p: F64, cov_en: F64, o: ProfileFitOptions) -> list[F64]:
-    """Starts 100 and 300 m either side of the fit along its covariance's weakest axis. A far
-    horizon seen along the line of sight barely changes over hundreds of metres there: the
-    grid's starts may all lie across that valley, while the fit sits in a narrow well on it
-    (ideal GLD100: a fix 133 m off with 0.4 m sigma along the axis, the horizon there
-    matching the true one to 0.01 px)."""
+    """Starts 20, 50, 100 and 300 m either side of the fit along its covariance's weakest
+    axis (those beyond 3 sigma). A far horizon seen along the line of sight barely changes
+    over hundreds of metres there: the grid's starts may all lie across that valley, while the
+    fit sits in a narrow well on it (ideal GLD100: a fix 133 m off with 0.4 m sigma along the
+    axis, the horizon there matching the true one to 0.01 px; another 23 m off in a well
+    0.01 x 1.1 m wide, inside the grid's spacing and short of the 100 m starts)."""
     w, V = np.linalg.eigh(0.5 * (cov_en + cov_en.T))
     axis = R_enu_from_body_radial(p)[:2].T @ V[:, 1]
     out = []
