@@ -434,10 +434,10 @@ def _finish(
     p_search = best.p
     if o.errors.polishes and not evaluate.model_weights:
         best = _polish(terrain, evaluate, best, o, timer, R, history)
-    best = _measured_steps(terrain, evaluate, best, o, R)
+    best, cols = _measured_steps(terrain, evaluate, best, o, R)
     assert best.res is not None
     cov, cov_pix, res, pe, att_horizon = fit_covariance(terrain, camera, evaluate, best.res, o, R,
-                                                        measured=True)  # fmt: skip
+                                                        measured=True, columns=cols)  # fmt: skip
     if cov is not None:  # two estimates of one valley differ by model error: count it
         moved = R_enu_from_body_radial(best.p)[:2] @ (best.p - p_search)
         cov = cov + np.outer(moved, moved)
@@ -510,12 +510,15 @@ MEASURED_STEPS = 2
 
 def _measured_steps(
     terrain: Terrain, evaluate: Evaluator, best: _Descent, o: ProfileFitOptions, R_given: F64
-) -> _Descent:
+) -> tuple[_Descent, F64 | None]:
     """Up to ``MEASURED_STEPS`` Gauss–Newton steps of the position on the measured columns
     (`measured_position_columns`), each taken only when it lowers the cost. Where the
     analytic Jacobian claims information the horizon does not hold the descent stops where
     that Jacobian's gradient vanishes, short of the minimum (ideal GLD100: a fix 9.6 m off
-    whose cost fell further towards the truth); these steps finish it."""
+    whose cost fell further towards the truth); these steps finish it. Also returns the
+    measured columns at the returned position when it has them (None otherwise), so that the
+    covariance there does not predict them again."""
+    cols: F64 | None = None
     for _ in range(MEASURED_STEPS):
         res = best.res
         if res is None or res.R_cam_from_body is None:
@@ -543,7 +546,8 @@ def _measured_steps(
         ):
             break
         best = replace(best, p=cand, res=new)  # its quality stays the search's, as `_polish`
-    return best
+        cols = None  # measured at the position left behind
+    return best, cols
 
 
 def _descend_start(

@@ -92,6 +92,7 @@ def fit_covariance(
     o: ProfileFitOptions,
     R_given: F64,
     measured: bool = False,
+    columns: F64 | None = None,
 ) -> FitCovariance:
     """The east/north covariance with the considered biases, the same without them, the
     residuals re-weighted at this position, the per-point errors (and, when the attitude is
@@ -99,7 +100,8 @@ def fit_covariance(
     full-pixel residuals; the covariance is of the points near ground does not hide
     (`Evaluator.matched`). ``measured``: the position's columns of the design are measured
     by predicting again a step away (`measured_position_columns`), as the reported fix's
-    covariance is; the search's screening keeps the analytic ones (no extra predictions)."""
+    covariance is; the search's screening keeps the analytic ones (no extra predictions).
+    ``columns``: those measured columns at ``res``'s position when already at hand."""
     res_w, pe = evaluate.matched(res, o.huber_k)
     n_params = 5 if o.refines_attitude else 2
     scale = (
@@ -112,7 +114,8 @@ def fit_covariance(
     threshold = huber_threshold_px(res_w, o.huber_k * o.pixel_sigma_px, o.huber_anneal)
     A, w, _B = design(terrain, res_w, threshold, o)
     if measured:
-        cols = measured_position_columns(terrain, evaluate, res_w, o)
+        cols = measured_position_columns(terrain, evaluate, res_w, o) if columns is None else (
+            np.where(res_w.ok[:, None], columns, 0.0))  # fmt: skip
         if cols is not None:
             A = A.copy()
             A[:, :2] = cols
