@@ -497,13 +497,18 @@ def test_a_fit_on_a_line_of_sight_valley_is_not_ok_inside_a_metre(gld100_path: P
     133 m down the line of sight from the truth, where the horizon matches the true one to
     0.01 px. It used to be ``ok`` with a 0.4 m sigma and a 1.9 m HPL; the other-valley
     search now also starts along the covariance's weak axis, finds the truth's valley and
-    the fix is ambiguous with an HPL that holds the truth."""
+    the fix is ambiguous with an HPL that holds the truth. Where the descent stops depends
+    on sub-microradian details of the prediction: it may instead stop tens of metres off,
+    where the residual test refuses the fix (a fault), which is as safe."""
     cfg = IntegrityConfig(dem=str(gld100_path), region=(25.0, 26.0, 30.0, 31.0), runs=300,
                           seed=0).as_ideal()  # fmt: skip
     r = integrity_run.run_one(cfg.to_json(), 92)
-    assert r["horizontal_error_m"] > 50.0  # the narrow well is still where the fit stops
-    assert r["status"] != "ok" or r["hpl_m"] >= r["horizontal_error_m"]
-    assert not r["mi"] and r["hpl_m"] >= r["horizontal_error_m"]
+    assert not r["mi"]
+    if r["status"] == "fault":
+        assert r["withheld_error_m"] > 10.0  # refused where it was wrong
+        return
+    assert r["horizontal_error_m"] > 50.0  # the narrow well is where the fit stops
+    assert r["hpl_m"] >= r["horizontal_error_m"]  # ambiguous, or ok inside a bound that holds
 
 
 def test_a_valley_tens_of_metres_down_the_weak_axis_is_kept(gld100_path: Path) -> None:

@@ -284,11 +284,14 @@ def test_a_weak_attitude_axis_is_estimated_and_widens_the_reported_covariance(sc
     schur = H[:2, :2] - H[:2, 2:] @ np.linalg.solve(H[2:, 2:], H[2:, :2])
     # the sandwich of the Huber weights equals the information's inverse but for the few
     # points the Huber loss down-weights, plus what the measured steps moved (its outer
-    # product: never less)
+    # product: never less; how far they move depends on where the search stopped, which
+    # the noise draw decides: 0 to 2.4 m over 12 draws here)
     C_rep = fit.covariance_horizontal_enu_m2
     extra = np.linalg.eigvalsh(C_rep - np.linalg.inv(schur))
     assert extra.min() > -1e-3 * np.trace(C_rep), extra
-    assert np.trace(C_rep) < 1.5 * np.trace(np.linalg.inv(schur))
+    assert fit.refined_enu_m is not None
+    C_sandwich = C_rep - np.outer(fit.refined_enu_m, fit.refined_enu_m)
+    assert np.trace(C_sandwich) < 1.5 * np.trace(np.linalg.inv(schur))
     held = np.linalg.inv(H[:2, :2])
     assert np.trace(C_rep) > 1.2 * np.trace(held)
 

@@ -6,6 +6,8 @@ Naming follows ARCHITECTURE.md: ``R_b_from_a`` maps a vector expressed in frame 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -76,6 +78,8 @@ def R_enu_from_body(lat_rad: ArrayLike, lon_rad: ArrayLike) -> F64:
     """
     lat = np.asarray(lat_rad, dtype=np.float64)
     lon = np.asarray(lon_rad, dtype=np.float64)
+    if lat.ndim == 0 and lon.ndim == 0:  # one place (the fit asks thousands of times a fix)
+        return _R_enu_from_body_one(float(lat), float(lon))
     sl, cl = np.sin(lat), np.cos(lat)
     so, co = np.sin(lon), np.cos(lon)
     zero = np.zeros_like(sl * so)
@@ -85,6 +89,12 @@ def R_enu_from_body(lat_rad: ArrayLike, lon_rad: ArrayLike) -> F64:
     return np.stack([east, north, up], axis=-2)
 
 
+def _R_enu_from_body_one(lat: float, lon: float) -> F64:
+    sl, cl = math.sin(lat), math.cos(lat)
+    so, co = math.sin(lon), math.cos(lon)
+    return np.array([[-so, co, 0.0], [-sl * co, -sl * so, cl], [cl * co, cl * so, sl]])
+
+
 def R_enu_from_body_radial(p_body: ArrayLike) -> F64:
     """Local east-north-up whose up is the body-centre direction (radial), not the normal.
 
@@ -92,6 +102,9 @@ def R_enu_from_body_radial(p_body: ArrayLike) -> F64:
     to the radial at the observer). On the Moon it equals :func:`R_enu_from_body`.
     """
     p = np.asarray(p_body, dtype=np.float64)
+    if p.shape == (3,):
+        x, y, z = float(p[0]), float(p[1]), float(p[2])
+        return _R_enu_from_body_one(math.atan2(z, math.hypot(x, y)), math.atan2(y, x))
     lat_c = np.arctan2(p[..., 2], np.hypot(p[..., 0], p[..., 1]))
     lon = np.arctan2(p[..., 1], p[..., 0])
     return R_enu_from_body(lat_c, lon)

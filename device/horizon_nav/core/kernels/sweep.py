@@ -23,6 +23,7 @@ from horizon_nav.core.kernels.terrain import (
     cell_height,
     covered_at,
     height_at,
+    line_in_layer,
     segment_max_height,
     step_pieces,
     to_pixel,
@@ -154,6 +155,8 @@ def track_point(k, U, D, track, tag, a, e2):  # type: ignore[no-untyped-def]
     return track[k, TR_LAT], track[k, TR_LON], track[k, TR_RAD]
 
 
+SWEEP_MARGIN_GROWTH = 2.0
+MAX_LINE_PX = 4.0  # longest stretch `sweep_refine_cells` takes as a straight pixel line
 GOLDEN = 0.3819660112501051  # 2 - golden ratio: the golden-section step
 GOLDEN_ITERATIONS = 28  # shrinks the bracket by 0.618^28 ~ 1e-6
 
@@ -219,16 +222,107 @@ def pullback_per_height(ux, uy, uz, lat, lon, c0, r0, l, N, T):  # type: ignore[
     return nx * N[0] + ny * N[1] + nz * N[2], (ce - c0) / eps, (re - r0) / eps
 
 
+@njit(cache=True, inline="always")
+def cell_line(l, c0, r0, dc, dr, u0x, u0y, u0z, u1x, u1y, u1z, la0, lo0, rs0, rs1, N, T):  # type: ignore[no-untyped-def]
+    """The straight line in layer l's pixels a short stretch of the march lies on, for
+    `cell_tan_at`: (layer, rows, cols, offset, c0, r0, dc, dr, u0 (3), u1 - u0 (3), surface
+    radius at the start and its change, pull-back per height and its pixel motion)."""
+    e2 = T[6][1]
+    ge = gc = gr = 0.0
+    if e2 != 0.0:
+        ge, gc, gr = pullback_per_height(u0x, u0y, u0z, la0, lo0, c0, r0, l, N, T)
+    linfo = T[3]
+    return (
+        linfo[l, 1], linfo[l, 2], linfo[l, 0], c0, r0, dc, dr, u0x, u0y, u0z,
+        u1x - u0x, u1y - u0y, u1z - u0z, rs0, rs1 - rs0, ge, gc, gr,
+    )  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def cell_tan_at(v, S, O, U, N, curv, T):  # type: ignore[no-untyped-def]
+    """(tan elevation or -inf, x, y, z, slant range) of the terrain at parameter v of the
+    line S (`cell_line`): a bilinear lookup and a square root, no trigonometry. On an
+    ellipsoid the height is looked up again where the pulled-back direction meets the
+    surface (as sweep_point_ellipsoid does), a pixel offset proportional to the height."""
+    rows, cols, off, c0, r0, dc, dr, u0x, u0y, u0z, ddx, ddy, ddz, rs0, drs, ge, gc, gr = S
+    a = T[6][0]
+    e2 = T[6][1]
+    h = T[0]
+    c = c0 + v * dc
+    r = r0 + v * dr
+    ht = cell_height(h, off, cols, min(int(r), rows - 2), min(int(c), cols - 2), c, r)
+    dx = u0x + v * ddx
+    dy = u0y + v * ddy
+    dz = u0z + v * ddz
+    if e2 == 0.0:
+        k = (a + ht) / math.sqrt(dx * dx + dy * dy + dz * dz)
+        px = k * dx
+        py = k * dy
+        pz = k * dz
+    else:
+        rs = rs0 + v * drs
+        e = 0.0
+        for _ in range(2):  # the two fixed-point steps of sweep_point_ellipsoid
+            e = ht * ge / (rs + ht)
+            cs = c + e * gc
+            rr = r + e * gr
+            if cs >= 0.0 and cs <= cols - 1 and rr >= 0.0 and rr <= rows - 1:
+                i = min(int(rr), rows - 2)
+                ht = cell_height(h, off, cols, i, min(int(cs), cols - 2), cs, rr)
+            else:
+                ht = NAN
+        px, py, pz = pulled_back_point(dx, dy, dz, rs, e, ht, N, a, e2)
+    t, rng = tan_elevation(px, py, pz, O, U)
+    return (t + curv * rng if ht == ht else -INF), px, py, pz, rng
+
+
+@njit(cache=True, inline="always")
+def golden_on_line(S, va, vb, phi0, span, O, U, N, curv, T):  # type: ignore[no-untyped-def]
+    """The golden-section search for the most elevated point of the line S (`cell_line`)
+    between parameters va and vb: (tan elevation, x, y, z, slant range) of the best point
+    evaluated. The line spans ``span`` radians from central angle ``phi0``; the search stops
+    at a bracket of 3e-6 of the range (elevation error << 1 urad)."""
+    fbest = -INF
+    pbx = pby = pbz = prng = NAN
+    x1 = va + GOLDEN * (vb - va)
+    x2 = vb - GOLDEN * (vb - va)
+    f1 = f2 = -INF
+    pending = 0
+    for it in range(GOLDEN_ITERATIONS + 2):
+        # Evaluate the pending point(s): at the start both, then the one that moved.
+        for which in range(2):
+            if it > 0 and which != pending:
+                continue
+            v = x1 if which == 0 else x2
+            f, px, py, pz, rng = cell_tan_at(v, S, O, U, N, curv, T)
+            if f > fbest:
+                fbest, pbx, pby, pbz, prng = f, px, py, pz, rng
+            if which == 0:
+                f1 = f
+            else:
+                f2 = f
+        if (vb - va) * span < 3e-6 * phi0:
+            break
+        if f1 >= f2:
+            vb = x2
+            x2, f2 = x1, f1
+            x1 = va + GOLDEN * (vb - va)
+            pending = 0
+        else:
+            va = x1
+            x1, f1 = x2, f2
+            x2 = vb - GOLDEN * (vb - va)
+            pending = 1
+    return fbest, pbx, pby, pbz, prng
+
+
 @marching_kernel
 def sweep_golden_cells(O, U, D, N, lo, hi, best, bx, by, bz, best_rng, curv, T):  # type: ignore[no-untyped-def]
-    """sweep_golden without trigonometry per evaluation.
+    """sweep_golden without trigonometry per evaluation (`cell_tan_at`).
 
     Over one step the ground track is a straight line in DEM pixels and the direction from
-    the centre is the chord between the step's ends (errors of micro-pixels), so each
-    evaluation is a bilinear lookup and a square root. On an ellipsoid the height is looked
-    up again where the pulled-back direction meets the surface (as sweep_point_ellipsoid
-    does), a pixel offset proportional to the first height. Falls back to sweep_golden when
-    the step is not inside one layer.
+    the centre is the chord between the step's ends (errors of micro-pixels). Falls back to
+    sweep_golden when the step is not inside one layer.
     """
     body = T[6]
     a = body[0]
@@ -248,72 +342,8 @@ def sweep_golden_cells(O, U, D, N, lo, hi, best, bx, by, bz, best_rng, curv, T):
     l, c0, r0, dc, dr, _u1, _u2 = step_pieces(la0, lo0, la1, lo1, T)
     if l < 0:
         return sweep_golden(O, U, D, N, lo, hi, best, bx, by, bz, best_rng, curv, T)
-    ge = gc = gr = 0.0
-    if e2 != 0.0:
-        ge, gc, gr = pullback_per_height(u0x, u0y, u0z, la0, lo0, c0, r0, l, N, T)
-    linfo = T[3]
-    rows = linfo[l, 1]
-    cols = linfo[l, 2]
-    off = linfo[l, 0]
-    h = T[0]
-    va = 0.0
-    vb = 1.0
-    fbest = -INF
-    pbx = pby = pbz = prng = NAN
-    x1 = GOLDEN
-    x2 = 1.0 - GOLDEN
-    f1 = f2 = -INF
-    pending = 0
-    for it in range(GOLDEN_ITERATIONS + 2):
-        # Evaluate the pending point(s): at the start both, then the one that moved.
-        for which in range(2):
-            if it > 0 and which != pending:
-                continue
-            v = x1 if which == 0 else x2
-            c = c0 + v * dc
-            r = r0 + v * dr
-            ht = cell_height(h, off, cols, min(int(r), rows - 2), min(int(c), cols - 2), c, r)
-            dx = u0x + v * (u1x - u0x)
-            dy = u0y + v * (u1y - u0y)
-            dz = u0z + v * (u1z - u0z)
-            if e2 == 0.0:
-                k = (a + ht) / math.sqrt(dx * dx + dy * dy + dz * dz)
-                px = k * dx
-                py = k * dy
-                pz = k * dz
-            else:
-                rs = rs0 + v * (rs1 - rs0)
-                e = 0.0
-                for _ in range(2):  # the two fixed-point steps of sweep_point_ellipsoid
-                    e = ht * ge / (rs + ht)
-                    cs = c + e * gc
-                    rr = r + e * gr
-                    if cs >= 0.0 and cs <= cols - 1 and rr >= 0.0 and rr <= rows - 1:
-                        i = min(int(rr), rows - 2)
-                        ht = cell_height(h, off, cols, i, min(int(cs), cols - 2), cs, rr)
-                    else:
-                        ht = NAN
-                px, py, pz = pulled_back_point(dx, dy, dz, rs, e, ht, N, a, e2)
-            t, rng = tan_elevation(px, py, pz, O, U)
-            f = t + curv * rng if ht == ht else -INF
-            if f > fbest:
-                fbest, pbx, pby, pbz, prng = f, px, py, pz, rng
-            if which == 0:
-                f1 = f
-            else:
-                f2 = f
-        if (vb - va) * (hi - lo) < 3e-6 * lo:
-            break
-        if f1 >= f2:
-            vb = x2
-            x2, f2 = x1, f1
-            x1 = va + GOLDEN * (vb - va)
-            pending = 0
-        else:
-            va = x1
-            x1, f1 = x2, f2
-            x2 = vb - GOLDEN * (vb - va)
-            pending = 1
+    S = cell_line(l, c0, r0, dc, dr, u0x, u0y, u0z, u1x, u1y, u1z, la0, lo0, rs0, rs1, N, T)
+    fbest, pbx, pby, pbz, prng = golden_on_line(S, 0.0, 1.0, lo, hi - lo, O, U, N, curv, T)
     if fbest > best:
         return fbest, pbx, pby, pbz, prng
     return best, bx, by, bz, best_rng
@@ -518,6 +548,55 @@ def sweep_refine(O, U, D, N, lo, hi, m_max, best, bx, by, bz, best_rng, curv, T)
     return best, bx, by, bz, best_rng
 
 
+@marching_kernel
+def sweep_refine_cells(O, U, D, N, lo, hi, m_max, best, bx, by, bz, best_rng, curv, T):  # type: ignore[no-untyped-def]
+    """Raise (best, point, range) with ``m_max + 1`` samples evenly over [lo, hi], then the
+    golden-section search on the bracket round the best of them: on the straight pixel line
+    of the stretch (`cell_tan_at`, no trigonometry per sample). Falls back to `sweep_refine`
+    and `sweep_golden` when the stretch is not inside one layer or longer than
+    ``MAX_LINE_PX`` pixels (the line's curvature)."""
+    body = T[6]
+    a = body[0]
+    e2 = body[1]
+    ca = math.cos(lo)
+    sa = math.sin(lo)
+    cb = math.cos(hi)
+    sb = math.sin(hi)
+    u0x = ca * U[0] + sa * D[0]
+    u0y = ca * U[1] + sa * D[1]
+    u0z = ca * U[2] + sa * D[2]
+    u1x = cb * U[0] + sb * D[0]
+    u1y = cb * U[1] + sb * D[1]
+    u1z = cb * U[2] + sb * D[2]
+    la0, lo0, rs0 = surface_latlon(u0x, u0y, u0z, a, e2)
+    la1, lo1, rs1 = surface_latlon(u1x, u1y, u1z, a, e2)
+    l, c0, r0, dc, dr = line_in_layer(la0, lo0, la1, lo1, MAX_LINE_PX, T)
+    if l < 0:
+        best, bx, by, bz, best_rng = sweep_refine(
+            O, U, D, N, lo, hi, m_max, best, bx, by, bz, best_rng, curv, T
+        )
+        return sweep_golden(O, U, D, N, lo, hi, best, bx, by, bz, best_rng, curv, T)
+    S = cell_line(l, c0, r0, dc, dr, u0x, u0y, u0z, u1x, u1y, u1z, la0, lo0, rs0, rs1, N, T)
+    fbest = -INF
+    v_best = 0.5
+    pbx = pby = pbz = prng = NAN
+    for m in range(m_max + 1):
+        v = m / m_max
+        f, px, py, pz, rng = cell_tan_at(v, S, O, U, N, curv, T)
+        if f > fbest:
+            fbest, pbx, pby, pbz, prng, v_best = f, px, py, pz, rng, v
+    # The samples found the peak to one spacing: the golden section closes in on it there.
+    h = 1.0 / m_max
+    f, px, py, pz, rng = golden_on_line(
+        S, max(v_best - h, 0.0), min(v_best + h, 1.0), lo, hi - lo, O, U, N, curv, T
+    )
+    if f > fbest:
+        fbest, pbx, pby, pbz, prng = f, px, py, pz, rng
+    if fbest > best:
+        return fbest, pbx, pby, pbz, prng
+    return best, bx, by, bz, best_rng
+
+
 @njit(cache=True, error_model="numpy")
 def sweep_kernel(O, U, Ds, step_m, max_range_m, refraction_k, refine, crest_search, T):  # type: ignore[no-untyped-def]
     """Highest terrain elevation along each azimuth.
@@ -560,13 +639,20 @@ def sweep_kernel(O, U, Ds, step_m, max_range_m, refraction_k, refine, crest_sear
     cand_tb = np.empty(kmax + 1)
     cand_u = np.empty(kmax + 1)
     prev = -INF
+    prev2 = -INF
     for i in range(n):
         D = Ds[i]
         N[0] = U[1] * D[2] - U[2] * D[1]
         N[1] = U[2] * D[0] - U[0] * D[2]
         N[2] = U[0] * D[1] - U[1] * D[0]
         close = i > 0 and (Ds[i - 1, 0] * D[0] + Ds[i - 1, 1] * D[1] + Ds[i - 1, 2] * D[2]) > 0.9994
-        threshold = prev - 0.0005 if close and prev > -INF else -INF
+        # The margin: twice the last change between neighbours (sparse azimuths, as the
+        # coarse grid's, change more from one to the next and would fail a fixed margin,
+        # marching twice), at least 0.0005.
+        margin = 0.0005
+        if prev2 > -INF:
+            margin = max(margin, SWEEP_MARGIN_GROWTH * abs(prev - prev2))
+        threshold = prev - margin if close and prev > -INF else -INF
         best, best_k, bx, by, bz, best_rng, covered_k, fine = sweep_march(
             O,
             U,
@@ -612,12 +698,10 @@ def sweep_kernel(O, U, Ds, step_m, max_range_m, refraction_k, refine, crest_sear
             # Local refinement: the discrete maximum sits within one step of the true one.
             lo = max(track[best_k, TR_PHI] - dphi, dphi * 1e-3)
             hi = min(track[best_k, TR_PHI] + dphi, covered_to)
-            best, bx, by, bz, best_rng = sweep_refine(
+            best, bx, by, bz, best_rng = sweep_refine_cells(
                 O, U, D, N, lo, hi, 2 * refine, best, bx, by, bz, best_rng, curv, T
             )
-            best, bx, by, bz, best_rng = sweep_golden(
-                O, U, D, N, lo, hi, best, bx, by, bz, best_rng, curv, T
-            )
+        prev2 = prev if close else -INF
         prev = best if best_k >= 0 else -INF
         out[i, 0] = best if best_k >= 0 else NAN
         out[i, 1] = best_rng

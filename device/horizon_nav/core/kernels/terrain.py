@@ -228,6 +228,30 @@ def cell_height(h, off, cols, i, j, c, r):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, inline="always")
+def line_in_layer(lat0, lon0, lat1, lon1, max_px, T):  # type: ignore[no-untyped-def]
+    """(layer, c0, r0, dc, dr): the first layer holding both ends of a short stretch, its
+    start pixel and the stretch in pixels; layer -1 when none holds it or it is longer than
+    ``max_px`` pixels there."""
+    linfo = T[3]
+    for l in range(linfo.shape[0]):
+        c0, r0 = to_pixel(l, lat0, lon0, T[4], T[5], linfo)
+        c1, r1 = to_pixel(l, lat1, lon1, T[4], T[5], linfo)
+        rows = linfo[l, 1]
+        cols = linfo[l, 2]
+        if not (
+            min(c0, c1) >= 0.0
+            and max(c0, c1) <= cols - 1
+            and min(r0, r1) >= 0.0
+            and max(r0, r1) <= rows - 1
+        ):
+            continue
+        if abs(c1 - c0) > max_px or abs(r1 - r0) > max_px:
+            break
+        return l, c0, r0, c1 - c0, r1 - r0
+    return -1, NAN, NAN, NAN, NAN
+
+
+@njit(cache=True, inline="always")
 def step_pieces(lat0, lon0, lat1, lon1, T):  # type: ignore[no-untyped-def]
     """Where a short step lies in the DEM, cut at the cell edges it crosses.
 

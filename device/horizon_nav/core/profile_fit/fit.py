@@ -257,6 +257,9 @@ class ProfileFit:
     covariance_pixel_only_enu_m2: F64 | None = None  # (2, 2) without the considered biases
     # the fitted attitude's covariance from the horizon alone (`FitCovariance`), camera axes
     attitude_covariance_horizon_rad2: F64 | None = None
+    # (2,) east, north m: what the polish and the measured steps moved the search's minimum
+    # (two estimates of one valley: its outer product is in the covariance)
+    refined_enu_m: F64 | None = None
     # horizon predictions made (grid points, LM trials, other valleys, covariance): the work,
     # which ``iterations`` (the descents' accepted and rejected LM steps) undercounts
     predictions: int = 0
@@ -438,8 +441,8 @@ def _finish(
     assert best.res is not None
     cov, cov_pix, res, pe, att_horizon = fit_covariance(terrain, camera, evaluate, best.res, o, R,
                                                         measured=True, columns=cols)  # fmt: skip
+    moved = R_enu_from_body_radial(best.p)[:2] @ (best.p - p_search)
     if cov is not None:  # two estimates of one valley differ by model error: count it
-        moved = R_enu_from_body_radial(best.p)[:2] @ (best.p - p_search)
         cov = cov + np.outer(moved, moved)
     pool = [(c.p, c.res, c.quality) for c in candidates if c is not best and c.res is not None]
     hyps = keep_hypotheses(terrain, camera, evaluate, (best.p, res, best.quality), cov,
@@ -470,6 +473,7 @@ def _finish(
         point_errors=pe,
         covariance_pixel_only_enu_m2=cov_pix,
         attitude_covariance_horizon_rad2=att_horizon,
+        refined_enu_m=moved,
     )
 
 
