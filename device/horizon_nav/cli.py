@@ -670,7 +670,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     elif args.cold_start:
         from horizon_nav.batch.bench_cold_start import run_cold_start_section
 
-        text = run_cold_start_section(out=args.out)
+        text = run_cold_start_section(out=args.out, data_dir=args.data)
     elif args.filter:
         text = bench.run_filter_section(args.filter, out=args.out, commands=args.batch_command)
     else:

@@ -8,6 +8,9 @@ Three figures, each in fresh processes:
 2. **First press after start** is in the device section (its first press against the rest).
 3. **A newcomer's first `make demo`**: a fresh clone of this repository with empty caches
    (uv, numba, the built-in terrain), wall time to the fix, the start-up inside it.
+4. **The CLI's first kernel calls**: `horizon-nav locate` on one simulated bundle in a fresh
+   process against the same press a second time in one process: what each stage pays for
+   being first (loading its compiled kernels from the cache, first-touch of the DEM).
 """
 
 from __future__ import annotations
@@ -55,19 +58,102 @@ def _fresh_clone_demo(work: Path) -> dict[str, Any]:
             "tail": done.stdout[-2000:] + done.stderr[-2000:]}  # fmt: skip
 
 
-def run_cold_start_section(*, out: Path, fresh_clone: bool = True) -> str:
+FIRST_LOCATE_SITE = ("moon/gld100_taurus_serenitatis_18N30N_24E36E.tif", 25.5, 30.5, 200.0)
+# The stages a press times (`locate_bundle`'s elapsed_s) and the goal for what being first
+# may add to them together.
+LOCATE_STAGES = ("load", "stars", "imu", "horizon", "solve")
+FIRST_CALL_GOAL_S = 0.3
+
+_TWICE = """
+import json, sys
+from pathlib import Path
+from horizon_nav.commands.capture import locate
+runs = [locate(bundle_dir=Path(sys.argv[1]), dem=Path(sys.argv[2]), prior_lat_deg=None,
+               prior_lon_deg=None, prior_sigma_m=100.0, solver="tdlt", write_result=False)
+        for _ in range(1 + int(sys.argv[3]))]
+print(json.dumps([r["elapsed_s"] for r in runs[1:]]))
+"""
+REPEATS = 3  # fresh processes (after the one that builds the star cache) and warm presses
+
+
+def _stage_minima(runs: list[dict[str, float]]) -> dict[str, float]:
+    """Per stage the least of several runs: what the stage costs, not what else ran."""
+    return {k: min(r.get(k, 0.0) for r in runs) for k in runs[0]}
+
+
+def _first_locate(work: Path, data_dir: Path | None) -> dict[str, Any] | None:
+    """Stage times of `horizon-nav locate` in a fresh process (the second such process: the
+    first also builds the star database cache) and of the same press again in one process;
+    None without the shared GLD100 DEM."""
+    from horizon_nav.batch.bench import _data_dir
+
+    rel, lat, lon, az = FIRST_LOCATE_SITE
+    dem = _data_dir(data_dir) / rel
+    if not dem.is_file():
+        return None
+    bundle = work / "first-locate"
+    cli = [sys.executable, "-m", "horizon_nav.cli"]
+    subprocess.run([*cli, "simulate", "--dem", str(dem), "--lat", str(lat), "--lon", str(lon),
+                    "--azimuth-deg", str(az), "--out", str(bundle)], check=True,
+                   capture_output=True)  # fmt: skip
+    fresh: list[dict[str, float]] = []
+    walls = []
+    for i in range(1 + REPEATS):
+        t0 = time.perf_counter()
+        done = subprocess.run([*cli, "locate", str(bundle), "--dem", str(dem), "--json"],
+                              check=True, capture_output=True, text=True)  # fmt: skip
+        if i > 0:  # the first process also builds the star database cache
+            walls.append(time.perf_counter() - t0)
+            fresh.append(json.loads(done.stdout)["elapsed_s"])
+    done = subprocess.run([sys.executable, "-c", _TWICE, str(bundle), str(dem), str(REPEATS)],
+                          check=True, capture_output=True, text=True)  # fmt: skip
+    warm = json.loads(done.stdout.strip().splitlines()[-1])
+    return {"fresh": _stage_minima(fresh), "warm": _stage_minima(warm), "wall_s": min(walls)}
+
+
+def run_cold_start_section(*, out: Path, fresh_clone: bool = True,
+                           data_dir: Path | None = None) -> str:  # fmt: skip
     work = Path(tempfile.mkdtemp(prefix="hn-bench-cold-"))
     try:
         cold = _warm_up(work / "numba-cold")
         warm = _warm_up(work / "numba-cold")
+        first = _first_locate(work, data_dir)
         demo = _fresh_clone_demo(work) if fresh_clone else None
     finally:
         shutil.rmtree(work, ignore_errors=True)
-    return _format(cold, warm, demo, out)
+    return _format(cold, warm, demo, out, first)
+
+
+def _first_locate_lines(first: dict[str, Any] | None) -> list[str]:
+    if first is None:
+        return ["The CLI's first kernel calls: not measured (the shared GLD100 DEM is missing: "
+                "set HORIZON_NAV_DATA).", ""]  # fmt: skip
+    fresh, warm = first["fresh"], first["warm"]
+    extra = {k: fresh.get(k, 0.0) - warm.get(k, 0.0) for k in LOCATE_STAGES}
+    total = sum(extra.values())
+    rel, lat, lon, az = FIRST_LOCATE_SITE
+    return [
+        f"The CLI's first kernel calls: `horizon-nav locate` on one simulated press ({lat} N "
+        f"{lon} E, heading {az:.0f} deg, {Path(rel).name}) in a fresh process "
+        f"({first['wall_s']:.1f} s wall, Python's imports included) against the same press "
+        f"again in one process, each stage the least of {REPEATS}. Being first costs "
+        f"**{total:.2f} s** over the stages (goal <= {FIRST_CALL_GOAL_S} s: "
+        f"{'met' if total <= FIRST_CALL_GOAL_S else '**not met**'}).",
+        "",
+        "| stage | fresh process | second press, same process | being first |",
+        "|---|---|---|---|",
+        *[_stage_row(k, fresh, warm) for k in LOCATE_STAGES],
+        "",
+    ]
+
+
+def _stage_row(stage: str, fresh: dict[str, float], warm: dict[str, float]) -> str:
+    f, w = fresh.get(stage, 0.0), warm.get(stage, 0.0)
+    return f"| {stage} | {f * 1e3:.0f} ms | {w * 1e3:.0f} ms | {(f - w) * 1e3:+.0f} ms |"
 
 
 def _format(cold: dict[str, Any], warm: dict[str, Any], demo: dict[str, Any] | None,
-            out: Path) -> str:  # fmt: skip
+            out: Path, first: dict[str, Any] | None = None) -> str:  # fmt: skip
     rows = [f"| {s['name']} | {s['compile_s']:.0f} s | {s['load_s']:.2f} s |"
             for s in cold["steps"]]  # fmt: skip
     lines = [
@@ -86,6 +172,7 @@ def _format(cold: dict[str, Any], warm: dict[str, Any], demo: dict[str, Any] | N
         "|---|---|---|",
         *rows,
         "",
+        *_first_locate_lines(first),
     ]
     if demo is not None:
         s = demo["summary"]

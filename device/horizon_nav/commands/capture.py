@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import threading
 import time
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
@@ -92,6 +93,24 @@ def check_body(asked: str | None, dem_body: str, dem: Path) -> None:
         )
 
 
+def load_kernels_meanwhile() -> threading.Thread:
+    """Start loading the horizon extraction's compiled kernels on a thread. A process's first
+    numba call sets up numba's compiler context (about 0.3 s here, more on a CM4); the DEM's
+    reading meanwhile is I/O and numpy, which release the GIL, so a one-shot `locate` pays
+    for the set-up while it waits on the disk instead of in its horizon stage."""
+    from horizon_nav.core.kernels.warmup import warm_extraction
+
+    def load() -> None:
+        try:
+            warm_extraction()
+        except Exception:  # the press's own call meets it and says what it is
+            return
+
+    thread = threading.Thread(target=load, name="load-kernels", daemon=True)
+    thread.start()
+    return thread
+
+
 def locate(
     *,
     bundle_dir: Path,
@@ -117,6 +136,7 @@ def locate(
     if map_sigma_m is not None and not map_sigma_m >= 0:
         raise ValueError(f"--map-sigma-m must be >= 0, got {map_sigma_m}")
     t0 = time.perf_counter()
+    kernels = load_kernels_meanwhile()
     bundle = read_bundle(bundle_dir)
     prior = None
     if prior_lat_deg is not None and prior_lon_deg is not None:
@@ -129,6 +149,7 @@ def locate(
     if bundle.info.body != terrain.body.name:
         raise ValueError(f"{bundle_dir} was taken on the {bundle.info.body} but {dem} maps the "
                          f"{terrain.body.name}: give the {bundle.info.body}'s DEM")  # fmt: skip
+    kernels.join()
     t_load = time.perf_counter() - t0
     result = locate_bundle(
         bundle, terrain, star_cache_dir=cache_dir(), prior=prior,
