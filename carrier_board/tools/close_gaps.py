@@ -10,15 +10,22 @@ pads as in router.py, every foreign track and via grown by its half width, the c
 half our track (plus slack for the grid's straight steps); a new via also keeps clear of the
 tracks Freerouting put on the inner layers. A path that starts or ends on a track or via gets a
 short stub from its grid cell to the exact point on that copper (splitting the track there, so
-track ends meet track ends). Deterministic for a given board; what it cannot reach stays open
-and DRC still reports it. Used by generate.py after Freerouting.
+track ends meet track ends). Then rip-up and retry, gap by gap: a path that may cross other
+nets' ordinary copper (not pads, planes' nets or the impedance classes' pairs) at a cost, that
+copper removed, the gap routed first, the ripped nets routed again, the leftover ends pruned;
+kept only if DRC then has fewer unconnected items and no violation (each trial in fresh
+processes on a copy: pcbnew does not like loading a board twice). Deterministic for a given
+board; what it cannot reach stays open and DRC still reports it. Used by generate.py after
+Freerouting (about 11 minutes on this board, most of it the rip-up trials).
 """
 
 from __future__ import annotations
 
 import json
+import heapq
 import math
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -27,6 +34,7 @@ from pathlib import Path
 import pcbnew
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import pcb as pcb_mod  # noqa: E402
 import router  # noqa: E402
 from router import TRACK  # noqa: E402
 
@@ -59,12 +67,20 @@ class GapGrid(router.Grid):
         super().__init__(board, frame)
         self.viablock = bytearray(self.N)
         self.cores = {(L, i) for _p, net, layers, core in self.pads for L in layers for i in core}
+        # base: what no rip-up may move (pads, the board edge, the fixed nets' copper)
+        self.base = [list(po) for po in self.pad_owner]
         for t in board.GetTracks():
             self.add(t)
         self.claim_cores()
+        for _pad, net, layers, core in self.pads:
+            if net >= 0:
+                for L in layers:
+                    for i in core:
+                        self.base[L][i] = net
 
     def add(self, t):
         """An item of copper as an obstacle to the other nets (exact distances)."""
+        self._targets = [self.pad_owner] if rippable(t) else [self.pad_owner, self.base]
         if True:
             net = t.GetNetCode()
             if t.Type() == pcbnew.PCB_VIA_T:
@@ -94,11 +110,12 @@ class GapGrid(router.Grid):
                 if via:
                     self.viablock[i] = 1
                 for L in layers:
-                    po = self.pad_owner[L]
-                    if po[i] == -1:
-                        po[i] = net
-                    elif po[i] != net:
-                        po[i] = -2
+                    for arr in getattr(self, "_targets", [self.pad_owner]):
+                        po = arr[L]
+                        if po[i] == -1:
+                            po[i] = net
+                        elif po[i] != net:
+                            po[i] = -2
 
     def via_ok(self, i, net):
         """A 0.4 mm via: no foreign copper within its radius less half a track (the cells'
@@ -119,6 +136,166 @@ class GapGrid(router.Grid):
                     if t[j] != -1 and t[j] != net:
                         return False
         return True
+
+
+FIXED_CLASSES = ("MIPI_100R", "ETH_100R", "USB_90R")  # the coupled pairs: never ripped up
+PLANE_NETS = ("GND", "+5V")
+
+
+def rippable(t) -> bool:
+    """A track or via a rip-up may remove: not a plane net's, not an impedance class's."""
+    name = t.GetNetname()
+    return (name not in PLANE_NETS and t.GetNetClassName() not in FIXED_CLASSES
+            and not name.endswith(("_P", "_N")))  # pairs even without the .kicad_pro's classes
+
+
+RIP_COST = 8  # per cell of another net's (rippable) copper a rip-up path crosses
+
+
+def _astar_rip(grid, net, sources, targets, max_expand=BUDGET):
+    """router._astar, but another net's rippable copper is passable at RIP_COST a cell."""
+    nx, N = grid.nx, grid.N
+    tx = sum(i % nx for _, i in targets) / len(targets)
+    ty = sum(i // nx for _, i in targets) / len(targets)
+    tset = {L * N + i for L, i in targets}
+    base, po = grid.base, grid.pad_owner
+
+    def cost(L, j):
+        if base[L][j] not in (-1, net):
+            return None
+        return 1 if po[L][j] in (-1, net) else 1 + RIP_COST
+
+    def via_cost(i):
+        x, y = i % nx, i // nx
+        if grid.viablock[i] or x < 6 or y < 6 or x >= nx - 6 or y >= grid.ny - 6:
+            return None
+        extra = 0
+        for L in (0, 1):
+            for dy in range(-2, 3):
+                for dx in range(-2, 3):
+                    if dx * dx + dy * dy > 5:
+                        continue
+                    j = i + dy * nx + dx
+                    if base[L][j] not in (-1, net) or (L, j) in grid.cores:
+                        return None
+                    if po[L][j] not in (-1, net):
+                        extra = 3 * RIP_COST
+        return router.VIA_COST + extra
+
+    def h(i):
+        return 1.3 * (abs(i % nx - tx) + abs(i // nx - ty))
+
+    g, came, heap = {}, {}, []
+    for L, i in sources:
+        s = L * N + i
+        g[s] = 0
+        came[s] = -1
+        heap.append((h(i), 0, s))
+    heapq.heapify(heap)
+    expanded = 0
+    while heap:
+        f, gc, s = heapq.heappop(heap)
+        if gc > g.get(s, 1e18):
+            continue
+        if s in tset:
+            path = []
+            while s != -1:
+                path.append(divmod(s, N))
+                s = came[s]
+            return path[::-1]
+        expanded += 1
+        if expanded > max_expand:
+            return None
+        L, i = divmod(s, N)
+        for j in (i - 1, i + 1, i - nx, i + nx):
+            sj = L * N + j
+            c = 1 if sj in tset else cost(L, j)
+            if c is None:
+                continue
+            ng = gc + c
+            if ng < g.get(sj, 1e18):
+                g[sj] = ng
+                came[sj] = s
+                heapq.heappush(heap, (ng + h(j), ng, sj))
+        sj = (1 - L) * N + i
+        c = via_cost(i)
+        c2 = cost(1 - L, i)
+        if c is not None and c2 is not None:
+            ng = gc + c + c2 - 1
+            if ng < g.get(sj, 1e18):
+                g[sj] = ng
+                came[sj] = s
+                heapq.heappush(heap, (ng + h(i), ng, sj))
+    return None
+
+
+def _in_the_way(board, grid, path, net):
+    """The rippable tracks and vias of other nets within clearance of a path's cells."""
+    cells = {}
+    vias = [path[k][1] for k in range(1, len(path)) if path[k][0] != path[k - 1][0]]
+    for L, i in path:
+        cells.setdefault(L, []).append(grid.center(i))
+    out = []
+    for t in board.GetTracks():
+        if t.GetNetCode() == net or not rippable(t):
+            continue
+        if t.Type() == pcbnew.PCB_VIA_T:
+            x, y = _mm(t.GetPosition().x), _mm(t.GetPosition().y)
+            ax, ay, bx, by, layers = x, y, x, y, (0, 1)
+            reach = _mm(t.GetWidth(pcbnew.F_Cu)) / 2 + CLEAR + TRACK / 2 + SLACK
+        else:
+            a, b = t.GetStart(), t.GetEnd()
+            ax, ay, bx, by = _mm(a.x), _mm(a.y), _mm(b.x), _mm(b.y)
+            lay = t.GetLayer()
+            layers = (0,) if lay == pcbnew.F_Cu else (1,) if lay == pcbnew.B_Cu else ()
+            reach = _mm(t.GetWidth()) / 2 + CLEAR + TRACK / 2 + SLACK
+            if not layers:  # inner layer: only our vias can hit it
+                reach = _mm(t.GetWidth()) / 2 + CLEAR + router.VIA_D / 2 + SLACK
+                if any(_seg_dist(*grid.center(i), ax, ay, bx, by)[0] <= reach for i in vias):
+                    out.append(t)
+                continue
+        via_reach = reach - TRACK / 2 + router.VIA_D / 2
+        if any(_seg_dist(px, py, ax, ay, bx, by)[0] <= reach for L in layers for px, py in cells.get(L, [])) or \
+                any(_seg_dist(*grid.center(i), ax, ay, bx, by)[0] <= via_reach for i in vias):
+            out.append(t)
+    return out
+
+
+def rip_for(pcb: Path, a: str, b: str, out: Path) -> int:
+    """One rip-up attempt for the gap (a, b): a path through other nets' rippable copper,
+    that copper removed, the gap routed on the freed board (saved to `out`); the ripped nets'
+    own gaps are left for close(). Returns the number of items ripped (0: no attempt)."""
+    board = pcbnew.LoadBoard(str(pcb))
+    by_uuid = {t.m_Uuid.AsString(): t for t in board.GetTracks()}
+    by_uuid.update({p.m_Uuid.AsString(): p for fp in board.GetFootprints() for p in fp.Pads()})
+    ia, ib = by_uuid[a], by_uuid[b]
+    code = ia.GetNetCode()
+    grid = GapGrid(board, FRAME)
+    groups = _clusters(board, code)
+    ga = next(g for g in groups if any(x.m_Uuid.AsString() == a for x in g))
+    gb = next(g for g in groups if any(x.m_Uuid.AsString() == b for x in g))
+    src, dst = _anchors(grid, ga), _anchors(grid, gb)
+    src = {c: v for c, v in src.items() if v is None or grid.base[c[0]][c[1]] in (-1, code)}
+    dst = {c: v for c, v in dst.items() if v is None or grid.base[c[0]][c[1]] in (-1, code)}
+    if not src or not dst:
+        return 0
+    path = _astar_rip(grid, code, list(src), list(dst))
+    if path is None:
+        return 0
+    victims = _in_the_way(board, grid, path, code)
+    names = sorted({t.GetNetname() for t in victims})
+    for t in victims:
+        board.Remove(t)
+    print(f"close_gaps: rip-up for {ia.GetNetname()}: {len(victims)} items of {' '.join(names)}")
+    if not victims:
+        return 0
+    # the gap first, on the freed board (a fresh grid: marks cannot be taken back)
+    ok = _close_jobs(board, GapGrid(board, FRAME), [(0.0, "", a, b)]) == 1
+    if not ok:
+        return 0
+    board.BuildConnectivity()
+    pcbnew.SaveBoard(str(out), board, True)
+    return len(victims)
 
 
 def _clusters(board, code):
@@ -247,10 +424,21 @@ def close(pcb: Path) -> tuple[int, int]:
         pa, pb = ia.GetPosition(), ib.GetPosition()
         jobs.append((abs(_mm(pa.x - pb.x)) + abs(_mm(pa.y - pb.y)), ia.GetNetname(), a, b))
     jobs.sort()
+    closed = _close_jobs(board, grid, jobs)
+    board.BuildConnectivity()
+    pcbnew.ZONE_FILLER(board).Fill(board.Zones())
+    pcbnew.SaveBoard(str(pcb), board, True)
+    return len(gaps), closed
+
+
+def _close_jobs(board, grid, jobs) -> int:
+    by_uuid = {t.m_Uuid.AsString(): t for t in board.GetTracks()}
+    by_uuid.update({p.m_Uuid.AsString(): p for fp in board.GetFootprints() for p in fp.Pads()})
     closed = 0
     for _d, name, a, b in jobs:
         ia, ib = by_uuid[a], by_uuid[b]
         code = ia.GetNetCode()
+        name = ia.GetNetname()
         groups = _clusters(board, code)
         ga = next(g for g in groups if any(x.m_Uuid.AsString() == a for x in g))
         gb = next(g for g in groups if any(x.m_Uuid.AsString() == b for x in g))
@@ -281,16 +469,66 @@ def close(pcb: Path) -> tuple[int, int]:
             print("  from", path[0], grid.center(path[0][1]), src[path[0]] and src[path[0]][0],
                   "to", path[-1], grid.center(path[-1][1]), dst[path[-1]] and dst[path[-1]][0])
         print(f"close_gaps: {name}: {len(path)} cells, {sum(1 for p, q in zip(path, path[1:]) if p[0] != q[0])} vias")
-    board.BuildConnectivity()
-    pcbnew.ZONE_FILLER(board).Fill(board.Zones())
-    pcbnew.SaveBoard(str(pcb), board, True)
-    return len(gaps), closed
+    return closed
+
+
+def _drc_counts(pcb: Path) -> tuple[int, int]:
+    with tempfile.TemporaryDirectory() as tmp:
+        rep = Path(tmp) / "drc.json"
+        subprocess.run(["kicad-cli", "pcb", "drc", "--severity-all", "--format", "json", "-o", str(rep), str(pcb)],
+                       check=False, capture_output=True)
+        data = json.loads(rep.read_text())
+    if data["violations"]:
+        print("close_gaps: violations:", "; ".join(f"{v['type']} {[(i['description'], i['pos']) for i in v['items']]}"
+                                                     for v in data["violations"]))
+    return len(data["violations"]), len(data["unconnected_items"])
+
+
+def _self(*args) -> None:
+    """This script in a fresh process (pcbnew does not like loading a board twice)."""
+    subprocess.run(["/usr/bin/python3", str(Path(__file__).resolve()), *map(str, args)], check=True)
 
 
 def main() -> int:
-    pcb = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).resolve().parents[1] / "carrier_board.kicad_pcb"
-    before, closed = close(pcb)
-    print(f"close_gaps: {before} unconnected, {closed} routed; now {len(_unconnected(pcb))}")
+    args = sys.argv[1:]
+    if args and args[0] == "--rip":  # internal: one rip-up attempt
+        _, pcb, a, b, out = args
+        rip_for(Path(pcb), a, b, Path(out))
+        return 0
+    if args and args[0] == "--plain":
+        before, closed = close(Path(args[1]))
+        print(f"close_gaps: {before} unconnected, {closed} routed")
+        return 0
+    pcb = Path(args[0]) if args else Path(__file__).resolve().parents[1] / "carrier_board.kicad_pcb"
+    _self("--plain", pcb)
+    viol, left = _drc_counts(pcb)
+    # rip-up and retry: each gap still open may take other nets' copper if, after they are
+    # routed again, DRC has fewer unconnected items and no violation (else the board stays)
+    tried = set()
+    while left and not viol:
+        gaps = [g for g in _unconnected(pcb) if tuple(g) not in tried]
+        if not gaps:
+            break
+        a, b = gaps[0]
+        tried.add((a, b))
+        with tempfile.TemporaryDirectory() as tmp:
+            trial = Path(tmp) / pcb.name
+            for ext in (".kicad_pro", ".kicad_dru"):
+                if pcb.with_suffix(ext).exists():
+                    shutil.copy(pcb.with_suffix(ext), trial.with_suffix(ext))
+            _self("--rip", pcb, a, b, trial)
+            if not trial.exists():
+                continue
+            _self("--plain", trial)
+            for _ in range(6):  # the ripped tracks' leftover ends (a pass takes one end off a chain)
+                pcb_mod._prune_dangling_with_drc(trial)
+            v2, l2 = _drc_counts(trial)
+            print(f"close_gaps: rip-up trial: {left} -> {l2} unconnected, {v2} violations")
+            if v2 == 0 and l2 < left:
+                shutil.copy(trial, pcb)
+                left = l2
+                tried.clear()
+    print(f"close_gaps: now {left} unconnected, {viol} violations")
     return 0
 
 

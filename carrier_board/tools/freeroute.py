@@ -87,10 +87,11 @@ WIRE = re.compile(r"^\s*\(wire \(path (\S+) (\S+)  (\S+) (\S+)  (\S+) (\S+)\)"
                   r"\(net (.*?)\)\(type fix\)\)\s*$")
 
 
-def export_dsn(pcb: Path, dsn: Path, movable: bool = False) -> set[str]:
+def export_dsn(pcb: Path, dsn: Path, movable: bool = False, planes_power: bool = False) -> set[str]:
     """The board as a Specctra DSN with its tracks as fixed wiring, tidied for Freerouting;
     movable: only the planes' nets and the impedance classes' nets stay fixed, Freerouting may
-    rip up and reroute the rest. Returns the names of the nets whose copper stays fixed."""
+    rip up and reroute the rest; planes_power: the plane layers as power layers (no signal
+    routing there). Returns the names of the nets whose copper stays fixed."""
     centres = dsn.with_suffix(".centres")
     subprocess.run(["/usr/bin/python3", "-c", EXPORT, str(pcb), str(dsn), str(centres)], check=True)
     points = {tuple(ln.split()) for ln in centres.read_text().splitlines()}
@@ -107,6 +108,12 @@ def export_dsn(pcb: Path, dsn: Path, movable: bool = False) -> set[str]:
             return m.group(0) if m.group(1) in fixed else f"(net {m.group(1)})(type route)"
 
         text = re.sub(r"\(net ([^()]*?)\)\(type fix\)", retype, text)
+    # planes_power: the plane layers as power layers, Freerouting routes no signal there (by
+    # default it puts ~0.3 m of signal track on In1.Cu/In2.Cu, slotting the return planes);
+    # vias still pass. Off by default: on this board it leaves 16 open instead of 9 (README)
+    planes = set(re.findall(r"\(plane \S+ \(polygon (\S+)", text)) if planes_power else set()
+    for lay in planes:
+        text = re.sub(rf"(\(layer {re.escape(lay)}\s+\(type )signal\)", r"\1power)", text)
     dsn.write_text(text)
     return {n.strip('"') for n in fixed}
 
@@ -204,12 +211,12 @@ def run_freerouting(dsn: Path, ses: Path, passes: int, log: Path, fanout: bool =
     return time.monotonic() - t0
 
 
-def route(pcb: Path, passes: int = 20, movable: bool = False) -> dict:
+def route(pcb: Path, passes: int = 20, movable: bool = False, planes_power: bool = False) -> dict:
     with tempfile.TemporaryDirectory(prefix="hn-freeroute-") as tmp:
         dsn, ses = Path(tmp) / "board.dsn", Path(tmp) / "board.ses"
         log = CACHE / "last-run.log"
         CACHE.mkdir(parents=True, exist_ok=True)
-        fixed = export_dsn(pcb, dsn, movable)
+        fixed = export_dsn(pcb, dsn, movable, planes_power)
         seconds = run_freerouting(dsn, ses, passes, log)
         import_ses(pcb, ses, fixed)
     return {"seconds": round(seconds, 1), "passes": passes, "log": str(log)}
@@ -222,8 +229,10 @@ def main() -> int:
     ap.add_argument("--movable", action="store_true",
                     help="Freerouting may reroute the tracks of nets outside the planes and "
                     "impedance classes")
+    ap.add_argument("--planes-power", action="store_true",
+                    help="the plane layers (In1.Cu, In2.Cu) as power layers: no signal routing there")
     args = ap.parse_args()
-    stats = route(Path(args.pcb), args.passes, args.movable)
+    stats = route(Path(args.pcb), args.passes, args.movable, args.planes_power)
     print(f"freerouting {VERSION}: {stats['seconds']} s, max {stats['passes']} passes, 1 thread; log {stats['log']}")
     return 0
 

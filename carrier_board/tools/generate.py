@@ -574,6 +574,9 @@ def main() -> int:
                     "and coupled pairs, Freerouting the rest (README 'Routing')")
     ap.add_argument("--passes", type=int, default=5,
                     help="Freerouting's maximum passes (5: here it gains nothing after the second)")
+    ap.add_argument("--planes-power", action="store_true",
+                    help="Freerouting may not route signals on the plane layers (README 'Routing': "
+                    "more left open on this board, so off)")
     ap.add_argument("--check", action="store_true",
                     help="regenerate the schematic side in memory and fail if a committed file differs")
     args = ap.parse_args()
@@ -607,7 +610,8 @@ def main() -> int:
     if freerouting:
         import freeroute
 
-        fr = freeroute.route(out, args.passes, movable=args.router == "ours+freerouting")
+        fr = freeroute.route(out, args.passes, movable=args.router == "ours+freerouting",
+                             planes_power=args.planes_power)
         pcb._prune_dangling_with_drc(out)
         print(f"freerouting: {fr['seconds']} s ({fr['passes']} passes max, 1 thread)")
         # what Freerouting left open: our maze router on the finished board (tools/close_gaps.py)
