@@ -511,6 +511,21 @@ def test_a_fit_on_a_line_of_sight_valley_is_not_ok_inside_a_metre(gld100_path: P
     assert r["hpl_m"] >= r["horizontal_error_m"]  # ambiguous, or ok inside a bound that holds
 
 
+def test_an_other_valley_descent_creeps_into_a_well_narrower_than_its_start(
+    gld100_path: Path,
+) -> None:
+    """Ideal GLD100 run 12 (seed 0): the skyline is 119 m away and the fit first settles 301 m
+    off. The other-valley search starts 13 m from the truth, but the truth's well is narrower
+    than that: with three rejected trials the descent stalled at its start and the wrong fix
+    was ok inside an HPL of 103 m (misleading). With `OTHER_VALLEY_REJECTIONS` it reaches the
+    truth's valley."""
+    cfg = IntegrityConfig(dem=str(gld100_path), region=(25.0, 26.0, 30.0, 31.0), runs=300,
+                          seed=0).as_ideal()  # fmt: skip
+    r = integrity_run.run_one(cfg.to_json(), 12)
+    assert not r["mi"]
+    assert r["horizontal_error_m"] < 30.0 and r["hpl_m"] >= r["horizontal_error_m"]
+
+
 def test_a_valley_tens_of_metres_down_the_weak_axis_is_kept(gld100_path: Path) -> None:
     """Ideal GLD100 run 104 (seed 0): the fit sits in a well 0.01 x 1.1 m wide, 23 m down its
     weak axis from the truth's valley, which explains the horizon about as well. With the

@@ -25,11 +25,13 @@ from horizon_nav.core.kernels.terrain import (
     height_at,
     line_in_layer,
     segment_max_height,
-    step_pieces,
     to_pixel,
 )
 
 TR_PHI, TR_COS, TR_SIN, TR_TAG, TR_LAT, TR_LON, TR_RAD = range(7)
+# Beyond this range one pull-back step of `sweep_point_ellipsoid` leaves under 0.1 urad
+# (its error is about 2 mm at 1-2 km heights; the refinement round the best takes two).
+ONE_PULLBACK_STEP_BEYOND_M = 20_000.0
 
 
 @njit(cache=True, inline="always")
@@ -50,7 +52,7 @@ def pulled_back_point(ux, uy, uz, r, e, h, N, a, e2):  # type: ignore[no-untyped
 
 
 @marching_kernel
-def sweep_point_ellipsoid(ux, uy, uz, lat, lon, r, N, T):  # type: ignore[no-untyped-def]
+def sweep_point_ellipsoid(ux, uy, uz, lat, lon, r, N, steps, T):  # type: ignore[no-untyped-def]
     """sweep_point on an ellipsoid (kept out of line: the sphere path stays small).
 
     Heights lie along the normal, which leaves the vertical plane by up to 0.19 deg: the
@@ -70,9 +72,10 @@ def sweep_point_ellipsoid(ux, uy, uz, lat, lon, r, N, T):  # type: ignore[no-unt
     pz = r * uz + h * nz
     ge = (nx * N[0] + ny * N[1] + nz * N[2]) / math.sqrt(px * px + py * py + pz * pz)
     dlat, dlon = latlon_shift(ux, uy, uz, N[0], N[1], N[2], e2)
-    # Two fixed-point steps: each leaves about slope x deflection (~3e-3) of the last one's
+    # Fixed-point steps: each leaves about slope x deflection (~3e-3) of the last one's
     # error: millimetres after one at 1-2 km heights (20" at 100 m), micrometres after two.
-    for _ in range(2):
+    # ``steps``: two near the observer, one where millimetres are below 0.1 urad.
+    for _ in range(steps):
         e = h * ge
         h, cov = height_at(lat + e * dlat, lon + e * dlon, T)
         if not cov or h != h:
@@ -94,7 +97,8 @@ def sweep_point(c, s, lat, lon, r, U, D, N, T):  # type: ignore[no-untyped-def]
     uy = c * U[1] + s * D[1]
     uz = c * U[2] + s * D[2]
     if body[1] != 0.0:
-        return sweep_point_ellipsoid(ux, uy, uz, lat, lon, r, N, T)
+        steps = 1 if s * a > ONE_PULLBACK_STEP_BEYOND_M else 2
+        return sweep_point_ellipsoid(ux, uy, uz, lat, lon, r, N, steps, T)
     h, cov = height_at(lat, lon, T)
     if not cov or h != h:
         return cov, False, NAN, NAN, NAN
@@ -239,6 +243,34 @@ def cell_line(l, c0, r0, dc, dr, u0x, u0y, u0z, u1x, u1y, u1z, la0, lo0, rs0, rs
 
 
 @njit(cache=True, inline="always")
+def stretch_line(lo, hi, U, D, N, max_px, T):  # type: ignore[no-untyped-def]
+    """(inside, line): the march's stretch between central angles lo and hi as a straight
+    line in DEM pixels (`cell_line`), and whether one layer holds it within ``max_px``
+    pixels (the line is not to be used otherwise)."""
+    body = T[6]
+    a = body[0]
+    e2 = body[1]
+    ca = math.cos(lo)
+    sa = math.sin(lo)
+    cb = math.cos(hi)
+    sb = math.sin(hi)
+    u0x = ca * U[0] + sa * D[0]
+    u0y = ca * U[1] + sa * D[1]
+    u0z = ca * U[2] + sa * D[2]
+    u1x = cb * U[0] + sb * D[0]
+    u1y = cb * U[1] + sb * D[1]
+    u1z = cb * U[2] + sb * D[2]
+    la0, lo0, rs0 = surface_latlon(u0x, u0y, u0z, a, e2)
+    la1, lo1, rs1 = surface_latlon(u1x, u1y, u1z, a, e2)
+    l, c0, r0, dc, dr = line_in_layer(la0, lo0, la1, lo1, max_px, T)
+    inside = l >= 0
+    if not inside:
+        l, c0, r0, dc, dr = 0, 0.0, 0.0, 0.0, 0.0  # a line that is not used
+    S = cell_line(l, c0, r0, dc, dr, u0x, u0y, u0z, u1x, u1y, u1z, la0, lo0, rs0, rs1, N, T)
+    return inside, S
+
+
+@njit(cache=True, inline="always")
 def cell_tan_at(v, S, O, U, N, curv, T):  # type: ignore[no-untyped-def]
     """(tan elevation or -inf, x, y, z, slant range) of the terrain at parameter v of the
     line S (`cell_line`): a bilinear lookup and a square root, no trigonometry. On an
@@ -324,25 +356,9 @@ def sweep_golden_cells(O, U, D, N, lo, hi, best, bx, by, bz, best_rng, curv, T):
     the centre is the chord between the step's ends (errors of micro-pixels). Falls back to
     sweep_golden when the step is not inside one layer.
     """
-    body = T[6]
-    a = body[0]
-    e2 = body[1]
-    ca = math.cos(lo)
-    sa = math.sin(lo)
-    cb = math.cos(hi)
-    sb = math.sin(hi)
-    u0x = ca * U[0] + sa * D[0]
-    u0y = ca * U[1] + sa * D[1]
-    u0z = ca * U[2] + sa * D[2]
-    u1x = cb * U[0] + sb * D[0]
-    u1y = cb * U[1] + sb * D[1]
-    u1z = cb * U[2] + sb * D[2]
-    la0, lo0, rs0 = surface_latlon(u0x, u0y, u0z, a, e2)
-    la1, lo1, rs1 = surface_latlon(u1x, u1y, u1z, a, e2)
-    l, c0, r0, dc, dr, _u1, _u2 = step_pieces(la0, lo0, la1, lo1, T)
-    if l < 0:
+    inside, S = stretch_line(lo, hi, U, D, N, 1.0, T)
+    if not inside:
         return sweep_golden(O, U, D, N, lo, hi, best, bx, by, bz, best_rng, curv, T)
-    S = cell_line(l, c0, r0, dc, dr, u0x, u0y, u0z, u1x, u1y, u1z, la0, lo0, rs0, rs1, N, T)
     fbest, pbx, pby, pbz, prng = golden_on_line(S, 0.0, 1.0, lo, hi - lo, O, U, N, curv, T)
     if fbest > best:
         return fbest, pbx, pby, pbz, prng
@@ -555,28 +571,12 @@ def sweep_refine_cells(O, U, D, N, lo, hi, m_max, best, bx, by, bz, best_rng, cu
     of the stretch (`cell_tan_at`, no trigonometry per sample). Falls back to `sweep_refine`
     and `sweep_golden` when the stretch is not inside one layer or longer than
     ``MAX_LINE_PX`` pixels (the line's curvature)."""
-    body = T[6]
-    a = body[0]
-    e2 = body[1]
-    ca = math.cos(lo)
-    sa = math.sin(lo)
-    cb = math.cos(hi)
-    sb = math.sin(hi)
-    u0x = ca * U[0] + sa * D[0]
-    u0y = ca * U[1] + sa * D[1]
-    u0z = ca * U[2] + sa * D[2]
-    u1x = cb * U[0] + sb * D[0]
-    u1y = cb * U[1] + sb * D[1]
-    u1z = cb * U[2] + sb * D[2]
-    la0, lo0, rs0 = surface_latlon(u0x, u0y, u0z, a, e2)
-    la1, lo1, rs1 = surface_latlon(u1x, u1y, u1z, a, e2)
-    l, c0, r0, dc, dr = line_in_layer(la0, lo0, la1, lo1, MAX_LINE_PX, T)
-    if l < 0:
+    inside, S = stretch_line(lo, hi, U, D, N, MAX_LINE_PX, T)
+    if not inside:
         best, bx, by, bz, best_rng = sweep_refine(
             O, U, D, N, lo, hi, m_max, best, bx, by, bz, best_rng, curv, T
         )
         return sweep_golden(O, U, D, N, lo, hi, best, bx, by, bz, best_rng, curv, T)
-    S = cell_line(l, c0, r0, dc, dr, u0x, u0y, u0z, u1x, u1y, u1z, la0, lo0, rs0, rs1, N, T)
     fbest = -INF
     v_best = 0.5
     pbx = pby = pbz = prng = NAN

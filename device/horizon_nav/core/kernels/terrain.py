@@ -260,33 +260,20 @@ def step_pieces(lat0, lon0, lat1, lon1, T):  # type: ignore[no-untyped-def]
     (1 when there is no cut): at most three pieces, each inside one cell. layer is -1 when
     no single layer holds the step or it is longer than a pixel.
     """
-    linfo = T[3]
-    for l in range(linfo.shape[0]):
-        c0, r0 = to_pixel(l, lat0, lon0, T[4], T[5], linfo)
-        c1, r1 = to_pixel(l, lat1, lon1, T[4], T[5], linfo)
-        rows = linfo[l, 1]
-        cols = linfo[l, 2]
-        if not (
-            min(c0, c1) >= 0.0
-            and max(c0, c1) <= cols - 1
-            and min(r0, r1) >= 0.0
-            and max(r0, r1) <= rows - 1
-        ):
-            continue
-        dc = c1 - c0
-        dr = r1 - r0
-        if abs(dc) > 1.0 or abs(dr) > 1.0:
-            break
-        u1 = 1.0
-        u2 = 1.0
-        if int(c0) != int(c1):
-            u1 = (max(int(c0), int(c1)) - c0) / dc
-        if int(r0) != int(r1):
-            u2 = (max(int(r0), int(r1)) - r0) / dr
-        if u1 > u2:
-            u1, u2 = u2, u1
-        return l, c0, r0, dc, dr, u1, u2
-    return -1, NAN, NAN, NAN, NAN, NAN, NAN
+    l, c0, r0, dc, dr = line_in_layer(lat0, lon0, lat1, lon1, 1.0, T)
+    if l < 0:
+        return -1, NAN, NAN, NAN, NAN, NAN, NAN
+    c1 = c0 + dc
+    r1 = r0 + dr
+    u1 = 1.0
+    u2 = 1.0
+    if int(c0) != int(c1):
+        u1 = (max(int(c0), int(c1)) - c0) / dc
+    if int(r0) != int(r1):
+        u2 = (max(int(r0), int(r1)) - r0) / dr
+    if u1 > u2:
+        u1, u2 = u2, u1
+    return l, c0, r0, dc, dr, u1, u2
 
 
 @njit(cache=True, inline="always")

@@ -66,6 +66,11 @@ PROMISING_LOSS = 20.0  # x the acceptable loss: an alternative worth a full desc
 
 
 WEAK_AXIS_STARTS_M = (20.0, 50.0, 100.0, 300.0)  # `_along_weak_axis`
+# Rejected trials before an other-valley descent gives up (damping x10 each): a near skyline
+# makes wells narrower than a start's distance to them, and three rejections leave the step
+# at half the Gauss-Newton one (ideal GLD100 run 12: a start 13 m from the truth stalled
+# there, and the fix 301 m off was ok inside an HPL of 103 m; with six it creeps in).
+OTHER_VALLEY_REJECTIONS = 6
 
 
 @dataclass(frozen=True)
@@ -820,7 +825,8 @@ def _other_valleys(
         return None, []
     q_here = _mean_cost(here, o, R_given)
     similar: list[tuple[F64, ProfileResiduals, float]] = []
-    o_held = replace(o, attitude_sigma_rad=None, attitude_covariance_rad2=None)
+    o_held = replace(o, attitude_sigma_rad=None, attitude_covariance_rad2=None,
+                     max_rejections=max(o.max_rejections, OTHER_VALLEY_REJECTIONS))  # fmt: skip
     for start in far:
         coarse = evaluate(start, True)
         if coarse.n_ok < o.min_points:
