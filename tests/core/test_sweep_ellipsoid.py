@@ -80,3 +80,37 @@ def test_sweep_point_stands_in_the_plane_to_a_tenth_of_a_millimetre(tujunga: Ter
             worst = max(worst, float(np.linalg.norm(np.asarray(p) - want)))
     # Without the pull-back the error is metres; with one fixed-point step, millimetres.
     assert worst < 1e-4, worst
+
+
+def test_one_pull_back_step_far_out_stays_below_a_tenth_of_a_microradian(
+    tujunga: Terrain,
+) -> None:
+    """Past `ONE_PULLBACK_STEP_BEYOND_M` a march sample takes one fixed-point step: its point
+    is millimetres off (the slope x deflection the second step would remove), under 0.1 urad
+    seen from the observer. Checked where the DEM reaches 21 km from the site."""
+    from horizon_nav.core.kernels.sweep import ONE_PULLBACK_STEP_BEYOND_M
+
+    dist_m = 21_000.0
+    assert dist_m > ONE_PULLBACK_STEP_BEYOND_M
+    obs = observer_above_ground(tujunga, math.radians(SITE[0]), math.radians(SITE[1]))
+    R = obs.R_enu_from_body
+    U = np.ascontiguousarray(R[2])
+    a = tujunga.body.equatorial_radius_m
+    e2 = tujunga.body.eccentricity_squared
+    worst, checked = 0.0, 0
+    for az in np.radians(np.arange(0.0, 360.0, 15.0)):
+        D = np.ascontiguousarray(math.sin(az) * R[0] + math.cos(az) * R[1])
+        N = np.cross(U, D)
+        c, s = math.cos(dist_m / a), math.sin(dist_m / a)
+        u = c * U + s * D
+        lat, lon, r = surface_latlon(u[0], u[1], u[2], a, e2)
+        try:
+            want = _in_plane_point(tujunga, u, N)
+        except AssertionError:  # the DEM ends before 21 km this way
+            continue
+        covered, has_h, *p = sweep_point(c, s, lat, lon, r, U, D, N, tujunga.packed)
+        assert covered and has_h
+        worst = max(worst, float(np.linalg.norm(np.asarray(p) - want)))
+        checked += 1
+    assert checked >= 3, checked
+    assert 1e-5 < worst < 1e-7 * dist_m, worst  # one step (not two: micrometres), < 0.1 urad
