@@ -4,7 +4,7 @@
     /usr/bin/python3 carrier_board/tools/close_gaps.py [board.kicad_pcb]
 
 Runs `kicad-cli pcb drc` for the unconnected items, then for each (shortest first) an A* on
-router.py's 0.2 mm F.Cu/B.Cu grid from one side's copper (the DRC item's whole connected
+router.py's F.Cu/B.Cu grid at 0.1 mm (``GRID``: Freerouting leaves no free cell at 0.2) from one side's copper (the DRC item's whole connected
 cluster: pads, tracks, vias) to the other's. Everything already on the board is an obstacle:
 pads as in router.py, every foreign track and via grown by its half width, the clearance and
 half our track (plus slack for the grid's straight steps); a new via also keeps clear of the
@@ -22,7 +22,6 @@ Freerouting (about 11 minutes on this board, most of it the rip-up trials).
 from __future__ import annotations
 
 import json
-import heapq
 import math
 import os
 import shutil
@@ -155,9 +154,6 @@ RIP_COST = 8  # per cell of another net's (rippable) copper a rip-up path crosse
 def _astar_rip(grid, net, sources, targets, max_expand=BUDGET):
     """router._astar, but another net's rippable copper is passable at RIP_COST a cell."""
     nx, N = grid.nx, grid.N
-    tx = sum(i % nx for _, i in targets) / len(targets)
-    ty = sum(i // nx for _, i in targets) / len(targets)
-    tset = {L * N + i for L, i in targets}
     base, po = grid.base, grid.pad_owner
 
     def cost(L, j):
@@ -182,51 +178,14 @@ def _astar_rip(grid, net, sources, targets, max_expand=BUDGET):
                         extra = 3 * RIP_COST
         return router.VIA_COST + extra
 
-    def h(i):
-        return 1.3 * (abs(i % nx - tx) + abs(i // nx - ty))
+    def step(L, j, is_target):
+        return 1 if is_target else cost(L, j)
 
-    g, came, heap = {}, {}, []
-    for L, i in sources:
-        s = L * N + i
-        g[s] = 0
-        came[s] = -1
-        heap.append((h(i), 0, s))
-    heapq.heapify(heap)
-    expanded = 0
-    while heap:
-        f, gc, s = heapq.heappop(heap)
-        if gc > g.get(s, 1e18):
-            continue
-        if s in tset:
-            path = []
-            while s != -1:
-                path.append(divmod(s, N))
-                s = came[s]
-            return path[::-1]
-        expanded += 1
-        if expanded > max_expand:
-            return None
-        L, i = divmod(s, N)
-        for j in (i - 1, i + 1, i - nx, i + nx):
-            sj = L * N + j
-            c = 1 if sj in tset else cost(L, j)
-            if c is None:
-                continue
-            ng = gc + c
-            if ng < g.get(sj, 1e18):
-                g[sj] = ng
-                came[sj] = s
-                heapq.heappush(heap, (ng + h(j), ng, sj))
-        sj = (1 - L) * N + i
-        c = via_cost(i)
-        c2 = cost(1 - L, i)
-        if c is not None and c2 is not None:
-            ng = gc + c + c2 - 1
-            if ng < g.get(sj, 1e18):
-                g[sj] = ng
-                came[sj] = s
-                heapq.heappush(heap, (ng + h(i), ng, sj))
-    return None
+    def via(L, i):
+        c, c2 = via_cost(i), cost(1 - L, i)
+        return None if c is None or c2 is None else c + c2 - 1
+
+    return router.grid_astar(nx, N, sources, targets, step, via, max_expand)
 
 
 def _in_the_way(board, grid, path, net):
@@ -499,7 +458,14 @@ def main() -> int:
         before, closed = close(Path(args[1]))
         print(f"close_gaps: {before} unconnected, {closed} routed")
         return 0
+    if args and args[0] in ("-h", "--help"):
+        print(__doc__)
+        return 0
     pcb = Path(args[0]) if args else Path(__file__).resolve().parents[1] / "carrier_board.kicad_pcb"
+    if not pcb.is_file() or pcb.suffix != ".kicad_pcb":
+        print(f"close_gaps: {pcb} is not a .kicad_pcb file; give the routed board "
+              "(default: carrier_board/carrier_board.kicad_pcb)", file=sys.stderr)
+        return 2
     _self("--plain", pcb)
     viol, left = _drc_counts(pcb)
     # rip-up and retry: each gap still open may take other nets' copper if, after they are

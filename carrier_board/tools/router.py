@@ -223,9 +223,12 @@ class Grid:
                     self.trk[L][i + dy * nx + dx] = net
 
 
-def _astar(grid, net, sources, targets, wide, max_expand=MAX_EXPAND):
-    nx, N = grid.nx, grid.N
-    free = grid.free_wide if wide else grid.free
+def grid_astar(nx, N, sources, targets, step_cost, via_cost, max_expand):
+    """A* over the two-layer grid (cell i on layer L is state L * N + i) from ``sources`` to
+    any of ``targets`` (lists of (L, i)): the path as (L, i) cells, or None past
+    ``max_expand`` expansions. ``step_cost(L, j, is_target)``: the cost of entering cell j
+    on layer L from a neighbour (None: blocked); ``via_cost(L, i)``: of changing layer at
+    cell i from layer L (None: no via there)."""
     tx = sum(i % nx for _, i in targets) / len(targets)
     ty = sum(i // nx for _, i in targets) / len(targets)
     tset = {L * N + i for L, i in targets}
@@ -258,18 +261,36 @@ def _astar(grid, net, sources, targets, wide, max_expand=MAX_EXPAND):
         L, i = divmod(s, N)
         for j in (i - 1, i + 1, i - nx, i + nx):
             sj = L * N + j
-            ng = gc + 1
-            if ng < g.get(sj, 1e18) and (sj in tset or free(L, j, net)):
+            c = step_cost(L, j, sj in tset)
+            if c is None:
+                continue
+            ng = gc + c
+            if ng < g.get(sj, 1e18):
                 g[sj] = ng
                 came[sj] = s
                 heapq.heappush(heap, (ng + h(j), ng, sj))
+        c = via_cost(L, i)
+        if c is None:
+            continue
         sj = (1 - L) * N + i
-        ng = gc + VIA_COST
-        if ng < g.get(sj, 1e18) and grid.via_ok(i, net) and free(1 - L, i, net):
+        ng = gc + c
+        if ng < g.get(sj, 1e18):
             g[sj] = ng
             came[sj] = s
             heapq.heappush(heap, (ng + h(i), ng, sj))
     return None
+
+
+def _astar(grid, net, sources, targets, wide, max_expand=MAX_EXPAND):
+    free = grid.free_wide if wide else grid.free
+
+    def step(L, j, is_target):
+        return 1 if is_target or free(L, j, net) else None
+
+    def via(L, i):
+        return VIA_COST if grid.via_ok(i, net) and free(1 - L, i, net) else None
+
+    return grid_astar(grid.nx, grid.N, sources, targets, step, via, max_expand)
 
 
 PAIR_EXPAND = 400_000
