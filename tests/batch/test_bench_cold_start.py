@@ -21,6 +21,9 @@ def test_first_locate_lines_say_what_being_first_costs_against_the_goal() -> Non
     slow = {**warm, "horizon": 0.60}
     text = "\n".join(_first_locate_lines({"fresh": slow, "warm": warm, "wall_s": 3.0}))
     assert "**0.58 s**" in text and "**not met**" in text
+    faster = {**slow, "solve": 0.10}  # a stage that ran faster fresh offsets nothing
+    assert "**0.58 s**" in "\n".join(_first_locate_lines({"fresh": faster, "warm": warm,
+                                                          "wall_s": 3.0}))  # fmt: skip
     assert "not measured" in "\n".join(_first_locate_lines(None))
 
 

@@ -130,7 +130,7 @@ def _first_locate_lines(first: dict[str, Any] | None) -> list[str]:
                 "set HORIZON_NAV_DATA).", ""]  # fmt: skip
     fresh, warm = first["fresh"], first["warm"]
     extra = {k: fresh.get(k, 0.0) - warm.get(k, 0.0) for k in LOCATE_STAGES}
-    total = sum(extra.values())
+    total = sum(max(v, 0.0) for v in extra.values())  # a stage's noise hides no other's cost
     rel, lat, lon, az = FIRST_LOCATE_SITE
     return [
         f"The CLI's first kernel calls: `horizon-nav locate` on one simulated press ({lat} N "

@@ -229,8 +229,9 @@ def pullback_per_height(ux, uy, uz, lat, lon, c0, r0, l, N, T):  # type: ignore[
 @njit(cache=True, inline="always")
 def cell_line(l, c0, r0, dc, dr, u0x, u0y, u0z, u1x, u1y, u1z, la0, lo0, rs0, rs1, N, T):  # type: ignore[no-untyped-def]
     """The straight line in layer l's pixels a short stretch of the march lies on, for
-    `cell_tan_at`: (layer, rows, cols, offset, c0, r0, dc, dr, u0 (3), u1 - u0 (3), surface
-    radius at the start and its change, pull-back per height and its pixel motion)."""
+    `cell_tan_at`: (its rows, cols and offset in the packed heights, c0, r0, dc, dr, u0 (3),
+    u1 - u0 (3), surface radius at the start and its change, pull-back per height and its
+    pixel motion)."""
     e2 = T[6][1]
     ge = gc = gr = 0.0
     if e2 != 0.0:
