@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 import socket
+import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -40,9 +42,12 @@ def test_demo_presses_locates_publishes_and_plots(
     )  # fmt: skip
     out = tmp_path / "demo"
     codes: list[int] = []
+    # On the manual sim clock the press is the same at any machine load: in real time the
+    # slew's timing draws a new press each run (fixes 10-23 m off against HPLs of 22-47 m
+    # here), and whether HPLs hold over such draws is the rendered-press Monte Carlo's to say.
     t = threading.Thread(target=lambda: codes.append(
         main(["demo", "--out", str(out), "--zenoh-listen", endpoint, "--json",
-              "--wait-for-viewer-s", "30"])))  # fmt: skip
+              "--wait-for-viewer-s", "30", "--deterministic"])))  # fmt: skip
     t.start()
     t.join(timeout=240)
     time.sleep(0.2)
@@ -88,3 +93,26 @@ def test_a_taken_zenoh_port_is_a_clear_error(
         blocker.close()
     assert code == 2
     assert "zenoh.listen" in capsys.readouterr().err
+
+
+@pytest.mark.usefixtures("builtin_cache")
+def test_a_deterministic_demo_gives_the_same_press_under_load(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Two presses on the manual clock, the second while another process keeps a core busy:
+    the same fix to the bit, so a failing figure can be reproduced."""
+    fixes = []
+    for k in range(2):
+        busy = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if k else None
+        try:
+            code = main(["demo", "--out", str(tmp_path / f"d{k}"), "--zenoh-listen",
+                         f"tcp/127.0.0.1:{_free_port()}", "--json", "--no-terrain-plots",
+                         "--wait-for-viewer-s", "0", "--deterministic"])  # fmt: skip
+        finally:
+            if busy is not None:
+                busy.kill()
+                busy.wait()
+        assert code == 0
+        out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+        fixes.append((out["lat_deg"], out["lon_deg"], out["hpl_m"]))
+    assert fixes[0] == fixes[1]

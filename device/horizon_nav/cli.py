@@ -129,6 +129,12 @@ def _add_demo(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "--no-terrain-plots", action="store_true", help="only the press (skip the terrain plots)"
     )
     p.add_argument(
+        "--deterministic",
+        action="store_true",
+        help="a manual sim clock: the same press, fix and figures at any machine load (CI); "
+        "the slew is then not shown in real time to a viewer",
+    )
+    p.add_argument(
         "--wait-for-press",
         action="store_true",
         help="wait for a press from the GUI (cmd/locate) instead of pressing at once",
@@ -607,6 +613,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         wait_for_press=args.wait_for_press,
         wait_for_viewer_s=args.wait_for_viewer_s,
         stay_s=args.stay_s,
+        deterministic=args.deterministic,
     )
     if args.json:
         print(json.dumps(out))

@@ -29,8 +29,9 @@ from horizon_nav.appliance.capture import CaptureState, Failure, Phase
 from horizon_nav.appliance.capture.model import Cancel, Guide, Press
 from horizon_nav.appliance.config import SCHEMA_VERSION, DeviceConfig
 from horizon_nav.appliance.forwarders import ImuForwarder, LogForwarder
+from horizon_nav.appliance.hal.clock_sim import SimClock
 from horizon_nav.appliance.power import PowerGuard
-from horizon_nav.appliance.runner import CaptureRunner
+from horizon_nav.appliance.runner import MANUAL_STEP_S, CaptureRunner
 from horizon_nav.appliance.sd_notify import Notifier
 from horizon_nav.appliance.sky_calibration_job import CalibrationPaths
 from horizon_nav.appliance.startup import StartUp
@@ -428,6 +429,10 @@ def serve(
         notifier.ready(f"serving {config.device.id}")
     pub("state", runner.state)
     imu_fwd = ImuForwarder(runner.recorder, runner.setup.imu_sensor)
+    # A manual sim clock (`horizon-nav demo --deterministic`) moves one step per turn once the
+    # device is warm, so the press is the same at any machine load.
+    clock = runner.dev.clock
+    manual = clock if isinstance(clock, SimClock) and clock.speed is None else None
     logs = LogForwarder()
     logs.install()
     store = getattr(runner, "store", None)
@@ -445,6 +450,8 @@ def serve(
                 _report_start_up(notifier, startup, runner, config.device.id)
                 if startup.done:
                     startup = None
+            if manual is not None and startup is None:
+                manual.advance(MANUAL_STEP_S)
             _serve_once(runner, pub, telemetry, events, desk)
             if power is not None and _poll_power(power, runner):
                 notifier.status(power.shutdown_reason or "powering off")

@@ -178,13 +178,15 @@ def run(
     stay_s: float = 0.0,
     timeout_s: float = 120.0,
     progress: bool = True,
+    deterministic: bool = False,
 ) -> tuple[str, dict[str, Any]]:
-    """(report text, the --json dict)."""
+    """(report text, the --json dict). ``deterministic``: a manual sim clock, so the press is
+    the same at any machine load (the slew is not shown in real time)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     startup_s = float("nan")
     config = _config(out_dir, dem_paths, lat_deg, lon_deg, zenoh_listen, imu, imu_calibrated)
-    service = build_service(config, sim=True)
+    service = build_service(config, sim=True, sim_speed=None if deterministic else 1.0)
     stop = threading.Event()
     loop = threading.Thread(target=serve, name="device-loop", daemon=True,
                             args=(service.runner, service.publisher, service.telemetry, config,

@@ -45,9 +45,11 @@ class Service:
 
 
 def build_service(
-    config: DeviceConfig, *, sim: bool, telemetry: bool = True, sim_speed: float = 1.0
+    config: DeviceConfig, *, sim: bool, telemetry: bool = True, sim_speed: float | None = 1.0
 ) -> Service:
-    """Terrain, devices, store, runner and telemetry from the configuration."""
+    """Terrain, devices, store, runner and telemetry from the configuration. ``sim_speed``:
+    sim seconds per wall second; None a manual sim clock (the runner drains the IMU inline:
+    the same press at any machine load)."""
     store = BundleStore(
         Path(config.storage.root),
         RetentionOptions(
@@ -155,7 +157,8 @@ def build_service(
     power = _attach_battery_and_time(config, devices, sim=sim)
     tel = Telemetry(config.zenoh, config.device.id) if telemetry else None
     pub = TelemetryPublisher(tel, config.device.id, devices.clock, terrain.body)
-    runner = CaptureRunner(devices, setup, store, publish=pub)
+    runner = CaptureRunner(devices, setup, store, publish=pub,
+                           imu_thread=not (sim and sim_speed is None))  # fmt: skip
     runner.imu_self_test = imu_self_test_at_start(devices.imu)
     return Service(runner, tel, pub, config, sim_device, power)
 
