@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 START_NS = 1_798_761_600_000_000_000  # 2027-01-01
 HEADINGS = ("away from the Sun", "advised")
@@ -66,13 +67,10 @@ def _terrain(cfg: dict[str, Any]) -> Any:
     return _TERRAIN[key]
 
 
-def run_site(cfg: dict[str, Any], index: int) -> dict[str, Any]:
-    """Both presses at site ``index`` (module docstring): a record per heading."""
-    from horizon_nav.appliance.retry_guidance import headings_away_from_sun
-    from horizon_nav.core.camera import paper_camera
+def draw_lit_site(cfg: dict[str, Any], index: int) -> tuple[float, float, int, Any, Any, Any]:
+    """Site ``index`` drawn from (seed, index): (lat, lon, a UTC ns with the Sun 8-45 deg up,
+    the observer, the Sun's body-frame direction, the generator for further draws)."""
     from horizon_nav.core.horizon.predict import observer_above_ground
-    from horizon_nav.core.planning.far_view import retry_heading
-    from horizon_nav.core.press_errors import near_horizon_limit_m
     from horizon_nav.sim.render_horizon import sun_direction_body
     from horizon_nav.sim.scenario import sunlit_time_ns
 
@@ -84,6 +82,18 @@ def run_site(cfg: dict[str, Any], index: int) -> dict[str, Any]:
     t = sunlit_time_ns(terrain, lat, lon, start_ns=start, elevation_deg=(8.0, 45.0))
     obs = observer_above_ground(terrain, math.radians(lat), math.radians(lon))
     sun = sun_direction_body(t, terrain.body.name.lower(), obs.p_body)
+    return lat, lon, t, obs, sun, rng
+
+
+def run_site(cfg: dict[str, Any], index: int) -> dict[str, Any]:
+    """Both presses at site ``index`` (module docstring): a record per heading."""
+    from horizon_nav.appliance.retry_guidance import headings_away_from_sun
+    from horizon_nav.core.camera import paper_camera
+    from horizon_nav.core.planning.far_view import retry_heading
+    from horizon_nav.core.press_errors import near_horizon_limit_m
+
+    terrain = _terrain(cfg)
+    lat, lon, t, obs, sun, _rng = draw_lit_site(cfg, index)
     e = obs.R_enu_from_body @ sun
     sun_az = math.degrees(math.atan2(float(e[0]), float(e[1]))) % 360.0
     advised = retry_heading(
@@ -108,32 +118,43 @@ def run_site(cfg: dict[str, Any], index: int) -> dict[str, Any]:
     return {**site, "presses": presses}
 
 
-def _press(terrain: Any, lat: float, lon: float, t_ns: int, az_deg: float, device: int
-           ) -> dict[str, Any]:  # fmt: skip
-    """One rendered press facing ``az_deg``, located: its outcome against the truth."""
+def render_and_locate(terrain: Any, lat: float, lon: float, t_ns: int, az_deg: float,
+                      device: int, prior_offset_m: float = PRIOR_OFFSET_M,
+                      prior_sigma_m: float = PRIOR_OFFSET_M
+                      ) -> tuple[dict[str, Any], NDArray[np.float64]]:  # fmt: skip
+    """One press rendered facing ``az_deg`` by device ``device`` (its MEMS part
+    sky-calibrated), the prior ``prior_offset_m`` off: (`locate_bundle`'s JSON, the true
+    position in the body frame)."""
     from horizon_nav.commands.terrain_source import cache_dir
     from horizon_nav.core.bundle import read_bundle
-    from horizon_nav.core.frames import R_enu_from_body_radial
     from horizon_nav.core.locate_bundle import BundlePrior, locate_bundle
     from horizon_nav.sim.device_calibration import SimCalibrationRequest, sim_device_calibration
     from horizon_nav.sim.scenario import ScenarioOptions, simulate_capture
 
     cache = cache_dir()
     cal = sim_device_calibration(SimCalibrationRequest(profile="mems", seed=device), cache)
-    with tempfile.TemporaryDirectory(prefix="hn-headings-") as tmp:
+    with tempfile.TemporaryDirectory(prefix="hn-press-") as tmp:
         bundle = Path(tmp) / "bundle"  # the bundle writer refuses an existing directory
         simulate_capture(terrain, lat_deg=lat, lon_deg=lon, out_dir=bundle, cache_dir=cache,
                          options=ScenarioOptions(azimuth_deg=az_deg, t_ns=t_ns, seed=device,
                                                  imu_profile="mems",
-                                                 prior_offset_m=PRIOR_OFFSET_M,
-                                                 prior_sigma_m=PRIOR_OFFSET_M),
+                                                 prior_offset_m=prior_offset_m,
+                                                 prior_sigma_m=prior_sigma_m),
                          calibration=cal)  # fmt: skip
         b = read_bundle(bundle)
-        prior = BundlePrior(b.info.prior.lat_deg, b.info.prior.lon_deg, PRIOR_OFFSET_M)
+        prior = BundlePrior(b.info.prior.lat_deg, b.info.prior.lon_deg, prior_sigma_m)
         res = locate_bundle(b, terrain, star_cache_dir=cache, prior=prior)
         if b.truth is None:  # simulate_capture always writes it
             raise RuntimeError(f"the simulated bundle {bundle} has no truth.json")
-        p_true = np.asarray(b.truth["p_body_m"], dtype=np.float64)
+        return res, np.asarray(b.truth["p_body_m"], dtype=np.float64)
+
+
+def _press(terrain: Any, lat: float, lon: float, t_ns: int, az_deg: float, device: int
+           ) -> dict[str, Any]:  # fmt: skip
+    """One rendered press facing ``az_deg``, located: its outcome against the truth."""
+    from horizon_nav.core.frames import R_enu_from_body_radial
+
+    res, p_true = render_and_locate(terrain, lat, lon, t_ns, az_deg, device)
     E = R_enu_from_body_radial(p_true)
     integ = res.get("integrity") or {}
     out: dict[str, Any] = {"azimuth_deg": az_deg, "status": integ.get("status") or

@@ -813,11 +813,13 @@ def _other_valleys(
 
     # a start within one grid spacing of the fit descends back into its valley: skip those
     spacing = _grid_spacing_m(best.p, cov_prior, o, o.grid_points) if cov_prior is not None else 0.0
-    far = [
+    grid = [
         q
         for q in starts
         if mahalanobis(q) > 3.0 and float(np.linalg.norm(E @ (q - best.p))) > spacing
-    ][: o.ambiguity_starts] + _along_weak_axis(terrain, best.p, cov_en, o)
+    ][: o.ambiguity_starts]
+    along = _along_weak_axis(terrain, best.p, cov_en, o)
+    far = [(q, True) for q in grid] + [(q, False) for q in along]
     if not far:
         return None, []
     here = evaluate(best.p, True, best.res.R_cam_from_body if best.res else None)
@@ -827,21 +829,35 @@ def _other_valleys(
     similar: list[tuple[F64, ProfileResiduals, float]] = []
     o_held = replace(o, attitude_sigma_rad=None, attitude_covariance_rad2=None,
                      max_rejections=max(o.max_rejections, OTHER_VALLEY_REJECTIONS))  # fmt: skip
-    for start in far:
+    o_along = replace(o, max_rejections=o_held.max_rejections)
+    # a well inside the covariance counts as another only this far from the fit (m): nearer,
+    # the two are one valley's bottom seen on the coarse pixels and on all of them
+    spacing_inside_m = max(1.0, 0.5 * math.sqrt(float(np.linalg.eigvalsh(cov_en)[0])))
+    for start, held in far:
         coarse = evaluate(start, True)
         if coarse.n_ok < o.min_points:
             continue
-        # attitude held (as `_descend_start`'s second try): a weak attitude prior lets the
-        # turn trade with the position along the way and the descent stall
+        # From the grid's starts the attitude is held (as `_descend_start`'s second try): a
+        # weak attitude prior lets the turn trade with the position along the way and the
+        # descent stall. Along the fit's own weak axis the valley is that trade: there the
+        # other well lies where the attitude turns too (a rendered demo press: the truth 41 m
+        # down the axis and 279" of yaw from the fit, out of reach of the held attitude).
         p_alt, res_alt, _used, _conv = _lm(
-            terrain, lambda q, Rq: evaluate(q, True, Rq, reuse=True), coarse, o_held, timer, [],
+            terrain, lambda q, Rq: evaluate(q, True, Rq, reuse=True), coarse,
+            o_held if held else o_along, timer, [],
             o.max_iterations, o.coarse_convergence_m, R_given,
             lambda r: evaluate.fresh(r, use_coarse=True),
-            lambda q: mahalanobis(q) <= 3.0,  # back in the fit's valley: no need to go on
+            # back in the fit's valley: no need to go on (along the weak axis the other well
+            # may lie inside the fit's covariance: descend to its bottom)
+            (lambda q: mahalanobis(q) <= 3.0) if held else None,
         )  # fmt: skip
-        if mahalanobis(p_alt) <= 3.0:
-            continue  # it came back to the fit's valley
         q_alt = _mean_cost(res_alt, o, R_given)
+        if mahalanobis(p_alt) <= 3.0:
+            inside_better = not held and q_alt < q_here - o.hypothesis_loss and float(
+                np.linalg.norm(E @ (p_alt - best.p))) > spacing_inside_m  # fmt: skip
+            if inside_better:  # a clearly better well the fit's covariance did not exclude
+                return p_alt, similar
+            continue  # it came back to the fit's valley
         # The mean loss of a correct fit scatters by about 0.5 sqrt(2 / N) (0.06 on 128 px).
         if q_alt < q_here - o.hypothesis_loss:
             return p_alt, similar
