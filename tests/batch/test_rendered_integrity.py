@@ -33,3 +33,17 @@ def test_one_rendered_press_on_the_demo_terrain_is_scored_against_its_truth() ->
     assert r["hpl_m"] is not None and r["error_m"] <= r["hpl_m"]
     assert r["nees2"] is not None and math.isfinite(r["nees2"])
     assert 0.0 <= r["azimuth_deg"] < 360.0
+
+
+@pytest.mark.usefixtures("builtin_cache")
+def test_a_press_that_stopped_in_a_well_across_the_fit_finds_the_truth() -> None:
+    """Seed 8 run 50: near ridges 1.3 km off on one side of the view, far ones 25 km on the
+    other. The fit stopped in a well 56 m from the truth's (its residuals 0.085 px against
+    0.054 at the truth), accepted and ok inside an HPL of 41 m: misleading. The starts along
+    the covariance's strong axis (`profile_fit.fit._along_axes`) find the truth's well."""
+    case = CASES[0]
+    cfg = {"dem": None, "box": list(case.box), "radius_m": case.radius_m, "seed": 8}
+    r = ri.run_one(cfg, 50)
+    assert r["status"] in ("ok", "ambiguous"), r["reason"]
+    assert r["error_m"] is not None and r["error_m"] < 5.0
+    assert r["hpl_m"] is not None and r["error_m"] <= r["hpl_m"]

@@ -431,7 +431,7 @@ def serve(
     imu_fwd = ImuForwarder(runner.recorder, runner.setup.imu_sensor)
     # A manual sim clock (`horizon-nav demo --deterministic`) moves one step per turn once the
     # device is warm, so the press is the same at any machine load.
-    clock = runner.dev.clock
+    clock = getattr(getattr(runner, "dev", None), "clock", None)  # a test's stand-in has none
     manual = clock if isinstance(clock, SimClock) and clock.speed is None else None
     logs = LogForwarder()
     logs.install()

@@ -65,7 +65,8 @@ F64 = NDArray[np.float64]
 PROMISING_LOSS = 20.0  # x the acceptable loss: an alternative worth a full descent
 
 
-WEAK_AXIS_STARTS_M = (20.0, 50.0, 100.0, 300.0)  # `_along_weak_axis`
+WEAK_AXIS_STARTS_M = (20.0, 50.0, 100.0, 300.0)  # `_along_axes`
+STRONG_AXIS_STARTS_M = (50.0, 100.0)  # fewer: each start is a coarse descent (fix time)
 # Rejected trials before an other-valley descent gives up (damping x10 each): a near skyline
 # makes wells narrower than a start's distance to them, and three rejections leave the step
 # at half the Gauss-Newton one (ideal GLD100 run 12: a start 13 m from the truth stalled
@@ -113,9 +114,9 @@ class ProfileFitOptions:
     ``attitude_sigma_rad`` in the prior term (information ``inv(C)``), the cost and the step
     clamp (3 sigma in the Mahalanobis sense). An axis with a huge variance is estimated by the
     fit from the horizon alone. Stored as nested tuples (arrays are accepted).
-    ``ambiguity_check`` (True; about +40 ms): after the fit, coarse descents from the
-    ``ambiguity_starts`` (3) best grid points more than 3 sigma away and 4 starts along the
-    covariance's weak axis (`_other_valleys`): a
+    ``ambiguity_check`` (True): after the fit, coarse descents from the
+    ``ambiguity_starts`` (3) best grid points more than 3 sigma away (attitude held) and up
+    to 12 starts along the covariance's axes (attitude free; `_other_valleys`): a
     clearly better valley replaces the fit; one that explains the horizon about as well
     is kept as a hypothesis (``ambiguous``, `core.integrity`). Off only where speed matters
     more than knowing (a fix that does not look cannot say it is ambiguous).
@@ -797,7 +798,7 @@ def _other_valleys(
 
     Descents on the coarse pixels only (about a tenth of the fit's cost each) from the
     ``ambiguity_starts`` best-scoring grid starts more than 3 sigma from the fit, and from
-    either side of it along its weak axis (`_along_weak_axis`). A near,
+    either side of it along its covariance's axes (`_along_axes`). A near,
     featureless horizon can match in two places: a fix that only knows one of them claims a
     precision it does not have, and a filter that trusts it follows the wrong one. A valley
     clearly better than the fit's (the fit stopped in a local minimum that passed the
@@ -818,7 +819,7 @@ def _other_valleys(
         for q in starts
         if mahalanobis(q) > 3.0 and float(np.linalg.norm(E @ (q - best.p))) > spacing
     ][: o.ambiguity_starts]
-    along = _along_weak_axis(terrain, best.p, cov_en, o)
+    along = _along_axes(terrain, best.p, cov_en, o)
     far = [(q, True) for q in grid] + [(q, False) for q in along]
     if not far:
         return None, []
@@ -839,16 +840,16 @@ def _other_valleys(
             continue
         # From the grid's starts the attitude is held (as `_descend_start`'s second try): a
         # weak attitude prior lets the turn trade with the position along the way and the
-        # descent stall. Along the fit's own weak axis the valley is that trade: there the
-        # other well lies where the attitude turns too (a rendered demo press: the truth 41 m
-        # down the axis and 279" of yaw from the fit, out of reach of the held attitude).
+        # descent stall. Along the fit's own axes the valley is that trade: there the other
+        # well lies where the attitude turns too (a rendered demo press: the truth 41 m down
+        # the weak axis and 279" of yaw from the fit, out of reach of the held attitude).
         p_alt, res_alt, _used, _conv = _lm(
             terrain, lambda q, Rq: evaluate(q, True, Rq, reuse=True), coarse,
             o_held if held else o_along, timer, [],
             o.max_iterations, o.coarse_convergence_m, R_given,
             lambda r: evaluate.fresh(r, use_coarse=True),
-            # back in the fit's valley: no need to go on (along the weak axis the other well
-            # may lie inside the fit's covariance: descend to its bottom)
+            # back in the fit's valley: no need to go on (along the axes the other well may
+            # lie inside the fit's covariance: descend to its bottom)
             (lambda q: mahalanobis(q) <= 3.0) if held else None,
         )  # fmt: skip
         q_alt = _mean_cost(res_alt, o, R_given)
@@ -874,22 +875,27 @@ def _other_valleys(
     return None, similar
 
 
-def _along_weak_axis(terrain: Terrain, p: F64, cov_en: F64, o: ProfileFitOptions) -> list[F64]:
+def _along_axes(terrain: Terrain, p: F64, cov_en: F64, o: ProfileFitOptions) -> list[F64]:
     """Starts 20, 50, 100 and 300 m either side of the fit along its covariance's weakest
-    axis (those beyond 3 sigma). A far horizon seen along the line of sight barely changes
-    over hundreds of metres there: the grid's starts may all lie across that valley, while the
-    fit sits in a narrow well on it (ideal GLD100: a fix 133 m off with 0.4 m sigma along the
-    axis, the horizon there matching the true one to 0.01 px; another 23 m off in a well
-    0.01 x 1.1 m wide, inside the grid's spacing and short of the 100 m starts)."""
+    axis, then 50 and 100 m along its strongest (those beyond 3 sigma), all well inside the
+    coarse grid's spacing. A far horizon seen along the line of sight barely changes over
+    hundreds of metres on the weak axis: the grid's starts may all lie across that valley,
+    while the fit sits in a narrow well on it (ideal GLD100: a fix 133 m off with 0.4 m sigma
+    along the axis, the horizon there matching the true one to 0.01 px; another 23 m off in a
+    well 0.01 x 1.1 m wide, inside the grid's spacing and short of the 100 m starts). Across
+    it a near horizon's cost is rugged: a rendered demo press (near ridges 1.3 km off on one
+    side of the view) stopped in a well 56 m from the truth's, its residuals 0.085 px against
+    0.054 at the truth, accepted and ok inside 41 m."""
     w, V = np.linalg.eigh(0.5 * (cov_en + cov_en.T))
-    axis = R_enu_from_body_radial(p)[:2].T @ V[:, 1]
     out = []
-    for d in WEAK_AXIS_STARTS_M:
-        if d > 3.0 * math.sqrt(max(float(w[1]), 0.0)):
-            for sign in (1.0, -1.0):
-                q = on_ground(terrain, p + sign * d * axis, o.height_above_ground_m)
-                if q is not None:
-                    out.append(q)
+    for k, distances in ((1, WEAK_AXIS_STARTS_M), (0, STRONG_AXIS_STARTS_M)):
+        axis = R_enu_from_body_radial(p)[:2].T @ V[:, k]
+        for d in distances:
+            if d > 3.0 * math.sqrt(max(float(w[k]), 0.0)):
+                for sign in (1.0, -1.0):
+                    q = on_ground(terrain, p + sign * d * axis, o.height_above_ground_m)
+                    if q is not None:
+                        out.append(q)
     return out
 
 
