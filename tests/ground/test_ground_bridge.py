@@ -336,8 +336,11 @@ def test_a_live_demo_with_planted_faults_raises_their_alarms(tmp_path: Path) -> 
                                        traverse=read_traverse(_wrong_plan(tmp_path)))  # fmt: skip
     t_fault = 1_800_000_000_000_000_000
     try:
+        # the manual clock: the same press at any load (a real-time one under load once
+        # drew an attitude fault, and the demo's fix is what the path alarm needs)
         assert main(["demo", "--out", str(tmp_path / "demo"), "--zenoh-listen", endpoint,
-                     "--no-terrain-plots", "--wait-for-viewer-s", "30"]) == 0  # fmt: skip
+                     "--no-terrain-plots", "--wait-for-viewer-s", "30",
+                     "--deterministic"]) == 0  # fmt: skip
         ok = pb.DeviceHealth(status=pb.DEVICE_STATUS_OK)
         tel.publish(Stream.HEALTH, pb.Health(
             header=convert.make_header("rover-2", 0, t_fault - 10**9), camera=ok, imu=ok,
