@@ -1,9 +1,9 @@
 """The attitude-position trade along a fit's weak axis: a second well where the turn trades
 with the position. A rendered demo-terrain press (`batch.rendered_integrity`, seed 8, run 31:
 its true pose and the attitude its stars and gyro gave, 2.3 in NEES of its own prior) fixed
-41 m off with 279" of yaw and an HPL of 66 m, misleading. The horizon here is the one
-the render's own sub-pixel skyline at the true pose, with no extraction error, so the well
-the fit must find is the truth's."""
+41 m off with 279" of yaw and an HPL of 66 m, misleading. The horizon here is the render's
+own sub-pixel skyline at the true pose, with no extraction error, so the well the fit must
+find is the truth's."""
 
 from __future__ import annotations
 
@@ -43,8 +43,7 @@ def test_the_truth_well_down_the_weak_axis_is_found_with_the_turn_it_needs() -> 
     choice = choose_terrain(None)
     terrain = load_site_terrain(choice.paths, lat_deg=25.5, lon_deg=30.5, radius_m=120e3)
     cam = paper_camera()
-    R_true = R_TRUE
-    rendered = render_horizon(terrain, camera=cam, p_cam_body=P_TRUE, R_cam_from_body=R_true,
+    rendered = render_horizon(terrain, camera=cam, p_cam_body=P_TRUE, R_cam_from_body=R_TRUE,
                               sun_dir_body=SUN_DIR_BODY, rng=np.random.default_rng(0))  # fmt: skip
     v = rendered.skyline_v_px
     u = np.flatnonzero(np.isfinite(v)).astype(np.float64)
@@ -56,7 +55,7 @@ def test_the_truth_well_down_the_weak_axis_is_found_with_the_turn_it_needs() -> 
         terrain, math.radians(PRIOR_DEG[0]), math.radians(PRIOR_DEG[1])
     ).p_body  # as locate_bundle's
     fix = locate_profile(terrain, camera=cam, uv_observed_px=uv,
-                         R_cam_from_body=so3_exp(W_GIVEN) @ R_true,
+                         R_cam_from_body=so3_exp(W_GIVEN) @ R_TRUE,
                          prior_position_body_m=p_prior,
                          prior_covariance_body_m2=np.eye(3) * 500.0**2,
                          options=ProfileLocateOptions(fit=fit))  # fmt: skip

@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -106,6 +107,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.sites < 1:
         ap.error("--sites must be at least 1")
+    if args.workers < 1:
+        ap.error("--workers must be at least 1")
     from tqdm import tqdm
 
     from horizon_nav.batch.bench import _data_dir
@@ -113,15 +116,23 @@ def main(argv: list[str] | None = None) -> int:
 
     case = CASES[0] if args.case == "demo" else CASES[1]
     dem = None if case.dem is None else str(_data_dir(None) / case.dem)
+    if dem is not None and not Path(dem).is_file():
+        ap.error(f"{dem} not found: set HORIZON_NAV_DATA to the shared data directory")
+    if args.json is not None and not args.json.parent.is_dir():
+        ap.error(f"--json {args.json}: there is no directory {args.json.parent}")
     cfg = {"dem": dem, "box": list(case.box), "radius_m": case.radius_m, "seed": args.seed}
     with tqdm(total=args.sites, desc="rendered presses", unit="press",
               disable=args.no_progress or None) as bar:  # fmt: skip
         records = map_runs(run_one, cfg, args.sites, workers=args.workers,
                            progress=lambda k: bar.update(k - bar.n))  # fmt: skip
     summary = summarise(records)
-    if args.json:
-        args.json.write_text(json.dumps({"config": cfg, "summary": summary, "runs": records}))
     print(json.dumps(summary))
+    if args.json:
+        try:
+            args.json.write_text(json.dumps({"config": cfg, "summary": summary, "runs": records}))
+        except OSError as exc:  # a full disk: the summary printed above is what is left
+            print(f"rendered_integrity: could not write {args.json}: {exc}", file=sys.stderr)
+            return 1
     return 0
 
 

@@ -828,31 +828,14 @@ def _other_valleys(
         return None, []
     q_here = _mean_cost(here, o, R_given)
     similar: list[tuple[F64, ProfileResiduals, float]] = []
-    o_held = replace(o, attitude_sigma_rad=None, attitude_covariance_rad2=None,
-                     max_rejections=max(o.max_rejections, OTHER_VALLEY_REJECTIONS))  # fmt: skip
-    o_along = replace(o, max_rejections=o_held.max_rejections)
     # a well inside the covariance counts as another only this far from the fit (m): nearer,
     # the two are one valley's bottom seen on the coarse pixels and on all of them
     spacing_inside_m = max(1.0, 0.5 * math.sqrt(float(np.linalg.eigvalsh(cov_en)[0])))
     for start, held in far:
-        coarse = evaluate(start, True)
-        if coarse.n_ok < o.min_points:
+        got = _coarse_other_descent(terrain, evaluate, start, held, o, timer, R_given, mahalanobis)
+        if got is None:
             continue
-        # From the grid's starts the attitude is held (as `_descend_start`'s second try): a
-        # weak attitude prior lets the turn trade with the position along the way and the
-        # descent stall. Along the fit's own axes the valley is that trade: there the other
-        # well lies where the attitude turns too (a rendered demo press: the truth 41 m down
-        # the weak axis and 279" of yaw from the fit, out of reach of the held attitude).
-        p_alt, res_alt, _used, _conv = _lm(
-            terrain, lambda q, Rq: evaluate(q, True, Rq, reuse=True), coarse,
-            o_held if held else o_along, timer, [],
-            o.max_iterations, o.coarse_convergence_m, R_given,
-            lambda r: evaluate.fresh(r, use_coarse=True),
-            # back in the fit's valley: no need to go on (along the axes the other well may
-            # lie inside the fit's covariance: descend to its bottom)
-            (lambda q: mahalanobis(q) <= 3.0) if held else None,
-        )  # fmt: skip
-        q_alt = _mean_cost(res_alt, o, R_given)
+        p_alt, q_alt = got
         if mahalanobis(p_alt) <= 3.0:
             inside_better = not held and q_alt < q_here - o.hypothesis_loss and float(
                 np.linalg.norm(E @ (p_alt - best.p))) > spacing_inside_m  # fmt: skip
@@ -873,6 +856,42 @@ def _other_valleys(
             return d.p, similar
         similar.append((d.p, d.res, d.quality))  # `keep_hypotheses` judges whether it stays
     return None, similar
+
+
+def _coarse_other_descent(
+    terrain: Terrain,
+    evaluate: Evaluator,
+    start: F64,
+    held: bool,
+    o: ProfileFitOptions,
+    timer: Callable[[], float] | None,
+    R_given: F64,
+    mahalanobis: Callable[[F64], float],
+) -> tuple[F64, float] | None:
+    """One of `_other_valleys`' descents on the coarse pixels from ``start``: (where it
+    ended, its mean loss there), None where the start sees too few points.
+
+    From the grid's starts (``held``) the attitude is held (as `_descend_start`'s second
+    try): a weak attitude prior lets the turn trade with the position along the way and the
+    descent stall, and it stops once back in the fit's valley. Along the fit's own axes the
+    valley is that trade: there the other well lies where the attitude turns too (a rendered
+    demo press: the truth 41 m down the weak axis and 279" of yaw from the fit, out of reach
+    of the held attitude), and it may lie inside the fit's covariance: descend to its
+    bottom."""
+    coarse = evaluate(start, True)
+    if coarse.n_ok < o.min_points:
+        return None
+    rejections = max(o.max_rejections, OTHER_VALLEY_REJECTIONS)
+    opts = (replace(o, attitude_sigma_rad=None, attitude_covariance_rad2=None,
+                    max_rejections=rejections) if held
+            else replace(o, max_rejections=rejections))  # fmt: skip
+    p_alt, res_alt, _used, _conv = _lm(
+        terrain, lambda q, Rq: evaluate(q, True, Rq, reuse=True), coarse, opts, timer, [],
+        o.max_iterations, o.coarse_convergence_m, R_given,
+        lambda r: evaluate.fresh(r, use_coarse=True),
+        (lambda q: mahalanobis(q) <= 3.0) if held else None,
+    )  # fmt: skip
+    return p_alt, _mean_cost(res_alt, o, R_given)
 
 
 def _along_axes(terrain: Terrain, p: F64, cov_en: F64, o: ProfileFitOptions) -> list[F64]:
