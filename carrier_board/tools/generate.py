@@ -618,6 +618,9 @@ def main() -> int:
         subprocess.run(["/usr/bin/python3", str(Path(__file__).with_name("close_gaps.py")), str(out)], check=True)
         # the high-current nets as copper pours along their routes (tools/pours.py)
         subprocess.run(["/usr/bin/python3", str(Path(__file__).with_name("pours.py")), str(out)], check=True)
+        # the pairs left uncoupled, coupled and length-matched on the finished board
+        # (tools/reroute_pairs.py: it routes the ripped nets again and pours again itself)
+        subprocess.run(["/usr/bin/python3", str(Path(__file__).with_name("reroute_pairs.py")), str(out)], check=True)
     if stats.get("stitch_failed"):
         print("plane vias not placed for:", " ".join(stats["stitch_failed"]))
     return 0

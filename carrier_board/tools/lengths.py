@@ -4,7 +4,8 @@
 
 Used by tests/carrier_board/test_signal_integrity.py and the README's skew table. A net's
 routed length is the sum of its track segments plus, per via, the board thickness between
-the layers it joins (pairs run on F.Cu, so they have none).
+the layers it joins (a pair that changes layer does so with a via in each track, so P and N
+get the same count).
 """
 
 from __future__ import annotations

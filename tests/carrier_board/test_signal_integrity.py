@@ -116,14 +116,6 @@ def test_pair_tracks_use_the_class_width(
 # shows up as a failure here until it is removed from the list.
 _UNCOUPLED = "our router could not fit it as a coupled pair; routed as two single nets"
 OVER_BUDGET: dict[tuple[str, str], str] = {
-    (
-        "DSI1",
-        "skew",
-    ): "DSI1_D0 and DSI1_C uncoupled (the 15-pin FPC's lane order D1, C, D0 against the "
-    "CM4's D0, D1, C needs a crossing); not length-matched",
-    ("DSI1", "coupling"): "DSI1_D0 and DSI1_C: " + _UNCOUPLED,
-    ("Ethernet", "skew"): "ETH_TRD0..3: " + _UNCOUPLED,
-    ("Ethernet", "coupling"): "ETH_TRD0..3: " + _UNCOUPLED,
     ("USB 2.0", "skew"): "USB2: " + _UNCOUPLED,
     ("USB 2.0", "coupling"): "USB2: " + _UNCOUPLED,
 }
