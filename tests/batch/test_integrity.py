@@ -518,7 +518,9 @@ def test_an_other_valley_descent_creeps_into_a_well_narrower_than_its_start(
     off. The other-valley search starts 13 m from the truth, but the truth's well is narrower
     than that: with three rejected trials the descent stalled at its start and the wrong fix
     was ok inside an HPL of 103 m (misleading). With `OTHER_VALLEY_REJECTIONS` it reaches the
-    truth's valley."""
+    truth's valley. With the sweep's exact crest (micro-radians higher) it stalled again, 1 m
+    across a well about 1 m wide, its Gauss-Newton steps 1.8 m long; it creeps in since a
+    rejected trial there also halves the step (`profile_fit.fit._lm`'s ``halve_on_reject``)."""
     cfg = IntegrityConfig(dem=str(gld100_path), region=(25.0, 26.0, 30.0, 31.0), runs=300,
                           seed=0).as_ideal()  # fmt: skip
     r = integrity_run.run_one(cfg.to_json(), 12)

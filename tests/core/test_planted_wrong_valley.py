@@ -346,7 +346,7 @@ def test_a_horizon_the_solve_cannot_fit_is_a_residual_fault_with_a_remedy(  # ty
     )  # fmt: skip
     assert not isinstance(fix, LocateFix)
     assert fix.integrity is not None and fix.integrity.status == "fault", fix.reason
-    assert fix.integrity.fault == "residual"
+    assert fix.integrity.fault == "residual", fix.reason
     assert "reprojection rms" in fix.reason and "face a more distant horizon" in fix.reason
     assert fix.integrity.test_statistic <= fix.integrity.threshold  # the test itself passed
 

@@ -412,22 +412,29 @@ def sweep_refine(O, U, D, N, lo, hi, m_max, best, bx, by, bz, best_rng, curv, T)
 
 @marching_kernel
 def sweep_refine_cells(O, U, D, N, lo, hi, m_max, best, bx, by, bz, best_rng, curv, T):  # type: ignore[no-untyped-def]
-    """Raise (best, point, range) with ``m_max + 1`` samples evenly over [lo, hi], then the
-    golden-section search on the bracket round the best of them: on the straight pixel line
-    of the stretch (`cell_tan_at`, no trigonometry per sample). Falls back to `sweep_refine`
-    and `sweep_golden` when the stretch is not inside one layer or longer than
-    ``MAX_LINE_PX`` pixels (the line's curvature).
+    """Raise (best, point, range) with the most elevated point of [lo, hi]: on a sphere
+    without refraction exactly (`crest_on_line`); otherwise ``m_max + 1`` samples evenly
+    over it, then the golden-section search on the bracket round the best of them. Both on
+    the straight pixel line of the stretch (`cell_tan_at`, no trigonometry per sample).
+    Falls back to `sweep_refine` and `sweep_golden` when the stretch is not inside one layer
+    or longer than ``MAX_LINE_PX`` pixels (the line's curvature).
 
-    Not `crest_on_line` here, though it is exact and never lower (up to 2.1 urad higher):
-    with it the ideal GLD100 integrity run 12, whose true well is narrower than the
-    other-valley start beside it, lost that well and became misleading
-    (tests/batch/test_integrity.py); the fit's narrow-well descent is that sensitive."""
+    The exact crest is up to 2.1 urad higher than the samples' golden search. That once
+    turned the ideal GLD100 integrity run 12 misleading (its true well is narrower than the
+    fit's step towards it, tests/batch/test_integrity.py): the other-valley search's
+    descents now halve their step on a rejected trial (`profile_fit.fit._lm`) and no longer
+    hang on micro-radians."""
     inside, S = stretch_line(lo, hi, U, D, N, MAX_LINE_PX, T)
     if not inside:
         best, bx, by, bz, best_rng = sweep_refine(
             O, U, D, N, lo, hi, m_max, best, bx, by, bz, best_rng, curv, T
         )
         return sweep_golden(O, U, D, N, lo, hi, best, bx, by, bz, best_rng, curv, T)
+    if T[6][1] == 0.0 and curv == 0.0:
+        f, px, py, pz, rng = crest_on_line(S, 0.0, 1.0, lo, hi - lo, O, U, N, T)
+        if f > best:
+            return f, px, py, pz, rng
+        return best, bx, by, bz, best_rng
     fbest = -INF
     v_best = 0.5
     pbx = pby = pbz = prng = NAN

@@ -67,10 +67,10 @@ PROMISING_LOSS = 20.0  # x the acceptable loss: an alternative worth a full desc
 
 WEAK_AXIS_STARTS_M = (20.0, 50.0, 100.0, 300.0)  # `_along_axes`
 STRONG_AXIS_STARTS_M = (50.0, 100.0)  # fewer: each start is a coarse descent (fix time)
-# Rejected trials before an other-valley descent gives up (damping x10 each): a near skyline
-# makes wells narrower than a start's distance to them, and three rejections leave the step
-# at half the Gauss-Newton one (ideal GLD100 run 12: a start 13 m from the truth stalled
-# there, and the fix 301 m off was ok inside an HPL of 103 m; with six it creeps in).
+# Rejected trials before an other-valley descent gives up (damping x10 and the step halved
+# each, `_lm`): a near skyline makes wells narrower than a start's distance to them (ideal
+# GLD100 run 12: a start 13 m from the truth stalled there after three, and the fix 301 m
+# off was ok inside an HPL of 103 m; with six it creeps in).
 OTHER_VALLEY_REJECTIONS = 6
 
 
@@ -434,7 +434,7 @@ def _finish(
             better, others = _other_valleys(terrain, evaluate, best, cov0, level0_starts, o,
                                             timer, R, cov_prior)  # fmt: skip
             if better is not None:
-                d = _descend(terrain, evaluate, better, o, timer, R)
+                d = _descend(terrain, evaluate, better, o, timer, R, halve_on_reject=True)
                 history.extend(d.iterations)
                 if d.res is not None and d.res.n_ok >= o.min_points and d.quality < best.quality:
                     candidates.append(best)
@@ -611,11 +611,13 @@ def _descend(
     timer: Callable[[], float] | None,
     R_given: F64,
     hold: bool = False,
+    halve_on_reject: bool = False,
 ) -> _Descent:
     """Levenberg–Marquardt from ``start`` (module docstring, step 2): first on a subsample of
     ``coarse_points`` observed pixels (4x cheaper predictions while the steps are long), then
     on all of them from where the coarse descent stopped. ``hold``: the coarse descent holds
-    the attitude (refined only on all pixels; see `_descend_start`)."""
+    the attitude (refined only on all pixels; see `_descend_start`). ``halve_on_reject``:
+    as `_lm`'s."""
     history: list[FitIteration] = []
     p = start
     R_start: F64 | None = None
@@ -627,7 +629,7 @@ def _descend(
             p, res_c, used, _conv = _lm(
                 terrain, lambda q, Rq: evaluate(q, True, Rq, reuse=True), coarse, o_c, timer,
                 history, budget, o.coarse_convergence_m, R_given,
-                lambda r: evaluate.fresh(r, use_coarse=True),
+                lambda r: evaluate.fresh(r, use_coarse=True), halve_on_reject=halve_on_reject,
             )  # fmt: skip
             R_start = res_c.R_cam_from_body
             budget = max(budget - used, o.max_rejections + 1)
@@ -641,7 +643,7 @@ def _descend(
     res = evaluate.reweigh(res)[0]
     p, res, _used, converged = _lm(
         terrain, lambda q, Rq: evaluate(q, False, Rq, reuse=True), res, o, timer, history,
-        budget, o.convergence_m, R_given, evaluate.fresh,
+        budget, o.convergence_m, R_given, evaluate.fresh, halve_on_reject=halve_on_reject,
     )  # fmt: skip
     quality = _mean_cost(res, o, R_given)
     explained = o.accept_explained and o.errors.polishes and _explained(evaluate, res, o)
@@ -671,6 +673,7 @@ def _lm(
     R_given: F64,
     fresh: Callable[[ProfileResiduals], ProfileResiduals] | None = None,
     stop_at: Callable[[F64, ProfileResiduals], bool] | None = None,
+    halve_on_reject: bool = False,
 ) -> tuple[F64, ProfileResiduals, int, bool]:
     """LM iterations from the residuals ``res`` at ``res.p_body``; appends to ``history``.
     Returns the position, its residuals (with the attitude they were computed at; ``fresh``
@@ -678,7 +681,11 @@ def _lm(
     whether it converged. ``stop_at(p, res)``: where the descent may stop at once (it
     reached somewhere known). With an attitude prior (``o.attitude_sigma_rad``
     or ``o.attitude_covariance_rad2``) the attitude is refined too, held to the given one by
-    that prior."""
+    that prior. ``halve_on_reject``: a rejected trial also halves the next one's length (the
+    other-valley search, whose wells may be narrower than the Gauss-Newton step towards them:
+    there the damping alone shrank the step by a few per cent per rejection, and a descent
+    13 m from the truth's well stalled at its start, ideal GLD100 integrity run 12; the
+    fit's own descents keep the damping alone, which takes fewer predictions there)."""
     p = res.p_body
     assert res.R_cam_from_body is not None
     R = res.R_cam_from_body
@@ -690,13 +697,14 @@ def _lm(
     first = not history
     secant: tuple[F64, F64, NDArray[np.bool_]] | None = None
     info_att = o.attitude_information()
+    radius = o.max_step_m
     for _ in range(max_iterations):
         used += 1
         t0 = timer() if timer else None
         threshold = huber_threshold_px(res, floor_px, o.huber_anneal)
         cost = _total_cost(res, threshold, o, R, R_given)
         H, g, B = normal_equations(terrain, res, threshold, o, secant, R_given)
-        stepped = _damped_step(H, g, lam, o, info_att)
+        stepped = _damped_step(H, g, lam, o, info_att, radius)
         if stepped is None:
             break  # the horizon does not constrain the position here: keep what we have
         delta, step = stepped
@@ -724,6 +732,7 @@ def _lm(
             secant = (new.r_px - res.r_px, delta, new.ok & res.ok) if o.secant else None
             p, res, R = cand, new, R_cand
             lam = max(lam / 10.0, 1e-9)
+            radius = o.max_step_m
             rejections = 0
             sigma_step = math.sqrt(max(float(delta @ H @ delta), 0.0))
             if step < convergence_m or sigma_step < o.convergence_sigma:
@@ -733,6 +742,8 @@ def _lm(
                 break
         else:
             lam *= 10.0
+            if halve_on_reject:
+                radius = 0.5 * step
             rejections += 1
             if rejections >= o.max_rejections:
                 # No step lowers the cost: a minimum, to the resolution of the prediction.
@@ -742,10 +753,11 @@ def _lm(
 
 
 def _damped_step(
-    H: F64, g: F64, lam: float, o: ProfileFitOptions, info_att: F64 | None
+    H: F64, g: F64, lam: float, o: ProfileFitOptions, info_att: F64 | None, radius: float
 ) -> tuple[F64, float] | None:
     """The LM step (position, then the attitude's turn) and its horizontal length (m), at most
-    ``max_step_m`` and a 3-sigma turn of the attitude prior; None where H is singular."""
+    ``radius`` (the whole step scaled) and a 3-sigma turn of the attitude prior; None where H
+    is singular."""
     try:
         delta: F64 = np.asarray(
             -np.linalg.solve(H + lam * np.diag(np.diag(H)), g), dtype=np.float64
@@ -753,9 +765,9 @@ def _damped_step(
     except np.linalg.LinAlgError:
         return None
     step = float(np.linalg.norm(delta[:2]))
-    if step > o.max_step_m:
-        delta *= o.max_step_m / step
-        step = o.max_step_m
+    if step > radius:
+        delta *= radius / step
+        step = radius
     if delta.size > 2 and info_att is not None:
         # the prior makes larger turns than 3 sigma implausible
         rot_sigma = math.sqrt(max(float(delta[2:] @ info_att @ delta[2:]), 0.0))
@@ -864,7 +876,7 @@ def _other_valleys(
             continue
         # Promising but not there yet (a weak attitude lets position and turn trade slowly):
         # a full descent says whether it is another valley as good as the fit's.
-        d = _descend(terrain, evaluate, p_alt, o, timer, R_given)
+        d = _descend(terrain, evaluate, p_alt, o, timer, R_given, halve_on_reject=True)
         if d.res is None or d.res.n_ok < o.min_points or mahalanobis(d.p) <= 3.0:
             continue
         if d.quality < best.quality - o.hypothesis_loss:
@@ -925,7 +937,7 @@ def _coarse_other_descent(
         terrain, lambda q, Rq: evaluate(q, True, Rq, reuse=True), coarse, opts, timer, [],
         o.max_iterations, o.coarse_convergence_m, R_given,
         lambda r: evaluate.fresh(r, use_coarse=True),
-        stop_at,
+        stop_at, halve_on_reject=True,
     )  # fmt: skip
     return p_alt, _mean_cost(res_alt, o, R_given)
 
