@@ -5,7 +5,7 @@
 
 router.py couples the pairs it fits on F.Cu before anything else is routed; the rest (DSI1's
 crossing, Ethernet, USB 2.0) end up as single nets. This stage works on the routed board
-(by default DSI1 and Ethernet; --only names the lanes, USB2 among them, see the README):
+(--only: a comma-separated subset of the lanes, e.g. DSI1_C,USB2):
 for each pair, both nets' copper is ripped up, the pair's centre line found by an A* on
 router.py's 0.2 mm grid over F.Cu and B.Cu (``pair_search``: the two tracks one cell either
 side, 0.4 mm centre to centre = the class width + gap; a layer change is two vias side by
@@ -41,6 +41,7 @@ RIP = 6  # cost per centre cell whose tracks would touch other nets' ordinary co
 TURN = 3
 VIA_PAIR = 25  # a layer change (two vias): taken only where a pair must cross another
 EXPAND = 1_500_000
+STRAIGHT = 2  # straight steps between two turns (closer, the offset tracks fold)
 H_WEIGHT = 1.5  # the search's heuristic weight (retried at 1.2 and 2.0: _run_job)
 DIRS = ((1, 0), (-1, 0), (0, 1), (0, -1))
 # (lane, far footprint); USB 2.0 in two pair segments through its ESD array U4 (see _jobs)
@@ -132,11 +133,11 @@ def _via_move(grid, codes, L, i, d):
     return cost
 
 
-def pair_search(grid, codes, start, sdir, tgt, reach, edir, tgt_layers, g0=0):
+def pair_search(grid, codes, start, sdir, tgt, reach, edir, tgt_layers, g0=0, layer=0):
     """A* for a coupled pair's centre line over F.Cu/B.Cu (router._pair_astar with layers and
     costs). codes = (left net, right net). State: layer, cell, direction and the straight
-    steps still owed since the last turn (two at least between turns: closer, the offset
-    tracks fold). Returns ([(layer, cell, dir)], indices of the layer changes) or None."""
+    steps still owed since the last turn (STRAIGHT). Returns ([(layer, cell, dir)], indices
+    of the layer changes) or None."""
     nx, N = grid.nx, grid.N
     steps = [1, -1, nx, -nx]
     tx, ty = tgt
@@ -145,9 +146,9 @@ def pair_search(grid, codes, start, sdir, tgt, reach, edir, tgt_layers, g0=0):
         return H_WEIGHT * max(0, abs(i % nx - tx) + abs(i // nx - ty) - reach)
 
     def key(L, i, d, t):
-        return ((L * N + i) * 4 + d) * 3 + t
+        return ((L * N + i) * 4 + d) * (STRAIGHT + 1) + t
 
-    s0 = key(0, start, sdir, 0)  # g0 >= 3: the first straight steps are already taken
+    s0 = key(layer, start, sdir, 0)  # g0 >= 3: the first straight steps are already taken
     g, came, heap = {s0: g0}, {s0: None}, [(h(start) + g0, g0, s0)]
     for expanded in range(EXPAND):
         if not heap:
@@ -156,10 +157,10 @@ def pair_search(grid, codes, start, sdir, tgt, reach, edir, tgt_layers, g0=0):
         _f, gc, s = heapq.heappop(heap)
         if gc > g[s]:
             continue
-        t, rest = s % 3, s // 3
+        t, rest = s % (STRAIGHT + 1), s // (STRAIGHT + 1)
         d, rest = rest % 4, rest // 4
         L, i = divmod(rest, N)
-        if t < 2 and L in tgt_layers and (edir is None or d == edir) and \
+        if t < STRAIGHT and L in tgt_layers and (edir is None or d == edir) and \
                 (i % nx - tx) ** 2 + (i // nx - ty) ** 2 <= reach ** 2 and gc > 0:
             print(f"  pair search: {expanded} states, cost {gc}")
             return _unwind(came, s, N, steps)
@@ -167,7 +168,7 @@ def pair_search(grid, codes, start, sdir, tgt, reach, edir, tgt_layers, g0=0):
             ng = gc + c
             if ng < g.get(sj, 1e18):
                 g[sj], came[sj] = ng, s
-                heapq.heappush(heap, (ng + h((sj // 12) % N), ng, sj))
+                heapq.heappush(heap, (ng + h((sj // (4 * STRAIGHT + 4)) % N), ng, sj))
     print("  pair search: budget spent")
     return None
 
@@ -183,7 +184,7 @@ def _moves(grid, codes, key, L, i, d, t, may_turn):
             continue
         c = grid.centre(L, i + steps[nd])
         if c is not None:
-            out.append((key(L, i + steps[nd], nd, 2 if turn else max(0, t - 1)), c + (TURN if turn else 0)))
+            out.append((key(L, i + steps[nd], nd, STRAIGHT if turn else max(0, t - 1)), c + (TURN if turn else 0)))
     if not t and may_turn:
         c = _via_move(grid, codes, L, i, d)
         if c is not None:
@@ -195,7 +196,7 @@ def _unwind(came, s, N, steps):
     """The search's states back to the start, the five cells of a layer change filled in."""
     states = []
     while s is not None:
-        rest = s // 3
+        rest = s // (STRAIGHT + 1)
         states.append((rest // 4 // N, rest // 4 % N, rest % 4))
         s = came[s]
     states.reverse()
@@ -265,26 +266,31 @@ def _end(board, grid, pads):
     return _free_cell(grid, cell, d), d, 3, (0,), None
 
 
-def _free_cell(grid, cell, d):
+def _free_cell(grid, cell, d, L=0):
     """The first cell from `cell` on (further out along d, then sideways) where a pair
     centre line fits for four cells straight along d: something may stand right in front."""
     step, side = (1, -1, grid.nx, -grid.nx)[d], (grid.nx if d < 2 else 1)
     for out in range(12):
         for k in (0, 1, -1, 2, -2, 3, -3):
             c = cell + out * step + k * side
-            if all(grid.centre(0, c + j * step) is not None for j in range(4)):
+            if all(grid.centre(L, c + j * step) is not None for j in range(4)):
                 return c
     return cell
 
 
-# what the stage routes by default: USB 2.0 not yet (see the README, "Status")
-DEFAULT = DSI + ETH
+DEFAULT = DSI + ETH + ["USB2"]
 # the magjack's pairs whose lane order lets them arrive head-on beside their pin column:
 # (dx, dy) from the P pin to the pair's end, the direction away from the pins
 MAGJACK = {"ETH_TRD2": ((1.8, -1.0, 0),), "ETH_TRD1": ((-1.3, 0.1, 3),)}
 # room a later pair needs, kept from the pairs routed before it: (x0, y0, x1, y1) mm;
 # ETH_TRD1 comes down the 1 mm channel between the magjack's two pin columns
 RESERVE = {"ETH_TRD1": (236.9, 158.0, 237.5, 172.5)}
+
+
+def _at(grid, pads, spec):
+    """The cell (dx, dy) mm from the first of `pads`."""
+    pos = next(iter(pads.values())).GetPosition()
+    return _idx(grid, pcbnew.ToMM(pos.x) + spec[0], pcbnew.ToMM(pos.y) + spec[1])
 
 
 def _jobs(board):
@@ -304,11 +310,19 @@ def _jobs(board):
     for lane, near, far in [(ln, "J2", "J5") for ln in DSI] + [(ln, "J1", "J10") for ln in ETH]:
         a, b = pads_of(lane, [near]), pads_of(lane, [far])
         jobs.append((lane, {c: v[0] for c, v in a.items()}, {c: v[0] for c, v in b.items()}) + MAGJACK.get(lane, ()))
-    # USB 2.0: J2 -> the USB-C's B6/B7 head-on (the CM4's P, N order fits them; A6/A7 the
-    # other way round), A6/A7 and the ESD array U4 joined by close_gaps
+    # USB 2.0: the receptacle's pins run B7 N, A6 P, A7 N, B6 P. J2 -> A7/B6 from the north
+    # (P on the left heading south: the CM4's order), the ESD array U4 -> B7/A6 from the south,
+    # each pair straight onto its two pins' tips (0.5 mm apart); U4 joins 1-6, 3-4 itself
     p, n = board.FindNet("USB2_P").GetNetCode(), board.FindNet("USB2_N").GetNetCode()
     j2 = pads_of("USB2", ["J2"])
-    jobs.append(("USB2", {c: v[0] for c, v in j2.items()}, {p: _pad(board, "J11", "B6"), n: _pad(board, "J11", "B7")}))
+    # (1.2 mm in front, not head-on's 1.7: the legs then need no via past the CC lines there)
+    jobs.append(("USB2", {c: v[0] for c, v in j2.items()}, {p: _pad(board, "J11", "B6"), n: _pad(board, "J11", "A7")},
+                 (-0.25, -1.2, 3)))
+    # from U4's west pins (1 P, 3 N: N on the left heading west), on B.Cu beside them (J11's
+    # shell tab stands in front of them on F.Cu: one via per leg), under the receptacle
+    jobs.append(("USB2", {p: _pad(board, "U4", "1"), n: _pad(board, "U4", "3")},
+                 {p: _pad(board, "J11", "A6"), n: _pad(board, "J11", "B7")},
+                 (-0.25, 1.7, 2), (-0.4, 2.75, 1, "_N", 1)))
     return jobs
 
 
@@ -362,16 +376,19 @@ def route_job(board, grid, job, fixed=None):
     width = router.pair_width(lane + "_P")
     s_cell, s_dir, _r, _l, stubs = _end(board, grid, near)
     t_cell, t_away, reach, t_layers, _ = _end(board, grid, far)
-    if len(job) > 3:
-        pos = next(iter(far.values())).GetPosition()
-        t_cell = _idx(grid, pcbnew.ToMM(pos.x) + job[3][0], pcbnew.ToMM(pos.y) + job[3][1])
-        t_away, reach = job[3][2], 3
     codes = _sides(grid, s_cell, s_dir, near)
+    if len(job) > 3 and job[3]:
+        t_cell, t_away, reach = _at(grid, far, job[3]), job[3][2], 3
+    s_layer = 0
+    if len(job) > 4:  # a given start beside the pads, which net runs on its left, its layer
+        s_dir, s_layer = job[4][2], job[4][4]
+        s_cell = _free_cell(grid, _at(grid, near, job[4]), s_dir, s_layer)
+        codes = tuple(sorted(near, key=lambda c: near[c].GetNetname().endswith(job[4][3]), reverse=True))
     if fixed is None:
         prefix = _stub_start(board, grid, stubs, s_cell, s_dir, width) if stubs else []
         start = prefix[-1][1] + (1, -1, grid.nx, -grid.nx)[s_dir] if prefix else s_cell
         found = pair_search(grid, codes, start, s_dir, (t_cell % grid.nx, t_cell // grid.nx), reach,
-                            None if t_away is None else t_away ^ 1, t_layers, 3 if prefix else 0)
+                            None if t_away is None else t_away ^ 1, t_layers, 3 if prefix else 0, s_layer)
         if found is None:
             print(f"reroute_pairs: {lane}: no centre line")
             return None
@@ -392,7 +409,8 @@ def route_job(board, grid, job, fixed=None):
     if not _legs(board, grid, own, far, width, 1) or (not stubs and not _legs(board, grid, own, near, width, 0)):
         print(f"reroute_pairs: {lane}: a leg to the pads failed")
         return None
-    tune_pair(board, grid, own)
+    if lane != "USB2":  # (USB 2.0: once both segments and the links are in, _usb_links)
+        tune_pair(board, grid, own)
     return path, changes, own
 
 
@@ -486,7 +504,7 @@ def _run_job(board, grid, job, fixed=None):
     global H_WEIGHT
     for H_WEIGHT in ((1.5, 1.2, 2.0) if fixed is None else (1.5,)):
         r = route_job(board, grid, job, fixed)
-        if r is not None and _coupled(board, job[0]) >= MIN_COUPLED:
+        if r is not None and _coupled(board, job[0]) >= MIN_COUPLED.get(job[0], 0.85):
             return r
         print(f"reroute_pairs: {job[0]}: not taken (heuristic weight {H_WEIGHT}"
               f"{'' if r is None else f', {_coupled(board, job[0]):.0%} coupled'})")
@@ -499,7 +517,7 @@ def _run_job(board, grid, job, fixed=None):
     return None
 
 
-MIN_COUPLED = 0.85  # the SI test wants 80 % of each pair's length at its class pitch
+MIN_COUPLED = {"USB2": 0.8}  # else 0.85;  # the SI test wants 80 % of each pair's length at its class pitch
 
 
 def _coupled(board, lane) -> float:
@@ -581,6 +599,48 @@ def _reserve(grid, boxes):
     grid.ok_memo = {}
 
 
+def _usb_links(board, grid):
+    """What the two USB pairs leave: U4 passes each line through under its body (pin 1 to 6,
+    3 to 4, straight; any ordinary copper across ripped), and the receptacle's two halves are
+    joined, B6 to A6 under A7's tip, B7 to A7 over A6's (close_gaps' A*, pad to pad)."""
+    width = router.pair_width("USB2_P")
+    for a, b in (("1", "6"), ("3", "4")):
+        pa, pb = _pad(board, "U4", a), _pad(board, "U4", b)
+        ends = [(pcbnew.ToMM(q.GetPosition().x), pcbnew.ToMM(q.GetPosition().y)) for q in (pa, pb)]
+        for t in _across(board, pa.GetNetCode(), ends, width):
+            RIPPED.add(t.GetNetname())
+            board.Remove(t)
+            GONE.append(t)
+        grid.add(router._track(board, pa.GetNet(), *ends, width=width))
+    for a, b in (("B6", "A6"), ("B7", "A7")):
+        pa, pb = _pad(board, "J11", a), _pad(board, "J11", b)
+        path = cg._astar_rip(grid, pa.GetNetCode(), _pad_cells(grid, pa), _pad_cells(grid, pb))
+        if path is None:
+            print(f"reroute_pairs: USB2: no way from J11.{a} to {b}")
+            continue
+        _emit(board, grid, pa.GetNetCode(), path, width)
+
+
+def _across(board, code, ends, width):
+    """Ordinary F.Cu tracks and vias of other nets within clearance of a straight track."""
+    (ax, ay), (bx, by) = ends
+    pts = [(ax + (bx - ax) * k / 40, ay + (by - ay) * k / 40) for k in range(41)]
+    out = []
+    for t in board.GetTracks():
+        if t.GetNetCode() == code or not rippable(t) or not t.IsOnLayer(pcbnew.F_Cu):
+            continue
+        if t.Type() == pcbnew.PCB_VIA_T:
+            q = t.GetPosition()
+            seg, half = (pcbnew.ToMM(q.x), pcbnew.ToMM(q.y)) * 2, pcbnew.ToMM(t.GetWidth(pcbnew.F_Cu)) / 2
+        else:
+            seg = (pcbnew.ToMM(t.GetStart().x), pcbnew.ToMM(t.GetStart().y),
+                   pcbnew.ToMM(t.GetEnd().x), pcbnew.ToMM(t.GetEnd().y))
+            half = pcbnew.ToMM(t.GetWidth()) / 2
+        if any(cg._seg_dist(x, y, *seg)[0] < half + width / 2 + cg.CLEAR for x, y in pts):
+            out.append(t)
+    return out
+
+
 def reroute(pcb: Path, lanes) -> dict:
     """Rip up and route the given pairs on the board (saved in place); returns the results."""
     board = pcbnew.LoadBoard(str(pcb))
@@ -603,6 +663,9 @@ def reroute(pcb: Path, lanes) -> dict:
             # before anything else is routed: the lanes go back along their own lines
             match_lanes(board, jobs, done)
             grid = PairGrid(board)
+    if "USB2" in done:
+        _usb_links(board, grid)
+        tune_pair(board, grid, done["USB2"][2])
     board.BuildConnectivity()
     pcbnew.SaveBoard(str(pcb), board, True)
     print(f"reroute_pairs: routed {sorted(done)}; ripped {len(RIPPED)} nets: {' '.join(sorted(RIPPED))}")

@@ -113,12 +113,8 @@ def test_pair_tracks_use_the_class_width(
 
 
 # Pairs this rev A does not yet bring within budget (README "Status"): strict xfails, so a fix
-# shows up as a failure here until it is removed from the list.
-_UNCOUPLED = "our router could not fit it as a coupled pair; routed as two single nets"
-OVER_BUDGET: dict[tuple[str, str], str] = {
-    ("USB 2.0", "skew"): "USB2: " + _UNCOUPLED,
-    ("USB 2.0", "coupling"): "USB2: " + _UNCOUPLED,
-}
+# shows up as a failure here until it is removed from the list. Every pair is within it now.
+OVER_BUDGET: dict[tuple[str, str], str] = {}
 
 
 def _skew_problems(iface: str) -> list[str]:
