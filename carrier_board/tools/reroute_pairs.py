@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Re-route the differential pairs the first pass left uncoupled, on the finished board.
 
-    /usr/bin/python3 carrier_board/tools/reroute_pairs.py [board.kicad_pcb] [--only DSI1,ETH,USB2]
+    /usr/bin/python3 carrier_board/tools/reroute_pairs.py [board.kicad_pcb] [--only LANES]
+        [--reclose-only]   # only the close_gaps.py / pours.py part, on an already rerouted board
 
 router.py couples the pairs it fits on F.Cu before anything else is routed; the rest (DSI1's
 crossing, Ethernet, USB 2.0) end up as single nets. This stage works on the routed board
@@ -13,7 +14,8 @@ side, diagonally 0.57 mm apart, so both tracks get the same via count), every ot
 ordinary copper (not pads, planes, power nets, pairs or DF40 escape stubs) passable at a
 cost and ripped where the pair runs, the pair emitted, its legs to the far pads routed, P
 matched to N by bumps (``tune_pair``) and, for MIPI, each lane to its longest lane by
-router.py's ``_stretch`` bumps. Then close_gaps.py routes the ripped nets again (its plain
+router.py's ``_stretch`` bumps (USB 2.0: two pair segments, J2 to the USB-C and the ESD array
+to the USB-C's other pins, see _jobs and _usb_links). Then close_gaps.py routes the ripped nets again (its plain
 pass and rip-up trials), the dangling leftovers are pruned and pours.py pours again.
 Used by generate.py after close_gaps.py and pours.py.
 """
