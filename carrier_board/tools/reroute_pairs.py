@@ -14,9 +14,10 @@ side, diagonally 0.57 mm apart, so both tracks get the same via count), every ot
 ordinary copper (not pads, planes, power nets, pairs or DF40 escape stubs) passable at a
 cost and ripped where the pair runs, the pair emitted, its legs to the far pads routed, P
 matched to N by bumps (``tune_pair``) and, for MIPI, each lane to its longest lane by
-router.py's ``_stretch`` bumps (USB 2.0: two pair segments, J2 to the USB-C and the ESD array
-to the USB-C's other pins, see _jobs and _usb_links). Then close_gaps.py routes the ripped nets again (its plain
-pass and rip-up trials), the dangling leftovers are pruned and pours.py pours again.
+router.py's ``_stretch`` bumps (USB 2.0: two pair segments, J2 to the USB-C and the ESD
+array to the USB-C's other pins, see _jobs and _usb_links). Then close_gaps.py routes the
+ripped nets again (its plain pass and rip-up trials), the dangling leftovers are pruned and
+pours.py pours again.
 Used by generate.py after close_gaps.py and pours.py.
 """
 
