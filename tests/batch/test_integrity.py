@@ -541,6 +541,21 @@ def test_a_valley_tens_of_metres_down_the_weak_axis_is_kept(gld100_path: Path) -
     assert not r["mi"] and r["hpl_m"] >= r["horizontal_error_m"]
 
 
+def test_a_fix_in_a_curved_valley_has_a_covariance_that_holds_its_equal_minima(
+    gld100_path: Path,
+) -> None:
+    """Ideal GLD100 run 108 (seed 0): the fit's covariance is 7 mm across its valley and 28 m
+    along it, the truth 10.5 m along and 0.15 m across (21 sigma: NEES 550, while the HPL of
+    119 m held). The other-valley search found four minima as good, up to 10 m across it,
+    which `keep_hypotheses` judged the same valley by their own wide covariances; the fix's
+    covariance now holds them, as it holds kept hypotheses."""
+    cfg = IntegrityConfig(dem=str(gld100_path), region=(25.0, 26.0, 30.0, 31.0), runs=300,
+                          seed=0).as_ideal()  # fmt: skip
+    r = integrity_run.run_one(cfg.to_json(), 108)
+    assert r["status"] in ("ok", "ambiguous") and not r["mi"]
+    assert r["nees2"] < 13.8, r["nees2"]  # chi-square, 2 dof, 99.9 %
+
+
 def test_a_press_whose_horizon_near_ground_partly_hides_is_a_bounded_fix(
     gld100_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -451,13 +451,13 @@ def _finish(
     if cov is not None:  # two estimates of one valley differ by model error: count it
         cov = cov + np.outer(moved, moved)
     pool = [(c.p, c.res, c.quality) for c in candidates if c is not best and c.res is not None]
-    hyps = keep_hypotheses(terrain, camera, evaluate, (best.p, res, best.quality), cov,
-                           pool + others, o, R)  # fmt: skip
+    hyps, merged = keep_hypotheses(terrain, camera, evaluate, (best.p, res, best.quality), cov,
+                                   pool + others, o, R)  # fmt: skip
     alternative = hyps[1].p_body if len(hyps) > 1 else None
-    if cov is not None:
+    if cov is not None:  # the fix's covariance holds every minimum the data cannot rule out
         E = R_enu_from_body_radial(best.p)[:2]
-        for h in hyps[1:]:
-            d_en = E @ (h.p_body - best.p)
+        for q in [h.p_body for h in hyps[1:]] + merged:
+            d_en = E @ (q - best.p)
             cov = cov + np.outer(d_en, d_en)
     a = res.r_px[res.ok]
     return ProfileFit(

@@ -22,6 +22,10 @@ where the map is not the truth: unmapped relief lifts every valley's pixel loss 
 best wins by chance, and a loss margin made for pixel noise alone would drop the right valley
 (realistic GLD100 runs: a fix 1.35 km off, its true valley 1.3 sigma^2 worse in pixel loss,
 both explained by the DEM error model; "ok" inside an HPL of 675 m).
+A minimum it merges with a kept one only because its own covariance is wide (beyond 3 sigma
+of the kept one's alone) is returned too: the fit's covariance holds it as it holds the
+hypotheses (a curved valley's linear covariance can be centimetres across where its equal
+minima lie metres across).
 """
 
 from __future__ import annotations
@@ -220,11 +224,17 @@ def keep_hypotheses(
     pool: list[tuple[F64, ProfileResiduals, float]],
     o: ProfileFitOptions,
     R_given: F64,
-) -> tuple[FitHypothesis, ...]:
-    """The fit and the other minima worth keeping (module docstring), best first."""
+) -> tuple[tuple[FitHypothesis, ...], list[F64]]:
+    """The fit and the other minima worth keeping (module docstring), best first; and the
+    minima the data cannot rule out that lie beyond 3 sigma of every kept one under its own
+    covariance but within it once their own is added (the same valley by the combined
+    covariance): the valley is wider, or more curved, than the kept one's covariance says,
+    and the fit's covariance must hold them too (ideal GLD100: a fix 10.5 m off, 0.15 m
+    across a valley whose covariance gave 7 mm, its equal minima up to 10 m across it)."""
     if cov_best is None:
-        return ()
+        return (), []
     kept = [FitHypothesis(best[0], best[2], cov_best)]
+    merged: list[F64] = []
     limit = max(o.accept_loss, best[2] + o.hypothesis_loss)
     n_params = 5 if o.refines_attitude else 2
     tried = 0
@@ -251,7 +261,9 @@ def keep_hypotheses(
         if all(_separation(h, p, h.covariance_horizontal_enu_m2 + cov) > SEPARATION_SIGMA
                for h in kept):  # fmt: skip
             kept.append(FitHypothesis(p, q, cov))
-    return tuple(kept)
+        else:
+            merged.append(p)
+    return tuple(kept), merged
 
 
 def _separation(h: FitHypothesis, p: F64, cov: F64) -> float:
