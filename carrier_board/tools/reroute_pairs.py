@@ -520,7 +520,9 @@ def _run_job(board, grid, job, fixed=None):
     return None
 
 
-MIN_COUPLED = {"USB2": 0.8}  # else 0.85;  # the SI test wants 80 % of each pair's length at its class pitch
+# Coupled share below which a pair is retried with other search weights: 85 %, USB2 80 %
+# (its ESD branch and pass-through are single tracks); the SI test wants 80 %.
+MIN_COUPLED = {"USB2": 0.8}
 
 
 def _coupled(board, lane) -> float:
