@@ -23,6 +23,7 @@ Used by generate.py after close_gaps.py and pours.py.
 
 from __future__ import annotations
 
+import argparse
 import heapq
 import subprocess
 import sys
@@ -682,16 +683,26 @@ def _self(*args) -> None:
 
 
 def main() -> int:
-    args = sys.argv[1:]
-    if args and args[0] == "--route":  # internal: the pairs, in a fresh process
-        reroute(Path(args[1]), args[2].split(","))
+    if sys.argv[1:2] == ["--route"]:  # internal: the pairs, in a fresh process
+        reroute(Path(sys.argv[2]), sys.argv[3].split(","))
         return 0
-    only = args[args.index("--only") + 1].split(",") if "--only" in args else DEFAULT
-    rest = [a for a in args if a.endswith(".kicad_pcb")]
-    pcb = Path(rest[0]) if rest else HERE.parent / "carrier_board.kicad_pcb"
-    if "--reclose-only" not in args:
-        _self("--route", pcb, ",".join(only))
-    reclose(pcb)
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("pcb", nargs="?", type=Path, default=HERE.parent / "carrier_board.kicad_pcb",
+                    help="the routed board (default: the committed one)")
+    ap.add_argument("--only", help="comma-separated lanes, e.g. DSI1_C,USB2 (default: "
+                    + ",".join(DEFAULT) + ")")
+    ap.add_argument("--reclose-only", action="store_true",
+                    help="only close_gaps.py and pours.py, on an already rerouted board")
+    args = ap.parse_args()
+    if not args.pcb.is_file():
+        ap.error(f"{args.pcb}: no such board file (give a .kicad_pcb routed by generate.py)")
+    only = args.only.split(",") if args.only else DEFAULT
+    unknown = sorted(set(only) - set(DEFAULT))
+    if unknown:
+        ap.error(f"--only: unknown lanes {', '.join(unknown)}; known: {', '.join(DEFAULT)}")
+    if not args.reclose_only:
+        _self("--route", args.pcb, ",".join(only))
+    reclose(args.pcb)
     return 0
 
 
