@@ -36,8 +36,9 @@ def test_a_minimum_merged_by_its_own_covariance_is_returned_for_the_fit_to_hold(
     as good 18 m along and 0.6 m across is hundreds of sigma from the fit under the fit's
     covariance but within 3 sigma once its own (wide) covariance is added, so it is the same
     valley and no hypothesis; the fit's covariance must still hold it (it is returned as
-    merged). One 500 m along is another place (kept); one inside the fit's own 3 sigma is
-    neither. Candidates' covariances are given, not predicted."""
+    merged, once however many descents ended there). One 500 m along is another place
+    (kept); one inside the fit's own 3 sigma is neither. Candidates' covariances are given,
+    not predicted."""
     moon = body_by_name("moon")
     p0 = geodetic_to_body(0.0, 0.0, 1.7, moon)
     cov_fit = _rotated(0.007, 27.7)
@@ -55,8 +56,10 @@ def test_a_minimum_merged_by_its_own_covariance_is_returned_for_the_fit_to_hold(
     def res(p: np.ndarray) -> SimpleNamespace:
         return SimpleNamespace(ok=np.ones(N_PIXELS, bool), key=id(p), R_cam_from_body=None)
 
+    again = merged_p + 1e-4  # a second descent that ended in the same place: counted once
+    own[id(again)] = own[id(merged_p)]
     pool = [(merged_p, res(merged_p), 0.481), (far_p, res(far_p), 0.49),
-            (inside_p, res(inside_p), 0.483)]  # fmt: skip
+            (inside_p, res(inside_p), 0.483), (again, res(again), 0.4811)]  # fmt: skip
     best = (p0, res(p0), 0.482)
     kept, merged = hypotheses.keep_hypotheses(
         None, None, evaluate, best, cov_fit, pool, ProfileFitOptions(), np.eye(3),  # type: ignore[arg-type]

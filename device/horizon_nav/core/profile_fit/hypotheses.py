@@ -234,7 +234,7 @@ def keep_hypotheses(
     if cov_best is None:
         return (), []
     kept = [FitHypothesis(best[0], best[2], cov_best)]
-    merged: list[F64] = []
+    merged: list[FitHypothesis] = []
     limit = max(o.accept_loss, best[2] + o.hypothesis_loss)
     n_params = 5 if o.refines_attitude else 2
     tried = 0
@@ -245,6 +245,8 @@ def keep_hypotheses(
             continue  # the map is the ground up to its slope term: pixel noise sets the margin
         if any(_separation(h, p, h.covariance_horizontal_enu_m2) <= SEPARATION_SIGMA for h in kept):
             continue  # the same valley as one kept
+        if any(_separation(m, p, cov_best) <= SEPARATION_SIGMA for m in merged):
+            continue  # one merged already (two descents that ended in one place): count it once
         tried += 1
         if res.ok.size != evaluate.uv.shape[0]:  # coarse residuals: predict on all pixels
             res = evaluate(p, False, res.R_cam_from_body)
@@ -262,8 +264,8 @@ def keep_hypotheses(
                for h in kept):  # fmt: skip
             kept.append(FitHypothesis(p, q, cov))
         else:
-            merged.append(p)
-    return tuple(kept), merged
+            merged.append(FitHypothesis(p, q, cov))
+    return tuple(kept), [m.p_body for m in merged]
 
 
 def _separation(h: FitHypothesis, p: F64, cov: F64) -> float:
